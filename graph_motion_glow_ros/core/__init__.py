@@ -1,0 +1,1 @@
+"""ROS-free core: skeleton, data, model, completion and evaluation."""

@@ -1,0 +1,1 @@
+"""Thin ROS 2 layer: message conversion, nodes and their command-line wiring."""
