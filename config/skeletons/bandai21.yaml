@@ -31,6 +31,10 @@ hips: 0             # root joint; the root frame origin is its floor projection
 facing_hips: [1, 5]       # left, right hip joints (across-vector for the facing direction)
 facing_shoulders: [14, 18] # left, right upper-arm joints (shoulder across-vector)
 heels: [3, 7]       # footstep analysis
-missing_sets:       # the paper's named occlusions
-  RA: [18, 19, 20]
-  LL: [2, 3, 4]
+missing_sets:       # the paper's named occlusions (RA, LL) and the other limbs (core/masking.py)
+  RA: [18, 19, 20]  # right arm: upper arm, lower arm, hand
+  LL: [2, 3, 4]     # left leg: lower leg, foot, toes
+  LA: [14, 15, 16]  # mirror image of RA
+  RL: [6, 7, 8]     # mirror image of LL
+  arms: [14, 15, 16, 18, 19, 20]
+  legs: [2, 3, 4, 6, 7, 8]

@@ -1,0 +1,226 @@
+"""Completion baselines on root-local sequences ``(T, V, 3)`` with masks ``(T, V)`` (True = observed).
+
+- :func:`hold_last_observed`: each missing joint keeps its last observed position (in the root frame);
+- :func:`constant_velocity`: each missing joint moves on with the velocity of its last two
+  observations; :func:`constant_velocity_future` extrapolates a history the same way;
+- :class:`RidgeCompletion`: per-frame ridge regression of the missing joints from the observed
+  joints of the same frame, the baseline the completer must beat (DESIGN §7).
+
+Observed joints are passed through unchanged and values at missing entries are never read
+(they may be NaN). Joints not observed yet take ``mean_pose`` (e.g. the training mean pose).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+DEFAULT_ALPHAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
+
+
+def _last_observed_frame(mask: np.ndarray) -> np.ndarray:
+    """``(T, V)``: index of the last frame ``<= t`` in which the joint was observed, or -1."""
+    frames = np.arange(mask.shape[0])[:, None]
+    return np.maximum.accumulate(np.where(mask, frames, -1), axis=0)
+
+
+def _coordinates(joints: np.ndarray) -> np.ndarray:
+    """Indices of the x, y, z coordinates of ``joints`` in a flattened ``V * 3`` frame."""
+    return (3 * joints[:, None] + np.arange(3)).ravel()
+
+
+def _gather(joints: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """``joints[frames[t, v], v]`` for every ``(t, v)`` (index -1 reads frame 0, to be masked out)."""
+    return np.take_along_axis(joints, np.maximum(frames, 0)[..., None], axis=0)
+
+
+def _fill_unseen(out: np.ndarray, unseen: np.ndarray, mean_pose: np.ndarray | None) -> np.ndarray:
+    if unseen.any():
+        if mean_pose is None:
+            joints = sorted(set(np.nonzero(unseen)[1].tolist()))
+            raise ValueError(f"joints {joints} are missing before their first observation: pass mean_pose (V, 3)")
+        out = np.where(unseen[..., None], np.asarray(mean_pose, dtype=out.dtype)[None], out)
+    return out
+
+
+def _check(joints: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    joints, mask = np.asarray(joints, dtype=np.float64), np.asarray(mask, dtype=bool)
+    if joints.ndim != 3 or joints.shape[-1] != 3 or mask.shape != joints.shape[:2]:
+        raise ValueError(f"expected joints (T, V, 3) and mask (T, V), got {joints.shape} and {mask.shape}")
+    return joints, mask
+
+
+def hold_last_observed(joints: np.ndarray, mask: np.ndarray, mean_pose: np.ndarray | None = None) -> np.ndarray:
+    """Fill each missing joint with its last observed position; ``(T, V, 3)``."""
+    joints, mask = _check(joints, mask)
+    last = _last_observed_frame(mask)
+    out = np.where(mask[..., None], joints, _gather(joints, last))
+    return _fill_unseen(out, last < 0, mean_pose)
+
+
+def constant_velocity(joints: np.ndarray, mask: np.ndarray, mean_pose: np.ndarray | None = None) -> np.ndarray:
+    """Fill each missing joint by extrapolating its last two observations (frames ``b < a``):
+    ``x(t) = x_a + (x_a - x_b) (t - a) / (a - b)``; a joint seen only once is held. ``(T, V, 3)``."""
+    joints, mask = _check(joints, mask)
+    last = _last_observed_frame(mask)
+    before = np.vstack([np.full((1, mask.shape[1]), -1), last[:-1]])  # last observation strictly before t
+    previous = np.where(last > 0, np.take_along_axis(before, np.maximum(last, 0), axis=0), -1)
+    x_last, x_previous = _gather(joints, last), _gather(joints, previous)
+    frames = np.arange(mask.shape[0])[:, None]
+    steps = np.where(previous >= 0, (frames - last) / np.maximum(last - previous, 1), 0.0)
+    moved = x_last + np.where((previous >= 0)[..., None], x_last - x_previous, 0.0) * steps[..., None]
+    out = np.where(mask[..., None], joints, moved)
+    return _fill_unseen(out, last < 0, mean_pose)
+
+
+def constant_velocity_future(history: np.ndarray, horizon: int) -> np.ndarray:
+    """Future ``(H, V, 3)`` continuing the last step of a complete history ``(Th, V, 3)`` linearly
+    (a one-frame history is held)."""
+    history = np.asarray(history, dtype=np.float64)
+    if history.ndim != 3 or len(history) == 0:
+        raise ValueError(f"expected a history (Th >= 1, V, 3), got {history.shape}")
+    velocity = history[-1] - history[-2] if len(history) > 1 else np.zeros_like(history[-1])
+    steps = np.arange(1, horizon + 1, dtype=np.float64)[:, None, None]
+    return history[-1][None] + steps * velocity[None]
+
+
+class RidgeCompletion:
+    """Per-frame ridge regression of missing coordinates from the observed coordinates of the frame.
+
+    The model is the mean, scale and correlation matrix of the training coordinates (V·3 of them):
+    for observed coordinates O and missing ones M, in standardised coordinates,
+    ``z_M = z_O (C_OO + α I)^-1 C_OM`` (the bias is the mean, unpenalised). Any missing set can
+    therefore be solved from these statistics: the weights of each set are computed on first use
+    and cached. ``alphas`` holds the ridge strength chosen for each named set; other sets use
+    ``default_alpha``.
+    """
+
+    def __init__(
+        self,
+        mean: np.ndarray,
+        scale: np.ndarray,
+        correlation: np.ndarray,
+        missing_sets: Mapping[str, Sequence[int]],
+        alphas: Mapping[str, float],
+        default_alpha: float,
+    ) -> None:
+        self.mean = np.asarray(mean, dtype=np.float64)
+        self.scale = np.asarray(scale, dtype=np.float64)
+        self.correlation = np.asarray(correlation, dtype=np.float64)
+        dims = self.mean.shape[0]
+        if dims % 3 or self.scale.shape != (dims,) or self.correlation.shape != (dims, dims):
+            raise ValueError(
+                f"RidgeCompletion: inconsistent statistics: mean {self.mean.shape}, scale {self.scale.shape}, "
+                f"correlation {self.correlation.shape}"
+            )
+        self.missing_sets = {name: tuple(int(j) for j in joints) for name, joints in missing_sets.items()}
+        self.alphas = {name: float(a) for name, a in alphas.items()}
+        self.default_alpha = float(default_alpha)
+        self._alpha_by_set = {frozenset(self.missing_sets[name]): a for name, a in self.alphas.items()}
+        self._weights: dict[frozenset[int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    @property
+    def num_joints(self) -> int:
+        return self.mean.shape[0] // 3
+
+    @staticmethod
+    def _statistics(frames: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Mean, scale (std, 1 where constant) and correlation of flattened frames ``(N, D)``."""
+        mean = frames.mean(axis=0)
+        std = frames.std(axis=0)
+        scale = np.where(std > 1e-9, std, 1.0)
+        z = (frames - mean) / scale
+        return mean, scale, z.T @ z / len(frames)
+
+    @classmethod
+    def fit(
+        cls,
+        train_joints: np.ndarray,
+        missing_sets: Mapping[str, Sequence[int]],
+        alpha: float | Sequence[float] = DEFAULT_ALPHAS,
+        validation_every: int = 5,
+        block_frames: int = 50,
+    ) -> "RidgeCompletion":
+        """Fit on training frames ``(N, V, 3)`` (root-local). A single ``alpha`` is used as given; a
+        sequence of alphas is swept: the frames are cut into blocks of ``block_frames`` and every
+        ``validation_every``-th block is held out (blocks, not single frames, so that neighbouring
+        frames do not leak; interleaved, so that clips sorted by content are sampled evenly); each
+        named set takes the alpha with the lowest mean filled-joint error on the held-out blocks and
+        ``default_alpha`` is the one with the lowest error averaged over the sets. The final model
+        uses the statistics of all frames."""
+        train_joints = np.asarray(train_joints, dtype=np.float64)
+        if train_joints.ndim != 3 or train_joints.shape[-1] != 3:
+            raise ValueError(f"RidgeCompletion.fit: expected training frames (N, V, 3), got {train_joints.shape}")
+        frames = train_joints.reshape(len(train_joints), -1)
+        grid = [float(alpha)] if np.isscalar(alpha) else [float(a) for a in alpha]  # type: ignore[arg-type, union-attr]
+        if len(grid) == 1:
+            return cls(*cls._statistics(frames), missing_sets, {name: grid[0] for name in missing_sets}, grid[0])
+        held_out = (np.arange(len(frames)) // block_frames) % validation_every == validation_every - 1
+        if held_out.sum() < 1 or (~held_out).sum() < 2:
+            raise ValueError(
+                f"RidgeCompletion.fit: {len(frames)} frames are too few for an alpha sweep "
+                f"(every {validation_every}th block of {block_frames} frames is held out)"
+            )
+        validation = train_joints[held_out]
+        statistics = cls._statistics(frames[~held_out])
+        errors = np.zeros((len(missing_sets), len(grid)))
+        for col, a in enumerate(grid):
+            probe = cls(*statistics, missing_sets, {}, a)
+            for row, joints in enumerate(missing_sets.values()):
+                mask = np.ones(validation.shape[:2], dtype=bool)
+                mask[:, list(joints)] = False
+                filled = probe.predict(validation, mask)
+                errors[row, col] = np.linalg.norm(filled - validation, axis=-1)[~mask].mean()
+        alphas = {name: grid[int(np.argmin(errors[row]))] for row, name in enumerate(missing_sets)}
+        default_alpha = grid[int(np.argmin(errors.mean(axis=0)))]
+        return cls(*cls._statistics(frames), missing_sets, alphas, default_alpha)
+
+    def _weights_for(self, missing: frozenset[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Observed coordinate indices, missing coordinate indices and the weights between them."""
+        if missing not in self._weights:
+            missing_joints = np.array(sorted(missing))
+            miss = _coordinates(missing_joints)
+            obs = _coordinates(np.setdiff1d(np.arange(self.num_joints), missing_joints))
+            alpha = self._alpha_by_set.get(missing, self.default_alpha)
+            c_oo = self.correlation[np.ix_(obs, obs)] + alpha * np.eye(len(obs))
+            weights = np.linalg.solve(c_oo, self.correlation[np.ix_(obs, miss)])
+            self._weights[missing] = (obs, miss, weights)
+        return self._weights[missing]
+
+    def predict(self, joints: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Complete ``joints (T, V, 3)`` where ``mask (T, V)`` is False; observed joints pass through."""
+        joints, mask = _check(joints, mask)
+        if joints.shape[1] != self.num_joints:
+            raise ValueError(f"RidgeCompletion: fitted on {self.num_joints} joints, got {joints.shape[1]}")
+        out = np.where(mask[..., None], joints, 0.0).reshape(len(joints), -1)
+        patterns, inverse = np.unique(mask, axis=0, return_inverse=True)
+        for row, observed in enumerate(patterns):
+            if observed.all():
+                continue
+            frames = np.nonzero(inverse.ravel() == row)[0]
+            obs, miss, weights = self._weights_for(frozenset(np.nonzero(~observed)[0].tolist()))
+            z_obs = (out[np.ix_(frames, obs)] - self.mean[obs]) / self.scale[obs]
+            out[np.ix_(frames, miss)] = self.mean[miss] + self.scale[miss] * (z_obs @ weights)
+        return out.reshape(joints.shape)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (lists and floats) for checkpoints, JSON or YAML."""
+        return {
+            "mean": self.mean.tolist(),
+            "scale": self.scale.tolist(),
+            "correlation": self.correlation.tolist(),
+            "missing_sets": {name: list(joints) for name, joints in self.missing_sets.items()},
+            "alphas": dict(self.alphas),
+            "default_alpha": self.default_alpha,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "RidgeCompletion":
+        try:
+            return cls(
+                data["mean"], data["scale"], data["correlation"], data["missing_sets"], data["alphas"],
+                data["default_alpha"],
+            )
+        except KeyError as exc:
+            raise ValueError(f"RidgeCompletion.from_dict: missing key {exc}") from exc

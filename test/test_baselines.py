@@ -1,0 +1,123 @@
+"""Completion baselines (core/baselines.py) on hand-made sequences and a synthetic linear world."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from graph_motion_glow_ros.core.baselines import (
+    DEFAULT_ALPHAS,
+    RidgeCompletion,
+    constant_velocity,
+    constant_velocity_future,
+    hold_last_observed,
+)
+
+NAN = np.nan
+
+
+def line_sequence(num_frames: int, num_joints: int = 2) -> np.ndarray:
+    """Joint j at frame t sits at (t + 10 j, -t, 2 t) metres."""
+    t = np.arange(num_frames, dtype=float)[:, None]
+    j = np.arange(num_joints, dtype=float)[None, :]
+    return np.stack([t + 10 * j, -t + 0 * j, 2 * t + 0 * j], axis=-1)
+
+
+def test_hold_last_observed() -> None:
+    joints = line_sequence(5)
+    mask = np.array([[0, 1], [1, 0], [1, 0], [0, 1], [1, 0]], dtype=bool)
+    joints[~mask] = NAN  # missing values are never read
+    mean_pose = np.full((2, 3), 7.0)
+    out = hold_last_observed(joints, mask, mean_pose)
+    assert np.isfinite(out).all()
+    np.testing.assert_array_equal(out[:, 0, 0], [7.0, 1.0, 2.0, 2.0, 4.0])
+    np.testing.assert_array_equal(out[:, 1, 0], [10.0, 10.0, 10.0, 13.0, 13.0])
+    np.testing.assert_array_equal(out[mask], joints[mask])
+    with pytest.raises(ValueError, match=r"joints \[0\].*mean_pose"):
+        hold_last_observed(joints, mask)
+
+
+def test_constant_velocity_completion() -> None:
+    joints = line_sequence(7)
+    mask = np.ones((7, 2), dtype=bool)
+    mask[2:, 0] = False  # seen at frames 0, 1: extrapolated exactly
+    mask[[1, 3, 4, 5, 6], 1] = False  # seen at frames 0, 2 (irregular gap): extrapolated exactly after 2
+    expected = joints.copy()
+    expected[1, 1] = joints[0, 1]  # at frame 1 seen once only: held
+    joints[~mask] = NAN
+    np.testing.assert_allclose(constant_velocity(joints, mask), expected)
+    once = np.array([[0, 1], [1, 1], [0, 1]], dtype=bool)  # joint 0 seen once, then held
+    out = constant_velocity(line_sequence(3), once, mean_pose=np.zeros((2, 3)))
+    np.testing.assert_allclose(out[:, 0], [[0, 0, 0], [1, -1, 2], [1, -1, 2]])
+
+
+def test_constant_velocity_future() -> None:
+    history = line_sequence(10, num_joints=3)
+    future = constant_velocity_future(history, horizon=4)
+    np.testing.assert_allclose(future, line_sequence(14, num_joints=3)[10:])
+    np.testing.assert_allclose(constant_velocity_future(history[:1], 2), np.repeat(history[:1], 2, axis=0))
+
+
+# ---------------------------------------------------------------------------------------------
+# Ridge regression
+
+
+def linear_world(num_frames: int, rng: np.random.Generator, noise: float = 0.0) -> np.ndarray:
+    """Poses ``(N, 21, 3)`` that are a fixed linear function of 5 latent variables (plus noise);
+    joint 0 keeps x = y = 0 like the root-local hips."""
+    basis = np.random.default_rng(123).normal(size=(5, 63))
+    offset = np.random.default_rng(456).normal(size=63)
+    poses = (rng.normal(size=(num_frames, 5)) @ basis + offset).reshape(num_frames, 21, 3)
+    poses[:, 0, :2] = 0.0
+    return poses + noise * rng.normal(size=poses.shape)
+
+
+SETS = {"RA": (18, 19, 20), "LL": (2, 3, 4)}
+
+
+def test_ridge_recovers_a_linear_world_exactly() -> None:
+    rng = np.random.default_rng(0)
+    model = RidgeCompletion.fit(linear_world(500, rng), SETS)
+    assert model.alphas == {"RA": min(DEFAULT_ALPHAS), "LL": min(DEFAULT_ALPHAS)}  # no noise: least shrinkage
+    test = linear_world(50, rng)
+    mask = np.ones((50, 21), dtype=bool)
+    mask[:20, [18, 19, 20]] = False  # RA
+    mask[20:40, [2, 3, 4, 18, 19, 20]] = False  # RA+LL, not fitted by name
+    mask[40:, [0, 5, 9, 12]] = False  # four other joints (R4M-like), hips included
+    observed = np.where(mask[..., None], test, NAN)
+    out = model.predict(observed, mask)
+    np.testing.assert_array_equal(out[mask], test[mask])
+    np.testing.assert_allclose(out, test, atol=1e-3)
+    assert len(model._weights) == 3  # one solve per distinct missing set, cached
+
+
+def test_ridge_beats_hold_last_and_handles_total_loss() -> None:
+    rng = np.random.default_rng(1)
+    train = linear_world(400, rng, noise=0.05)
+    model = RidgeCompletion.fit(train, SETS)
+    test = linear_world(60, rng, noise=0.05)
+    mask = np.ones((60, 21), dtype=bool)
+    mask[1:, [2, 3, 4]] = False
+    ridge = np.linalg.norm(model.predict(test, mask) - test, axis=-1)[~mask].mean()
+    hold = np.linalg.norm(hold_last_observed(test, mask) - test, axis=-1)[~mask].mean()
+    assert ridge < 0.2 * hold
+    nothing = np.zeros((60, 21), dtype=bool)
+    np.testing.assert_allclose(model.predict(test, nothing), np.broadcast_to(train.mean(axis=0), test.shape))
+
+
+def test_ridge_fixed_alpha_and_round_trip() -> None:
+    rng = np.random.default_rng(2)
+    model = RidgeCompletion.fit(linear_world(200, rng, noise=0.01), SETS, alpha=0.1)
+    assert model.alphas == {"RA": 0.1, "LL": 0.1} and model.default_alpha == 0.1
+    restored = RidgeCompletion.from_dict(json.loads(json.dumps(model.to_dict())))
+    test = linear_world(10, rng)
+    mask = rng.random((10, 21)) < 0.7
+    np.testing.assert_allclose(restored.predict(test, mask), model.predict(test, mask), atol=1e-12)
+    with pytest.raises(ValueError, match="missing key 'scale'"):
+        RidgeCompletion.from_dict({k: v for k, v in model.to_dict().items() if k != "scale"})
+    with pytest.raises(ValueError, match="fitted on 21 joints"):
+        model.predict(test[:, :5], mask[:, :5])
+    with pytest.raises(ValueError, match="too few"):
+        RidgeCompletion.fit(test[:2], SETS)
