@@ -18,6 +18,7 @@ setup(
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/skeletons", glob("config/skeletons/*.yaml")),
         (f"share/{PACKAGE}/config/models", glob("config/models/*.yaml")),
+        (f"share/{PACKAGE}/config/markers", glob("config/markers/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,

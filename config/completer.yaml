@@ -1,0 +1,33 @@
+# Defaults of the `completer` node (DESIGN §5-6):
+#   ros2 run graph_motion_glow_ros completer --ros-args --params-file config/completer.yaml
+# (read-only) parameters need a restart; the others can be set while running.
+completer:
+  ros__parameters:
+    # model (read-only)
+    model_path: ""              # checkpoint file; empty = the bundled realtime model
+    device: auto                # auto, cpu or cuda[:N]
+    # inputs (read-only)
+    marker_type: posearray      # 'markers' topic type: posearray or markerarray
+    marker_mapping: joints21    # config/markers/<name>.yaml or a YAML path
+    cmd_vel_type: twist         # 'cmd_vel' topic type: twist or twist_stamped
+    input_qos: sensor_data      # sensor_data (best effort) or reliable
+    input_depth: 10
+    output_depth: 10            # outputs are reliable
+    default_frame_id: world     # used when the input header has no frame_id
+    # input validation and timing (tunable)
+    zero_is_missing: false      # a marker at exactly (0, 0, 0) is missing
+    max_abs_position_m: 100.0   # farther coordinates are corrupt
+    staleness_s: 0.05           # older joint observations are missing
+    stamp_jump_s: 1.0           # input stamps drifting from the node clock by more resynchronise
+    cmd_vel_timeout_s: 0.5      # older cmd_vel is ignored: the estimated control is used
+    tick_budget: 0.8            # fraction of the period after which futures are reduced
+    min_futures: 0              # fewest futures of a degraded tick
+    # completion (read-only; core.completion.CompletionConfig)
+    num_candidates: 16
+    num_futures: 8              # K
+    horizon: 20                 # H frames
+    temperature: 1.0
+    candidate_temperature: 1.0
+    agreement_sigma_m: 0.05
+    lost_after_s: 0.5
+    seed: 0

@@ -1,0 +1,15 @@
+# Training defaults for `train` (every key can be overridden on the command line).
+batch_size: 64            # windows per optimisation step (global, split across distributed ranks)
+window_frames: 40         # 10 history frames + 30 predicted frames per window (2 s at 20 fps)
+window_stride: 10         # frames between consecutive windows of a clip
+learning_rate: 1.0e-3
+warmup_steps: 200         # linear warm-up, then constant (or cosine decay when --steps is given)
+min_learning_rate: 1.0e-4
+grad_clip_value: 5.0      # as MoGlow: clip by value, then by norm
+grad_clip_norm: 100.0
+validate_every: 200       # optimisation steps between validation passes
+checkpoint_every: 200
+validation_windows: 512   # at most this many validation windows per pass (fixed, seeded)
+target_noise_m: 0.001     # Gaussian dequantisation noise on the poses, metres (the root-local hips x, y are constant)
+mirror: true              # augmentation of the training split (DESIGN §3.2)
+reverse_time: true

@@ -1,0 +1,154 @@
+"""Self-contained, atomically written model checkpoints.
+
+A checkpoint carries everything needed to run the model without the training
+data: the model config, the skeleton, the standardiser, the variant and preset,
+a hash of the training data and the code version. Writing goes to a temporary
+file in the same folder followed by ``os.replace``, so a killed run never leaves
+a truncated ``latest.pt`` behind.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from graph_motion_glow_ros import __version__
+from graph_motion_glow_ros.core.dataset import Standardiser
+from graph_motion_glow_ros.core.model import ModelConfig, MotionFlow
+from graph_motion_glow_ros.core.skeleton import Skeleton
+
+FORMAT = "graph_motion_glow_ros.checkpoint"
+FORMAT_VERSION = 1
+REQUIRED_KEYS = ("format", "format_version", "model_config", "skeleton", "standardiser", "model_state")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file is missing, corrupt or incompatible; the message names the file."""
+
+
+def code_version() -> str:
+    """Package version plus the git commit of the source tree when it is a checkout."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+            capture_output=True, text=True, timeout=5, check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    return f"{__version__}+{commit}" if commit else __version__
+
+
+def file_sha256(path: str | Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def save_atomic(payload: dict[str, Any], path: str | Path) -> None:
+    """``torch.save`` to a temporary sibling, fsync, then rename over ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            torch.save(payload, handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp_name, path)
+    except BaseException:
+        Path(tmp_name).unlink(missing_ok=True)
+        raise
+
+
+def make_payload(
+    model: MotionFlow,
+    skeleton: Skeleton,
+    standardiser: Standardiser,
+    *,
+    preset: str,
+    data_hash: str,
+    fps: float,
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The dict written by :func:`save_atomic`; ``extra`` holds trainer state (optimiser, step, RNG)."""
+    return {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "code_version": code_version(),
+        "variant": model.config.variant,
+        "preset": preset,
+        "data_hash": data_hash,
+        "fps": fps,
+        "model_config": model.config.to_dict(),
+        "skeleton": skeleton.to_dict(),
+        "standardiser": standardiser.to_dict(),
+        "model_state": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+        **(extra or {}),
+    }
+
+
+def read_payload(path: str | Path) -> dict[str, Any]:
+    """Load and validate a checkpoint dict; raises :class:`CheckpointError` naming the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: model file not found")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # noqa: BLE001 - any unpickling failure means a corrupt file
+        raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not a graph_motion_glow_ros checkpoint")
+    if payload.get("format_version") != FORMAT_VERSION:
+        raise CheckpointError(
+            f"{path}: checkpoint format version {payload.get('format_version')} is not supported "
+            f"(this code reads version {FORMAT_VERSION})"
+        )
+    missing = [k for k in REQUIRED_KEYS if k not in payload]
+    if missing:
+        raise CheckpointError(f"{path}: checkpoint lacks {', '.join(missing)}")
+    return payload
+
+
+@dataclass
+class LoadedModel:
+    """A model ready for inference with everything needed to feed it."""
+
+    model: MotionFlow
+    skeleton: Skeleton
+    standardiser: Standardiser
+    payload: dict[str, Any]
+    path: Path
+
+    @property
+    def model_id(self) -> str:
+        """Short identifier for logs and diagnostics: variant, preset and a file hash prefix."""
+        return f"{self.payload.get('variant')}-{self.payload.get('preset')}@{self.payload.get('code_version', '?')}"
+
+
+def load_model(path: str | Path, device: str | torch.device = "cpu") -> LoadedModel:
+    """Rebuild the model of a checkpoint in eval mode; raises :class:`CheckpointError` naming the file."""
+    payload = read_payload(path)
+    try:
+        config = ModelConfig.from_dict(payload["model_config"])
+        skeleton = Skeleton.from_dict(payload["skeleton"])
+        standardiser = Standardiser.from_dict(payload["standardiser"])
+        model = MotionFlow(config, skeleton.parents, skeleton.centre)
+        model.load_state_dict(payload["model_state"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(f"{path}: incompatible checkpoint ({exc})") from exc
+    if config.num_joints != skeleton.num_joints:
+        raise CheckpointError(
+            f"{path}: model has {config.num_joints} joints but its skeleton has {skeleton.num_joints}"
+        )
+    model.to(device).eval()
+    return LoadedModel(model=model, skeleton=skeleton, standardiser=standardiser, payload=payload, path=Path(path))

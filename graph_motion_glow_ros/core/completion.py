@@ -1,0 +1,360 @@
+"""Streaming completion: what the live node does on every tick (DESIGN §5), ROS-free.
+
+One ``StreamingCompleter.tick`` takes the current world-frame observation (NaN =
+missing, plus a validity mask) and an optional control, and returns the completed
+pose (observed joints passed through unchanged), a per-joint uncertainty and K
+sampled futures of H frames. The same object is used by the ``completer`` node
+and by ``evaluate stream``, so offline figures measure the code that runs live.
+
+Per tick:
+1. root frame: the causal estimator when the hips are seen; otherwise the ground-plane
+   rigid transform (yaw + translation) aligning the observed joints with the previous
+   completed pose; otherwise dead-reckoning with the control;
+2. the observation is expressed in that root frame and handed to a *filler*: the flow
+   (N candidates from p(x_t | observed part, history, controls), weighted by agreement
+   with the observed markers; estimate = weighted mean, uncertainty = weighted spread)
+   or a baseline (ridge regression, hold-last);
+3. the completed frame enters the 10-frame ring buffer with its validity mask;
+4. futures: K samples x H frames with the control held constant, integrated into world.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+
+from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
+from graph_motion_glow_ros.core.representation import (
+    RootFrameEstimator,
+    controls_from_root,
+    integrate_controls,
+    local_to_world,
+    world_to_local,
+)
+from graph_motion_glow_ros.core.skeleton import Skeleton
+
+BUNDLED_MODEL = Path(__file__).resolve().parents[1] / "models" / "stmg_realtime.pt"
+
+
+class ModelLoadError(ValueError):
+    """The model file is missing, corrupt or incompatible; the message names the file."""
+
+
+@dataclass
+class CompletionConfig:
+    """Streaming completion settings (the node's parameters of the same names)."""
+
+    num_candidates: int = 16  # flow draws per tick for the completion estimate
+    num_futures: int = 8  # K
+    horizon: int = 20  # H frames (1 s at 20 fps)
+    temperature: float = 1.0  # futures
+    candidate_temperature: float = 1.0  # completion candidates
+    agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
+    lost_after_s: float = 0.5  # all markers missing longer than this: pure prediction, then resync
+    seed: int = 0
+
+    @classmethod
+    def from_mapping(cls, values: dict[str, Any]) -> "CompletionConfig":
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in values.items() if k in known})
+
+
+@dataclass
+class TickResult:
+    """Outputs of one tick; world frame, metres."""
+
+    completed: np.ndarray  # (V, 3)
+    observed: np.ndarray  # (V,) bool
+    uncertainty: np.ndarray  # (V,) metres, 0 for observed joints
+    futures: np.ndarray  # (K, H, V, 3)
+    future_mean: np.ndarray  # (H, V, 3)
+    predicted_only: bool
+    inference_ms: float
+    estimated_control: np.ndarray  # (3,) forward m/s, left m/s, yaw rad/s
+    root: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (x, y, yaw)
+    local: np.ndarray | None = None  # (V, 3) completed pose in the root frame
+
+
+@dataclass
+class History:
+    """The ring buffer: the last ``length`` completed frames in their own root frames."""
+
+    length: int
+    poses: deque = field(default_factory=deque)  # (V, 3) local metres
+    masks: deque = field(default_factory=deque)  # (V,) bool, True = observed (not filled)
+    controls: deque = field(default_factory=deque)  # (3,)
+
+    def push(self, pose: np.ndarray, mask: np.ndarray, control: np.ndarray) -> None:
+        for buffer, value in ((self.poses, pose), (self.masks, mask), (self.controls, control)):
+            buffer.append(value)
+            while len(buffer) > self.length:
+                buffer.popleft()
+
+    def clear(self) -> None:
+        self.poses.clear()
+        self.masks.clear()
+        self.controls.clear()
+
+    def arrays(self, num_joints: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Padded (length, V, 3) poses, (length, V) masks (False where padded), (length, 3) controls."""
+        pad = self.length - len(self.poses)
+        poses = np.zeros((self.length, num_joints, 3))
+        masks = np.zeros((self.length, num_joints), dtype=bool)
+        controls = np.zeros((self.length, 3))
+        if self.poses:
+            poses[pad:] = np.stack(self.poses)
+            masks[pad:] = np.stack(self.masks)
+            controls[pad:] = np.stack(self.controls)
+            controls[:pad] = controls[pad]
+        return poses, masks, controls
+
+
+class Filler(Protocol):
+    """Fills the missing joints of a root-local frame."""
+
+    def complete(
+        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """observed (V, 3) local (ignored where ~mask) → completed (V, 3), uncertainty (V,)."""
+
+    def futures(self, history: History, control: np.ndarray, count: int, horizon: int) -> np.ndarray:
+        """(count, horizon, V, 3) local poses, frame h in its own root frame."""
+
+    def reset(self) -> None:
+        """Forget any recurrent state."""
+
+
+class FlowFiller:
+    """Completion and futures from a trained flow, with explicit recurrent state."""
+
+    def __init__(self, loaded: LoadedModel, config: CompletionConfig) -> None:
+        self.model = loaded.model
+        self.standardiser = loaded.standardiser
+        self.config = config
+        self.device = next(self.model.parameters()).device
+        self.generator = torch.Generator(device=self.device).manual_seed(config.seed)
+        self.conditioned = bool(getattr(self.model.config, "condition_on_current", False))
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = self.model.initial_state(1, self.device)
+
+    def _tensors(self, history: History, control: np.ndarray, batch: int) -> tuple[torch.Tensor, ...]:
+        num_joints = self.model.config.num_joints
+        poses, masks, controls = history.arrays(num_joints)
+        poses = self.standardiser.normalise_poses(poses) * masks[..., None]
+        controls = self.standardiser.normalise_controls(np.concatenate([controls, control[None]], axis=0))
+        as_tensor = lambda a, dtype=torch.float32: (  # noqa: E731
+            torch.as_tensor(np.ascontiguousarray(a), dtype=dtype, device=self.device)[None].expand(
+                batch, *a.shape
+            )
+        )
+        return as_tensor(poses), as_tensor(masks, torch.bool), as_tensor(controls)
+
+    def _current(self, observed: np.ndarray, mask: np.ndarray, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
+        standard = np.where(mask[:, None], self.standardiser.normalise_poses(np.nan_to_num(observed)), 0.0)
+        current = torch.as_tensor(standard, dtype=torch.float32, device=self.device)[None].expand(batch, -1, -1)
+        current_mask = torch.as_tensor(mask, device=self.device)[None].expand(batch, -1)
+        return current, current_mask
+
+    @torch.inference_mode()
+    def complete(
+        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        count = max(1, self.config.num_candidates)
+        hist, hist_mask, controls = self._tensors(history, control, count)
+        current, current_mask = self._current(observed, mask, count)
+        extra = {"current": current, "current_mask": current_mask} if self.conditioned else {}
+        samples, _ = self.model.sample_step(
+            hist, hist_mask, controls, self.state.repeat_interleave(count),
+            temperature=self.config.candidate_temperature, generator=self.generator, **extra,
+        )
+        candidates = self.standardiser.denormalise_poses(samples.double().cpu().numpy())  # (N, V, 3)
+        weights = self._agreement_weights(candidates, observed, mask)
+        mean = np.einsum("n,nvc->vc", weights, candidates)
+        spread = np.sqrt(np.einsum("n,nv->v", weights, ((candidates - mean) ** 2).mean(axis=-1)))
+        completed = np.where(mask[:, None], observed, mean)
+        uncertainty = np.where(mask, 0.0, spread)
+        # Advance the recurrent state through the estimate, exactly as teacher forcing does in training.
+        hist1, mask1, controls1 = (t[:1] for t in (hist, hist_mask, controls))
+        pose = torch.as_tensor(self.standardiser.normalise_poses(completed), dtype=torch.float32, device=self.device)
+        extra1 = {k: v[:1] for k, v in extra.items()}
+        _, _, self.state = self.model.encode_step(pose[None], hist1, mask1, controls1, self.state, **extra1)
+        return completed, uncertainty
+
+    def _agreement_weights(self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Importance weights ∝ exp(-|candidate - observation|² / 2σ²) over the observed joints."""
+        if not mask.any():
+            return np.full(len(candidates), 1.0 / len(candidates))
+        squared = ((candidates[:, mask] - observed[mask]) ** 2).sum(axis=(1, 2))
+        logits = -squared / (2.0 * self.config.agreement_sigma_m**2)
+        weights = np.exp(logits - logits.max())
+        return weights / weights.sum()
+
+    @torch.inference_mode()
+    def futures(self, history: History, control: np.ndarray, count: int, horizon: int) -> np.ndarray:
+        num_joints = self.model.config.num_joints
+        if count <= 0 or horizon <= 0:
+            return np.zeros((max(count, 0), max(horizon, 0), num_joints, 3))
+        hist, hist_mask, controls = (t.clone() for t in self._tensors(history, control, count))
+        state = self.state.repeat_interleave(count)
+        extra: dict[str, torch.Tensor] = {}
+        if self.conditioned:
+            extra = {
+                "current": torch.zeros(count, num_joints, 3, device=self.device),
+                "current_mask": torch.zeros(count, num_joints, dtype=torch.bool, device=self.device),
+            }
+        frames = []
+        for _ in range(horizon):
+            pose, state = self.model.sample_step(
+                hist, hist_mask, controls, state, temperature=self.config.temperature, generator=self.generator,
+                **extra,
+            )
+            frames.append(pose)
+            hist = torch.cat([hist[:, 1:], pose[:, None]], dim=1)
+            hist_mask = torch.cat([hist_mask[:, 1:], torch.ones_like(hist_mask[:, :1])], dim=1)
+            controls = torch.cat([controls[:, 1:], controls[:, -1:]], dim=1)
+        samples = torch.stack(frames, dim=1).double().cpu().numpy()
+        return self.standardiser.denormalise_poses(samples)
+
+
+class StreamingCompleter:
+    """Root frame, ring buffer, completion and futures for one tracked person."""
+
+    def __init__(
+        self,
+        skeleton: Skeleton,
+        fps: float,
+        filler: Filler,
+        config: CompletionConfig | None = None,
+        history_length: int = 10,
+        model_id: str = "",
+    ) -> None:
+        self.skeleton = skeleton
+        self.fps = fps
+        self.filler = filler
+        self.config = config or CompletionConfig()
+        self.model_id = model_id
+        self.history = History(history_length)
+        self.estimator = RootFrameEstimator(skeleton, fps)
+        self.reset()
+
+    @classmethod
+    def from_checkpoint(
+        cls, path: str | Path | None, config: CompletionConfig | None = None, device: str = "auto"
+    ) -> "StreamingCompleter":
+        """Load a checkpoint (None = the bundled model); raises ModelLoadError naming the file."""
+        path = Path(path) if path else BUNDLED_MODEL
+        if device == "auto":
+            device = "cuda" if torch.cuda.is_available() else "cpu"
+        try:
+            loaded = load_model(path, device)
+        except CheckpointError as exc:
+            raise ModelLoadError(str(exc)) from exc
+        except (RuntimeError, OSError) as exc:
+            raise ModelLoadError(f"{path}: cannot load model on {device} ({exc})") from exc
+        config = config or CompletionConfig()
+        return cls(
+            loaded.skeleton, float(loaded.payload.get("fps", 20.0)), FlowFiller(loaded, config), config,
+            history_length=loaded.model.config.history_len, model_id=loaded.model_id,
+        )
+
+    def reset(self) -> None:
+        """Forget everything: root frame, ring buffer, recurrent state (resynchronisation)."""
+        self.history.clear()
+        self.estimator.reset()
+        self.filler.reset()
+        self.root: np.ndarray | None = None
+        self.last_local: np.ndarray | None = None
+        self.control = np.zeros(3)
+        self.lost_frames = 0
+        self._was_lost = False
+
+    def _root_frame(self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray) -> np.ndarray | None:
+        estimate = self.estimator.update(positions, mask)
+        if estimate is not None:
+            return np.asarray(estimate)
+        if self.root is None:
+            return None
+        predicted = integrate_controls(np.stack([control, control]), self.fps, self.root)[1]
+        if self.last_local is not None and mask.sum() >= 2:
+            return align_ground_plane(self.last_local[mask], positions[mask], predicted)
+        return predicted
+
+    def tick(
+        self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None = None,
+        num_futures: int | None = None,
+    ) -> TickResult:
+        """positions (V, 3) world metres (NaN = missing), mask (V,) True = observed, control (3,) or None."""
+        started = time.perf_counter()
+        positions = np.asarray(positions, dtype=np.float64)
+        mask = np.asarray(mask, dtype=bool) & np.isfinite(positions).all(axis=1)
+        held = self.control if control is None or not np.all(np.isfinite(control)) else np.asarray(control, float)
+        self.lost_frames = 0 if mask.any() else self.lost_frames + 1
+        lost = self.lost_frames > self.config.lost_after_s * self.fps
+        if mask.any() and self.root is not None and self.lost_frames == 0 and self._was_lost:
+            self.reset()  # markers came back after a total loss: resynchronise on them
+        self._was_lost = lost
+        root = self._root_frame(positions, mask, held)
+        if root is None:  # nothing to anchor a frame yet (no hips seen since start)
+            root = np.zeros(3) if self.root is None else self.root
+            mask = np.zeros_like(mask) if self.root is None else mask
+        observed_local = world_to_local(np.nan_to_num(positions), root)
+        estimated = self._estimated_control(root)
+        completed, uncertainty = self.filler.complete(self.history, observed_local, mask, estimated)
+        self.history.push(completed, mask, estimated)
+        self.root, self.last_local, self.control = root, completed, estimated if control is None else held
+        count = self.config.num_futures if num_futures is None else num_futures
+        future_control = held if control is not None and np.all(np.isfinite(control)) else estimated
+        local_futures = self.filler.futures(self.history, future_control, count, self.config.horizon)
+        futures = self._futures_to_world(local_futures, root, future_control)
+        return TickResult(
+            completed=local_to_world(completed, root),
+            observed=mask,
+            uncertainty=uncertainty,
+            futures=futures,
+            future_mean=futures.mean(axis=0) if len(futures) else np.repeat(
+                local_to_world(completed, root)[None], self.config.horizon, axis=0),
+            predicted_only=bool(lost or not mask.any()),
+            inference_ms=1000.0 * (time.perf_counter() - started),
+            estimated_control=estimated,
+            root=root,
+            local=completed,
+        )
+
+    def _estimated_control(self, root: np.ndarray) -> np.ndarray:
+        if self.root is None:
+            return self.control
+        return controls_from_root(np.stack([self.root, root]), self.fps)[1]
+
+    def _futures_to_world(self, local: np.ndarray, root: np.ndarray, control: np.ndarray) -> np.ndarray:
+        horizon = local.shape[1] if local.ndim == 4 else 0
+        roots = integrate_controls(np.repeat(control[None], horizon + 1, axis=0), self.fps, root)[1:]
+        return local_to_world(local, np.broadcast_to(roots, (*local.shape[:2], 3)))
+
+
+def align_ground_plane(template: np.ndarray, target: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+    """Root (x, y, yaw) whose frame maps the root-local ``template`` (N, 3) best onto world ``target`` (N, 3).
+
+    Least squares over yaw and horizontal translation (2-D Procrustes); ``fallback`` when degenerate.
+    """
+    a, b = template[:, :2], target[:, :2]
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    a0, b0 = a - ca, b - cb
+    cross = float((a0[:, 0] * b0[:, 1] - a0[:, 1] * b0[:, 0]).sum())
+    dot = float((a0 * b0).sum())
+    if math.hypot(cross, dot) < 1e-6:
+        yaw = float(fallback[2])
+    else:
+        yaw = math.atan2(cross, dot)
+        yaw = float(fallback[2]) + (yaw - float(fallback[2]) + math.pi) % (2 * math.pi) - math.pi
+    c, s = math.cos(yaw), math.sin(yaw)
+    translation = cb - np.array([c * ca[0] - s * ca[1], s * ca[0] + c * ca[1]])
+    return np.array([translation[0], translation[1], yaw])

@@ -1,0 +1,233 @@
+"""Offline runs of the live completion protocol (``evaluate stream``, the demo's baselines).
+
+Every method — the flow and the baselines — runs inside the same
+:class:`~graph_motion_glow_ros.core.completion.StreamingCompleter`, so they share the
+causal root-frame estimate from the observed markers and the ring buffer; only the
+*filler* differs. That keeps the comparison honest: no method sees the ground-truth
+root frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from graph_motion_glow_ros.core.baselines import RidgeCompletion
+from graph_motion_glow_ros.core.completion import History, StreamingCompleter
+from graph_motion_glow_ros.core.masking import scenario_mask
+from graph_motion_glow_ros.core.metrics import (
+    bone_length_errors,
+    calibration,
+    error_summary,
+    filled_joint_errors,
+    min_of_k_ade_fde,
+    observed_passthrough_error,
+    reference_bone_lengths,
+)
+from graph_motion_glow_ros.core.representation import Clip, to_world
+from graph_motion_glow_ros.core.skeleton import Skeleton
+
+
+class HoldLastFiller:
+    """Missing joints keep their last root-local position (the mean pose before any is seen)."""
+
+    def __init__(self, mean_pose: np.ndarray) -> None:
+        self.mean_pose = np.asarray(mean_pose, dtype=np.float64)
+
+    def reset(self) -> None:
+        pass
+
+    def _previous(self, history: History) -> np.ndarray:
+        return history.poses[-1] if history.poses else self.mean_pose
+
+    def complete(self, history, observed, mask, control):  # noqa: ANN001 - Filler protocol
+        return np.where(mask[:, None], observed, self._previous(history)), np.zeros(len(mask))
+
+    def futures(self, history, control, count, horizon):  # noqa: ANN001
+        return np.broadcast_to(self._previous(history), (count, horizon, *self.mean_pose.shape)).copy()
+
+
+class ConstantVelocityFiller(HoldLastFiller):
+    """Missing joints continue their last root-local velocity (from the last two frames)."""
+
+    def _velocity(self, history: History) -> np.ndarray:
+        if len(history.poses) < 2:
+            return np.zeros_like(self.mean_pose)
+        return history.poses[-1] - history.poses[-2]
+
+    def complete(self, history, observed, mask, control):  # noqa: ANN001
+        guess = self._previous(history) + self._velocity(history)
+        return np.where(mask[:, None], observed, guess), np.zeros(len(mask))
+
+    def futures(self, history, control, count, horizon):  # noqa: ANN001
+        steps = np.arange(1, horizon + 1)[:, None, None]
+        path = self._previous(history)[None] + steps * self._velocity(history)[None]
+        return np.broadcast_to(path, (count, *path.shape)).copy()
+
+
+class LinearFiller(HoldLastFiller):
+    """Per-frame ridge regression of the missing joints from the observed joints of the same frame."""
+
+    def __init__(self, ridge: RidgeCompletion, mean_pose: np.ndarray) -> None:
+        super().__init__(mean_pose)
+        self.ridge = ridge
+
+    def complete(self, history, observed, mask, control):  # noqa: ANN001
+        if mask.all():
+            return observed.copy(), np.zeros(len(mask))
+        if not mask.any():
+            return super().complete(history, observed, mask, control)
+        predicted = self.ridge.predict(observed[None], mask[None])[0]
+        return np.where(mask[:, None], observed, predicted), np.zeros(len(mask))
+
+
+@dataclass
+class StreamRun:
+    """World-frame outputs of one clip streamed through a completer."""
+
+    completed: np.ndarray  # (T, V, 3)
+    uncertainty: np.ndarray  # (T, V)
+    futures: np.ndarray  # (T, K, H, V, 3) (K may be 0)
+    inference_ms: np.ndarray  # (T,)
+
+
+def stream_clip(
+    completer: StreamingCompleter,
+    world: np.ndarray,
+    mask: np.ndarray,
+    controls: np.ndarray | None = None,
+    futures_every: int = 0,
+) -> StreamRun:
+    """Tick through a clip. world (T, V, 3) ground truth, mask (T, V) observed; futures every n-th tick (0 = never)."""
+    completer.reset()
+    count, horizon = completer.config.num_futures, completer.config.horizon
+    frames, num_joints = world.shape[:2]
+    completed = np.zeros_like(world, dtype=np.float64)
+    uncertainty = np.zeros((frames, num_joints))
+    futures = np.full((frames, count if futures_every else 0, horizon, num_joints, 3), np.nan)
+    timing = np.zeros(frames)
+    for t in range(frames):
+        observation = np.where(mask[t][:, None], world[t], np.nan)
+        want = futures_every > 0 and t % futures_every == 0
+        result = completer.tick(observation, mask[t], None if controls is None else controls[t],
+                                num_futures=count if want else 0)
+        completed[t], uncertainty[t], timing[t] = result.completed, result.uncertainty, result.inference_ms
+        if want:
+            futures[t] = result.futures
+    return StreamRun(completed, uncertainty, futures, timing)
+
+
+def stream_metrics(
+    run: StreamRun, world: np.ndarray, mask: np.ndarray, bones: list[tuple[int, int]], reference: np.ndarray,
+    warmup: int = 10,
+) -> dict[str, float]:
+    """Filled-joint error (cm), bone-length RMSE of completed poses (cm) and min-of-K ADE/FDE at 1 s (cm)."""
+    keep = slice(warmup, None)
+    errors = filled_joint_errors(run.completed[keep], world[keep], mask[keep])
+    bone = bone_length_errors(run.completed[keep][None], bones, reference)
+    result = {
+        "filled_error_cm_mean": float(errors.mean()) if errors.size else float("nan"),
+        "filled_error_cm_p95": float(np.percentile(errors, 95)) if errors.size else float("nan"),
+        "filled_joints": int(errors.size),
+        "bone_rmse_cm": float(bone["rmse_cm"]),
+    }
+    horizon = run.futures.shape[2] if run.futures.ndim == 5 else 0
+    ticks = [t for t in range(warmup, len(world) - horizon) if run.futures.shape[1] and np.isfinite(run.futures[t]).all()]
+    if ticks:
+        pairs = [min_of_k_ade_fde(run.futures[t], world[t + 1: t + 1 + horizon]) for t in ticks]
+        result["ade_cm"] = float(np.mean([p[0] for p in pairs]))
+        result["fde_cm"] = float(np.mean([p[1] for p in pairs]))
+    return result
+
+
+def pooled_metrics(
+    runs: Sequence[StreamRun], worlds: Sequence[np.ndarray], masks: Sequence[np.ndarray],
+    bones: list[tuple[int, int]], reference: np.ndarray, warmup: int = 10,
+) -> dict[str, float]:
+    """:func:`stream_metrics` over several clips, pooled: filled-joint errors and bone lengths over all
+    clips' frames after ``warmup``, ADE/FDE over all their future ticks; plus the largest error at
+    observed joints (0 when observations pass through unchanged)."""
+    keep = slice(warmup, None)
+    errors = np.concatenate([filled_joint_errors(r.completed[keep], w[keep], m[keep])
+                             for r, w, m in zip(runs, worlds, masks)])
+    summary = error_summary(errors)
+    result: dict[str, float] = {
+        "filled_error_cm_mean": summary["mean_cm"],
+        "filled_error_cm_p95": summary["p95_cm"],
+        "filled_joints": int(summary["count"]),
+        "bone_rmse_cm": bone_length_errors([r.completed[keep] for r in runs], bones, reference)["rmse_cm"],
+        "passthrough_cm_max": max(observed_passthrough_error(r.completed[keep], w[keep], m[keep])
+                                  for r, w, m in zip(runs, worlds, masks)),
+    }
+    pairs = []
+    for run, world in zip(runs, worlds):
+        if run.futures.ndim != 5 or not run.futures.shape[1]:
+            continue
+        horizon = run.futures.shape[2]
+        pairs += [min_of_k_ade_fde(run.futures[t], world[t + 1: t + 1 + horizon])
+                  for t in range(warmup, len(world) - horizon) if np.isfinite(run.futures[t]).all()]
+    if pairs:
+        result["ade_cm"] = float(np.mean([p[0] for p in pairs]))
+        result["fde_cm"] = float(np.mean([p[1] for p in pairs]))
+        result["future_ticks"] = len(pairs)
+    return result
+
+
+def pooled_calibration(
+    runs: Sequence[StreamRun], worlds: Sequence[np.ndarray], masks: Sequence[np.ndarray], warmup: int = 10
+) -> dict[str, float]:
+    """:func:`~graph_motion_glow_ros.core.metrics.calibration` of the published uncertainty at the
+    filled joints of several clips (frames after ``warmup``)."""
+    keep = slice(warmup, None)
+    return calibration(
+        np.concatenate([r.completed[keep] for r in runs]), np.concatenate([r.uncertainty[keep] for r in runs]),
+        np.concatenate([w[keep] for w in worlds]), np.concatenate([m[keep] for m in masks]),
+    )
+
+
+def evaluate_streams(
+    methods: Mapping[str, StreamingCompleter],
+    clips: Sequence[Clip],
+    scenarios: Sequence[str],
+    skeleton: Skeleton,
+    seed: int = 0,
+    futures_every: int = 5,
+    warmup: int = 10,
+    use_controls: bool = True,
+    calibrate: Sequence[str] = (),
+    progress: Callable[[], None] | None = None,
+) -> dict[str, Any]:
+    """The live protocol offline: every clip under every occlusion scenario through every method.
+
+    Each (scenario, clip) mask is drawn once from ``numpy.random.default_rng([seed, scenario index,
+    clip index])`` and shared by all methods. Clip controls are passed as the ``cmd_vel`` of every tick
+    when ``use_controls``. Bone lengths are scored against the median bone lengths of the clips' ground
+    truth. Returns ``{"scenarios": {scenario: {method: pooled_metrics}}, "calibration": {method:
+    {scenario: ..., "all": ...}}}`` with calibration for the methods named in ``calibrate``.
+    """
+    worlds = [to_world(c) for c in clips]
+    reference = reference_bone_lengths([c.joints for c in clips], skeleton.bones)
+    result: dict[str, Any] = {"scenarios": {}, "calibration": {name: {} for name in calibrate}}
+    collected: dict[str, list[tuple[StreamRun, np.ndarray, np.ndarray]]] = {name: [] for name in calibrate}
+    for s, scenario in enumerate(scenarios):
+        masks = [scenario_mask(scenario, c.num_frames, c.fps, skeleton, np.random.default_rng([seed, s, i]))
+                 for i, c in enumerate(clips)]
+        runs: dict[str, list[StreamRun]] = {name: [] for name in methods}
+        for clip, world, mask in zip(clips, worlds, masks):
+            controls = clip.controls.astype(np.float64) if use_controls else None
+            for name, completer in methods.items():
+                runs[name].append(stream_clip(completer, world, mask, controls, futures_every))
+            if progress is not None:
+                progress()
+        result["scenarios"][scenario] = {
+            name: pooled_metrics(runs[name], worlds, masks, skeleton.bones, reference, warmup) for name in methods
+        }
+        for name in calibrate:
+            result["calibration"][name][scenario] = pooled_calibration(runs[name], worlds, masks, warmup)
+            collected[name] += list(zip(runs[name], worlds, masks))
+    for name, items in collected.items():
+        if items:
+            result["calibration"][name]["all"] = pooled_calibration(*zip(*items), warmup=warmup)
+    return result

@@ -1,0 +1,357 @@
+"""Offline maximum-likelihood training of STMG / SMG / MG.
+
+Single process or distributed (``torchrun``, DistributedDataParallel, gloo on CPU
+and nccl on CUDA). Every batch is a deterministic function of ``(seed, step)``,
+so a resumed run continues exactly where the killed one stopped, and a
+distributed run sees the same global batches as a single-process run.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.distributed as dist
+import yaml
+from torch import nn
+
+from graph_motion_glow_ros.core.checkpoint import (
+    CheckpointError,
+    file_sha256,
+    make_payload,
+    read_payload,
+    save_atomic,
+)
+from graph_motion_glow_ros.core.dataset import Standardiser, WindowDataset, augment, load_prepared
+from graph_motion_glow_ros.core.masking import MaskConfig, random_training_mask
+from graph_motion_glow_ros.core.model import ModelConfig, MotionFlow
+
+LOG = logging.getLogger("graph_motion_glow_ros.train")
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
+
+
+@dataclass
+class TrainConfig:
+    """Optimisation settings (defaults in ``config/train.yaml``)."""
+
+    batch_size: int = 64
+    window_frames: int = 40
+    window_stride: int = 10
+    learning_rate: float = 1e-3
+    warmup_steps: int = 200
+    min_learning_rate: float = 1e-4
+    grad_clip_value: float = 5.0
+    grad_clip_norm: float = 100.0
+    validate_every: int = 200
+    checkpoint_every: int = 200
+    validation_windows: int = 512
+    target_noise_m: float = 0.001
+    mirror: bool = True
+    reverse_time: bool = True
+    mask_aware: bool = False
+    condition_on_current: bool = False
+    mask: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def load(cls, path: str | Path | None = None, **overrides: Any) -> "TrainConfig":
+        path = Path(path) if path else CONFIG_DIR / "train.yaml"
+        data = yaml.safe_load(path.read_text()) if path.is_file() else {}
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"{path}: unknown training keys {sorted(unknown)}")
+        data.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(**data)
+
+
+def learning_rate(config: TrainConfig, step: int, total_steps: int | None) -> float:
+    """Linear warm-up to the base rate, then constant, or cosine decay to the minimum when the length is known."""
+    warm = min(1.0, (step + 1) / max(1, config.warmup_steps))
+    if total_steps is None or step < config.warmup_steps:
+        return config.learning_rate * warm
+    progress = min(1.0, (step - config.warmup_steps) / max(1, total_steps - config.warmup_steps))
+    low, high = config.min_learning_rate, config.learning_rate
+    return low + 0.5 * (high - low) * (1.0 + math.cos(math.pi * progress))
+
+
+class NegativeLogLikelihood(nn.Module):
+    """Wraps the flow so that DistributedDataParallel sees the likelihood as ``forward``."""
+
+    def __init__(self, flow: MotionFlow) -> None:
+        super().__init__()
+        self.flow = flow
+
+    def forward(
+        self,
+        poses: torch.Tensor,
+        controls: torch.Tensor,
+        mask: torch.Tensor | None,
+        current_mask: torch.Tensor | None,
+    ) -> torch.Tensor:
+        """Mean negative log-likelihood in nats per frame. poses (B, T, V, 3), controls (B, T, 3)."""
+        logp, _ = self.flow.log_prob(poses, controls, mask, current_mask=current_mask)
+        return -logp.mean()
+
+
+@dataclass
+class Batch:
+    poses: torch.Tensor  # (B, T, V, 3) standardised
+    controls: torch.Tensor  # (B, T, 3) standardised
+    mask: torch.Tensor | None  # (B, T, V) history validity, True = observed
+    current_mask: torch.Tensor | None  # (B, T, V) what the condition sees of each target frame
+
+
+class Trainer:
+    """Owns the data, the model, the optimiser and the checkpoint folder of one training run."""
+
+    def __init__(
+        self,
+        data_path: str | Path,
+        out_dir: str | Path,
+        variant: str,
+        preset: str,
+        config: TrainConfig,
+        seed: int = 0,
+        device: str = "auto",
+        resume: bool = False,
+        model_overrides: dict[str, Any] | None = None,
+    ) -> None:
+        self.config = config
+        self.seed = seed
+        self.out_dir = Path(out_dir)
+        self.preset = preset
+        self.rank, self.world_size = _distributed_rank()
+        self.device = _resolve_device(device, self.rank)
+        self.data_path = Path(data_path)
+        self.data_hash = file_sha256(self.data_path)
+        prepared = load_prepared(self.data_path)
+        self.skeleton = prepared.skeleton
+        self.fps = float(prepared.fps)
+        train_clips = [c for c, s in zip(prepared.clips, prepared.splits) if s == "train"]
+        val_clips = [c for c, s in zip(prepared.clips, prepared.splits) if s == "val"]
+        if not train_clips or not val_clips:
+            raise ValueError(f"{self.data_path}: needs clips in both the train and val splits")
+        train_clips = augment(train_clips, self.skeleton, mirror=config.mirror, reverse=config.reverse_time)
+        self.standardiser = Standardiser.fit(train_clips)
+        self.train_set = WindowDataset(train_clips, self.standardiser, config.window_frames, config.window_stride)
+        self.val_set = WindowDataset(val_clips, self.standardiser, config.window_frames, config.window_frames)
+        if len(self.train_set) < config.batch_size:
+            raise ValueError(f"{self.data_path}: {len(self.train_set)} training windows < batch size")
+        self.mask_config = MaskConfig.from_dict(config.mask)
+
+        overrides = dict(model_overrides or {})
+        overrides.update(mask_aware=config.mask_aware, condition_on_current=config.condition_on_current)
+        model_config = ModelConfig.from_preset(preset, variant, num_joints=self.skeleton.num_joints, **overrides)
+        self.step = 0
+        self.best_val = math.inf
+        self.history: list[dict[str, float]] = []
+        checkpoint = self.out_dir / "latest.pt"
+        payload = None
+        if resume and checkpoint.is_file():
+            payload = read_payload(checkpoint)
+            self._check_resumable(payload, checkpoint, variant, preset)
+            model_config = ModelConfig.from_dict(payload["model_config"])
+            self.standardiser = Standardiser.from_dict(payload["standardiser"])
+        self.flow = MotionFlow(model_config, self.skeleton.parents, self.skeleton.centre).to(self.device)
+        self.optimiser = torch.optim.Adam(self.flow.parameters(), lr=config.learning_rate)
+        if payload is not None:
+            self.flow.load_state_dict(payload["model_state"])
+            self.optimiser.load_state_dict(payload["optimiser"])
+            self.step = int(payload["step"])
+            self.best_val = float(payload.get("best_val_nll", math.inf))
+            self.history = list(payload.get("history", []))
+            LOG.info("resumed %s at step %d", checkpoint, self.step)
+        else:
+            self._initialise_actnorm()
+        self.objective: nn.Module = NegativeLogLikelihood(self.flow)
+        if self.world_size > 1:
+            # DDP broadcasts rank 0's parameters (ActNorm already initialised) to every rank here.
+            device_ids = [self.device.index] if self.device.type == "cuda" else None
+            self.objective = nn.parallel.DistributedDataParallel(self.objective, device_ids=device_ids)
+
+    @property
+    def is_main(self) -> bool:
+        return self.rank == 0
+
+    @property
+    def frames_per_window(self) -> int:
+        return self.config.window_frames - self.flow.config.history_len
+
+    def _check_resumable(self, payload: dict[str, Any], path: Path, variant: str, preset: str) -> None:
+        if "optimiser" not in payload or "step" not in payload:
+            raise CheckpointError(f"{path}: has no trainer state, cannot resume")
+        if payload.get("variant") != variant or payload.get("preset") != preset:
+            raise CheckpointError(
+                f"{path}: is {payload.get('variant')}/{payload.get('preset')}, asked to resume {variant}/{preset}"
+            )
+        if payload.get("data_hash") != self.data_hash:
+            raise CheckpointError(f"{path}: was trained on other data than {self.data_path} (hash mismatch)")
+
+    def batch(self, step: int, split: str = "train") -> Batch:
+        """The global batch of ``step`` restricted to this rank's share (deterministic in ``(seed, step)``)."""
+        dataset = self.train_set if split == "train" else self.val_set
+        size = self.config.batch_size
+        epoch, offset = divmod(step * size, len(dataset))
+        order = np.random.default_rng([self.seed, epoch]).permutation(len(dataset))
+        indices = np.concatenate([order, np.random.default_rng([self.seed, epoch + 1]).permutation(len(dataset))])
+        chosen = indices[offset: offset + size][self.rank:: self.world_size]
+        generator = torch.Generator().manual_seed(self.seed * 1_000_003 + step)
+        return self._make_batch([dataset[int(i)] for i in chosen], generator)
+
+    def _make_batch(self, items: list[tuple[torch.Tensor, torch.Tensor]], generator: torch.Generator) -> Batch:
+        poses = torch.stack([p for p, _ in items])
+        controls = torch.stack([c for _, c in items])
+        if self.config.target_noise_m > 0:
+            # Dequantisation noise in metres: bounds the density of the two constant hip coordinates
+            # (the root-frame origin is the hips' floor projection) and of mocap's ~1 mm precision.
+            scale = self.config.target_noise_m / torch.as_tensor(self.standardiser.pose_std, dtype=poses.dtype)
+            poses = poses + scale * torch.randn(poses.shape, generator=generator)
+        mask = current = None
+        if self.config.mask_aware or self.config.condition_on_current:
+            mask = random_training_mask(
+                poses.shape[0], poses.shape[1], self.skeleton, generator, self.mask_config
+            )
+            current = mask if self.config.condition_on_current else None
+        move = lambda t: None if t is None else t.to(self.device)  # noqa: E731
+        return Batch(move(poses), move(controls), move(mask), move(current))
+
+    def _initialise_actnorm(self) -> None:
+        """Data-dependent ActNorm initialisation from the first batch, once, before any DDP wrapping."""
+        batch = self.batch(0)
+        self.flow.train()
+        with torch.no_grad():
+            self.flow.log_prob(batch.poses, batch.controls, batch.mask, current_mask=batch.current_mask)
+
+    def validate(self) -> float:
+        """Mean validation NLL in nats per frame over a fixed, seeded set of windows and masks."""
+        self.flow.eval()
+        count = min(len(self.val_set), self.config.validation_windows)
+        total, frames = 0.0, 0
+        with torch.no_grad():
+            for start in range(0, count, self.config.batch_size):
+                generator = torch.Generator().manual_seed(self.seed + 7919 + start)
+                batch = self._make_batch(
+                    [self.val_set[i] for i in range(start, min(count, start + self.config.batch_size))], generator
+                )
+                logp, _ = self.flow.log_prob(batch.poses, batch.controls, batch.mask, current_mask=batch.current_mask)
+                total -= float(logp.sum())
+                frames += logp.numel()
+        self.flow.train()
+        return total / max(1, frames)
+
+    def save(self, name: str = "latest.pt") -> Path:
+        extra = {
+            "step": self.step,
+            "optimiser": self.optimiser.state_dict(),
+            "best_val_nll": self.best_val,
+            "history": self.history,
+            "train_config": asdict(self.config),
+            "seed": self.seed,
+            "data_path": str(self.data_path),
+        }
+        payload = make_payload(
+            self.flow, self.skeleton, self.standardiser, preset=self.preset, data_hash=self.data_hash, fps=self.fps, extra=extra
+        )
+        path = self.out_dir / name
+        save_atomic(payload, path)
+        return path
+
+    def train(self, max_steps: int | None = None, max_minutes: float | None = None, progress: bool = True) -> dict:
+        """Optimise until ``max_steps`` or ``max_minutes``; returns a summary dict."""
+        from tqdm import tqdm
+
+        start = time.monotonic()
+        start_step = self.step
+        bar = tqdm(total=max_steps, initial=self.step, disable=not (progress and self.is_main), unit="step")
+        loss_value = float("nan")
+        self.flow.train()
+        while max_steps is None or self.step < max_steps:
+            if max_minutes is not None and time.monotonic() - start > 60.0 * max_minutes:
+                break
+            lr = learning_rate(self.config, self.step, max_steps)
+            for group in self.optimiser.param_groups:
+                group["lr"] = lr
+            batch = self.batch(self.step)
+            loss = self.objective(batch.poses, batch.controls, batch.mask, batch.current_mask)
+            self.optimiser.zero_grad(set_to_none=True)
+            loss.backward()
+            if self.config.grad_clip_value > 0:
+                nn.utils.clip_grad_value_(self.flow.parameters(), self.config.grad_clip_value)
+            if self.config.grad_clip_norm > 0:
+                nn.utils.clip_grad_norm_(self.flow.parameters(), self.config.grad_clip_norm)
+            self.optimiser.step()
+            self.step += 1
+            loss_value = _global_mean(loss.detach(), self.world_size)
+            elapsed = time.monotonic() - start
+            fps = (self.step - start_step) * self.config.batch_size * self.frames_per_window / max(elapsed, 1e-9)
+            bar.update(1)
+            bar.set_postfix(nll=f"{loss_value:.2f}", bpd=f"{self._bits_per_dim(loss_value):.3f}",
+                            fps=f"{fps:.0f}", lr=f"{lr:.1e}")
+            if self.step % self.config.validate_every == 0:
+                self._record_validation(loss_value, elapsed)
+            if self.is_main and self.step % self.config.checkpoint_every == 0:
+                self.save()
+        bar.close()
+        elapsed = time.monotonic() - start
+        if not self.history or self.history[-1]["step"] != self.step:
+            self._record_validation(loss_value, elapsed)
+        if self.is_main:
+            self.save()
+        frames = (self.step - start_step) * self.config.batch_size * self.frames_per_window
+        return {
+            "step": self.step,
+            "train_nll": loss_value,
+            "val_nll": self.history[-1]["val_nll"] if self.history else float("nan"),
+            "best_val_nll": self.best_val,
+            "minutes": elapsed / 60.0,
+            "frames_per_s": frames / max(elapsed, 1e-9),
+            "params": sum(p.numel() for p in self.flow.parameters()),
+        }
+
+    def _bits_per_dim(self, nats_per_frame: float) -> float:
+        return nats_per_frame / (math.log(2.0) * 3 * self.skeleton.num_joints)
+
+    def _record_validation(self, train_nll: float, elapsed: float) -> None:
+        val = self.validate()
+        entry = {"step": self.step, "train_nll": train_nll, "val_nll": val, "minutes": elapsed / 60.0}
+        self.history.append(entry)
+        if self.is_main:
+            LOG.info("step %d  train NLL %.3f  val NLL %.3f nats/frame (%.4f bits/dim)",
+                     self.step, train_nll, val, self._bits_per_dim(val))
+            if val < self.best_val:
+                self.best_val = val
+                self.save("best.pt")
+
+
+def _distributed_rank() -> tuple[int, int]:
+    """Initialise the process group when launched by torchrun; returns (rank, world size)."""
+    world_size = int(os.environ.get("WORLD_SIZE", "1"))
+    if world_size <= 1:
+        return 0, 1
+    if not dist.is_initialized():
+        backend = "nccl" if torch.cuda.is_available() else "gloo"
+        dist.init_process_group(backend=backend)
+    return dist.get_rank(), dist.get_world_size()
+
+
+def _resolve_device(name: str, rank: int) -> torch.device:
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda":
+        return torch.device("cuda", int(os.environ.get("LOCAL_RANK", rank)) % max(1, torch.cuda.device_count()))
+    return torch.device(name)
+
+
+def _global_mean(value: torch.Tensor, world_size: int) -> float:
+    if world_size > 1:
+        value = value.clone()
+        dist.all_reduce(value)
+        value /= world_size
+    return float(value)

@@ -1,0 +1,13 @@
+"""``replay``: publish a clip as live markers and cmd_vel (``python -m graph_motion_glow_ros.replay --help``)."""
+
+import sys
+
+from graph_motion_glow_ros.ros import replay_node
+
+
+def main(argv: list[str] | None = None) -> int:
+    return replay_node.main(argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,493 @@
+"""Message <-> numpy conversion for the ROS layer (pure functions, no node).
+
+Inputs are parsed defensively: bad data (non-finite or absurd coordinates, wrong
+array length, unknown or duplicate ids) never raises; it becomes *missing* and is
+counted in ``JointObservation.problems``.  Output builders never emit NaN.
+
+Conventions: joints ``(V, 3)`` in model order, metres, REP 103 (x forward, y left,
+z up); masks ``(V,)`` bool, True = observed.  A *marker mapping*
+(``config/markers/*.yaml``) assigns every marker slot of the source (PoseArray
+index, MarkerArray id) to one model joint; several slots of one joint are averaged.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from builtin_interfaces.msg import Duration
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, Pose, PoseArray, Transform, Twist, TwistStamped, Vector3
+from sensor_msgs.msg import PointCloud2, PointField
+from std_msgs.msg import ColorRGBA, Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+
+from graph_motion_glow_ros.core.skeleton import Skeleton
+
+MARKER_DIR = Path(__file__).resolve().parents[2] / "config" / "markers"
+DEFAULT_MAPPING = "joints21"
+MAX_ABS_POSITION_M = 100.0  # farther than any capture volume: treated as corrupt
+MAX_ABS_CONTROL = 50.0  # m/s or rad/s beyond which a velocity command is corrupt
+
+# Y-up sources: (x, y, z)_rep103 = (z, x, y)_source, a proper rotation (det +1).
+_UP_AXIS_ROTATION = {
+    "z": np.eye(3),
+    "y": np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
+}
+
+
+def _installed_marker_dir() -> Path | None:
+    """The marker-mapping folder of the installed package share directory, if any."""
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory("graph_motion_glow_ros")) / "config" / "markers"
+    except Exception:  # noqa: BLE001 - ament index absent or package not installed
+        return None
+
+
+@dataclass(frozen=True)
+class MarkerMapping:
+    """Marker slots of a source -> model joints, plus the source's units and up axis.
+
+    ``slot_joints[s]`` is the model joint of slot ``s``; ``marker_ids[s]`` the
+    MarkerArray id of slot ``s`` (PoseArray uses the slot index itself).
+    """
+
+    name: str
+    slot_joints: tuple[int, ...]
+    marker_names: tuple[str, ...]
+    marker_ids: tuple[int, ...]
+    num_joints: int
+    position_scale: float = 1.0
+    up_axis: str = "z"
+    id_to_slot: dict[int, int] = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        n = len(self.slot_joints)
+        if n == 0:
+            raise ValueError(f"marker mapping {self.name!r}: no slots")
+        if len(self.marker_names) != n or len(self.marker_ids) != n:
+            raise ValueError(f"marker mapping {self.name!r}: slots, names and ids differ in length")
+        if len(set(self.marker_ids)) != n:
+            raise ValueError(f"marker mapping {self.name!r}: duplicate marker ids")
+        if any(not 0 <= j < self.num_joints for j in self.slot_joints):
+            raise ValueError(f"marker mapping {self.name!r}: joint index out of range")
+        if not (np.isfinite(self.position_scale) and self.position_scale > 0):
+            raise ValueError(f"marker mapping {self.name!r}: position_scale must be positive")
+        if self.up_axis not in _UP_AXIS_ROTATION:
+            raise ValueError(f"marker mapping {self.name!r}: up_axis must be 'z' or 'y', got {self.up_axis!r}")
+        object.__setattr__(self, "id_to_slot", {i: s for s, i in enumerate(self.marker_ids)})
+
+    @property
+    def num_slots(self) -> int:
+        return len(self.slot_joints)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """(3, 3) source axes -> REP 103 axes."""
+        return _UP_AXIS_ROTATION[self.up_axis]
+
+    def to_model_frame(self, points: np.ndarray) -> np.ndarray:
+        """(..., 3) source units and axes -> metres, REP 103."""
+        return (np.asarray(points, dtype=np.float64) * self.position_scale) @ self.rotation.T
+
+    def to_source_frame(self, points: np.ndarray) -> np.ndarray:
+        """(..., 3) metres, REP 103 -> source units and axes (inverse of ``to_model_frame``)."""
+        return (np.asarray(points, dtype=np.float64) @ self.rotation) / self.position_scale
+
+    def slots_to_joints(self, points: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Average the valid slots of each joint.
+
+        points (S, 3) metres, valid (S,) bool -> positions (V, 3) with NaN where no
+        slot is valid, mask (V,) bool.
+        """
+        index = np.asarray(self.slot_joints)[valid]
+        counts = np.bincount(index, minlength=self.num_joints)
+        sums = np.zeros((self.num_joints, 3))
+        np.add.at(sums, index, points[valid])
+        mask = counts > 0
+        positions = np.full((self.num_joints, 3), np.nan)
+        positions[mask] = sums[mask] / counts[mask, None]
+        return positions, mask
+
+    def joints_to_slots(self, joints: np.ndarray) -> np.ndarray:
+        """(V, 3) metres, REP 103 -> (S, 3) source units: every marker at its joint."""
+        return self.to_source_frame(np.asarray(joints)[np.asarray(self.slot_joints)])
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], skeleton: Skeleton | None = None) -> "MarkerMapping":
+        """Build from the YAML layout; joint names are resolved against ``skeleton``."""
+        try:
+            skeleton = skeleton or Skeleton.load(data.get("skeleton", "bandai21"))
+            slots = data["slots"]
+            if not isinstance(slots, list):
+                raise TypeError("'slots' must be a list")
+            unknown = sorted({str(s["joint"]) for s in slots} - set(skeleton.joints))
+            if unknown:
+                raise ValueError(f"joints {unknown} are not in skeleton {skeleton.name!r}")
+            return cls(
+                name=str(data["name"]),
+                slot_joints=tuple(skeleton.index(str(s["joint"])) for s in slots),
+                marker_names=tuple(str(s.get("marker", s["joint"])) for s in slots),
+                marker_ids=tuple(int(s.get("id", i)) for i, s in enumerate(slots)),
+                num_joints=skeleton.num_joints,
+                position_scale=float(data.get("position_scale", 1.0)),
+                up_axis=str(data.get("up_axis", "z")),
+            )
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise ValueError(f"invalid marker mapping: {exc}") from exc
+
+    @classmethod
+    def load(cls, name_or_path: str | Path = DEFAULT_MAPPING, skeleton: Skeleton | None = None) -> "MarkerMapping":
+        """Load by name (``config/markers/<name>.yaml``) or from a YAML path."""
+        path = Path(name_or_path)
+        if path.suffix not in (".yaml", ".yml"):
+            candidates = [MARKER_DIR / f"{name_or_path}.yaml"]
+            installed = _installed_marker_dir()
+            if installed is not None:
+                candidates.append(installed / f"{name_or_path}.yaml")
+            found = [c for c in candidates if c.is_file()]
+            if not found:
+                raise FileNotFoundError(f"unknown marker mapping {name_or_path!r}: looked in {candidates}")
+            path = found[0]
+        try:
+            with open(path, encoding="utf-8") as handle:
+                data = yaml.safe_load(handle)
+        except (OSError, yaml.YAMLError) as exc:
+            raise ValueError(f"{path}: cannot read marker mapping: {exc}") from exc
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: not a marker mapping")
+        try:
+            return cls.from_dict(data, skeleton)
+        except ValueError as exc:
+            raise ValueError(f"{path}: {exc}") from exc
+
+
+@dataclass
+class JointObservation:
+    """One input frame: positions (V, 3) metres with NaN = missing, mask (V,) True = observed."""
+
+    positions: np.ndarray
+    mask: np.ndarray
+    problems: Counter = field(default_factory=Counter)
+
+
+# ----------------------------------------------------------------------------- inputs
+
+
+def _observation(
+    raw: np.ndarray, mapping: MarkerMapping, problems: Counter, zero_is_missing: bool, max_abs_m: float
+) -> JointObservation:
+    """raw (S, 3) source slots (all-NaN = missing) -> validated, converted, averaged joints."""
+    all_nan = np.isnan(raw).all(axis=1)
+    valid = np.isfinite(raw).all(axis=1)
+    problems["non_finite"] += int((~valid & ~all_nan).sum())
+    if zero_is_missing:
+        valid &= ~(raw == 0.0).all(axis=1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        points = mapping.to_model_frame(np.where(valid[:, None], raw, 0.0))
+    in_range = (np.abs(points) <= max_abs_m).all(axis=1)
+    problems["out_of_range"] += int((valid & ~in_range).sum())
+    valid &= in_range
+    positions, mask = mapping.slots_to_joints(points, valid)
+    return JointObservation(positions, mask, +problems)
+
+
+def pose_array_to_joints(
+    msg: PoseArray,
+    mapping: MarkerMapping,
+    zero_is_missing: bool = False,
+    max_abs_m: float = MAX_ABS_POSITION_M,
+) -> JointObservation:
+    """PoseArray with one pose per slot -> joints.
+
+    A pose whose position is all NaN is missing (the input convention, not a
+    problem); other non-finite or absurd positions are missing and counted.  A
+    wrong array length is counted and the common prefix is used (surplus poses
+    ignored, absent slots missing).
+    """
+    problems: Counter = Counter()
+    count = min(len(msg.poses), mapping.num_slots)
+    if len(msg.poses) != mapping.num_slots:
+        problems["wrong_length"] += 1
+    raw = np.full((mapping.num_slots, 3), np.nan)
+    if count:
+        raw[:count] = [(p.position.x, p.position.y, p.position.z) for p in msg.poses[:count]]
+    return _observation(raw, mapping, problems, zero_is_missing, max_abs_m)
+
+
+def marker_array_to_joints(
+    msg: MarkerArray,
+    mapping: MarkerMapping,
+    zero_is_missing: bool = False,
+    max_abs_m: float = MAX_ABS_POSITION_M,
+) -> JointObservation:
+    """MarkerArray (marker id -> slot, ``pose.position``) -> joints.
+
+    DELETE marks its slot missing, DELETEALL all slots seen so far; unknown ids are
+    counted and ignored; a repeated id is counted and the last one wins.
+    Slots absent from the message are missing.
+    """
+    problems: Counter = Counter()
+    raw = np.full((mapping.num_slots, 3), np.nan)
+    seen: set[int] = set()
+    for marker in msg.markers:
+        if marker.action == Marker.DELETEALL:
+            raw[:] = np.nan
+            seen.clear()
+            continue
+        slot = mapping.id_to_slot.get(marker.id)
+        if slot is None:
+            problems["unknown_id"] += 1
+            continue
+        if slot in seen:
+            problems["duplicate_id"] += 1
+        seen.add(slot)
+        if marker.action == Marker.DELETE:
+            raw[slot] = np.nan
+        else:
+            p = marker.pose.position
+            raw[slot] = (p.x, p.y, p.z)
+    return _observation(raw, mapping, problems, zero_is_missing, max_abs_m)
+
+
+def twist_to_control(msg: Twist | TwistStamped, max_abs: float = MAX_ABS_CONTROL) -> np.ndarray | None:
+    """(forward m/s, left m/s, yaw rate rad/s) = (linear.x, linear.y, angular.z), or
+    None when any of them is non-finite or beyond ``max_abs``."""
+    twist = msg.twist if isinstance(msg, TwistStamped) else msg
+    control = np.array([twist.linear.x, twist.linear.y, twist.angular.z])
+    if not np.isfinite(control).all() or np.abs(control).max() > max_abs:
+        return None
+    return control
+
+
+# ---------------------------------------------------------------- input builders
+
+
+def observation_to_pose_array(
+    header: Header, joints: np.ndarray, mask: np.ndarray, mapping: MarkerMapping
+) -> PoseArray:
+    """Source-side PoseArray (replay, tests): one pose per slot in source units,
+    NaN position for slots of unobserved joints.  joints (V, 3), mask (V,)."""
+    slots = mapping.joints_to_slots(joints)
+    slots[~np.asarray(mask)[np.asarray(mapping.slot_joints)]] = np.nan
+    return PoseArray(header=header, poses=_poses(slots))
+
+
+def observation_to_marker_array(
+    header: Header, joints: np.ndarray, mask: np.ndarray, mapping: MarkerMapping
+) -> MarkerArray:
+    """Source-side MarkerArray: one SPHERE per slot (id from the mapping), DELETE for
+    slots of unobserved joints.  joints (V, 3), mask (V,)."""
+    poses = _poses(mapping.joints_to_slots(joints))
+    observed = np.asarray(mask)[np.asarray(mapping.slot_joints)]
+    markers = []
+    for slot, (marker_id, name) in enumerate(zip(mapping.marker_ids, mapping.marker_names)):
+        marker = Marker(header=header, ns=name, id=marker_id, type=Marker.SPHERE)
+        if observed[slot]:
+            marker.action = Marker.ADD
+            marker.pose = poses[slot]
+            marker.scale.x = marker.scale.y = marker.scale.z = 0.02 / mapping.position_scale
+            marker.color = ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0)
+        else:
+            marker.action = Marker.DELETE
+        markers.append(marker)
+    return MarkerArray(markers=markers)
+
+
+# --------------------------------------------------------------- output builders
+
+
+def finite(values: np.ndarray, fill: float = 0.0) -> np.ndarray:
+    """Float copy of ``values`` with every non-finite entry replaced by ``fill``."""
+    values = np.asarray(values, dtype=np.float64)
+    return np.where(np.isfinite(values), values, fill)
+
+
+def _points(positions: np.ndarray) -> list[Point]:
+    """(N, 3) -> N Points."""
+    return [Point(x=x, y=y, z=z) for x, y, z in np.asarray(positions, dtype=np.float64).reshape(-1, 3).tolist()]
+
+
+def _poses(positions: np.ndarray) -> list[Pose]:
+    """(N, 3) -> N Poses with identity orientation."""
+    return [Pose(position=point) for point in _points(positions)]
+
+
+def joints_to_pose_array(header: Header, joints: np.ndarray) -> PoseArray:
+    """joints (V, 3) -> PoseArray of V poses, identity orientation; non-finite -> 0."""
+    return PoseArray(header=header, poses=_poses(finite(joints)))
+
+
+_POINT_FIELD_TYPES = {
+    np.dtype(np.int8): PointField.INT8,
+    np.dtype(np.uint8): PointField.UINT8,
+    np.dtype(np.int16): PointField.INT16,
+    np.dtype(np.uint16): PointField.UINT16,
+    np.dtype(np.int32): PointField.INT32,
+    np.dtype(np.uint32): PointField.UINT32,
+    np.dtype(np.float32): PointField.FLOAT32,
+    np.dtype(np.float64): PointField.FLOAT64,
+}
+_NUMPY_TYPES = {code: dtype for dtype, code in _POINT_FIELD_TYPES.items()}
+
+
+def numpy_to_cloud(header: Header, points: np.ndarray) -> PointCloud2:
+    """Structured array (height, width) of scalar fields -> little-endian PointCloud2."""
+    if points.ndim != 2 or points.dtype.names is None:
+        raise ValueError("points must be a 2-D structured array")
+    points = np.ascontiguousarray(points, dtype=points.dtype.newbyteorder("<"))
+    fields = []
+    for name in points.dtype.names:
+        dtype, offset = points.dtype.fields[name][:2]
+        datatype = _POINT_FIELD_TYPES[dtype.newbyteorder("=")]
+        fields.append(PointField(name=name, offset=offset, datatype=datatype, count=1))
+    height, width = points.shape
+    return PointCloud2(
+        header=header,
+        height=height,
+        width=width,
+        fields=fields,
+        is_bigendian=False,
+        point_step=points.dtype.itemsize,
+        row_step=points.dtype.itemsize * width,
+        data=points.tobytes(),
+        is_dense=True,
+    )
+
+
+def cloud_to_numpy(msg: PointCloud2) -> np.ndarray:
+    """PointCloud2 -> structured array (height, width) with one entry per field."""
+    order = ">" if msg.is_bigendian else "<"
+    dtype = np.dtype(
+        {
+            "names": [f.name for f in msg.fields],
+            "formats": [_NUMPY_TYPES[f.datatype].newbyteorder(order) for f in msg.fields],
+            "offsets": [f.offset for f in msg.fields],
+            "itemsize": msg.point_step,
+        }
+    )
+    rows = np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(msg.height, msg.row_step)
+    return np.ndarray((msg.height, msg.width), dtype=dtype, buffer=rows[:, : msg.width * msg.point_step].copy())
+
+
+_COMPLETED_DTYPE = np.dtype(
+    [("x", np.float32), ("y", np.float32), ("z", np.float32), ("observed", np.uint8), ("uncertainty", np.float32)],
+    align=True,
+)
+_SAMPLES_DTYPE = np.dtype(
+    [("x", np.float32), ("y", np.float32), ("z", np.float32), ("sample", np.uint16), ("step", np.uint16),
+     ("joint", np.uint16)],
+    align=True,
+)
+
+
+def completed_cloud(header: Header, joints: np.ndarray, observed: np.ndarray, uncertainty: np.ndarray) -> PointCloud2:
+    """joints (V, 3), observed (V,) bool, uncertainty (V,) m -> 1 x V cloud
+    with fields x y z observed uncertainty."""
+    joints = finite(joints)
+    points = np.zeros((1, len(joints)), dtype=_COMPLETED_DTYPE)
+    points["x"][0], points["y"][0], points["z"][0] = joints.T
+    points["observed"][0] = np.asarray(observed, dtype=bool)
+    points["uncertainty"][0] = finite(uncertainty)
+    return numpy_to_cloud(header, points)
+
+
+def future_samples_cloud(header: Header, samples: np.ndarray) -> PointCloud2:
+    """samples (K, H, V, 3) -> organised cloud height K, width H*V (step-major),
+    fields x y z sample step joint."""
+    samples = finite(samples)
+    k, h, v, _ = samples.shape
+    points = np.zeros((k, h * v), dtype=_SAMPLES_DTYPE)
+    flat = samples.reshape(k, h * v, 3)
+    points["x"], points["y"], points["z"] = flat[..., 0], flat[..., 1], flat[..., 2]
+    points["sample"] = np.arange(k)[:, None]
+    points["step"] = np.repeat(np.arange(h), v)[None, :]
+    points["joint"] = np.tile(np.arange(v), h)[None, :]
+    return numpy_to_cloud(header, points)
+
+
+def _duration(seconds: float) -> Duration:
+    nanoseconds = int(round(seconds * 1e9))
+    return Duration(sec=nanoseconds // 1_000_000_000, nanosec=nanoseconds % 1_000_000_000)
+
+
+def future_mean_trajectory(
+    header: Header, mean: np.ndarray, fps: float, joint_names: Sequence[str]
+) -> MultiDOFJointTrajectory:
+    """mean (H, V, 3) -> one point per future frame h with time_from_start (h+1)/fps,
+    one translation-only transform per joint."""
+    points = []
+    for h, frame in enumerate(finite(mean).tolist()):
+        transforms = [Transform(translation=Vector3(x=x, y=y, z=z)) for x, y, z in frame]  # identity rotations
+        points.append(MultiDOFJointTrajectoryPoint(transforms=transforms, time_from_start=_duration((h + 1) / fps)))
+    return MultiDOFJointTrajectory(header=header, joint_names=list(joint_names), points=points)
+
+
+OBSERVED_COLOUR = ColorRGBA(r=0.1, g=0.8, b=0.2, a=1.0)
+FILLED_COLOUR = ColorRGBA(r=1.0, g=0.5, b=0.0, a=1.0)
+BONE_COLOUR = ColorRGBA(r=0.8, g=0.8, b=0.8, a=1.0)
+FUTURE_COLOUR = ColorRGBA(r=0.2, g=0.5, b=1.0, a=0.6)
+
+
+def visualization_markers(
+    header: Header,
+    joints: np.ndarray,
+    observed: np.ndarray,
+    bones: Sequence[tuple[int, int]],
+    futures_mean: np.ndarray | None,
+    namespace: str = "completion",
+    lifetime_s: float = 1.0,
+) -> MarkerArray:
+    """RViz markers: joints as a SPHERE_LIST coloured observed/filled (id 0), bones as a
+    LINE_LIST (id 1), and one LINE_STRIP per joint from the current position along
+    the mean future (ids 2 + joint).  joints (V, 3), observed (V,), futures_mean (H, V, 3)."""
+    joints = finite(joints)
+    lifetime = _duration(lifetime_s)
+
+    def marker(marker_id: int, kind: int, width: float, colour: ColorRGBA) -> Marker:
+        m = Marker(header=header, ns=namespace, id=marker_id, type=kind, action=Marker.ADD, lifetime=lifetime)
+        m.pose.orientation.w = 1.0
+        m.scale.x = m.scale.y = m.scale.z = width
+        m.color = colour
+        return m
+
+    spheres = marker(0, Marker.SPHERE_LIST, 0.05, OBSERVED_COLOUR)
+    spheres.points = _points(joints)
+    spheres.colors = [OBSERVED_COLOUR if o else FILLED_COLOUR for o in np.asarray(observed, dtype=bool)]
+    skeleton = marker(1, Marker.LINE_LIST, 0.015, BONE_COLOUR)
+    skeleton.points = _points(joints[[j for bone in bones for j in bone]])
+    markers = [spheres, skeleton]
+    if futures_mean is not None:
+        paths = np.concatenate([joints[None], finite(futures_mean)], axis=0)  # (H+1, V, 3)
+        for joint in range(paths.shape[1]):
+            strip = marker(2 + joint, Marker.LINE_STRIP, 0.01, FUTURE_COLOUR)
+            strip.points = _points(paths[:, joint])
+            markers.append(strip)
+    return MarkerArray(markers=markers)
+
+
+def diagnostics(
+    header: Header,
+    name: str,
+    level: int,
+    message: str,
+    values: Mapping[str, object],
+    hardware_id: str = "",
+) -> DiagnosticArray:
+    """One DiagnosticStatus (level DiagnosticStatus.OK/WARN/ERROR/STALE as int) with
+    ``values`` as key/value strings (floats with 4 significant digits)."""
+    entries = [
+        KeyValue(key=str(k), value=f"{v:.4g}" if isinstance(v, float) else str(v)) for k, v in values.items()
+    ]
+    status = DiagnosticStatus(
+        level=bytes([level]), name=name, message=message, hardware_id=hardware_id, values=entries
+    )
+    return DiagnosticArray(header=header, status=[status])

@@ -1,0 +1,271 @@
+"""The ``replay`` tool: publish a clip as live motion capture, with chosen occlusions.
+
+The clip (a BVH file, or one clip of a prepared ``.npz``) is taken at the model rate,
+in world coordinates (metres, REP 103), and published on ``markers`` at ``--rate``
+(linear interpolation between model frames), with stamps on a regular grid from the
+node clock and a random publication delay of up to ``--jitter-ms`` (arrival jitter of
+a real system).  ``cmd_vel`` (Twist) carries the clip's controls whenever the nearest
+model frame changes.  Occlusions come from ``core.masking.scenario_mask`` at the model
+rate; a sample is observed where its nearest model frame is.
+
+``--ground-truth OUT.npz`` records what was played so offline evaluation can join on
+stamps: per model frame the world joints, the mask, the controls and the stamp of that
+frame's instant; per published sample its stamp and fractional frame position.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseArray, Twist
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.time import Time
+from std_msgs.msg import Header
+from visualization_msgs.msg import MarkerArray
+
+from graph_motion_glow_ros.core.dataset import load_prepared
+from graph_motion_glow_ros.core.masking import scenario_mask
+from graph_motion_glow_ros.core.representation import to_world
+from graph_motion_glow_ros.core.skeleton import Skeleton
+from graph_motion_glow_ros.prepare_data import convert_bvh_file
+from graph_motion_glow_ros.ros import conversions
+
+MODEL_FPS = 20.0
+
+
+@dataclass
+class ReplayClip:
+    """A clip in world coordinates at the model rate."""
+
+    name: str
+    world: np.ndarray  # (T, V, 3) metres, REP 103
+    controls: np.ndarray  # (T, 3) forward m/s, left m/s, yaw rate rad/s
+    fps: float
+    skeleton: Skeleton
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.world.shape[0])
+
+
+def load_clip(path: str | Path, clip_name: str | None = None, skeleton: Skeleton | None = None) -> ReplayClip:
+    """A BVH file (converted as ``prepare_data`` does) or the clip ``clip_name`` of a prepared npz."""
+    path = Path(path)
+    if path.suffix.lower() == ".bvh":
+        skeleton = skeleton or Skeleton.load()
+        clip = convert_bvh_file(path, skeleton, fps=MODEL_FPS)
+    elif path.suffix.lower() == ".npz":
+        data = load_prepared(path)
+        names = [c.name for c in data.clips]
+        if clip_name is None and len(names) != 1:
+            raise ValueError(f"{path}: holds {len(names)} clips; choose one with --clip-name (e.g. {names[0]!r})")
+        clip = data.clips[0] if clip_name is None else next((c for c in data.clips if c.name == clip_name), None)
+        if clip is None:
+            more = " ..." if len(names) > 5 else ""
+            raise ValueError(f"{path}: no clip named {clip_name!r} (it has {names[:5]}{more})")
+        skeleton = data.skeleton
+    else:
+        raise ValueError(f"{path}: expected a .bvh or a prepared .npz file")
+    return ReplayClip(clip.name, to_world(clip), clip.controls.astype(np.float64), clip.fps, skeleton)
+
+
+def sample_frames(num_frames: int, fps: float, rate: float, speed: float) -> np.ndarray:
+    """Fractional frame positions (M,) of one pass at ``rate`` Hz of wall time, ``speed`` x real time."""
+    duration = (num_frames - 1) / fps
+    count = int(math.floor(duration * rate / speed + 1e-9)) + 1
+    return np.minimum(np.arange(count) * speed / rate * fps, num_frames - 1)
+
+
+def interpolate(world: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """world (T, V, 3) at fractional frame positions (M,) -> (M, V, 3), linear."""
+    lower = np.floor(frames).astype(int)
+    upper = np.minimum(lower + 1, len(world) - 1)
+    weight = (frames - lower)[:, None, None]
+    return world[lower] * (1.0 - weight) + world[upper] * weight
+
+
+def nearest_frame(frames: np.ndarray) -> np.ndarray:
+    """Nearest model frame (M,) int of fractional positions (rounding half up)."""
+    return np.floor(frames + 0.5).astype(int)
+
+
+@dataclass
+class GroundTruth:
+    """What was played; arrays grow per pass."""
+
+    joints: list = field(default_factory=list)  # (T, V, 3) per pass
+    masks: list = field(default_factory=list)  # (T, V) per pass
+    frame_stamps: list = field(default_factory=list)  # (T,) int64 ns per pass
+    sample_stamps: list = field(default_factory=list)  # int ns per published sample
+    sample_frames: list = field(default_factory=list)  # float per published sample
+    sample_passes: list = field(default_factory=list)  # int per published sample
+
+    def save(self, path: Path, clip: ReplayClip, meta: dict[str, Any]) -> None:
+        """Model frames up to the last published sample, and every sample; written atomically."""
+        passes, count, v = len(self.joints), clip.num_frames, clip.skeleton.num_joints
+        frame_index = np.tile(np.arange(count), passes)
+        pass_index = np.repeat(np.arange(passes), count)
+        played = np.ones(passes * count, dtype=bool)
+        if self.sample_passes:
+            played &= (pass_index < self.sample_passes[-1]) | (frame_index <= self.sample_frames[-1] + 1e-9)
+
+        def per_frame(items: list, empty_shape: tuple[int, ...]) -> np.ndarray:
+            return np.concatenate(items)[played] if items else np.zeros(empty_shape)
+
+        arrays = {
+            "joints": per_frame(self.joints, (0, v, 3)),
+            "masks": per_frame(self.masks, (0, v)).astype(bool),
+            "stamps_ns": per_frame(self.frame_stamps, (0,)).astype(np.int64),
+            "controls": per_frame([clip.controls] * passes, (0, 3)),
+            "frames": frame_index[played],
+            "passes": pass_index[played],
+            "sample_stamps_ns": np.asarray(self.sample_stamps, dtype=np.int64),
+            "sample_frames": np.asarray(self.sample_frames, dtype=np.float64),
+            "sample_passes": np.asarray(self.sample_passes, dtype=np.int64),
+            "joint_names": np.array(clip.skeleton.joints, dtype=np.str_),
+            "fps": np.float64(clip.fps),
+            **{key: np.asarray(value) for key, value in meta.items()},
+        }
+        path.parent.mkdir(parents=True, exist_ok=True)
+        temporary = path.with_name(path.name + ".tmp")
+        with open(temporary, "wb") as handle:
+            np.savez(handle, **arrays)
+        os.replace(temporary, path)
+
+
+class Replayer(Node):
+    """Publishes one clip on ``markers`` and ``cmd_vel``."""
+
+    def __init__(self, clip: ReplayClip, args: argparse.Namespace, **node_kwargs: Any) -> None:
+        super().__init__("replay", **node_kwargs)
+        self.clip, self.args = clip, args
+        self.mapping = conversions.MarkerMapping.load(args.marker_mapping, clip.skeleton)
+        self.rng = np.random.default_rng(args.seed)
+        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        if args.marker_type == "posearray":
+            marker_msg, self._build = PoseArray, conversions.observation_to_pose_array
+        else:
+            marker_msg, self._build = MarkerArray, conversions.observation_to_marker_array
+        self.markers_pub = self.create_publisher(marker_msg, "markers", qos)
+        self.cmd_vel_pub = self.create_publisher(Twist, "cmd_vel", qos)
+        self.truth = GroundTruth()
+
+    def wait_for_subscribers(self, count: int, timeout_s: float, stop: threading.Event) -> bool:
+        deadline = time.monotonic() + timeout_s
+        publishers = (self.markers_pub, self.cmd_vel_pub)
+        while not all(p.get_subscription_count() >= count for p in publishers):
+            if stop.wait(0.05) or time.monotonic() > deadline:
+                return False
+        return True
+
+    def _publish_control(self, frame: int) -> None:
+        forward, left, yaw = self.clip.controls[frame] * self.args.speed
+        twist = Twist()
+        twist.linear.x, twist.linear.y, twist.angular.z = float(forward), float(left), float(yaw)
+        self.cmd_vel_pub.publish(twist)
+
+    def run(self, stop: threading.Event) -> int:
+        """Publish until the clip ends (or forever with --loop), ``--duration`` or ``stop``; samples sent."""
+        args, clip = self.args, self.clip
+        frames = sample_frames(clip.num_frames, clip.fps, args.rate, args.speed)
+        nearest = nearest_frame(frames)
+        header = Header(frame_id=args.frame_id)
+        stamp0 = self.get_clock().now().nanoseconds
+        started = time.monotonic()
+        end = started + args.duration if args.duration > 0 else float("inf")
+        sent, passes = 0, 0
+        while not stop.is_set() and (passes == 0 or args.loop):
+            mask = scenario_mask(args.occlusion, clip.num_frames, clip.fps, clip.skeleton, self.rng)
+            pass_start_ns = stamp0 + int(round(sent / args.rate * 1e9))
+            self.truth.joints.append(clip.world)
+            self.truth.masks.append(mask)
+            self.truth.frame_stamps.append(
+                pass_start_ns + np.round(np.arange(clip.num_frames) / clip.fps / args.speed * 1e9).astype(np.int64))
+            positions = interpolate(clip.world, frames)
+            previous_frame = -1
+            for i in range(len(frames)):
+                due = started + sent / args.rate + self.rng.uniform(0.0, args.jitter_ms / 1000.0)
+                if due > end or stop.wait(max(0.0, due - time.monotonic())):
+                    stop.set()
+                    break
+                stamp = stamp0 + int(round(sent / args.rate * 1e9))
+                header.stamp = Time(nanoseconds=stamp).to_msg()
+                if nearest[i] != previous_frame:
+                    self._publish_control(nearest[i])
+                    previous_frame = nearest[i]
+                self.markers_pub.publish(self._build(header, positions[i], mask[nearest[i]], self.mapping))
+                self.truth.sample_stamps.append(stamp)
+                self.truth.sample_frames.append(float(frames[i]))
+                self.truth.sample_passes.append(passes)
+                sent += 1
+            passes += 1
+        return sent
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="replay", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--clip", required=True, type=Path, help=".bvh file or prepared .npz")
+    parser.add_argument("--clip-name", help="clip of a prepared .npz with several clips")
+    parser.add_argument("--rate", type=float, default=200.0, help="marker rate in Hz (default 200)")
+    parser.add_argument("--jitter-ms", type=float, default=2.0, help="random publication delay, ms (default 2)")
+    parser.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1)")
+    parser.add_argument("--loop", action="store_true", help="start over at the end of the clip")
+    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0 = clip end)")
+    parser.add_argument("--occlusion", default="none", help="core.masking scenario, e.g. RA, RA+LL, R4M, RA/bursts, "
+                        "total_loss:5 (default none)")
+    parser.add_argument("--marker-type", choices=("posearray", "markerarray"), default="posearray")
+    parser.add_argument("--marker-mapping", default=conversions.DEFAULT_MAPPING,
+                        help="config/markers/<name>.yaml or a YAML path: the source's slots, units and up axis")
+    parser.add_argument("--frame-id", default="world")
+    parser.add_argument("--seed", type=int, default=0, help="occlusion and jitter seed")
+    parser.add_argument("--ground-truth", type=Path, help="write what was played to this .npz")
+    parser.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
+                        help="wait (up to 30 s) until markers and cmd_vel have N subscribers each")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    args = build_parser().parse_args(rclpy.utilities.remove_ros_args(argv))
+    if args.rate <= 0 or args.speed <= 0 or args.jitter_ms < 0:
+        print("replay: error: --rate and --speed must be positive, --jitter-ms non-negative", file=sys.stderr)
+        return 2
+    try:
+        clip = load_clip(args.clip, args.clip_name)
+        scenario_mask(args.occlusion, clip.num_frames, clip.fps, clip.skeleton, np.random.default_rng(0))
+        conversions.MarkerMapping.load(args.marker_mapping, clip.skeleton)
+    except (OSError, ValueError) as exc:
+        print(f"replay: error: {exc}", file=sys.stderr)
+        return 1
+    stop = threading.Event()
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, lambda *_: stop.set())
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    node = Replayer(clip, args)
+    try:
+        if args.wait_for_subscribers and not node.wait_for_subscribers(args.wait_for_subscribers, 30.0, stop):
+            print("replay: error: no subscribers appeared", file=sys.stderr)
+            return 1
+        sent = node.run(stop)
+        node.get_logger().info(f"published {sent} marker frames of {clip.name}")
+        if args.ground_truth is not None:
+            meta = {"clip_name": clip.name, "source": str(args.clip), "scenario": args.occlusion, "rate": args.rate,
+                    "speed": args.speed, "marker_type": args.marker_type, "frame_id": args.frame_id}
+            node.truth.save(args.ground_truth, clip, meta)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

@@ -1,0 +1,81 @@
+"""Train STMG, SMG or MG on prepared motion-capture data.
+
+Examples::
+
+    train --data data/bandai.npz --variant stmg --preset realtime --out runs/stmg --max-minutes 60 --mask-aware
+    torchrun --nproc-per-node 4 -m graph_motion_glow_ros.train --data data/bandai.npz --variant stmg --out runs/ddp
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+
+import torch
+
+from graph_motion_glow_ros.core.checkpoint import CheckpointError
+from graph_motion_glow_ros.core.training import Trainer, TrainConfig
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="train",
+        description="train: fit an STMG / SMG / MG normalizing flow by maximum likelihood on a file made by "
+        "prepare_data. Writes self-contained checkpoints (latest.pt, best.pt) to --out. Launch with torchrun "
+        "for multi-GPU or multi-node training.",
+    )
+    parser.add_argument("--data", required=True, help="prepared data file (.npz from prepare_data)")
+    parser.add_argument("--variant", choices=["stmg", "smg", "mg"], default="stmg", help="model variant")
+    parser.add_argument("--preset", default="realtime", help="model size preset in config/models/ (realtime, paper)")
+    parser.add_argument("--out", required=True, help="output folder for checkpoints and the summary JSON")
+    parser.add_argument("--max-minutes", type=float, default=None, help="stop after this wall time (minutes)")
+    parser.add_argument("--steps", type=int, default=None, help="stop after this many optimisation steps")
+    parser.add_argument("--resume", action="store_true", help="continue from OUT/latest.pt if it exists")
+    parser.add_argument("--seed", type=int, default=0, help="seed for initialisation, batches and masks")
+    parser.add_argument("--mask-aware", action="store_true",
+                        help="random occlusion of history markers with the mask as an input channel")
+    parser.add_argument("--condition-on-current", action="store_true",
+                        help="also condition on the observed markers of the current frame (completion model)")
+    parser.add_argument("--config", default=None, help="training YAML (default config/train.yaml)")
+    parser.add_argument("--batch-size", type=int, default=None, help="override the global batch size")
+    parser.add_argument("--lr", type=float, default=None, help="override the learning rate")
+    parser.add_argument("--target-noise-m", type=float, default=None,
+                        help="override the dequantisation noise std on poses (metres)")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: all cores)")
+    parser.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="compute device")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="[train] %(message)s")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    try:
+        config = TrainConfig.load(
+            args.config,
+            batch_size=args.batch_size,
+            learning_rate=args.lr,
+            target_noise_m=args.target_noise_m,
+            mask_aware=args.mask_aware or args.condition_on_current or None,
+            condition_on_current=args.condition_on_current or None,
+        )
+        trainer = Trainer(args.data, args.out, args.variant, args.preset, config, seed=args.seed,
+                          device=args.device, resume=args.resume)
+    except (CheckpointError, ValueError, FileNotFoundError) as exc:
+        print(f"train: error: {exc}", file=sys.stderr)
+        return 2
+    summary = trainer.train(max_steps=args.steps, max_minutes=args.max_minutes, progress=not args.quiet)
+    summary.update(variant=args.variant, preset=args.preset, data_hash=trainer.data_hash, seed=args.seed,
+                   mask_aware=config.mask_aware, condition_on_current=config.condition_on_current)
+    if trainer.is_main:
+        (trainer.out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+        logging.info("done: %s", json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

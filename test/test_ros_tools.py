@@ -1,0 +1,460 @@
+"""The ROS tools with real ROS: ``replay`` and ``completer`` as processes, the completer node in-process.
+
+The node's plumbing is tested in-process with a fake completer injected through the
+constructor (outputs on every tick carry the input stamp, no NaN out for NaN in, stamp
+jumps resynchronise, overruns degrade the futures first); failing start-up is tested
+with the real executable.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray, Twist
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from graph_motion_glow_ros.core.completion import TickResult
+from graph_motion_glow_ros.core.skeleton import Skeleton
+from graph_motion_glow_ros.ros import conversions
+from graph_motion_glow_ros.ros.completer_node import CompleterNode, StartupError, parameter_defaults
+
+REPO = Path(__file__).resolve().parents[1]
+CLIP = REPO.parent / "shared" / "data" / "bandai-namco-locomotion" / "dataset-2" / "dataset-2_run_active_031.bvh"
+RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+# ------------------------------------------------------------------------------ helpers
+
+
+def wait_for(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+        time.sleep(0.02)
+
+
+class RosTool:
+    """``python -m graph_motion_glow_ros.<tool> ARGS`` in its own process group."""
+
+    def __init__(self, tool: str, args: list[str], env: dict[str, str]) -> None:
+        self.command = [sys.executable, "-m", f"graph_motion_glow_ros.{tool}", *args]
+        self.env = {**env, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))}
+        self._output = tempfile.TemporaryFile()
+        self.process: subprocess.Popen | None = None
+
+    def __enter__(self) -> "RosTool":
+        self.process = subprocess.Popen(self.command, env=self.env, cwd=REPO, stdout=self._output,
+                                        stderr=subprocess.STDOUT, start_new_session=True)
+        return self
+
+    def wait(self, timeout_s: float) -> int:
+        try:
+            return self.process.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            self.stop()
+            raise AssertionError(f"{self.command} still running after {timeout_s} s:\n{self.stderr()}") from None
+
+    def stop(self, timeout_s: float = 10.0) -> int:
+        """SIGINT to the process group, SIGKILL after ``timeout_s``; the exit code."""
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGINT)
+            try:
+                self.process.wait(timeout_s)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait()
+        return self.process.returncode
+
+    def stderr(self) -> str:
+        """Everything the tool printed (stdout and stderr)."""
+        self._output.seek(0)
+        return self._output.read().decode(errors="replace")
+
+    def __exit__(self, *exc: object) -> None:
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGKILL)
+            self.process.wait()
+
+
+class RosHarness:
+    """An rclpy context with an executor spinning in a background thread."""
+
+    def __init__(self) -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.node = Node("test_harness", context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+
+    def add(self, node: Node) -> Node:
+        self.executor.add_node(node)
+        return node
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        for node in list(self.executor.get_nodes()):
+            if isinstance(node, CompleterNode):
+                node.close()
+            node.destroy_node()
+        self.context.try_shutdown()
+        self._thread.join(5.0)
+
+
+@contextlib.contextmanager
+def in_process_ros(env: dict[str, str], monkeypatch: pytest.MonkeyPatch, spin: bool = True) -> Iterator[Node]:
+    """A node of a fresh context in ``env``'s domain (spun in a thread); yields the harness node."""
+    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION", "ROS_LOG_DIR"):
+        monkeypatch.setenv(key, env[key])
+    harness = RosHarness()
+    harness._thread.start()
+    try:
+        yield harness.node
+    finally:
+        harness.close()
+
+
+class Collector:
+    """Every message of a topic, in arrival order."""
+
+    def __init__(self, node: Node, msg_type: type, topic: str) -> None:
+        self.messages: list = []
+        self._lock = threading.Lock()
+        node.create_subscription(msg_type, topic, self._on_message, RELIABLE)
+
+    def _on_message(self, msg: object) -> None:
+        with self._lock:
+            self.messages.append(msg)
+
+    def snapshot(self) -> list:
+        with self._lock:
+            return list(self.messages)
+
+
+def stamp_ns(header: Header) -> int:
+    return Time.from_msg(header.stamp).nanoseconds
+
+
+# -------------------------------------------------------------------------- replay tool
+
+
+@pytest.mark.skipif(not CLIP.is_file(), reason=f"shared mocap clip {CLIP} not found")
+@pytest.mark.parametrize("marker_type", ["posearray", "markerarray"])
+def test_replay_publishes_every_sample_and_matching_ground_truth(
+    tmp_path: Path, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, marker_type: str
+) -> None:
+    truth_file = tmp_path / "truth.npz"
+    args = ["--clip", str(CLIP), "--rate", "80", "--speed", "2", "--jitter-ms", "2", "--occlusion", "RA",
+            "--marker-type", marker_type, "--ground-truth", str(truth_file), "--wait-for-subscribers", "1"]
+    with in_process_ros(ros_env, monkeypatch) as node, RosTool("replay", args, ros_env) as tool:
+        markers = Collector(node, PoseArray if marker_type == "posearray" else MarkerArray, "/markers")
+        commands = Collector(node, Twist, "/cmd_vel")
+        assert tool.wait(30.0) == 0, tool.stderr()
+        truth = np.load(truth_file)
+        wait_for(lambda: len(markers.snapshot()) >= len(truth["sample_stamps_ns"]), 5.0, "all marker frames")
+    skeleton = Skeleton.load()
+    mapping = conversions.MarkerMapping.load("joints21", skeleton)
+    parse = conversions.pose_array_to_joints if marker_type == "posearray" else conversions.marker_array_to_joints
+    received = markers.snapshot()
+
+    num_frames = len(truth["frames"])
+    expected_samples = int(np.floor((num_frames - 1) / 20.0 * 80 / 2 + 1e-9)) + 1  # 2x speed: 4 samples/frame
+    assert len(received) == len(truth["sample_stamps_ns"]) == expected_samples
+    header = (lambda m: m.header) if marker_type == "posearray" else (lambda m: m.markers[0].header)
+    assert [stamp_ns(header(m)) for m in received] == truth["sample_stamps_ns"].tolist()
+    assert np.allclose(np.diff(truth["sample_stamps_ns"]), 1e9 / 80, atol=1)
+
+    ra = list(skeleton.missing_sets["RA"])
+    assert not truth["masks"][:, ra].any() and truth["masks"].sum() == num_frames * (21 - len(ra))
+    on_frame = np.flatnonzero(np.isclose(truth["sample_frames"] % 1.0, 0.0))
+    assert len(on_frame) == num_frames  # 0.25 frames per sample: every model frame is published
+    for sample in on_frame:
+        observation = parse(received[sample], mapping)
+        frame = int(round(truth["sample_frames"][sample]))
+        assert truth["stamps_ns"][frame] == truth["sample_stamps_ns"][sample]
+        assert np.array_equal(observation.mask, truth["masks"][frame])
+        assert np.allclose(observation.positions[observation.mask], truth["joints"][frame][truth["masks"][frame]])
+        assert not observation.problems
+    controls = np.array([(c.linear.x, c.linear.y, c.angular.z) for c in commands.snapshot()])
+    assert len(controls) == num_frames  # one cmd_vel per model frame
+    assert np.allclose(controls, truth["controls"] * 2.0)  # scaled with the playback speed
+
+
+def test_replay_reports_a_bad_clip_cleanly(tmp_path: Path, ros_env: dict[str, str]) -> None:
+    broken = tmp_path / "broken.bvh"
+    broken.write_text("HIERARCHY\nROOT Hips\n{\n")
+    with RosTool("replay", ["--clip", str(broken)], ros_env) as tool:
+        assert tool.wait(30.0) == 1
+    output = tool.stderr()
+    assert str(broken) in output and "Traceback" not in output
+
+
+# -------------------------------------------------------------------- completer start-up
+
+
+def test_parameter_file_lists_every_declared_default() -> None:
+    with open(REPO / "config" / "completer.yaml", encoding="utf-8") as handle:
+        listed = yaml.safe_load(handle)["completer"]["ros__parameters"]
+    assert listed == parameter_defaults()
+
+
+@pytest.mark.parametrize("problem", ["missing", "corrupt"])
+def test_completer_exits_with_one_line_naming_a_bad_model_file(
+    tmp_path: Path, ros_env: dict[str, str], problem: str
+) -> None:
+    model = tmp_path / "model.pt"
+    if problem == "corrupt":
+        model.write_bytes(b"this is not a checkpoint")
+    with RosTool("completer", ["--ros-args", "-p", f"model_path:={model}"], ros_env) as tool:
+        code = tool.wait(60.0)
+    lines = [line for line in tool.stderr().splitlines() if line.strip()]
+    assert code != 0
+    assert len(lines) == 1 and str(model) in lines[0] and "Traceback" not in lines[0], lines
+
+
+# ------------------------------------------------------------- completer node, in-process
+
+
+class FakeCompleter:
+    """Stands in for StreamingCompleter: echoes the observation (NaN included) as the completion."""
+
+    def __init__(self, seconds_per_future: float = 0.0) -> None:
+        self.skeleton = Skeleton.load()
+        self.fps = 20.0
+        self.model_id = "fake-model"
+        self.seconds_per_future = seconds_per_future
+        self.calls: list[tuple[np.ndarray, np.ndarray, np.ndarray | None, int]] = []
+        self.resets = 0
+
+    def reset(self) -> None:
+        self.resets += 1
+
+    def tick(self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None,
+             num_futures: int) -> TickResult:
+        self.calls.append((positions.copy(), mask.copy(), control, num_futures))
+        time.sleep(self.seconds_per_future * num_futures)
+        futures = np.broadcast_to(positions, (num_futures, 4, *positions.shape)).copy()
+        return TickResult(
+            completed=positions.copy(), observed=mask.copy(), uncertainty=np.where(mask, 0.0, np.nan),
+            futures=futures, future_mean=np.broadcast_to(positions, (4, *positions.shape)).copy(),
+            predicted_only=not mask.any(), inference_ms=1000.0 * self.seconds_per_future * num_futures,
+            estimated_control=np.zeros(3),
+        )
+
+
+@contextlib.contextmanager
+def completer_setup(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, fake: FakeCompleter,
+                    **parameters: object) -> Iterator[tuple[Node, CompleterNode]]:
+    """A CompleterNode around ``fake`` and the harness node, spun together."""
+    with in_process_ros(ros_env, monkeypatch) as harness_node:
+        overrides = [Parameter(name, value=value) for name, value in parameters.items()]
+        completer = CompleterNode(fake, context=harness_node.context, parameter_overrides=overrides)
+        harness_node.executor.add_node(completer)
+        yield harness_node, completer
+
+
+def frame(node: Node, positions: np.ndarray, stamp: int) -> PoseArray:
+    header = Header(frame_id="mocap")
+    header.stamp = Time(nanoseconds=stamp).to_msg()
+    return conversions.observation_to_pose_array(header, positions, np.isfinite(positions).all(axis=1),
+                                                 conversions.MarkerMapping.load())
+
+
+def walking_pose(t: float) -> np.ndarray:
+    rng = np.random.default_rng(1)
+    base = rng.uniform(-0.3, 0.3, (21, 3)) + [0.0, 0.0, 1.0]
+    return base + [1.2 * t, 0.0, 0.0]
+
+
+OUTPUTS = {
+    "pose": (PoseArray, "/completer/completed_pose"),
+    "cloud": (PointCloud2, "/completer/completed_cloud"),
+    "samples": (PointCloud2, "/completer/future/samples"),
+    "mean": (MultiDOFJointTrajectory, "/completer/future/mean"),
+    "vis": (MarkerArray, "/completer/visualization"),
+    "diagnostics": (DiagnosticArray, "/diagnostics"),
+}
+
+
+def diagnostic(msg: DiagnosticArray, key: str) -> str:
+    return {kv.key: kv.value for kv in msg.status[0].values}[key]
+
+
+def test_node_outputs_every_tick_with_the_input_stamp_and_never_nan(
+    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    fake = FakeCompleter()
+    with completer_setup(ros_env, monkeypatch, fake) as (node, completer):
+        outputs = {name: Collector(node, *spec) for name, spec in OUTPUTS.items()}
+        markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
+        wait_for(lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription")
+        occluded = list(fake.skeleton.missing_sets["RA"])
+        published = []
+        for i in range(100):  # 1 s at 100 Hz, right arm missing (NaN)
+            positions = walking_pose(i / 100)
+            positions[occluded] = np.nan
+            stamp = node.get_clock().now().nanoseconds  # a source whose clock agrees with the node's
+            markers.publish(frame(node, positions, stamp))
+            published.append(stamp)
+            time.sleep(0.01)
+        wait_for(lambda: len(outputs["diagnostics"].snapshot()) > 0, 3.0, "diagnostics")
+        time.sleep(0.2)
+        ticks = len(fake.calls)
+    poses = outputs["pose"].snapshot()
+    assert ticks >= 10 and abs(len(poses) - ticks) <= 1  # one completed pose per tick
+    for name in ("cloud", "samples", "mean", "vis"):
+        assert len(outputs[name].snapshot()) >= len(poses) - 1, name
+    stamps = [stamp_ns(p.header) for p in poses]
+    during = [s for s in stamps if s <= published[-1]]
+    on_input = [s for s in during if s in set(published)]  # the newest input frame's stamp
+    assert len(on_input) >= max(15, 0.8 * len(during))  # the others: no new frame since the tick before
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))  # after the input stopped: extrapolated, increasing
+    for name in ("cloud", "samples", "mean", "vis"):
+        first = outputs[name].snapshot()[0]
+        header = first.markers[0].header if name == "vis" else first.header
+        assert stamp_ns(header) == stamps[0] and header.frame_id == "mocap"
+    # the fake echoes NaN for the occluded arm: the node must publish finite values only
+    for pose in poses:
+        assert len(pose.poses) == 21
+        assert np.isfinite([(q.position.x, q.position.y, q.position.z) for q in pose.poses]).all()
+    cloud = conversions.cloud_to_numpy(outputs["cloud"].snapshot()[5])
+    assert np.isfinite(cloud[["x", "y", "z", "uncertainty"]].tolist()).all()
+    assert cloud["observed"][0, occluded].sum() == 0 and cloud["observed"][0].sum() == 21 - len(occluded)
+    samples = conversions.cloud_to_numpy(outputs["samples"].snapshot()[5])
+    assert samples.shape == (8, 4 * 21) and np.isfinite(samples[["x", "y", "z"]].tolist()).all()
+    mean = outputs["mean"].snapshot()[5]
+    assert [p.time_from_start.nanosec for p in mean.points] == [50_000_000, 100_000_000, 150_000_000, 200_000_000]
+    last = outputs["diagnostics"].snapshot()[-1]
+    assert diagnostic(last, "model_id") == "fake-model"
+    assert int(diagnostic(last, "non_finite_output")) > 0  # replaced, and counted
+    assert float(diagnostic(last, "input_rate_hz")) > 20.0
+
+
+def test_node_resynchronises_when_stamps_jump_back(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = FakeCompleter()
+    with completer_setup(ros_env, monkeypatch, fake) as (node, completer):
+        diagnostics = Collector(node, DiagnosticArray, "/diagnostics")
+        markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
+        wait_for(lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription")
+        start = node.get_clock().now().nanoseconds
+        for i in range(40):  # 0.4 s, then the "bag" loops back 30 s, then a slightly late frame
+            stamp = start + i * 10_000_000 - (30_000_000_000 if i >= 20 else 0)
+            markers.publish(frame(node, walking_pose(i / 100), stamp))
+            time.sleep(0.01)
+        markers.publish(frame(node, walking_pose(0.0), start - 30_000_000_000 + 380_000_000))
+        time.sleep(0.1)
+        count = len(diagnostics.snapshot())
+        wait_for(lambda: len(diagnostics.snapshot()) > count, 3.0, "diagnostics")
+    assert fake.resets == 1
+    last = diagnostics.snapshot()[-1]
+    assert int(diagnostic(last, "resets")) == 1 and int(diagnostic(last, "out_of_order")) == 1
+
+
+def test_node_degrades_futures_before_skipping_ticks(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = FakeCompleter(seconds_per_future=0.008)  # 8 futures: 64 ms > 0.8 x 50 ms
+    with completer_setup(ros_env, monkeypatch, fake, min_futures=1) as (node, completer):
+        markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
+        wait_for(lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription")
+        start = node.get_clock().now().nanoseconds
+        for i in range(80):
+            markers.publish(frame(node, walking_pose(i / 100), start + i * 10_000_000))
+            time.sleep(0.01)
+    futures = [call[3] for call in fake.calls]
+    assert futures[0] == 8 and min(futures) < 8
+    assert max(futures[-5:]) <= 5  # settled where a tick fits the budget (5 x 8 ms = 40 ms)
+    assert completer.counters["degraded_ticks"] >= 1
+
+
+def test_node_passes_fresh_cmd_vel_and_ignores_stale_or_invalid(
+    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    fake = FakeCompleter()
+    with completer_setup(ros_env, monkeypatch, fake, cmd_vel_timeout_s=0.2) as (node, completer):
+        markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
+        commands = node.create_publisher(Twist, "/cmd_vel", RELIABLE)
+        wait_for(lambda: commands.get_subscription_count() > 0, 10.0, "the completer's subscriptions")
+        command = Twist()
+        command.linear.x, command.angular.z = 1.5, 0.25
+        bad = Twist()
+        bad.linear.y = float("nan")
+        start = node.get_clock().now().nanoseconds
+        for i in range(60):
+            if i < 20:
+                commands.publish(command)
+            elif i == 20:
+                commands.publish(bad)
+            markers.publish(frame(node, walking_pose(i / 100), start + i * 10_000_000))
+            time.sleep(0.01)
+    controls = [call[2] for call in fake.calls]
+    assert any(c is not None and np.allclose(c, [1.5, 0.0, 0.25]) for c in controls[:3])
+    assert controls[-1] is None  # stale after the timeout; the NaN command was never used
+    assert completer.counters["cmd_vel_invalid"] == 1
+
+
+def test_node_rejects_a_bad_parameter(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
+    with in_process_ros(ros_env, monkeypatch) as node:
+        with pytest.raises(StartupError, match="marker_type"):
+            CompleterNode(FakeCompleter(), context=node.context,
+                          parameter_overrides=[Parameter("marker_type", value="pointcloud")])
+        with pytest.raises(StartupError, match="nonexistent"):
+            CompleterNode(FakeCompleter(), context=node.context,
+                          parameter_overrides=[Parameter("marker_mapping", value="nonexistent")])
+
+
+def test_node_ticks_on_sim_time(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = FakeCompleter()
+    with completer_setup(ros_env, monkeypatch, fake, use_sim_time=True) as (node, completer):
+        poses = Collector(node, PoseArray, "/completer/completed_pose")
+        clock = node.create_publisher(Clock, "/clock", RELIABLE)
+        markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
+        wait_for(lambda: clock.get_subscription_count() > 0 and markers.get_subscription_count() > 0, 10.0,
+                 "the completer's subscriptions")
+        sim_start = 1_000 * 1_000_000_000  # the bag's time, far from the wall clock
+        published = []
+
+        def play(steps: int) -> None:
+            for i in range(steps):  # sim time at the wall rate
+                now = Time(nanoseconds=sim_start + i * 10_000_000)
+                clock.publish(Clock(clock=now.to_msg()))
+                markers.publish(frame(node, walking_pose(i / 100), now.nanoseconds))
+                published.append(now.nanoseconds)
+                time.sleep(0.01)
+
+        play(100)
+        time.sleep(0.1)
+        ticks_while_running = len(fake.calls)
+        time.sleep(0.5)  # sim time paused: no ticks
+        ticks_after_pause = len(fake.calls)
+        resets_before_loop = completer.counters["resets"]
+        play(30)  # the bag loops: /clock and the stamps start over
+        time.sleep(0.1)
+    stamps = [stamp_ns(p.header) for p in poses.snapshot()]
+    assert 12 <= ticks_while_running <= 22  # 20 Hz of sim time
+    assert ticks_after_pause == ticks_while_running
+    assert stamps and set(stamps) <= set(published)
+    assert resets_before_loop == 0 and completer.counters["resets"] == 1 and fake.resets == 1
+    assert len(fake.calls) > ticks_after_pause and stamps[-1] < sim_start + 300_000_000
