@@ -1,0 +1,385 @@
+"""Offline evaluation: the paper's tables, the live completion protocol, recorded bags.
+
+Examples::
+
+    evaluate paper --data data/bandai.npz --checkpoints mg.pt smg.pt stmg.pt --json out/paper.json --plots out/
+    evaluate stream --data data/bandai.npz --checkpoint stmg.pt --mg-checkpoint mg.pt --json out/stream.json
+    evaluate bag --bag run1 --ground-truth run1_truth.npz --baseline-data data/bandai.npz --json out/bag.json
+
+Definitions of every number: docs/evaluation.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+import yaml
+from tqdm import tqdm
+
+from graph_motion_glow_ros.core import bag_eval, paper_eval
+from graph_motion_glow_ros.core.baselines import RidgeCompletion
+from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
+from graph_motion_glow_ros.core.completion import CompletionConfig, FlowFiller, StreamingCompleter
+from graph_motion_glow_ros.core.dataset import PreparedData, load_prepared
+from graph_motion_glow_ros.core.masking import SCENARIOS, joint_set_indices, parse_scenario
+from graph_motion_glow_ros.core.skeleton import Skeleton
+from graph_motion_glow_ros.core.stream_eval import (
+    ConstantVelocityFiller,
+    HoldLastFiller,
+    LinearFiller,
+    evaluate_streams,
+)
+
+LOG = logging.getLogger("evaluate")
+COMPLETER_CONFIG = Path(__file__).resolve().parents[1] / "config" / "completer.yaml"
+STREAM_SCENARIOS = tuple(f"{s}{p}" for p in ("", "/bursts", "/long") for s in ("RA", "LL", "RA+LL", "R4M"))
+BASELINES = ("hold_last", "const_velocity", "linear")
+
+
+class EvaluationError(ValueError):
+    """A user-facing problem (bad file, bad argument); printed without a traceback."""
+
+
+# --------------------------------------------------------------------------- shared helpers
+
+
+def _device(name: str) -> str:
+    return ("cuda" if torch.cuda.is_available() else "cpu") if name == "auto" else name
+
+
+def _load_model(path: Path, device: str) -> LoadedModel:
+    try:
+        return load_model(path, device)
+    except CheckpointError as exc:
+        raise EvaluationError(str(exc)) from exc
+
+
+def _load_data(path: Path) -> PreparedData:
+    try:
+        return load_prepared(path)
+    except (OSError, ValueError) as exc:
+        raise EvaluationError(str(exc)) from exc
+
+
+def _check_compatible(loaded: LoadedModel, data: PreparedData) -> None:
+    if loaded.skeleton.joints != data.skeleton.joints:
+        raise EvaluationError(f"{loaded.path}: skeleton {loaded.skeleton.name!r} differs from the data's "
+                              f"{data.skeleton.name!r}")
+    fps = float(loaded.payload.get("fps", data.fps))
+    if abs(fps - data.fps) > 1e-6:
+        raise EvaluationError(f"{loaded.path}: trained at {fps:g} fps, the data is at {data.fps:g} fps")
+
+
+def json_ready(value: Any) -> Any:
+    """Numpy arrays and scalars -> lists and Python numbers; NaN and infinities -> null."""
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return json_ready(value.tolist())
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, (np.integer, np.bool_)):
+        return value.item()
+    return value
+
+
+def write_json(result: dict[str, Any], path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(json_ready(result), indent=2, allow_nan=False) + "\n")
+
+
+def _cell(value: Any, digits: int = 1) -> str:
+    return "—" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def fit_ridge(data: PreparedData, scenarios: Sequence[str] = ()) -> RidgeCompletion:
+    """Ridge baseline fitted on the train split (root-local joints) for the skeleton's named sets and
+    the fixed joint sets of ``scenarios`` (random ones are solved on first use)."""
+    train = data.clips_of("train")
+    if not train:
+        raise EvaluationError("the data file has no train split to fit the linear baseline on")
+    sets = {name: tuple(joints) for name, joints in data.skeleton.missing_sets.items()}
+    for scenario in scenarios:
+        joint_set = parse_scenario(scenario).joint_set
+        try:
+            sets.setdefault(joint_set, tuple(joint_set_indices(joint_set, data.skeleton).tolist()))
+        except ValueError:  # random joints (R<k>M): no fixed set to tune alpha for
+            continue
+    sets = {k: v for k, v in sets.items() if 0 < len(v) < data.skeleton.num_joints}
+    return RidgeCompletion.fit(np.concatenate([c.joints for c in train]), sets)
+
+
+def completion_config(path: Path | None) -> CompletionConfig:
+    """CompletionConfig from the completer's parameter file (its ``ros__parameters``)."""
+    path = path or COMPLETER_CONFIG
+    if not path.is_file():
+        return CompletionConfig()
+    with open(path, encoding="utf-8") as handle:
+        data = yaml.safe_load(handle) or {}
+    parameters = next((v.get("ros__parameters", {}) for v in data.values() if isinstance(v, dict)), {})
+    return CompletionConfig.from_mapping(parameters)
+
+
+# --------------------------------------------------------------------------- paper
+
+
+def run_paper(args: argparse.Namespace) -> int:
+    data = _load_data(args.data)
+    clips = data.clips_of(args.split)
+    if not clips:
+        raise EvaluationError(f"{args.data}: no clips in the {args.split} split")
+    labels = args.labels or []
+    if labels and len(labels) != len(args.checkpoints):
+        raise EvaluationError(f"{len(labels)} labels for {len(args.checkpoints)} checkpoints")
+    device = _device(args.device)
+    models: dict[str, LoadedModel] = {}
+    for index, path in enumerate(args.checkpoints):
+        loaded = _load_model(path, device)
+        _check_compatible(loaded, data)
+        label = labels[index] if labels else str(loaded.payload.get("variant", path.stem)).upper()
+        if label in models:
+            label = f"{label}-{index}"
+        models[label] = loaded
+    started = time.perf_counter()
+    with tqdm(total=len(models) * len(args.settings), desc="paper", disable=args.quiet) as bar:
+        result = paper_eval.paper_evaluation(
+            models, clips, data.skeleton, sequences=args.sequences, settings=args.settings, seed=args.seed,
+            temperature=args.temperature, batch_size=args.batch_size,
+            progress=lambda label, setting: (bar.set_postfix_str(f"{label} {setting}"), bar.update()),
+        )
+    result["protocol"].update(data=str(args.data), data_hash=data.content_hash, split=args.split,
+                              seconds=round(time.perf_counter() - started, 1))
+    if result["crops"]["max_crops_per_clip"] > 1:
+        LOG.warning(result["crops"]["note"])
+    write_json(result, args.json)
+    report = paper_eval.markdown_report(result)
+    args.json.with_suffix(".md").write_text(report)
+    if args.plots is not None:
+        paper_eval.plot_footstep_curves(result, args.plots)
+    print(report)
+    return 0
+
+
+# --------------------------------------------------------------------------- stream
+
+
+def stream_methods(args: argparse.Namespace, data: PreparedData, config: CompletionConfig
+                   ) -> tuple[dict[str, StreamingCompleter], dict[str, Any]]:
+    """The flow completer(s) and the baselines, each in its own StreamingCompleter."""
+    device = _device(args.device)
+    methods: dict[str, StreamingCompleter] = {}
+    described: dict[str, Any] = {}
+    for name, path in (("model", args.checkpoint), ("mg", args.mg_checkpoint)):
+        if path is None:
+            continue
+        loaded = _load_model(path, device)
+        _check_compatible(loaded, data)
+        methods[name] = StreamingCompleter(data.skeleton, data.fps, FlowFiller(loaded, config), config,
+                                           history_length=loaded.model.config.history_len, model_id=loaded.model_id)
+        described[name] = {"checkpoint": str(path), "model_id": loaded.model_id,
+                           "mask_aware": loaded.model.config.mask_aware,
+                           "condition_on_current": loaded.model.config.condition_on_current}
+    LOG.info("fitting the linear baseline on the train split of %s", args.data)
+    ridge = fit_ridge(data, args.scenarios)
+    mean_pose = ridge.mean.reshape(data.skeleton.num_joints, 3)
+    baseline_fillers = {"hold_last": HoldLastFiller(mean_pose), "const_velocity": ConstantVelocityFiller(mean_pose),
+                        "linear": LinearFiller(ridge, mean_pose)}
+    for name, filler in baseline_fillers.items():
+        methods[name] = StreamingCompleter(data.skeleton, data.fps, filler, config)
+    described["linear"] = {"alphas": ridge.alphas, "default_alpha": ridge.default_alpha}
+    return methods, described
+
+
+def stream_table(result: dict[str, Any]) -> str:
+    """Filled-joint error mean / p95 (cm) per scenario and method, and the model / linear ratio."""
+    methods = list(next(iter(result["scenarios"].values())))
+    header = "| scenario | " + " | ".join(methods) + (" | model / linear |" if "model" in methods else " |")
+    lines = [header, "|" + "---|" * (len(methods) + 1 + ("model" in methods))]
+    for scenario, scores in result["scenarios"].items():
+        cells = [f"{_cell(scores[m]['filled_error_cm_mean'])} / {_cell(scores[m]['filled_error_cm_p95'])}"
+                 for m in methods]
+        if "model" in methods:
+            ratio = scores["model"]["filled_error_cm_mean"] / scores["linear"]["filled_error_cm_mean"]
+            cells.append(_cell(ratio, 2))
+        lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
+    return "filled-joint error, mean / p95 (cm)\n" + "\n".join(lines)
+
+
+def run_stream(args: argparse.Namespace) -> int:
+    data = _load_data(args.data)
+    clips = data.clips_of(args.split)
+    if not clips:
+        raise EvaluationError(f"{args.data}: no clips in the {args.split} split")
+    for scenario in args.scenarios:
+        try:
+            parse_scenario(scenario)
+        except ValueError as exc:
+            raise EvaluationError(str(exc)) from exc
+    order = np.random.default_rng(args.seed).permutation(len(clips))
+    clips = [clips[i] for i in sorted(order[: args.clips])] if args.clips else clips
+    config = completion_config(args.completer_config)
+    config.seed = args.seed
+    methods, described = stream_methods(args, data, config)
+    started = time.perf_counter()
+    with tqdm(total=len(args.scenarios) * len(clips), desc="stream", disable=args.quiet) as bar:
+        result = evaluate_streams(
+            methods, clips, args.scenarios, data.skeleton, seed=args.seed, futures_every=args.futures_every,
+            warmup=args.warmup, use_controls=not args.no_controls,
+            calibrate=[m for m in ("model", "mg") if m in methods], progress=bar.update,
+        )
+    result["settings"] = {
+        "data": str(args.data), "data_hash": data.content_hash, "split": args.split,
+        "clips": [c.name for c in clips], "frames": int(sum(c.num_frames for c in clips)),
+        "scenarios": list(args.scenarios), "seed": args.seed, "futures_every": args.futures_every,
+        "warmup_frames": args.warmup, "controls": "none" if args.no_controls else "clip controls as cmd_vel",
+        "completion": vars(config), "methods": described,
+        "seconds": round(time.perf_counter() - started, 1),
+    }
+    write_json(result, args.json)
+    print(stream_table(result))
+    return 0
+
+
+# --------------------------------------------------------------------------- bag
+
+
+def bag_baselines(args: argparse.Namespace, skeleton: Skeleton, loaded: LoadedModel | None
+                  ) -> tuple[np.ndarray | None, RidgeCompletion | None, str]:
+    """Mean pose and ridge for the bag's baselines: ``--baseline-data`` (fit on its train split) wins over
+    a ridge stored in ``--checkpoint`` (payload key ``ridge``, RidgeCompletion.to_dict())."""
+    if args.baseline_data is not None:
+        ridge = fit_ridge(_load_data(args.baseline_data))
+        return ridge.mean.reshape(skeleton.num_joints, 3), ridge, f"fitted on the train split of {args.baseline_data}"
+    if loaded is not None:
+        if "ridge" in loaded.payload:
+            ridge = RidgeCompletion.from_dict(loaded.payload["ridge"])
+            return ridge.mean.reshape(skeleton.num_joints, 3), ridge, f"stored in {loaded.path}"
+        return loaded.standardiser.pose_mean, None, f"{loaded.path} holds no ridge: hold-last only"
+    return None, None, "no --baseline-data or --checkpoint: baselines skipped"
+
+
+def run_bag(args: argparse.Namespace) -> int:
+    loaded = _load_model(args.checkpoint, "cpu") if args.checkpoint is not None else None
+    skeleton = loaded.skeleton if loaded is not None else Skeleton.load(args.skeleton)
+    track = bag_eval.read_completion_bag(args.bag, skeleton.num_joints, args.pose_topic, args.cloud_topic)
+    truth = bag_eval.load_ground_truth(args.ground_truth) if args.ground_truth is not None else None
+    mean_pose, ridge, source = bag_baselines(args, skeleton, loaded) if truth is not None else (None, None, "")
+    result = bag_eval.evaluate_track(track, skeleton, truth, args.fps, mean_pose, ridge)
+    result["settings"] = {"bag": str(args.bag), "pose_topic": args.pose_topic, "cloud_topic": args.cloud_topic,
+                          "ground_truth": None if truth is None else str(args.ground_truth),
+                          "nominal_fps": args.fps, "skeleton": skeleton.name}
+    if truth is not None:
+        result["settings"]["baselines"] = source
+    write_json(result, args.json)
+    if args.plot is not None:
+        bag_eval.plot_strip(track, skeleton, args.plot, truth)
+    print(bag_summary(result))
+    return 0
+
+
+def bag_summary(result: dict[str, Any]) -> str:
+    timing, bones = result["timing"], result["bone_lengths"]
+    lines = [
+        f"ticks {timing['ticks']} over {timing['duration_s']:.1f} s, rate {_cell(timing.get('rate_hz'))} Hz, "
+        f"gaps {timing['gaps']} (> {1e3 * timing['gap_limit_s']:.0f} ms)",
+        f"observed fraction {_cell(result['observed_fraction'], 3)}; bone RMSE {bones['rmse_cm']:.2f} cm, "
+        f"σ {bones['sigma_cm']:.2f} cm",
+    ]
+    comparison = result.get("ground_truth")
+    if comparison:
+        for name in ("model", "hold_last", "linear"):
+            if name in comparison:
+                entry = comparison[name]
+                lines.append(f"{name}: filled-joint error {_cell(entry['filled_error_cm_mean'])} cm mean, "
+                             f"{_cell(entry['filled_error_cm_p95'])} cm p95 ({entry['filled_joints']} joints)")
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- CLI
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="evaluate", description="evaluate: offline checks of trained models and "
+                                     "recorded completions (docs/evaluation.md).")
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    def common(sub: argparse.ArgumentParser) -> None:
+        sub.add_argument("--json", required=True, type=Path, help="write the results here")
+        sub.add_argument("--threads", type=int, help="torch CPU threads (default: torch's; 1 is best for "
+                         "the small batches of 'stream' on a busy machine)")
+        sub.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    paper = commands.add_parser("paper", help="the paper's Tables I (footsteps) and II (bone lengths)")
+    paper.add_argument("--data", required=True, type=Path, help="prepared data file (.npz)")
+    paper.add_argument("--checkpoints", required=True, nargs="+", type=Path, help="checkpoints, e.g. MG SMG STMG")
+    paper.add_argument("--labels", nargs="+", help="one label per checkpoint (default: the variant)")
+    paper.add_argument("--plots", type=Path, help="folder for the footstep-curve PNGs")
+    paper.add_argument("--sequences", type=int, default=paper_eval.PAPER_SEQUENCES, help="sequences per condition")
+    paper.add_argument("--settings", nargs="+", default=list(paper_eval.PAPER_SETTINGS), help="missing settings")
+    paper.add_argument("--split", default="test", choices=("train", "val", "test"))
+    paper.add_argument("--seed", type=int, default=0)
+    paper.add_argument("--temperature", type=float, default=1.0, help="sampling temperature")
+    paper.add_argument("--batch-size", type=int, default=150, help="sequences generated at once")
+    paper.add_argument("--device", default="auto", help="auto, cpu or cuda")
+    common(paper)
+    paper.set_defaults(run=run_paper)
+
+    stream = commands.add_parser("stream", help="the live completion protocol offline, with baselines")
+    stream.add_argument("--data", required=True, type=Path, help="prepared data file (.npz)")
+    stream.add_argument("--checkpoint", type=Path, help="the completer's checkpoint (omit: baselines only)")
+    stream.add_argument("--mg-checkpoint", type=Path, help="an MG checkpoint run through the same completer")
+    stream.add_argument("--split", default="val", choices=("train", "val", "test"))
+    stream.add_argument("--scenarios", nargs="+", default=list(STREAM_SCENARIOS),
+                        help=f"occlusion scenarios (core.masking; e.g. {', '.join(SCENARIOS[1:6])})")
+    stream.add_argument("--clips", type=int, default=20, help="clips drawn from the split (0 = all)")
+    stream.add_argument("--futures-every", type=int, default=5, help="sample futures every n-th tick (0 = never)")
+    stream.add_argument("--warmup", type=int, default=10, help="frames skipped at the start of each clip")
+    stream.add_argument("--no-controls", action="store_true", help="do not pass the clip's controls as cmd_vel")
+    stream.add_argument("--completer-config", type=Path,
+                        help=f"completion parameters (default {COMPLETER_CONFIG.name})")
+    stream.add_argument("--seed", type=int, default=0)
+    stream.add_argument("--device", default="auto", help="auto, cpu or cuda")
+    common(stream)
+    stream.set_defaults(run=run_stream)
+
+    bag = commands.add_parser("bag", help="a rosbag2 of completed poses and clouds, optionally against ground truth")
+    bag.add_argument("--bag", required=True, type=Path, help="rosbag2 folder (mcap or sqlite3)")
+    bag.add_argument("--ground-truth", type=Path, help="npz written by replay --ground-truth")
+    bag.add_argument("--plot", type=Path, help="PNG strip of observed vs filled skeletons")
+    bag.add_argument("--pose-topic", default=bag_eval.POSE_TOPIC)
+    bag.add_argument("--cloud-topic", default=bag_eval.CLOUD_TOPIC)
+    bag.add_argument("--baseline-data", type=Path, help="prepared data: fit the linear baseline on its train split")
+    bag.add_argument("--checkpoint", type=Path, help="checkpoint: its skeleton, and its stored ridge ('ridge') "
+                     "for the linear baseline")
+    bag.add_argument("--skeleton", default="bandai21", help="skeleton name or YAML when no checkpoint is given")
+    bag.add_argument("--fps", type=float, default=20.0, help="nominal tick rate (gaps: intervals > 1.5 periods)")
+    common(bag)
+    bag.set_defaults(run=run_bag)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="[evaluate] %(message)s")
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    try:
+        return args.run(args)
+    except (EvaluationError, ValueError, FileNotFoundError) as exc:
+        print(f"evaluate: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
