@@ -11,7 +11,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    package_data={PACKAGE: ["models/*.pt", "models/*.md", "samples/*", "samples/*.md"]},
+    package_data={PACKAGE: ["models/*.pt", "models/*.md", "samples/*.npz", "samples/*.md"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),

@@ -6,6 +6,7 @@ completer:
     # model (read-only)
     model_path: ""              # checkpoint file; empty = the bundled realtime model
     device: auto                # auto, cpu or cuda[:N]
+    torch_threads: 1            # torch CPU threads for inference (1 is fastest for per-tick batches)
     # inputs (read-only)
     marker_type: posearray      # 'markers' topic type: posearray or markerarray
     marker_mapping: joints21    # config/markers/<name>.yaml or a YAML path
@@ -23,7 +24,7 @@ completer:
     tick_budget: 0.8            # fraction of the period after which futures are reduced
     min_futures: 0              # fewest futures of a degraded tick
     # completion (read-only; core.completion.CompletionConfig)
-    num_candidates: 16
+    num_candidates: 8 
     num_futures: 8              # K
     horizon: 20                 # H frames
     temperature: 1.0

@@ -11,5 +11,6 @@ validate_every: 200       # optimisation steps between validation passes
 checkpoint_every: 200
 validation_windows: 512   # at most this many validation windows per pass (fixed, seeded)
 target_noise_m: 0.001     # Gaussian dequantisation noise on the poses, metres (the root-local hips x, y are constant)
+prediction_fraction: 0.25  # with --condition-on-current: samples whose current frame is wholly unseen (futures)
 mirror: true              # augmentation of the training split (DESIGN §3.2)
 reverse_time: true

@@ -14,8 +14,9 @@ import logging
 import sys
 
 import torch
+import yaml
 
-from graph_motion_glow_ros.core.checkpoint import CheckpointError
+from graph_motion_glow_ros.core.checkpoint import CheckpointError, file_sha256
 from graph_motion_glow_ros.core.training import Trainer, TrainConfig
 
 
@@ -27,9 +28,13 @@ def build_parser() -> argparse.ArgumentParser:
         "for multi-GPU or multi-node training.",
     )
     parser.add_argument("--data", required=True, help="prepared data file (.npz from prepare_data)")
+    parser.add_argument("--export-from", default=None, metavar="CKPT",
+                        help="do not train: export CKPT (e.g. OUT/best.pt) for inference to --export-to, with the "
+                        "linear baseline fitted on the train split of --data stored beside the weights")
+    parser.add_argument("--export-to", default=None, metavar="FILE", help="target of --export-from")
     parser.add_argument("--variant", choices=["stmg", "smg", "mg"], default="stmg", help="model variant")
     parser.add_argument("--preset", default="realtime", help="model size preset in config/models/ (realtime, paper)")
-    parser.add_argument("--out", required=True, help="output folder for checkpoints and the summary JSON")
+    parser.add_argument("--out", default=None, help="output folder for checkpoints and the summary JSON")
     parser.add_argument("--max-minutes", type=float, default=None, help="stop after this wall time (minutes)")
     parser.add_argument("--steps", type=int, default=None, help="stop after this many optimisation steps")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/latest.pt if it exists")
@@ -38,6 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="random occlusion of history markers with the mask as an input channel")
     parser.add_argument("--condition-on-current", action="store_true",
                         help="also condition on the observed markers of the current frame (completion model)")
+    parser.add_argument("--model-set", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one model-config key of the preset, e.g. num_steps=6 (repeatable)")
     parser.add_argument("--config", default=None, help="training YAML (default config/train.yaml)")
     parser.add_argument("--batch-size", type=int, default=None, help="override the global batch size")
     parser.add_argument("--lr", type=float, default=None, help="override the learning rate")
@@ -49,12 +56,51 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def parse_overrides(items: list[str]) -> dict[str, object]:
+    """``["num_steps=6", "graph_scales=1x4,2x2"]`` → ``{"num_steps": 6, "graph_scales": "1x4,2x2"}`` (YAML values)."""
+    overrides = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--model-set expects KEY=VALUE, got {item!r}")
+        overrides[key.strip()] = yaml.safe_load(value)
+    return overrides
+
+
+def export(source: str | None, target: str | None, data_path: str) -> int:
+    """Inference-only copy of a checkpoint with the ridge baseline of the training split."""
+    from graph_motion_glow_ros.core.checkpoint import export_inference_checkpoint, read_payload
+    from graph_motion_glow_ros.core.dataset import load_prepared
+    from graph_motion_glow_ros.evaluate import fit_ridge
+
+    if not source or not target:
+        print("train: error: --export-from and --export-to go together", file=sys.stderr)
+        return 2
+    try:
+        if read_payload(source).get("data_hash") != file_sha256(data_path):
+            raise ValueError(f"{source}: was not trained on {data_path} (data hash mismatch)")
+        ridge = fit_ridge(load_prepared(data_path))
+        exported = export_inference_checkpoint(source, target, {"ridge": ridge.to_dict()})
+    except (CheckpointError, ValueError, FileNotFoundError) as exc:
+        print(f"train: error: {exc}", file=sys.stderr)
+        return 2
+    logging.info("exported %s (%s/%s, step %s) to %s", source, exported["variant"], exported["preset"],
+                 exported.get("step"), target)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[train] %(message)s")
+    if args.export_from or args.export_to:
+        return export(args.export_from, args.export_to, args.data)
+    if not args.out:
+        print("train: error: --out is required when training", file=sys.stderr)
+        return 2
     if args.threads:
         torch.set_num_threads(args.threads)
     try:
+        overrides = parse_overrides(args.model_set)
         config = TrainConfig.load(
             args.config,
             batch_size=args.batch_size,
@@ -64,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             condition_on_current=args.condition_on_current or None,
         )
         trainer = Trainer(args.data, args.out, args.variant, args.preset, config, seed=args.seed,
-                          device=args.device, resume=args.resume)
+                          device=args.device, resume=args.resume, model_overrides=overrides)
     except (CheckpointError, ValueError, FileNotFoundError) as exc:
         print(f"train: error: {exc}", file=sys.stderr)
         return 2

@@ -12,7 +12,7 @@ from rclpy.duration import Duration
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
-from test_ros_tools import RosTool, in_process_ros, wait_for
+from ros_helpers import RosTool, in_process_ros, wait_for
 
 NUM_MESSAGES = 150
 POSES = "/test_record/poses"

@@ -60,6 +60,7 @@ class CompletedTrack:
     uncertainty: np.ndarray | None  # (T, V) metres
     frame_id: str
     counts: dict[str, int]  # messages read, joined, skipped
+    received_ns: np.ndarray | None = None  # (T,) int64 bag receive times of the poses
 
 
 def cloud_fields(msg: Any) -> dict[str, np.ndarray]:
@@ -111,6 +112,7 @@ def read_completion_bag(
     typestore = get_typestore(Stores.ROS2_JAZZY)
     counts = {"poses": 0, "clouds": 0, "malformed": 0, "duplicate_stamps": 0, "unmatched_poses": 0}
     poses: dict[int, np.ndarray] = {}
+    received: dict[int, int] = {}
     clouds: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     order: list[int] = []
     frame_ids: set[str] = set()
@@ -124,7 +126,7 @@ def read_completion_bag(
         pose_name = _resolve_topic(pose_topic, available, POSE_TYPE, path, required=True)
         cloud_name = _resolve_topic(cloud_topic, available, CLOUD_TYPE, path, required=False)
         wanted = [c for c in reader.connections if c.topic in (pose_name, cloud_name)]
-        for connection, _, raw in reader.messages(connections=wanted):
+        for connection, receive_ns, raw in reader.messages(connections=wanted):
             msg = typestore.deserialize_cdr(raw, connection.msgtype)
             stamp = _stamp_ns(msg.header)
             if connection.topic == pose_name:
@@ -136,6 +138,7 @@ def read_completion_bag(
                     counts["duplicate_stamps"] += 1
                 else:
                     poses[stamp] = joints
+                    received[stamp] = int(receive_ns)
                     order.append(stamp)
                     frame_ids.add(msg.header.frame_id)
             else:
@@ -161,6 +164,7 @@ def read_completion_bag(
         uncertainty=np.stack([clouds[s][1] for s in order]) if has_cloud else None,
         frame_id=",".join(sorted(frame_ids)),
         counts=counts,
+        received_ns=np.array([received[s] for s in order], dtype=np.int64),
     )
 
 
@@ -277,6 +281,16 @@ def tick_timing(stamps_ns: np.ndarray, nominal_fps: float) -> dict[str, Any]:
     return result
 
 
+def latency_summary(track: CompletedTrack) -> dict[str, float] | None:
+    """Receive time minus header stamp of the completed poses, ms: with a live recorder and stamps from the
+    marker source's clock (same machine), the end-to-end latency from marker frame to recorded completion."""
+    if track.received_ns is None or not len(track.received_ns):
+        return None
+    latency = (track.received_ns - track.stamps_ns) / 1e6
+    return {"p50": float(np.percentile(latency, 50)), "p99": float(np.percentile(latency, 99)),
+            "max": float(latency.max())}
+
+
 def _bones(world: np.ndarray, stamps_ns: np.ndarray, skeleton: Skeleton, reference: np.ndarray,
            gap_s: float) -> dict[str, float]:
     return bone_length_errors([world[s] for s in segments(stamps_ns, gap_s)], skeleton.bones, reference)
@@ -318,6 +332,7 @@ def evaluate_track(
         "messages": track.counts,
         "frame_id": track.frame_id,
         "timing": timing,
+        "latency_ms": latency_summary(track),
         "observed_fraction": None if track.observed is None else float(track.observed.mean()),
     }
     if truth is None:

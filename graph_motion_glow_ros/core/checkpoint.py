@@ -64,6 +64,7 @@ def save_atomic(payload: dict[str, Any], path: str | Path) -> None:
             torch.save(payload, handle)
             handle.flush()
             os.fsync(handle.fileno())
+        os.chmod(tmp_name, 0o644)
         os.replace(tmp_name, path)
     except BaseException:
         Path(tmp_name).unlink(missing_ok=True)
@@ -152,3 +153,21 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> LoadedMo
         )
     model.to(device).eval()
     return LoadedModel(model=model, skeleton=skeleton, standardiser=standardiser, payload=payload, path=Path(path))
+
+
+TRAINER_KEYS = ("optimiser", "history")
+
+
+def export_inference_checkpoint(source: str | Path, target: str | Path, extra: dict[str, Any]) -> dict[str, Any]:
+    """Copy ``source`` without trainer state (optimiser, history) plus ``extra`` (e.g. a fitted baseline).
+
+    The result is what ships as the node's default model: small, self-contained, atomically written.
+    """
+    payload = read_payload(source)
+    exported = {k: v for k, v in payload.items() if k not in TRAINER_KEYS}
+    exported["val_nll_history"] = [
+        {"step": e["step"], "val_nll": e["val_nll"], "minutes": e["minutes"]} for e in payload.get("history", [])
+    ]
+    exported.update(extra)
+    save_atomic(exported, target)
+    return exported

@@ -9,7 +9,8 @@ and by ``evaluate stream``, so offline figures measure the code that runs live.
 Per tick:
 1. root frame: the causal estimator when the hips are seen; otherwise the ground-plane
    rigid transform (yaw + translation) aligning the observed joints with the previous
-   completed pose; otherwise dead-reckoning with the control;
+   completed pose; otherwise dead-reckoning with the control (before any facing is seen: a
+   provisional yaw-0 frame under the observed joints, so that they still pass through);
 2. the observation is expressed in that root frame and handed to a *filler*: the flow
    (N candidates from p(x_t | observed part, history, controls), weighted by agreement
    with the observed markers; estimate = weighted mean, uncertainty = weighted spread)
@@ -51,7 +52,7 @@ class ModelLoadError(ValueError):
 class CompletionConfig:
     """Streaming completion settings (the node's parameters of the same names)."""
 
-    num_candidates: int = 16  # flow draws per tick for the completion estimate
+    num_candidates: int = 8  # flow draws per tick for the completion estimate
     num_futures: int = 8  # K
     horizon: int = 20  # H frames (1 s at 20 fps)
     temperature: float = 1.0  # futures
@@ -172,7 +173,7 @@ class FlowFiller:
         hist, hist_mask, controls = self._tensors(history, control, count)
         current, current_mask = self._current(observed, mask, count)
         extra = {"current": current, "current_mask": current_mask} if self.conditioned else {}
-        samples, _ = self.model.sample_step(
+        samples, states = self.model.sample_step(
             hist, hist_mask, controls, self.state.repeat_interleave(count),
             temperature=self.config.candidate_temperature, generator=self.generator, **extra,
         )
@@ -182,16 +183,19 @@ class FlowFiller:
         spread = np.sqrt(np.einsum("n,nv->v", weights, ((candidates - mean) ** 2).mean(axis=-1)))
         completed = np.where(mask[:, None], observed, mean)
         uncertainty = np.where(mask, 0.0, spread)
-        # Advance the recurrent state through the estimate, exactly as teacher forcing does in training.
-        hist1, mask1, controls1 = (t[:1] for t in (hist, hist_mask, controls))
-        pose = torch.as_tensor(self.standardiser.normalise_poses(completed), dtype=torch.float32, device=self.device)
-        extra1 = {k: v[:1] for k, v in extra.items()}
-        _, _, self.state = self.model.encode_step(pose[None], hist1, mask1, controls1, self.state, **extra1)
+        # The recurrent state goes on from the candidate nearest the estimate: sampling a frame leaves the
+        # same state as encoding it, so this saves a second pass through the flow on every tick.
+        nearest = int(((candidates - completed) ** 2).sum(axis=(1, 2)).argmin())
+        self.state = states.select(nearest)
         return completed, uncertainty
 
     def _agreement_weights(self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Importance weights ∝ exp(-|candidate - observation|² / 2σ²) over the observed joints."""
-        if not mask.any():
+        """Importance weights ∝ exp(-|candidate - observation|² / 2σ²) over the observed joints.
+
+        A model conditioned on the current frame already samples p(missing | observed): its candidates
+        are weighted equally. The weighting serves history-only (paper-faithful) models.
+        """
+        if self.conditioned or not mask.any():
             return np.full(len(candidates), 1.0 / len(candidates))
         squared = ((candidates[:, mask] - observed[mask]) ** 2).sum(axis=(1, 2))
         logits = -squared / (2.0 * self.config.agreement_sigma_m**2)
@@ -303,10 +307,10 @@ class StreamingCompleter:
             self.reset()  # markers came back after a total loss: resynchronise on them
         self._was_lost = lost
         root = self._root_frame(positions, mask, held)
-        if root is None:  # nothing to anchor a frame yet (no hips seen since start)
-            root = np.zeros(3) if self.root is None else self.root
-            mask = np.zeros_like(mask) if self.root is None else mask
-        observed_local = world_to_local(np.nan_to_num(positions), root)
+        if root is None:  # no facing seen since start: a provisional frame (yaw 0) under the observed joints
+            centre = positions[mask, :2].mean(axis=0) if mask.any() else np.zeros(2)
+            root = np.array([centre[0], centre[1], 0.0])
+        observed_local = world_to_local(np.where(mask[:, None], positions, 0.0), root)
         estimated = self._estimated_control(root)
         completed, uncertainty = self.filler.complete(self.history, observed_local, mask, estimated)
         self.history.push(completed, mask, estimated)

@@ -57,6 +57,7 @@ class TrainConfig:
     reverse_time: bool = True
     mask_aware: bool = False
     condition_on_current: bool = False
+    prediction_fraction: float = 0.25  # samples whose current frame is wholly unseen (the futures' case)
     mask: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -94,15 +95,17 @@ class NegativeLogLikelihood(nn.Module):
         controls: torch.Tensor,
         mask: torch.Tensor | None,
         current_mask: torch.Tensor | None,
+        clean_poses: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Mean negative log-likelihood in nats per frame. poses (B, T, V, 3), controls (B, T, 3)."""
-        logp, _ = self.flow.log_prob(poses, controls, mask, current_mask=current_mask)
+        logp, _ = self.flow.log_prob(poses, controls, mask, current_mask=current_mask, current_poses=clean_poses)
         return -logp.mean()
 
 
 @dataclass
 class Batch:
-    poses: torch.Tensor  # (B, T, V, 3) standardised
+    poses: torch.Tensor  # (B, T, V, 3) standardised targets (with dequantisation noise)
+    clean_poses: torch.Tensor  # (B, T, V, 3) the same without noise: what the current-frame condition sees
     controls: torch.Tensor  # (B, T, 3) standardised
     mask: torch.Tensor | None  # (B, T, V) history validity, True = observed
     current_mask: torch.Tensor | None  # (B, T, V) what the condition sees of each target frame
@@ -206,7 +209,7 @@ class Trainer:
         return self._make_batch([dataset[int(i)] for i in chosen], generator)
 
     def _make_batch(self, items: list[tuple[torch.Tensor, torch.Tensor]], generator: torch.Generator) -> Batch:
-        poses = torch.stack([p for p, _ in items])
+        clean = poses = torch.stack([p for p, _ in items])
         controls = torch.stack([c for _, c in items])
         if self.config.target_noise_m > 0:
             # Dequantisation noise in metres: bounds the density of the two constant hip coordinates
@@ -218,16 +221,19 @@ class Trainer:
             mask = random_training_mask(
                 poses.shape[0], poses.shape[1], self.skeleton, generator, self.mask_config
             )
-            current = mask if self.config.condition_on_current else None
+            if self.config.condition_on_current:
+                unseen = torch.rand(poses.shape[0], 1, 1, generator=generator) < self.config.prediction_fraction
+                current = mask & ~unseen
         move = lambda t: None if t is None else t.to(self.device)  # noqa: E731
-        return Batch(move(poses), move(controls), move(mask), move(current))
+        return Batch(move(poses), move(clean), move(controls), move(mask), move(current))
 
     def _initialise_actnorm(self) -> None:
         """Data-dependent ActNorm initialisation from the first batch, once, before any DDP wrapping."""
         batch = self.batch(0)
         self.flow.train()
         with torch.no_grad():
-            self.flow.log_prob(batch.poses, batch.controls, batch.mask, current_mask=batch.current_mask)
+            self.flow.log_prob(batch.poses, batch.controls, batch.mask, current_mask=batch.current_mask,
+                               current_poses=batch.clean_poses)
 
     def validate(self) -> float:
         """Mean validation NLL in nats per frame over a fixed, seeded set of windows and masks."""
@@ -240,7 +246,8 @@ class Trainer:
                 batch = self._make_batch(
                     [self.val_set[i] for i in range(start, min(count, start + self.config.batch_size))], generator
                 )
-                logp, _ = self.flow.log_prob(batch.poses, batch.controls, batch.mask, current_mask=batch.current_mask)
+                logp, _ = self.flow.log_prob(batch.poses, batch.controls, batch.mask, current_mask=batch.current_mask,
+                               current_poses=batch.clean_poses)
                 total -= float(logp.sum())
                 frames += logp.numel()
         self.flow.train()
@@ -279,7 +286,7 @@ class Trainer:
             for group in self.optimiser.param_groups:
                 group["lr"] = lr
             batch = self.batch(self.step)
-            loss = self.objective(batch.poses, batch.controls, batch.mask, batch.current_mask)
+            loss = self.objective(batch.poses, batch.controls, batch.mask, batch.current_mask, batch.clean_poses)
             self.optimiser.zero_grad(set_to_none=True)
             loss.backward()
             if self.config.grad_clip_value > 0:

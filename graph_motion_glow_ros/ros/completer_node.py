@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
+import torch
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -52,6 +53,7 @@ LOG_THROTTLE_S = 5.0  # each kind of problem is logged at most this often (and a
 NODE_PARAMETERS: dict[str, tuple[Any, str, bool]] = {
     "model_path": ("", "checkpoint file; empty = the bundled realtime model", True),
     "device": ("auto", "torch device: auto, cpu or cuda[:N]", True),
+    "torch_threads": (1, "torch CPU threads for inference (1 is fastest for the small per-tick batches)", True),
     "marker_type": ("posearray", "input message type on 'markers': posearray or markerarray", True),
     "marker_mapping": ("joints21", "marker slots -> joints: a name in config/markers/ or a YAML path", True),
     "cmd_vel_type": ("twist", "input message type on 'cmd_vel': twist or twist_stamped", True),
@@ -196,6 +198,9 @@ class CompleterNode(Node):
         values = {name: self.get_parameter(name).value for name in COMPLETION_PARAMETERS}
         path = str(self.get_parameter("model_path").value) or None
         device = str(self.get_parameter("device").value)
+        threads = int(self.get_parameter("torch_threads").value)
+        if threads > 0:
+            torch.set_num_threads(threads)
         return StreamingCompleter.from_checkpoint(path, CompletionConfig.from_mapping(values), device)
 
     def _load_mapping(self) -> conversions.MarkerMapping:

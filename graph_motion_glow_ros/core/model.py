@@ -1,0 +1,854 @@
+"""MotionFlow: one parameterised autoregressive normalizing flow for STMG, SMG and MG (DESIGN §4).
+
+Data outside the model is time-major and standardised: poses ``(B, T, V, 3)``, controls
+``(B, T, 3)``, masks ``(B, T, V)`` bool with True = observed. Per frame the flow maps a pose to a
+latent of the same shape conditioned on the ``history_len`` previous poses (missing markers zeroed,
+i.e. set to the standardised mean), the controls of those frames and the current one, optionally the
+observed part of the current frame, and the recurrent state of every coupling LSTM.
+
+- STMG: frames ``(C=3, V)``; each coupling runs an S-GCN over its conditioning channel, and one
+  ST-GCN history encoder (spatial graph conv + causal temporal conv + residual, no BatchNorm) feeds
+  every step; the coupling LSTM sees ``[S-GCN features, history features, controls]``.
+- SMG: STMG with temporal kernel 1 (no temporal convolution).
+- MG (MoGlow): frames ``(C=63, 1)``; no graphs; the coupling LSTM sees ``[x_b1, history, controls]``.
+
+The recurrent state is explicit (:class:`FlowState`); no module stores it. Sampling and encoding run
+either eagerly on the modules (``fast=False``) or through a cached :class:`InferencePlan`
+(``fast=True``, under ``torch.inference_mode``): the same modules and weights, with ActNorm and the
+1x1 convolution (and its inverse) folded into one dense map, graph convolutions folded into dense
+matmuls, the recurrent and condition terms of every LSTM gate computed for all steps in one batched
+matmul per frame, and LSTM cells stepped with fused gates.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any, Iterator, Sequence
+
+import torch
+import yaml
+from torch import nn
+from torch.nn import functional as F
+
+from graph_motion_glow_ros.core.flow import FlowStep, LSTMState, StepPlan
+from graph_motion_glow_ros.core.graph import NORMALISATIONS, GraphConv, partition_adjacency
+
+VARIANTS = ("stmg", "smg", "mg")
+MODEL_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config" / "models"
+LOG_2PI = math.log(2.0 * math.pi)
+
+
+def parse_graph_scales(spec: Any, num_steps: int) -> tuple[int, ...]:
+    """Kernel scale ``D`` per flow step from an int (every step), a list of ints, or ``"DxN"`` items.
+
+    ``"1x10,2x4,3x2"`` and ``["1x10", "2x4", "3x2"]`` both mean D=1 for 10 steps, then 2 for 4, then 3 for 2.
+    """
+    if isinstance(spec, int):
+        return (spec,) * num_steps
+    items = spec.split(",") if isinstance(spec, str) else list(spec)
+    scales: list[int] = []
+    for item in items:
+        try:
+            if isinstance(item, str) and "x" in item:
+                scale, count = item.strip().split("x")
+                scales += [int(scale)] * int(count)
+            else:
+                scales.append(int(item))
+        except ValueError as exc:
+            raise ValueError(f"model config: bad graph_scales item {item!r} (use D or 'DxN')") from exc
+    return tuple(scales)
+
+
+@dataclass
+class ModelConfig:
+    """Architecture of a :class:`MotionFlow`; presets live in ``config/models/<preset>.yaml``."""
+
+    variant: str = "stmg"
+    num_joints: int = 21
+    num_steps: int = 8
+    lstm_hidden: int = 96
+    lstm_layers: int = 2
+    graph_scales: Any = 1  # D per step; normalised to a tuple of num_steps ints
+    gcn_hidden: int = 4  # S-GCN width inside every coupling
+    history_len: int = 10
+    history_hidden: int = 8  # ST-GCN encoder width
+    history_layers: int = 2
+    history_features: int = 64  # encoder output (flattened ST-GCN features projected to this size)
+    history_graph_scale: int = 1
+    temporal_kernel: int = 9  # SMG forces 1
+    mask_aware: bool = False  # the history mask is an extra input channel
+    condition_on_current: bool = False  # the observed part of the current frame is in the condition
+    graph_normalisation: str = "subset"
+
+    def __post_init__(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ValueError(f"unknown model variant {self.variant!r}; expected one of {VARIANTS}")
+        if self.graph_normalisation not in NORMALISATIONS:
+            raise ValueError(
+                f"unknown graph normalisation {self.graph_normalisation!r}; expected one of {NORMALISATIONS}"
+            )
+        for name in ("num_joints", "num_steps", "lstm_hidden", "lstm_layers", "gcn_hidden", "history_len",
+                     "history_hidden", "history_layers", "history_features", "temporal_kernel"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"model config: {name} must be >= 1, got {getattr(self, name)}")
+        if self.variant == "smg":
+            self.temporal_kernel = 1
+        self.graph_scales = parse_graph_scales(self.graph_scales, self.num_steps)
+        if self.variant != "mg":
+            if len(self.graph_scales) != self.num_steps:
+                raise ValueError(
+                    f"model config: graph_scales gives {len(self.graph_scales)} scales for {self.num_steps} steps"
+                )
+            if min(self.graph_scales + (self.history_graph_scale,)) < 0:
+                raise ValueError("model config: graph scales must be >= 0")
+
+    @property
+    def uses_graph(self) -> bool:
+        return self.variant != "mg"
+
+    def to_dict(self) -> dict[str, Any]:
+        data = asdict(self)
+        data["graph_scales"] = list(self.graph_scales)
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "ModelConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"model config: unknown keys {unknown}")
+        return cls(**data)
+
+    @classmethod
+    def from_preset(cls, name: str | Path, variant: str, **overrides: Any) -> "ModelConfig":
+        """Load ``config/models/<name>.yaml`` (or a YAML path): its ``common`` keys, then
+        ``variants.<variant>``, then ``overrides``."""
+        path = _preset_path(name)
+        with open(path, encoding="utf-8") as handle:
+            data = yaml.safe_load(handle)
+        if not isinstance(data, dict) or not isinstance(data.get("common", {}), dict):
+            raise ValueError(f"{path}: expected a mapping with 'common' and 'variants' sections")
+        per_variant = (data.get("variants") or {}).get(variant) or {}
+        merged = {**(data.get("common") or {}), **per_variant, **overrides, "variant": variant}
+        try:
+            return cls.from_dict(merged)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: {exc}") from exc
+
+
+def _preset_path(name: str | Path) -> Path:
+    path = Path(name)
+    if path.suffix in (".yaml", ".yml"):
+        return path
+    candidates = [MODEL_CONFIG_DIR / f"{name}.yaml"]
+    with contextlib.suppress(Exception):  # ament index absent or package not installed
+        from ament_index_python.packages import get_package_share_directory
+
+        share = Path(get_package_share_directory("graph_motion_glow_ros"))
+        candidates.append(share / "config" / "models" / f"{name}.yaml")
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError(f"unknown model preset {str(name)!r}: looked for {candidates[0]}")
+
+
+@dataclass(frozen=True)
+class FlowState:
+    """Recurrent state of every coupling LSTM: ``h``, ``c`` of shape ``(num_steps, lstm_layers, B, H)``."""
+
+    h: torch.Tensor
+    c: torch.Tensor
+
+    @property
+    def batch_size(self) -> int:
+        return self.h.shape[2]
+
+    def step(self, index: int) -> LSTMState:
+        return self.h[index], self.c[index]
+
+    def repeat_interleave(self, repeats: int) -> "FlowState":
+        """Each batch entry repeated ``repeats`` times in a row (e.g. K futures per person)."""
+        return FlowState(self.h.repeat_interleave(repeats, dim=2), self.c.repeat_interleave(repeats, dim=2))
+
+    def select(self, index: torch.Tensor | slice | int) -> "FlowState":
+        """The state of some batch entries (an index tensor, a slice, or one int kept as batch 1)."""
+        if isinstance(index, int):
+            index = slice(index, index + 1)
+        return FlowState(self.h[:, :, index], self.c[:, :, index])
+
+    def detach(self) -> "FlowState":
+        return FlowState(self.h.detach(), self.c.detach())
+
+    def per_layer(self) -> list[LSTMState]:
+        """Per step ``(h, c)`` as tuples of per-layer ``(B, H)`` views (the inference plan's layout)."""
+        steps, layers = self.h.shape[:2]
+        hs, cs = self.h.flatten(0, 1).unbind(0), self.c.flatten(0, 1).unbind(0)
+        return [(hs[k * layers: (k + 1) * layers], cs[k * layers: (k + 1) * layers]) for k in range(steps)]
+
+    @staticmethod
+    def stack(states: Sequence[LSTMState]) -> "FlowState":
+        """Per step states, either ``(layers, B, H)`` tensors or per-layer tuples, stacked in one go."""
+        if isinstance(states[0][0], torch.Tensor):
+            return FlowState(torch.stack([h for h, _ in states]), torch.stack([c for _, c in states]))
+        shape = (len(states), len(states[0][0]))
+        h = torch.stack([layer for hs, _ in states for layer in hs]).unflatten(0, shape)
+        return FlowState(h, torch.stack([layer for _, cs in states for layer in cs]).unflatten(0, shape))
+
+
+class SpatialFeatures(nn.Module):
+    """S-GCN of a coupling's conditioning channels: flat ``(B, T, C1 * V)`` -> ``(B, T, V * width)``, ReLU."""
+
+    def __init__(self, adjacency: Any, in_channels: int, width: int) -> None:
+        super().__init__()
+        self.in_channels = in_channels
+        self.conv = GraphConv(adjacency, in_channels, width)
+
+    def forward(self, x: torch.Tensor, dense: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+        if dense is not None:
+            return F.relu(F.linear(x, dense[0], dense[1]))
+        joints_last = x.unflatten(-1, (self.in_channels, self.conv.num_joints)).transpose(-1, -2)  # (B, T, V, C1)
+        return F.relu(self.conv(joints_last.flatten(0, 1)).flatten(1).unflatten(0, x.shape[:2]))
+
+    @torch.no_grad()
+    def dense(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``F.linear`` weight ``(V * width, C1 * V)`` (channel-major input) and bias."""
+        weight, bias = self.conv.dense()  # rows in joint-major (v, c) order
+        joints = self.conv.num_joints
+        weight = weight.unflatten(0, (joints, self.in_channels)).transpose(0, 1).flatten(0, 1)
+        return weight.T.contiguous(), bias
+
+
+def fused_lstm_cell(
+    x: torch.Tensor, c: torch.Tensor, weight: torch.Tensor, gate_input: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """One LSTM cell (gate order i, f, g, o) whose recurrent part is precomputed.
+
+    x (B, In), c (B, H), weight (In, 4H), gate_input (B, 4H) = biases + W_hh h + any other
+    precomputed input. The cell-gate columns are pre-scaled by 2 so that one sigmoid serves all gates
+    (``tanh(a) = 2 sigmoid(2a) - 1``). Returns (h, c).
+    """
+    gates = torch.addmm(gate_input, x, weight).sigmoid_()
+    in_gate, forget_gate, cell_gate, out_gate = gates.chunk(4, dim=-1)
+    c = torch.addcmul(forget_gate * c, in_gate, cell_gate, value=2.0).sub_(in_gate)  # f c + i (2 g' - 1)
+    return out_gate * torch.tanh(c), c
+
+
+def _fuse_gates(weight: torch.Tensor) -> torch.Tensor:
+    """A PyTorch LSTM weight ``(4H, In)`` (or bias ``(4H,)``) with the cell-gate rows doubled, transposed."""
+    fused = weight.clone()
+    hidden = weight.shape[0] // 4
+    fused[2 * hidden: 3 * hidden] *= 2.0
+    return fused.T.contiguous() if fused.dim() == 2 else fused
+
+
+@dataclass(frozen=True)
+class NetworkPlan:
+    """Inference constants of a coupling network: dense S-GCN, fused-gate LSTM input weights, output."""
+
+    features: tuple[torch.Tensor, torch.Tensor] | None  # F.linear weight, bias of the dense S-GCN
+    input_weights: tuple[torch.Tensor, ...]  # per layer (In, 4H); layer 0: the x_b1 features only
+    output: tuple[torch.Tensor, torch.Tensor]  # F.linear weight, bias
+
+
+@dataclass(frozen=True)
+class RecurrentWeights:
+    """The parts of a coupling LSTM that do not depend on the current frame, fused-gate layout."""
+
+    cond: torch.Tensor  # (D, 4H): the condition's part of layer 0
+    hidden: torch.Tensor  # (layers, H, 4H): W_hh per layer
+    bias: torch.Tensor  # (layers, 1, 4H): b_ih + b_hh per layer
+
+
+class RecurrentCouplingNetwork(nn.Module):
+    """Coupling network: ``[features(x_b1), cond] -> LSTM -> zero-initialised linear -> [shift, raw scale]``.
+
+    ``features`` is an S-GCN (graph variants) or ``None`` (MG: ``x_b1`` as is).
+    """
+
+    def __init__(
+        self,
+        features: SpatialFeatures | None,
+        feature_size: int,
+        cond_size: int,
+        hidden: int,
+        layers: int,
+        out_size: int,
+    ) -> None:
+        super().__init__()
+        self.features = features
+        self.feature_size = feature_size
+        self.lstm = nn.LSTM(feature_size + cond_size, hidden, layers, batch_first=True)
+        self.output = nn.Linear(hidden, 2 * out_size)
+        nn.init.zeros_(self.output.weight)
+        nn.init.zeros_(self.output.bias)
+
+    def forward(
+        self, x_cond: torch.Tensor, cond: torch.Tensor, state: LSTMState, plan: NetworkPlan | None = None
+    ) -> tuple[torch.Tensor, LSTMState]:
+        """x_cond (B, T, S1), cond (B, T, D), state (h, c) each (layers, B, H) -> (raw (B, T, 2 * S2), state).
+
+        With a plan the call is one frame without a time axis: x_cond (B, S1) -> raw (B, 2 * S2);
+        ``cond`` is every layer's precomputed gate input (biases, recurrent term and, for layer 0, the
+        condition term), per layer ``(B, 4H)`` (``InferencePlan.gate_inputs``), and the states in and
+        out are tuples of per-layer ``(B, H)`` tensors (``FlowState.per_layer``).
+        """
+        if plan is not None:
+            return self._step_cells(x_cond, cond, state, plan)
+        features = x_cond if self.features is None else self.features(x_cond)
+        out, state = self.lstm(torch.cat([features, cond], dim=-1), state)
+        return self.output(out), state
+
+    def _step_cells(
+        self, x_cond: torch.Tensor, gate_inputs: Sequence[torch.Tensor], state: LSTMState, plan: NetworkPlan
+    ) -> tuple[torch.Tensor, LSTMState]:
+        layer_input = x_cond if self.features is None else self.features(x_cond, plan.features)
+        hs, cs = [], []
+        for layer, weight in enumerate(plan.input_weights):
+            layer_input, c = fused_lstm_cell(layer_input, state[1][layer], weight, gate_inputs[layer])
+            hs.append(layer_input)
+            cs.append(c)
+        return F.linear(layer_input, *plan.output), (tuple(hs), tuple(cs))
+
+    @torch.no_grad()
+    def recurrent_weights(self) -> RecurrentWeights:
+        lstm = self.lstm
+        layers = range(lstm.num_layers)
+        return RecurrentWeights(
+            cond=_fuse_gates(lstm.weight_ih_l0[:, self.feature_size:]),
+            hidden=torch.stack([_fuse_gates(getattr(lstm, f"weight_hh_l{k}")) for k in layers]),
+            bias=torch.stack(
+                [_fuse_gates(getattr(lstm, f"bias_ih_l{k}") + getattr(lstm, f"bias_hh_l{k}")) for k in layers]
+            )[:, None],
+        )
+
+    @torch.no_grad()
+    def plan(self) -> NetworkPlan:
+        lstm = self.lstm
+        inputs = [lstm.weight_ih_l0[:, : self.feature_size]]
+        inputs += [getattr(lstm, f"weight_ih_l{k}") for k in range(1, lstm.num_layers)]
+        return NetworkPlan(
+            features=None if self.features is None else self.features.dense(),
+            input_weights=tuple(_fuse_gates(w) for w in inputs),
+            output=(self.output.weight, self.output.bias),
+        )
+
+
+@dataclass(frozen=True)
+class LayerPlan:
+    """Inference constants of an ST-GCN layer: dense spatial conv and the causal temporal conv as a
+    block-Toeplitz matrix over (frame, channel) per joint."""
+
+    spatial: tuple[torch.Tensor, torch.Tensor]  # F.linear weight (V*C, V*C_in), bias
+    temporal: tuple[torch.Tensor, torch.Tensor]  # F.linear weight (T*C, T*C), bias (T*C,)
+
+
+class STGCNLayer(nn.Module):
+    """Spatial graph conv -> ReLU -> causal temporal conv over frames -> + residual -> ReLU. No norm layer."""
+
+    def __init__(self, adjacency: Any, in_channels: int, out_channels: int, temporal_kernel: int) -> None:
+        super().__init__()
+        self.spatial = GraphConv(adjacency, in_channels, out_channels)
+        self.temporal = nn.Conv2d(out_channels, out_channels, kernel_size=(temporal_kernel, 1))
+        self.residual = nn.Identity() if in_channels == out_channels else nn.Linear(in_channels, out_channels)
+
+    def forward(self, x: torch.Tensor, plan: LayerPlan | None = None) -> torch.Tensor:
+        """x (N, T, V, C_in) -> (N, T, V, C_out); output frame t sees input frames t - kernel + 1 .. t."""
+        n, t, v, _ = x.shape
+        if plan is None:
+            y = F.relu(self.spatial(x.flatten(0, 1))).unflatten(0, (n, t)).permute(0, 3, 1, 2)  # (N, C, T, V)
+            y = self.temporal(F.pad(y, (0, 0, self.temporal.kernel_size[0] - 1, 0))).permute(0, 2, 3, 1)
+        else:
+            y = F.relu(F.linear(x.reshape(n, t, -1), *plan.spatial)).unflatten(-1, (v, -1))  # (N, T, V, C)
+            y = F.linear(y.transpose(1, 2).flatten(2), *plan.temporal)  # (N, V, T * C)
+            y = y.unflatten(-1, (t, -1)).transpose(1, 2)
+        return F.relu(y + self.residual(x))
+
+    @torch.no_grad()
+    def plan(self, frames: int) -> LayerPlan:
+        weight, bias = self.spatial.dense()
+        kernel = self.temporal.kernel_size[0]
+        taps = self.temporal.weight[..., 0]  # (C_out, C, kernel)
+        c_out, c_in = taps.shape[:2]
+        toeplitz = taps.new_zeros(frames, c_out, frames, c_in)  # [out frame, out channel, in frame, in channel]
+        for out_frame in range(frames):
+            for tap in range(kernel):
+                in_frame = out_frame - (kernel - 1) + tap
+                if in_frame >= 0:
+                    toeplitz[out_frame, :, in_frame, :] = taps[:, :, tap]
+        return LayerPlan(
+            spatial=(weight.T.contiguous(), bias),
+            temporal=(toeplitz.reshape(frames * c_out, frames * c_in), self.temporal.bias.repeat(frames)),
+        )
+
+
+class HistoryEncoder(nn.Module):
+    """ST-GCN over the history frames: ``(N, T_in, V, C_in) -> (N, features)`` (flatten, then linear)."""
+
+    def __init__(
+        self, adjacency: Any, in_channels: int, hidden: int, layers: int, temporal_kernel: int, frames: int,
+        features: int,
+    ) -> None:
+        super().__init__()
+        widths = [in_channels] + [hidden] * layers
+        self.frames = frames
+        self.layers = nn.ModuleList(
+            STGCNLayer(adjacency, widths[i], widths[i + 1], temporal_kernel) for i in range(layers)
+        )
+        self.project = nn.Linear(frames * adjacency.shape[1] * hidden, features)
+
+    def forward(self, x: torch.Tensor, plan: tuple[LayerPlan, ...] | None = None) -> torch.Tensor:
+        for index, layer in enumerate(self.layers):
+            x = layer(x, None if plan is None else plan[index])
+        return self.project(x.flatten(1))
+
+    @torch.no_grad()
+    def plan(self) -> tuple[LayerPlan, ...]:
+        return tuple(layer.plan(self.frames) for layer in self.layers)
+
+
+@dataclass(frozen=True)
+class InferencePlan:
+    """Per-frame constants for fast sampling, valid while the parameters are unchanged (see ``key``)."""
+
+    key: tuple
+    steps: tuple[StepPlan, ...]
+    cond_weight: torch.Tensor  # (D, K * 4H): every step's layer-0 gate weights for the condition
+    hidden_weight: torch.Tensor  # (K * L, H, 4H): every step's and layer's W_hh
+    hidden_bias: torch.Tensor  # (K * L, 1, 4H)
+    encoder: tuple[LayerPlan, ...] | None = field(default=None)
+
+    @classmethod
+    def build(cls, model: "MotionFlow", key: tuple) -> "InferencePlan":
+        recurrent = [step.coupling.network.recurrent_weights() for step in model.steps]
+        return cls(
+            key=key,
+            steps=tuple(step.plan() for step in model.steps),
+            cond_weight=torch.cat([r.cond for r in recurrent], dim=1),
+            hidden_weight=torch.cat([r.hidden for r in recurrent]),
+            hidden_bias=torch.cat([r.bias for r in recurrent]),
+            encoder=None if model.encoder is None else model.encoder.plan(),
+        )
+
+    def gate_inputs(self, cond: torch.Tensor, state: "FlowState") -> list[tuple[torch.Tensor, ...]]:
+        """Everything of the LSTM gates known before the frame's flow runs, for all steps in a few ops.
+
+        cond (B, D), state h (K, L, B, H) -> per step, per layer (B, 4H): biases + W_hh h, plus the
+        condition term on layer 0.
+        """
+        steps, layers, batch, hidden = state.h.shape
+        gates = torch.baddbmm(self.hidden_bias, state.h.reshape(steps * layers, batch, hidden), self.hidden_weight)
+        gates = gates.view(steps, layers, batch, -1)
+        gates[:, 0] += (cond @ self.cond_weight).view(batch, steps, -1).transpose(0, 1)
+        per_layer = gates.flatten(0, 1).unbind(0)
+        return [per_layer[k * layers: (k + 1) * layers] for k in range(steps)]
+
+
+def standard_normal_log_prob(z: torch.Tensor, event_dims: int = 2) -> torch.Tensor:
+    """log N(z; 0, I) in nats, summed over the last ``event_dims`` dimensions (a pose ``(..., V, 3)``: 2)."""
+    return -0.5 * (z.pow(2) + LOG_2PI).sum(dim=tuple(range(-event_dims, 0)))
+
+
+class MotionFlow(nn.Module):
+    """STMG / SMG / MG normalizing flow over single frames with explicit recurrent state.
+
+    Args:
+        config: architecture.
+        parents: skeleton parents in model joint order (-1 for the root).
+        centre: graph centre joint for the spatial-configuration partition.
+    """
+
+    def __init__(self, config: ModelConfig, parents: Sequence[int], centre: int) -> None:
+        super().__init__()
+        if len(parents) != config.num_joints:
+            raise ValueError(f"model config has {config.num_joints} joints but the skeleton has {len(parents)}")
+        self.config = config
+        joints = config.num_joints
+        history_frames = config.history_len + int(config.condition_on_current)
+        controls_size = 3 * (config.history_len + 1)
+        current_size = 4 * joints if config.condition_on_current else 0
+        if config.uses_graph:
+            self.channels, self.columns = 3, joints
+            self.encoder: HistoryEncoder | None = HistoryEncoder(
+                partition_adjacency(parents, centre, config.history_graph_scale, config.graph_normalisation),
+                3 + int(config.mask_aware or config.condition_on_current),
+                config.history_hidden,
+                config.history_layers,
+                config.temporal_kernel,
+                history_frames,
+                config.history_features,
+            )
+            cond_size = config.history_features + controls_size + current_size
+        else:
+            self.channels, self.columns = 3 * joints, 1
+            self.encoder = None
+            history_mask_size = config.history_len * joints if config.mask_aware else 0
+            cond_size = config.history_len * 3 * joints + history_mask_size + controls_size + current_size
+        conditioning_channels = self.channels // 2
+        steps = []
+        for index in range(config.num_steps):
+            features, feature_size = None, conditioning_channels * self.columns
+            if config.uses_graph:
+                scale = config.graph_scales[index]
+                adjacency = partition_adjacency(parents, centre, scale, config.graph_normalisation)
+                features = SpatialFeatures(adjacency, conditioning_channels, config.gcn_hidden)
+                feature_size = joints * config.gcn_hidden
+            network = RecurrentCouplingNetwork(
+                features, feature_size, cond_size, config.lstm_hidden, config.lstm_layers,
+                (self.channels - conditioning_channels) * self.columns,
+            )
+            steps.append(FlowStep(self.channels, self.columns, network, conditioning_channels))
+        self.steps = nn.ModuleList(steps)
+        self.cond_size = cond_size
+        self._plan: InferencePlan | None = None
+        self._plan_modules = [m for m in self.modules() if m._parameters]  # whose parameters key the plan
+
+    # ------------------------------------------------------------------ layout helpers
+    def num_parameters(self) -> int:
+        return sum(p.numel() for p in self.parameters())
+
+    def _to_frames(self, poses: torch.Tensor) -> torch.Tensor:
+        """(..., V, 3) -> flat channel-major flow frames (..., C * columns)."""
+        if self.config.uses_graph:
+            return poses.transpose(-1, -2).flatten(-2)  # xyz channels over joints
+        return poses.flatten(-2)  # 63 channels, joint-major (3 j + axis), one column
+
+    def _from_frames(self, x: torch.Tensor) -> torch.Tensor:
+        if self.config.uses_graph:
+            return x.unflatten(-1, (3, self.config.num_joints)).transpose(-1, -2)
+        return x.unflatten(-1, (self.config.num_joints, 3))
+
+    def initial_state(self, batch_size: int, device: torch.device | str | None = None) -> FlowState:
+        """Zero LSTM state for ``batch_size`` sequences."""
+        reference = next(self.parameters())
+        shape = (self.config.num_steps, self.config.lstm_layers, batch_size, self.config.lstm_hidden)
+        zeros = torch.zeros(shape, dtype=reference.dtype, device=reference.device if device is None else device)
+        return FlowState(zeros, zeros.clone())
+
+    # ------------------------------------------------------------------ condition
+    def condition(
+        self,
+        history: torch.Tensor,
+        history_mask: torch.Tensor | None,
+        controls: torch.Tensor,
+        current: torch.Tensor | None = None,
+        current_mask: torch.Tensor | None = None,
+    ) -> torch.Tensor:
+        """The per-frame condition shared by every flow step.
+
+        history (N, Th, V, 3); history_mask (N, Th, V) or None (all observed); controls (N, Th + 1, 3)
+        for frames t - Th .. t; current (N, V, 3) and current_mask (N, V), used only with
+        ``condition_on_current`` (None: nothing of the current frame observed) -> (N, cond_size).
+        """
+        return self._condition(history, history_mask, controls, current, current_mask, None)
+
+    def _condition(
+        self,
+        history: torch.Tensor,
+        history_mask: torch.Tensor | None,
+        controls: torch.Tensor,
+        current: torch.Tensor | None,
+        current_mask: torch.Tensor | None,
+        plan: InferencePlan | None,
+    ) -> torch.Tensor:
+        config = self.config
+        n, frames, joints = history.shape[:3]
+        if frames != config.history_len or joints != config.num_joints:
+            raise ValueError(
+                f"history must be (N, {config.history_len}, {config.num_joints}, 3), got {tuple(history.shape)}"
+            )
+        if controls.shape[1:] != (config.history_len + 1, 3):
+            raise ValueError(f"controls must be (N, {config.history_len + 1}, 3), got {tuple(controls.shape)}")
+        if history_mask is None:
+            history_mask = torch.ones(history.shape[:3], dtype=torch.bool, device=history.device)
+        masked = torch.where(history_mask[..., None], history, torch.zeros((), dtype=history.dtype, device=history.device))
+        parts: list[torch.Tensor] = []
+        if config.condition_on_current:
+            if current is None or current_mask is None:
+                current = torch.zeros_like(history[:, 0])
+                current_mask = torch.zeros((n, joints), dtype=torch.bool, device=history.device)
+            current_masked = torch.where(current_mask[..., None], current, torch.zeros_like(current))
+            current_flag = current_mask.to(history.dtype)
+        if self.encoder is not None:
+            frames_in = masked
+            if config.mask_aware or config.condition_on_current:
+                flag = history_mask.to(history.dtype) if config.mask_aware else torch.ones_like(masked[..., 0])
+                frames_in = torch.cat([masked, flag[..., None]], dim=-1)
+            if config.condition_on_current:
+                current_in = torch.cat([current_masked, current_flag[..., None]], dim=-1)
+                frames_in = torch.cat([frames_in, current_in[:, None]], dim=1)
+            parts.append(self.encoder(frames_in, None if plan is None else plan.encoder))
+        else:
+            parts.append(masked.flatten(1))
+            if config.mask_aware:
+                parts.append(history_mask.flatten(1).to(history.dtype))
+        parts.append(controls.flatten(1))
+        if config.condition_on_current:
+            parts += [current_masked.flatten(1), current_flag]
+        return torch.cat(parts, dim=-1)
+
+    # ------------------------------------------------------------------ flow passes
+    def _flow_forward(
+        self, x: torch.Tensor, cond: torch.Tensor, state: FlowState, plan: InferencePlan | None
+    ) -> tuple[torch.Tensor, torch.Tensor, FlowState]:
+        """x (B, T, F), cond (B, T, D) -> (z, log-determinant (B, T), state); with a plan one frame
+        without the time axis: x (B, F), cond (B, D) -> log-determinant (B,)."""
+        conds, states = self._per_step(cond, state, plan)
+        logdet = torch.zeros(x.shape[:-1], dtype=x.dtype, device=x.device)
+        new_states = []
+        for index, step in enumerate(self.steps):
+            x, step_logdet, step_state = step(x, conds[index], states[index], None if plan is None else plan.steps[index])
+            logdet = logdet + step_logdet
+            new_states.append(step_state)
+        return x, logdet, FlowState.stack(new_states)
+
+    def _flow_inverse(
+        self, z: torch.Tensor, cond: torch.Tensor, state: FlowState, plan: InferencePlan | None
+    ) -> tuple[torch.Tensor, FlowState]:
+        conds, states = self._per_step(cond, state, plan)
+        new_states = list(states)
+        for index in reversed(range(len(self.steps))):
+            z, new_states[index] = self.steps[index].inverse(
+                z, conds[index], states[index], None if plan is None else plan.steps[index]
+            )
+        return z, FlowState.stack(new_states)
+
+    def _per_step(
+        self, cond: torch.Tensor, state: FlowState, plan: InferencePlan | None
+    ) -> tuple[Sequence[Any], list[LSTMState]]:
+        """What each step's coupling network receives: the condition and the state of its LSTM."""
+        if plan is None:
+            return [cond] * len(self.steps), [state.step(index) for index in range(len(self.steps))]
+        return plan.gate_inputs(cond, state), state.per_layer()
+
+    # ------------------------------------------------------------------ training
+    def log_prob(
+        self,
+        poses: torch.Tensor,
+        controls: torch.Tensor,
+        mask: torch.Tensor | None = None,
+        state: FlowState | None = None,
+        current_mask: torch.Tensor | None = None,
+        current_poses: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, FlowState]:
+        """Teacher-forced log-likelihood of every frame after the first ``history_len``.
+
+        poses (B, T, V, 3), controls (B, T, 3), mask (B, T, V) masks the history frames,
+        current_mask (B, T, V) says which joints of each target frame the condition sees
+        (``condition_on_current`` only), current_poses (B, T, V, 3) the values it sees there (default
+        ``poses``; training passes the clean poses when the targets carry dequantisation noise)
+        -> (logp (B, T - Th) in nats per frame, state after the last frame).
+        All frames are conditioned at once and every coupling LSTM runs over the whole sequence.
+        """
+        th = self.config.history_len
+        batch, length = poses.shape[:2]
+        targets = length - th
+        if targets < 1:
+            raise ValueError(f"log_prob needs more than history_len={th} frames, got {length}")
+        history = poses.unfold(1, th, 1)[:, :targets].movedim(-1, 2)  # (B, T', Th, V, 3)
+        windows = controls.unfold(1, th + 1, 1).movedim(-1, 2)  # (B, T', Th + 1, 3)
+        history_mask = None if mask is None else mask.unfold(1, th, 1)[:, :targets].movedim(-1, 2)
+        current = current_flags = None
+        if self.config.condition_on_current and current_mask is not None:
+            seen = poses if current_poses is None else current_poses
+            current, current_flags = seen[:, th:].flatten(0, 1), current_mask[:, th:].flatten(0, 1)
+        cond = self.condition(
+            history.flatten(0, 1),
+            None if history_mask is None else history_mask.flatten(0, 1),
+            windows.flatten(0, 1),
+            current,
+            current_flags,
+        ).unflatten(0, (batch, targets))
+        state = self.initial_state(batch) if state is None else state
+        z, logdet, state = self._flow_forward(self._to_frames(poses[:, th:]), cond, state, None)
+        return standard_normal_log_prob(z, event_dims=1) + logdet, state
+
+    # ------------------------------------------------------------------ inference
+    def inference_plan(self) -> InferencePlan:
+        """The cached inference plan, rebuilt when any parameter changed (optimiser step, load, move)."""
+        key = tuple(
+            (p.data_ptr(), p._version) for m in self._plan_modules for p in m._parameters.values() if p is not None
+        )
+        if self._plan is None or self._plan.key != key:
+            with torch.no_grad():
+                self._plan = InferencePlan.build(self, key)
+        return self._plan
+
+    @contextlib.contextmanager
+    def _mode(self, fast: bool) -> Iterator[InferencePlan | None]:
+        if not fast:
+            yield None
+            return
+        with torch.inference_mode():
+            yield self.inference_plan()
+
+    def _latent(
+        self, batch: int, temperature: float, generator: torch.Generator | None, reference: torch.Tensor
+    ) -> torch.Tensor:
+        shape = (batch, self.config.num_joints, 3)
+        device = reference.device if generator is None else generator.device
+        z = torch.randn(shape, generator=generator, device=device, dtype=reference.dtype)
+        return z.to(reference.device) * temperature
+
+    def _sample(
+        self, history, history_mask, controls, state, temperature, current, current_mask, generator, z, plan
+    ) -> tuple[torch.Tensor, FlowState]:
+        state = self.initial_state(history.shape[0], history.device) if state is None else state
+        cond = self._condition(history, history_mask, controls, current, current_mask, plan)
+        if z is None:
+            z = self._latent(history.shape[0], temperature, generator, history)
+        if plan is not None:  # the plan takes one frame without a time axis
+            x, state = self._flow_inverse(self._to_frames(z), cond, state, plan)
+            return self._from_frames(x), state
+        x, state = self._flow_inverse(self._to_frames(z)[:, None], cond[:, None], state, plan)
+        return self._from_frames(x[:, 0]), state
+
+    def _encode(
+        self, pose, history, history_mask, controls, state, current, current_mask, plan
+    ) -> tuple[torch.Tensor, torch.Tensor, FlowState]:
+        state = self.initial_state(history.shape[0], history.device) if state is None else state
+        cond = self._condition(history, history_mask, controls, current, current_mask, plan)
+        if plan is not None:  # the plan takes one frame without a time axis
+            z, logdet, state = self._flow_forward(self._to_frames(pose), cond, state, plan)
+            return self._from_frames(z), logdet, state
+        z, logdet, state = self._flow_forward(self._to_frames(pose)[:, None], cond[:, None], state, plan)
+        return self._from_frames(z[:, 0]), logdet[:, 0], state
+
+    def sample_step(
+        self,
+        history: torch.Tensor,
+        history_mask: torch.Tensor | None,
+        controls: torch.Tensor,
+        state: FlowState | None = None,
+        temperature: float = 1.0,
+        current: torch.Tensor | None = None,
+        current_mask: torch.Tensor | None = None,
+        generator: torch.Generator | None = None,
+        z: torch.Tensor | None = None,
+        *,
+        fast: bool = True,
+    ) -> tuple[torch.Tensor, FlowState]:
+        """Sample one frame: history (B, Th, V, 3), controls (B, Th + 1, 3) -> (pose (B, V, 3), state).
+
+        The latent is ``z ~ N(0, temperature^2 I)`` drawn with ``generator``, or ``z (B, V, 3)`` as given
+        (then ``temperature`` is not applied). ``fast`` runs the inference plan under inference mode.
+        """
+        with self._mode(fast) as plan:
+            return self._sample(
+                history, history_mask, controls, state, temperature, current, current_mask, generator, z, plan
+            )
+
+    def encode_step(
+        self,
+        pose: torch.Tensor,
+        history: torch.Tensor,
+        history_mask: torch.Tensor | None,
+        controls: torch.Tensor,
+        state: FlowState | None = None,
+        current: torch.Tensor | None = None,
+        current_mask: torch.Tensor | None = None,
+        *,
+        fast: bool = True,
+    ) -> tuple[torch.Tensor, torch.Tensor, FlowState]:
+        """Forward direction for one known frame: pose (B, V, 3) -> (z (B, V, 3), log-determinant (B,), state).
+
+        Advances the state exactly as sampling ``pose`` would, so it warms the state on known frames;
+        ``standard_normal_log_prob(z) + logdet`` is the frame's log-likelihood.
+        """
+        with self._mode(fast) as plan:
+            return self._encode(pose, history, history_mask, controls, state, current, current_mask, plan)
+
+    def generate(
+        self,
+        seed_poses: torch.Tensor,
+        seed_mask: torch.Tensor | None,
+        controls: torch.Tensor,
+        temperature: float = 1.0,
+        generator: torch.Generator | None = None,
+        state: FlowState | None = None,
+        *,
+        fast: bool = True,
+    ) -> torch.Tensor:
+        """Autoregressive generation: seed (B, Th, V, 3), controls (B, Th + N, 3) -> poses (B, N, V, 3).
+
+        Every sample is fed back as a fully observed history frame; ``state`` defaults to zeros.
+        """
+        th = self.config.history_len
+        horizon = controls.shape[1] - th
+        if seed_poses.shape[1] != th or horizon < 0:
+            raise ValueError(f"generate needs a {th}-frame seed and {th} + N controls, got "
+                             f"{seed_poses.shape[1]} and {controls.shape[1]}")
+        with self._mode(fast) as plan:
+            history = seed_poses
+            mask = torch.ones(seed_poses.shape[:3], dtype=torch.bool, device=seed_poses.device)
+            mask = mask if seed_mask is None else seed_mask
+            observed = torch.ones_like(mask[:, :1])
+            frames = []
+            for n in range(horizon):
+                pose, state = self._sample(
+                    history, mask, controls[:, n: n + th + 1], state, temperature, None, None, generator, None, plan
+                )
+                frames.append(pose)
+                history = torch.cat([history[:, 1:], pose[:, None]], dim=1)
+                mask = torch.cat([mask[:, 1:], observed], dim=1)
+            if not frames:
+                return seed_poses.new_zeros((seed_poses.shape[0], 0, *seed_poses.shape[2:]))
+            return torch.stack(frames, dim=1)
+
+    def reconstruct_history(
+        self,
+        history: torch.Tensor,
+        history_mask: torch.Tensor,
+        controls: torch.Tensor,
+        reversed_controls: torch.Tensor,
+        temperature: float = 1.0,
+        generator: torch.Generator | None = None,
+        *,
+        fast: bool = True,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The paper's time-reversal reconstruction of the missing markers of a history.
+
+        history (B, Th, V, 3) with history_mask (B, Th, V); controls (B, Th + N, 3) for the history and
+        N >= Th future frames; reversed_controls (B, Th + N, 3): the controls of the time-reversed
+        sequence (reversed frame k = forward frame Th + N - 1 - k), computed by the caller from the root path.
+
+        1. generate the N future frames forward from the masked history;
+        2. reverse them in time, encode the reversed frames after the first Th to warm a fresh state;
+        3. sample the Th reversed-past frames (with ``condition_on_current`` conditioned on each frame's
+           observed markers);
+        4. keep observed markers, fill the missing ones from the backward samples.
+
+        Returns (reconstructed history (B, Th, V, 3), generated future (B, N, V, 3)).
+        """
+        th = self.config.history_len
+        horizon = controls.shape[1] - th
+        if horizon < th:
+            raise ValueError(f"reconstruction needs N >= history_len={th} future controls, got N={horizon}")
+        if reversed_controls.shape != controls.shape:
+            raise ValueError(f"reversed_controls {tuple(reversed_controls.shape)} != controls {tuple(controls.shape)}")
+        generated = self.generate(history, history_mask, controls, temperature, generator, fast=fast)
+        with self._mode(fast) as plan:
+            backward = generated.flip(1)
+            observed = torch.ones(backward.shape[:3], dtype=torch.bool, device=backward.device)
+            state = None
+            for k in range(th, horizon):
+                _, _, state = self._encode(
+                    backward[:, k], backward[:, k - th: k], observed[:, k - th: k],
+                    reversed_controls[:, k - th: k + 1], state, None, None, plan,
+                )
+            window = backward[:, horizon - th:]
+            window_mask = observed[:, :th]
+            past = []
+            for j in range(th):
+                k = horizon + j
+                frame = th - 1 - j  # forward index of the history frame sampled now
+                pose, state = self._sample(
+                    window, window_mask, reversed_controls[:, k - th: k + 1], state, temperature,
+                    history[:, frame], history_mask[:, frame], generator, None, plan,
+                )
+                past.append(pose)
+                window = torch.cat([window[:, 1:], pose[:, None]], dim=1)
+            filled = torch.stack(past[::-1], dim=1)
+            return torch.where(history_mask[..., None], history, filled), generated

@@ -1,0 +1,79 @@
+"""The benchmark CLI (graph_motion_glow_ros/bench.py): the sampling part on a tiny preset, the tick
+part for a few seconds against the installed completer node."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import yaml
+from ros_helpers import RosTool
+
+from graph_motion_glow_ros import bench
+
+TINY_PRESET = {
+    "common": {
+        "num_steps": 2, "lstm_hidden": 8, "graph_scales": [1, 2], "gcn_hidden": 2, "history_len": 3,
+        "history_hidden": 4, "history_layers": 1, "history_features": 4, "temporal_kernel": 3,
+    },
+    "variants": {"stmg": {}, "smg": {}, "mg": {}},
+}
+
+
+def test_sampling_part_writes_one_row_per_variant_and_batch(tmp_path: Path, capsys) -> None:
+    preset = tmp_path / "tiny.yaml"
+    preset.write_text(yaml.safe_dump(TINY_PRESET))
+    out = tmp_path / "results" / "bench.json"
+    code = bench.main(["--only", "sampling", "--json", str(out), "--repeats", "3", "--presets", str(preset),
+                       "--batches", "1", "2", "--threads", "1"])
+    assert code == 0
+    results = json.loads(out.read_text())
+    assert set(results) == {"sampling"}
+    rows = results["sampling"]
+    assert [(r["variant"], r["batch"]) for r in rows] == [(v, b) for v in ("stmg", "smg", "mg") for b in (1, 2)]
+    for row in rows:
+        assert row["preset"] == "tiny"
+        assert row["ms_per_frame"] > 0 and row["eager_ms_per_frame"] > 0
+        assert isinstance(row["params"], int) and row["params"] > 0
+    assert rows[0]["params"] == rows[1]["params"]  # same model at both batch sizes
+    table = capsys.readouterr().out
+    assert "eager_ms_per_frame" in table and "tiny" in table
+
+
+def test_every_registered_part_has_a_table_layout() -> None:
+    for name, part in bench.PARTS.items():
+        assert callable(part.run) and part.columns and part.description, name
+
+
+def test_bad_repeats_is_an_error(capsys) -> None:
+    assert bench.main(["--repeats", "0"]) == 2
+    assert "--repeats" in capsys.readouterr().err
+
+
+TICK_KEYS = {"p50_ms", "p99_ms", "max_ms", "skipped", "ticks", "rss_mb", "cpu_percent", "inference_p99_ms", "model"}
+
+
+def test_tick_part_times_the_installed_completer_node(tmp_path: Path, ros_env: dict[str, str]) -> None:
+    out = tmp_path / "tick.json"
+    args = ["--only", "tick", "--json", str(out), "--duration", "4", "--warmup", "1", "--threads", "1",
+            "--domain-id", ros_env["ROS_DOMAIN_ID"]]
+    with RosTool("bench", args, ros_env, installed=True) as tool:
+        assert tool.wait(120.0) == 0, tool.stderr()
+    tick = json.loads(out.read_text())["tick"]  # one object, not a list of rows
+    assert TICK_KEYS <= set(tick)
+    assert tick["model_source"] in ("bundled", "untrained")  # no --checkpoint
+    if tick["model_source"] == "untrained":
+        assert tick["model_id"].startswith("stmg-realtime") and "untrained" in tick["model"]
+    assert tick["node_command"].split()[0].endswith("lib/graph_motion_glow_ros/completer")  # what ros2 run starts
+    assert 0 < tick["p50_ms"] <= tick["p99_ms"] <= tick["max_ms"] < 1000
+    assert tick["ticks"] + tick["skipped"] >= 0.7 * 4 * 20
+    assert tick["extrapolated"] <= 0.1 * tick["ticks"]  # at 200 Hz nearly every tick has a new frame
+    assert 0 < tick["cpu_percent"] < 250 and 50 < tick["rss_mb"] < 4000
+    assert 0 < tick["inference_mean_ms"] <= tick["inference_p99_ms"] <= tick["inference_max_ms"]
+    assert tick["input_rate_hz"] > 100
+    assert "p99_ms" in tool.stderr()  # the printed table
+
+
+def test_bad_tick_duration_is_an_error(capsys) -> None:
+    assert bench.main(["--only", "tick", "--duration", "0"]) == 2
+    assert "--duration" in capsys.readouterr().err

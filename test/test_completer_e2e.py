@@ -1,0 +1,378 @@
+"""End to end with real ROS: the installed ``completer`` with a real (tiny, untrained) STMG checkpoint,
+fed by the installed ``replay`` of a real clip or by a test publisher, recorded by ``record``.
+
+Every process runs in a private ROS domain on localhost. The completer gets ``OMP_NUM_THREADS=1``:
+its ticks are a few small matrix products per flow step, and on a busy 2-core machine torch's
+default two spinning intra-op threads make them several times slower (bench ``tick`` measures both).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseArray, Twist
+from model_fixtures import bandai_clip_path, fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
+from rclpy.node import Node
+from rclpy.time import Time
+from ros_helpers import RELIABLE, Collector, RosTool, in_process_ros, stamp_ns, wait_for
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Header
+from test_record import read_bag
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+
+from graph_motion_glow_ros.core.representation import Clip, to_world
+from graph_motion_glow_ros.core.skeleton import Skeleton
+from graph_motion_glow_ros.ros import conversions
+from graph_motion_glow_ros.ros.replay_node import interpolate
+
+CLIP = bandai_clip_path("dataset-2_walk_active_001")
+REPLAY_S = 4.0
+COMPLETER_ENV = {"OMP_NUM_THREADS": "1"}
+OUTPUTS = {
+    "pose": (PoseArray, "/completer/completed_pose"),
+    "cloud": (PointCloud2, "/completer/completed_cloud"),
+    "samples": (PointCloud2, "/completer/future/samples"),
+    "mean": (MultiDOFJointTrajectory, "/completer/future/mean"),
+    "diagnostics": (DiagnosticArray, "/diagnostics"),
+}
+DIAGNOSTIC_KEYS = {
+    "input_rate_hz", "tick_rate_hz", "inference_ms_mean", "inference_ms_max", "observed_fraction", "num_futures",
+    "cmd_vel_age_s", "predicted_only", "model_id", "skipped_ticks", "degraded_ticks", "resets", "out_of_order",
+    "unstamped", "non_finite", "out_of_range", "wrong_length", "unknown_id", "duplicate_id", "cmd_vel_invalid",
+    "non_finite_output", "tick_errors",
+}
+# An untrained flow (ActNorm-initialised, zero-initialised couplings) samples roughly the training
+# spread around the mean root-local pose, so a filled hand lands somewhere near where hands are, not
+# on the right joint. No joint of a walking person is more than ~1 m from the hips (arm + torso): 1.5 m
+# leaves room for that spread and still fails a wrong root frame (the walker covers metres in world).
+FILLED_BOUND_FROM_HIPS_M = 1.5
+
+
+def completer_args(model: Path, **parameters: object) -> list[str]:
+    args = ["--ros-args", "-p", f"model_path:={model}"]
+    for name, value in parameters.items():
+        args += ["-p", f"{name}:={value}"]
+    return args
+
+
+def status_values(msg: DiagnosticArray) -> dict[str, str]:
+    return {kv.key: kv.value for kv in msg.status[0].values}
+
+
+def positions(msg: PoseArray) -> np.ndarray:
+    return np.array([(p.position.x, p.position.y, p.position.z) for p in msg.poses])
+
+
+def assert_finite_outputs(outputs: dict[str, list]) -> None:
+    for pose in outputs["pose"]:
+        assert len(pose.poses) == 21 and np.isfinite(positions(pose)).all()
+    for name in ("cloud", "samples"):
+        for cloud in outputs[name]:
+            assert np.isfinite(conversions.cloud_to_numpy(cloud)[["x", "y", "z"]].tolist()).all(), name
+    for mean in outputs["mean"]:
+        points = [(t.translation.x, t.translation.y, t.translation.z) for p in mean.points for t in p.transforms]
+        assert np.isfinite(points).all()
+
+
+# --------------------------------------------------------------------- replayed clip, recorded
+
+
+@dataclass
+class ReplayedRun:
+    """Everything one replay of a real clip through the completer produced."""
+
+    truth: dict[str, np.ndarray]  # replay --ground-truth
+    outputs: dict[str, list]  # OUTPUTS name -> messages in arrival order
+    bag: list[tuple[int, PoseArray]]  # record's ~/completed_pose (receive time, message)
+    log: str  # the completer's output
+
+    def during_replay(self) -> list[PoseArray]:
+        """Completed poses of ticks while markers were arriving."""
+        last = int(self.truth["sample_stamps_ns"][-1])
+        return [p for p in self.outputs["pose"] if stamp_ns(p.header) <= last]
+
+
+@pytest.fixture(scope="module")
+def replayed(tmp_path_factory: pytest.TempPathFactory, tiny_checkpoint: Path) -> ReplayedRun:
+    """``replay`` (200 Hz, right arm occluded) -> ``completer`` (defaults: 16 candidates, 8 x 20 futures)
+    -> the test's subscribers and ``record``."""
+    if not CLIP.is_file():
+        pytest.skip(f"shared mocap clip {CLIP} not found")
+    tmp = tmp_path_factory.mktemp("e2e")
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_LOG_DIR=str(tmp / "ros_log"),
+               RMW_IMPLEMENTATION=os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"),
+               ROS_DOMAIN_ID=str(1 + (os.getpid() + hash(str(tmp))) % 100))
+    truth_file, bag_dir = tmp / "truth.npz", tmp / "bag"
+    replay_args = ["--clip", str(CLIP), "--rate", "200", "--occlusion", "RA", "--duration", str(REPLAY_S),
+                   "--ground-truth", str(truth_file), "--wait-for-subscribers", "1"]
+    record_args = ["--output", str(bag_dir), "--topics", OUTPUTS["pose"][1]]
+    completer = RosTool("completer", completer_args(tiny_checkpoint), {**env, **COMPLETER_ENV}, installed=True)
+    with pytest.MonkeyPatch.context() as monkeypatch, in_process_ros(env, monkeypatch) as node, \
+            completer as node_tool, RosTool("record", record_args, env, installed=True) as record_tool:
+        collectors = {name: Collector(node, *spec) for name, spec in OUTPUTS.items()}
+        wait_for(lambda: len(node.get_subscriptions_info_by_topic(OUTPUTS["pose"][1])) >= 2, 30.0,
+                 "the test's and record's subscriptions to the completed pose")
+        with RosTool("replay", replay_args, env, installed=True) as replay_tool:
+            assert replay_tool.wait(30.0) == 0, replay_tool.stderr()
+        count = len(collectors["diagnostics"].snapshot())
+        wait_for(lambda: len(collectors["diagnostics"].snapshot()) > count, 3.0, "diagnostics after the replay")
+        assert node_tool.process.poll() is None, node_tool.stderr()
+        assert node_tool.stop() == 0, node_tool.stderr()
+        time.sleep(0.3)  # the last messages in flight reach the test and record
+        assert record_tool.stop() == 0, record_tool.stderr()
+        outputs = {name: collector.snapshot() for name, collector in collectors.items()}
+    truth = dict(np.load(truth_file))
+    bag = read_bag(bag_dir)[OUTPUTS["pose"][1]]
+    return ReplayedRun(truth, outputs, bag, node_tool.stderr())
+
+
+def sample_index(run: ReplayedRun, stamp: int) -> int:
+    """The published sample a completion stamped ``stamp`` completes (the newest at or before it)."""
+    return int(np.searchsorted(run.truth["sample_stamps_ns"], stamp, side="right")) - 1
+
+
+def test_completed_poses_have_21_finite_joints_and_input_stamps(replayed: ReplayedRun) -> None:
+    poses = replayed.during_replay()
+    skipped = int(status_values(replayed.outputs["diagnostics"][-1])["skipped_ticks"])
+    assert len(poses) + skipped >= 0.8 * REPLAY_S * 20, replayed.log  # every timer tick completes or is counted
+    assert_finite_outputs(replayed.outputs)
+    for pose in replayed.outputs["pose"]:
+        assert pose.header.frame_id == "world"
+        assert all((q.orientation.x, q.orientation.y, q.orientation.z, q.orientation.w) == (0, 0, 0, 1)
+                   for q in pose.poses)
+    stamps = [stamp_ns(p.header) for p in replayed.outputs["pose"]]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
+    inputs = set(replayed.truth["sample_stamps_ns"].tolist())
+    assert [s for s in (stamp_ns(p.header) for p in poses) if s not in inputs] == []
+    for name in ("cloud", "samples", "mean"):  # every output of a tick carries the stamp of its pose
+        topic_stamps = [stamp_ns(m.header) for m in replayed.outputs[name]]
+        assert topic_stamps == stamps[: len(topic_stamps)] and len(topic_stamps) >= len(stamps) - 1, name
+
+
+def test_observed_joints_pass_through_and_filled_joints_stay_on_the_body(replayed: ReplayedRun) -> None:
+    truth = replayed.truth
+    clouds = {stamp_ns(c.header): conversions.cloud_to_numpy(c)[0] for c in replayed.outputs["cloud"]}
+    occluded = list(Skeleton.load().missing_sets["RA"])
+    checked = 0
+    for pose in replayed.during_replay():
+        stamp = stamp_ns(pose.header)
+        frame = truth["sample_frames"][sample_index(replayed, stamp)]
+        if np.ceil(frame) >= len(truth["frames"]):
+            continue  # the ground truth ends at the last sample's frame: its successor is not stored
+        published = interpolate(truth["joints"], np.array([frame]))[0]  # what replay sent at that stamp
+        mask = truth["masks"][int(np.floor(frame + 0.5))]
+        cloud = clouds[stamp]
+        completed = positions(pose)
+        assert np.array_equal(cloud["observed"].astype(bool), mask)
+        assert not mask[occluded].any() and mask.sum() == 21 - len(occluded)
+        assert np.abs(completed[mask] - published[mask]).max() < 1e-3
+        assert (cloud["uncertainty"][mask] == 0).all() and (cloud["uncertainty"][~mask] >= 0).all()
+        distance_from_hips = np.linalg.norm(completed[~mask] - published[0], axis=1)
+        assert distance_from_hips.max() < FILLED_BOUND_FROM_HIPS_M, (stamp, distance_from_hips)
+        checked += 1
+    assert checked >= 0.8 * REPLAY_S * 20
+
+
+def test_futures_are_8_samples_of_20_frames_and_a_20_point_mean(replayed: ReplayedRun) -> None:
+    joints = Skeleton.load().joints
+    degraded = int(status_values(replayed.outputs["diagnostics"][-1])["degraded_ticks"])
+    samples = replayed.outputs["samples"]
+    assert (samples[0].height, samples[0].width) == (8, 20 * 21)  # the first tick always computes all K
+    for cloud in samples:
+        assert cloud.width == 20 * 21 and (cloud.height == 8 if degraded == 0 else cloud.height <= 8)
+        points = conversions.cloud_to_numpy(cloud)
+        assert (points["sample"] == np.arange(cloud.height)[:, None]).all()
+        assert (points["step"] == np.repeat(np.arange(20), 21)[None]).all()
+        assert (points["joint"] == np.tile(np.arange(21), 20)[None]).all()
+    for mean in replayed.outputs["mean"]:
+        assert list(mean.joint_names) == list(joints) and len(mean.points) == 20
+        assert all(len(p.transforms) == 21 for p in mean.points)
+        assert [p.time_from_start.sec * 10**9 + p.time_from_start.nanosec for p in mean.points] == [
+            (h + 1) * 50_000_000 for h in range(20)]
+
+
+def test_diagnostics_report_every_counter_and_no_problem(replayed: ReplayedRun) -> None:
+    messages = replayed.outputs["diagnostics"]
+    assert messages
+    for msg in messages:
+        assert len(msg.status) == 1 and set(status_values(msg)) == DIAGNOSTIC_KEYS
+        assert msg.status[0].name == "completer" and msg.status[0].hardware_id.startswith("stmg-tiny")
+    last = status_values(messages[-1])
+    assert last["model_id"].startswith("stmg-tiny")
+    for counter in ("tick_errors", "non_finite_output", "resets", "out_of_order", "non_finite", "out_of_range",
+                    "wrong_length", "cmd_vel_invalid", "unstamped"):
+        assert int(last[counter]) == 0, (counter, last, replayed.log)
+    during = [status_values(m) for m in messages if float(status_values(m)["input_rate_hz"]) > 0]
+    assert max(float(v["input_rate_hz"]) for v in during) > 150  # 200 Hz markers
+    assert max(float(v["tick_rate_hz"]) for v in during) > 10  # 20 Hz less skipped ticks
+    assert any(float(v["cmd_vel_age_s"]) < 0.5 for v in during)  # replay's cmd_vel arrives
+    assert any(abs(float(v["observed_fraction"]) - 18 / 21) < 1e-3 for v in during)  # all but the right arm
+    assert all(m.status[0].level != DiagnosticStatus.ERROR for m in messages)
+
+
+def test_no_tick_skipped(replayed: ReplayedRun) -> None:
+    """A tick is skipped only when the previous one overran the period, and every tick that overran
+    0.8 of it was counted as degraded: with no degraded tick there must be no skipped one."""
+    last = status_values(replayed.outputs["diagnostics"][-1])
+    if int(last["degraded_ticks"]) > 0:
+        worst = max(float(status_values(m)["inference_ms_max"]) for m in replayed.outputs["diagnostics"])
+        pytest.skip(f"ticks overran 0.8 of the period on this machine (inference up to {worst:.0f} ms, CPU shared "
+                    f"with other work): {last['degraded_ticks']} degraded, {last['skipped_ticks']} skipped")
+    assert int(last["skipped_ticks"]) == 0, replayed.log
+
+
+def test_record_bag_holds_every_completed_pose(replayed: ReplayedRun) -> None:
+    received = replayed.outputs["pose"]
+    in_bag = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec: m for _, m in replayed.bag}
+    assert len(replayed.bag) == len(in_bag) == len(received)  # the node published each tick once
+    for pose in received:
+        stored = in_bag[stamp_ns(pose.header)]
+        assert np.array_equal([(p.position.x, p.position.y, p.position.z) for p in stored.poses], positions(pose))
+
+
+# ---------------------------------------------------------------------------------- bad input
+
+
+def pose_array(header: Header, joints: np.ndarray) -> PoseArray:
+    """A PoseArray of (N, 3) positions as given: any length, NaN or inf kept."""
+    msg = PoseArray(header=header)
+    msg.poses = conversions.joints_to_pose_array(header, np.zeros((len(joints), 3))).poses
+    for pose, (x, y, z) in zip(msg.poses, np.asarray(joints, dtype=float).tolist()):
+        pose.position.x, pose.position.y, pose.position.z = x, y, z
+    return msg
+
+
+class MarkerSource:
+    """Publishes a walking clip's world frames as 100 Hz markers with controllable stamps."""
+
+    def __init__(self, node: Node, world: np.ndarray) -> None:
+        self.node, self.world = node, world
+        self.markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
+        self.commands = node.create_publisher(Twist, "/cmd_vel", RELIABLE)
+        self.offset_ns = 0  # added to the node clock: a source whose stamps jumped
+        self.sent: list[tuple[int, np.ndarray]] = []  # (stamp, joints) of every valid frame
+        self.frame = 0
+
+    def stamp(self, delta_ns: int = 0) -> int:
+        return self.node.get_clock().now().nanoseconds + self.offset_ns + delta_ns
+
+    def send(self, joints: np.ndarray, stamp: int | None = None) -> None:
+        header = Header(frame_id="mocap")
+        header.stamp = Time(nanoseconds=self.stamp() if stamp is None else stamp).to_msg()
+        self.markers.publish(pose_array(header, joints))
+
+    def valid(self, seconds: float) -> None:
+        for _ in range(int(seconds * 100)):
+            joints = self.world[(self.frame // 5) % len(self.world)]  # 20 fps clip at 100 Hz
+            stamp = self.stamp()
+            self.send(joints, stamp)
+            self.sent.append((stamp, joints))
+            self.frame += 1
+            time.sleep(0.01)
+
+    def command(self, forward: float, left: float, yaw: float) -> None:
+        twist = Twist()
+        twist.linear.x, twist.linear.y, twist.angular.z = forward, left, yaw
+        self.commands.publish(twist)
+
+
+def test_bad_input_never_crashes_or_publishes_nan_and_markers_lost_then_back(
+    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, tiny_checkpoint: Path, fixture_clips: list[Clip]
+) -> None:
+    parameters = {"input_qos": "reliable", "num_candidates": 8, "num_futures": 2, "horizon": 5, "lost_after_s": 0.5}
+    args = completer_args(tiny_checkpoint, **parameters)
+    with in_process_ros(ros_env, monkeypatch) as node, \
+            RosTool("completer", args, {**ros_env, **COMPLETER_ENV}, installed=True) as tool:
+        collectors = {name: Collector(node, *spec) for name, spec in OUTPUTS.items()}
+        source = MarkerSource(node, to_world(fixture_clips[0]))
+        wait_for(lambda: source.markers.get_subscription_count() > 0 and source.commands.get_subscription_count() > 0,
+                 30.0, "the completer's subscriptions")
+        source.valid(0.5)
+        good = source.world[0]
+        source.send(np.where(np.arange(21)[:, None] == 3, [np.nan, 0.0, 1.0], good))  # partly NaN: non_finite
+        source.send(np.where(np.arange(21)[:, None] == 4, np.inf, good))  # non_finite
+        source.send(np.where(np.arange(21)[:, None] == 5, 1e12, good))  # out_of_range
+        source.send(np.full((21, 3), np.nan))  # every marker missing (the convention, not a problem)
+        source.send(good[:15])  # wrong_length
+        source.send(np.concatenate([good, good[:9]]))  # wrong_length
+        source.command(float("nan"), 0.0, 0.0)  # cmd_vel_invalid
+        source.command(0.0, 0.0, float("inf"))  # cmd_vel_invalid
+        source.valid(0.3)
+        source.send(good, source.stamp(-200_000_000))  # 0.2 s older than the newest: out_of_order
+        source.valid(0.3)
+        source.offset_ns = 30_000_000_000  # the source's stamps jump 30 s ahead: resets
+        source.valid(0.5)
+        lost_at = node.get_clock().now().nanoseconds
+        time.sleep(2.5)  # no markers at all
+        back_at = node.get_clock().now().nanoseconds
+        source.valid(1.5)
+        end_at = node.get_clock().now().nanoseconds
+        count = len(collectors["diagnostics"].snapshot())
+        wait_for(lambda: len(collectors["diagnostics"].snapshot()) > count + 1, 4.0, "diagnostics after the return")
+        assert tool.process.poll() is None, tool.stderr()
+        outputs = {name: collector.snapshot() for name, collector in collectors.items()}
+        assert tool.stop() == 0, tool.stderr()
+
+    assert_finite_outputs(outputs)
+    last = status_values(outputs["diagnostics"][-1])
+    assert int(last["non_finite"]) == 2 and int(last["out_of_range"]) == 1 and int(last["wrong_length"]) == 2
+    assert int(last["cmd_vel_invalid"]) == 2 and int(last["out_of_order"]) == 1 and int(last["resets"]) == 1
+    assert int(last["tick_errors"]) == 0 and int(last["non_finite_output"]) == 0
+    during = {phase: [status_values(m) for m in outputs["diagnostics"] if start < stamp_ns(m.header) < end]
+              for phase, (start, end) in {"lost": (lost_at, back_at), "back": (back_at + 200_000_000, end_at)}.items()}
+    assert any(v["predicted_only"] == "True" for v in during["lost"])
+    assert during["back"] and all(v["predicted_only"] == "False" for v in during["back"])
+    assert any(m.status[0].level == DiagnosticStatus.WARN for m in outputs["diagnostics"])
+
+    # while lost: pure predictions at 20 Hz, stamps extrapolated past the last frame, nothing observed
+    lost_from, back_from = lost_at + source.offset_ns, back_at + source.offset_ns  # in the source's stamps
+    clouds = {stamp_ns(c.header): conversions.cloud_to_numpy(c)[0] for c in outputs["cloud"]}
+    silent = [s for s in clouds if lost_from + 600_000_000 < s < back_from]
+    assert len(silent) >= 25
+    assert all(not clouds[s]["observed"].any() for s in silent)
+    # back: completions of the new frames, observed joints passed through again
+    sent = dict(source.sent)
+    resumed = [p for p in outputs["pose"] if stamp_ns(p.header) > back_from and stamp_ns(p.header) in sent]
+    assert len(resumed) >= 10
+    for pose in resumed:
+        assert np.abs(positions(pose) - sent[stamp_ns(pose.header)]).max() < 1e-3
+        assert clouds[stamp_ns(pose.header)]["observed"].all()
+
+
+# ------------------------------------------------------------------------------ bad model files
+
+
+def corrupt(path: Path, payload: dict) -> str:
+    path.write_bytes(b"PK\x03\x04 truncated checkpoint")
+    return "not a readable checkpoint"
+
+
+def wrong_num_joints(path: Path, payload: dict) -> str:
+    torch.save({**payload, "model_config": {**payload["model_config"], "num_joints": 20}}, path)
+    return "incompatible checkpoint (model config has 20 joints"
+
+
+def wrong_format(path: Path, payload: dict) -> str:
+    torch.save({**payload, "format": "some.other.format"}, path)
+    return "not a graph_motion_glow_ros checkpoint"
+
+
+@pytest.mark.parametrize("damage", [corrupt, wrong_num_joints, wrong_format], ids=lambda f: f.__name__)
+def test_completer_refuses_a_bad_model_file_with_one_line(
+    tmp_path: Path, ros_env: dict[str, str], tiny_checkpoint: Path, damage
+) -> None:
+    model = tmp_path / "model.pt"
+    problem = damage(model, torch.load(tiny_checkpoint, weights_only=False))
+    with RosTool("completer", completer_args(model), ros_env, installed=True) as tool:
+        code = tool.wait(60.0)
+    lines = [line for line in tool.stderr().splitlines() if line.strip()]
+    assert code == 1
+    assert len(lines) == 1 and "Traceback" not in lines[0], lines
+    assert lines[0].startswith(f"completer: error: {model}: ") and problem in lines[0], lines

@@ -1,0 +1,296 @@
+"""Streaming completion (core/completion.py) and its offline runs (core/stream_eval.py), ROS-free,
+with the tiny untrained STMG checkpoint of ``model_fixtures`` and real clips."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from model_fixtures import fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
+
+from graph_motion_glow_ros.core import completion
+from graph_motion_glow_ros.core.baselines import RidgeCompletion
+from graph_motion_glow_ros.core.completion import (
+    CompletionConfig,
+    StreamingCompleter,
+    TickResult,
+    align_ground_plane,
+)
+from graph_motion_glow_ros.core.representation import (
+    Clip,
+    RootFrameEstimator,
+    integrate_controls,
+    local_to_world,
+    to_world,
+)
+from graph_motion_glow_ros.core.skeleton import Skeleton
+from graph_motion_glow_ros.core.stream_eval import (
+    ConstantVelocityFiller,
+    HoldLastFiller,
+    LinearFiller,
+    evaluate_streams,
+    pooled_metrics,
+    stream_clip,
+)
+
+SKELETON = Skeleton.load()
+RA = list(SKELETON.missing_sets["RA"])
+HIPS = SKELETON.hips
+
+
+@pytest.fixture()
+def completer(tiny_checkpoint: Path) -> StreamingCompleter:
+    config = CompletionConfig(num_candidates=8, num_futures=3, horizon=4, lost_after_s=0.25)
+    return StreamingCompleter.from_checkpoint(tiny_checkpoint, config, device="cpu")
+
+
+@pytest.fixture(scope="module")
+def walk(fixture_clips: list[Clip]) -> tuple[Clip, np.ndarray]:
+    """The walking clip and its world joints (T, V, 3)."""
+    return fixture_clips[0], to_world(fixture_clips[0])
+
+
+def observe(world: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """World joints with the unobserved ones NaN."""
+    return np.where(mask[:, None], world, np.nan)
+
+
+def assert_finite(result: TickResult) -> None:
+    for name in ("completed", "uncertainty", "futures", "future_mean", "estimated_control", "root"):
+        assert np.isfinite(getattr(result, name)).all(), name
+
+
+# ----------------------------------------------------------------------------- one tick
+
+
+def test_observed_joints_pass_through_exactly_and_nothing_is_nan(
+    completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]
+) -> None:
+    _, world = walk
+    rng = np.random.default_rng(0)
+    for t in range(30):
+        mask = rng.random(21) > 0.3
+        mask[RA] = False
+        mask[HIPS] = t % 2 == 0  # hips missing now and then: the aligned root frame
+        result = completer.tick(observe(world[t], mask), mask)
+        assert_finite(result)
+        assert np.array_equal(result.observed, mask)
+        assert np.abs(result.completed[mask] - world[t][mask]).max() < 1e-9
+        assert (result.uncertainty[mask] == 0).all() and (result.uncertainty >= 0).all()
+        assert np.allclose(local_to_world(result.local, result.root), result.completed)
+
+
+def test_observed_joints_pass_through_before_any_facing_is_seen(
+    completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]
+) -> None:
+    _, world = walk
+    mask = np.zeros(21, dtype=bool)
+    mask[[HIPS, 9, 10, 12]] = True  # spine and head: no left/right pair, so no facing direction
+    first = completer.tick(observe(world[0], mask), mask)
+    assert_finite(first)
+    assert np.array_equal(first.observed, mask) and np.abs(first.completed[mask] - world[0][mask]).max() < 1e-9
+    assert np.linalg.norm(first.completed[~mask, :2] - world[0][HIPS, :2], axis=1).max() < 1.5  # near the body
+    assert not first.predicted_only
+    second = completer.tick(world[1], np.ones(21, dtype=bool))  # the facing appears: a proper root frame
+    assert np.allclose(second.root, RootFrameEstimator(SKELETON, completer.fps).update(world[1]))
+
+
+def test_garbage_in_gives_finite_output(completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]) -> None:
+    _, world = walk
+    for t in range(5):
+        completer.tick(world[t], np.ones(21, dtype=bool))
+    positions = world[5].copy()
+    positions[[2, 7]] = np.nan  # claimed observed, but NaN: treated as missing
+    positions[4] = np.inf
+    mask = np.ones(21, dtype=bool)
+    result = completer.tick(positions, mask, control=np.array([np.nan, 0.0, 0.0]))
+    assert_finite(result)
+    assert not result.observed[[2, 4, 7]].any() and result.observed.sum() == 18
+
+
+def test_state_and_ring_buffer_advance(completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]) -> None:
+    _, world = walk
+    filler = completer.filler
+    assert not filler.state.h.any()
+    mask = np.ones(21, dtype=bool)
+    mask[RA] = False
+    states = []
+    for t in range(12):
+        result = completer.tick(observe(world[t], mask), mask)
+        states.append(filler.state.h.clone())
+        assert len(completer.history.poses) == min(t + 1, completer.history.length)
+        assert np.array_equal(completer.history.poses[-1], result.local)  # the completed frame enters the buffer
+        assert np.array_equal(completer.history.masks[-1], mask)  # with what was observed, not what was filled
+    assert all(not torch.equal(a, b) for a, b in zip(states, states[1:]))
+
+
+@pytest.mark.parametrize("count", [0, 1, 5])
+def test_futures_have_shape_k_h_v_3(
+    tiny_checkpoint: Path, walk: tuple[Clip, np.ndarray], count: int
+) -> None:
+    completer = StreamingCompleter.from_checkpoint(
+        tiny_checkpoint, CompletionConfig(num_candidates=4, num_futures=count, horizon=6), device="cpu")
+    _, world = walk
+    for t in range(3):
+        result = completer.tick(world[t], np.ones(21, dtype=bool))
+    assert result.futures.shape == (count, 6, 21, 3)
+    assert result.future_mean.shape == (6, 21, 3)
+    if count == 0:  # nothing sampled: the mean future holds the completed pose
+        assert np.array_equal(result.future_mean, np.repeat(result.completed[None], 6, axis=0))
+    else:
+        assert np.allclose(result.future_mean, result.futures.mean(axis=0))
+    assert completer.tick(world[3], np.ones(21, dtype=bool), num_futures=2).futures.shape == (2, 6, 21, 3)
+
+
+def test_futures_follow_the_commanded_control(completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]) -> None:
+    """The futures' root frames integrate the held control: the hips (root-local x, y ~ 0 in the
+    training data, so the flow's samples keep them there) end where 1 s of the command leads."""
+    _, world = walk
+    control = np.array([1.0, 0.0, 0.0])
+    for t in range(5):
+        result = completer.tick(world[t], np.ones(21, dtype=bool), control=control)
+    horizon = completer.config.horizon
+    expected = integrate_controls(np.repeat(control[None], horizon + 1, axis=0), completer.fps, result.root)[1:]
+    assert np.abs(result.futures[:, :, HIPS, :2] - expected[None, :, :2]).max() < 0.02
+
+
+# ------------------------------------------------------------------- marker loss and return
+
+
+def test_pure_prediction_after_lost_after_s_then_resync(
+    completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]
+) -> None:
+    _, world = walk
+    everything, nothing = np.ones(21, dtype=bool), np.zeros(21, dtype=bool)
+    for t in range(8):
+        assert not completer.tick(world[t], everything).predicted_only
+    limit = completer.config.lost_after_s * completer.fps  # 5 ticks
+    lost = [completer.tick(np.full((21, 3), np.nan), nothing) for _ in range(int(limit) + 3)]
+    assert all(r.predicted_only for r in lost)  # nothing observed: pure predictions, finite, moving on
+    for result in lost:
+        assert_finite(result)
+    assert len(completer.history.poses) == completer.history.length  # still the old history
+
+    back = completer.tick(world[20], everything)
+    assert not back.predicted_only
+    assert len(completer.history.poses) == 1  # resynchronised: a fresh history from this frame on
+    fresh = RootFrameEstimator(SKELETON, completer.fps).update(world[20])
+    assert np.allclose(back.root, fresh)  # the root frame restarts from this frame alone
+    assert np.abs(back.completed - world[20]).max() < 1e-9
+
+
+def test_a_short_dropout_keeps_the_history(completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]) -> None:
+    _, world = walk
+    for t in range(8):
+        completer.tick(world[t], np.ones(21, dtype=bool))
+    completer.tick(np.full((21, 3), np.nan), np.zeros(21, dtype=bool))  # one tick without markers
+    completer.tick(world[9], np.ones(21, dtype=bool))
+    assert len(completer.history.poses) == completer.history.length
+
+
+# -------------------------------------------------------------------------- root frame
+
+
+def test_missing_hips_align_the_ground_plane_with_the_previous_pose(
+    completer: StreamingCompleter, walk: tuple[Clip, np.ndarray], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    clip, world = walk
+    calls = []
+
+    def spy(template: np.ndarray, target: np.ndarray, fallback: np.ndarray) -> np.ndarray:
+        calls.append(len(template))
+        return align_ground_plane(template, target, fallback)
+
+    monkeypatch.setattr(completion, "align_ground_plane", spy)
+    for t in range(10):
+        completer.tick(world[t], np.ones(21, dtype=bool))
+    assert not calls
+    mask = np.ones(21, dtype=bool)
+    mask[[HIPS, *SKELETON.facing_hips]] = False
+    result = completer.tick(observe(world[10], mask), mask)
+    assert calls == [18]  # aligned on the 18 observed joints
+    assert np.linalg.norm(result.root[:2] - clip.root[10, :2]) < 0.05  # the walker moves ~7 cm per frame
+    assert abs(result.root[2] - clip.root[10, 2]) < 0.1
+    assert np.linalg.norm(result.completed[HIPS] - world[10][HIPS]) < 0.1
+
+
+def test_missing_hips_and_too_few_joints_dead_reckon(
+    completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]
+) -> None:
+    _, world = walk
+    control = np.array([1.2, 0.1, 0.3])
+    for t in range(5):
+        previous = completer.tick(world[t], np.ones(21, dtype=bool), control=control)
+    mask = np.zeros(21, dtype=bool)
+    mask[12] = True  # only the head: no ground-plane fit from one joint
+    result = completer.tick(observe(world[5], mask), mask, control=control)
+    expected = integrate_controls(np.stack([control, control]), completer.fps, previous.root)[1]
+    assert np.allclose(result.root, expected)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_align_ground_plane_recovers_a_known_yaw_and_translation(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    template = rng.normal(0.0, 0.4, (12, 3))
+    truth = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-math.pi, math.pi)])
+    target = local_to_world(template, truth) + rng.normal(0.0, 0.002, template.shape)
+    fallback = truth + [0.3, -0.2, 0.4 + 4 * math.pi]  # a far-off guess on another turn of the circle
+    root = align_ground_plane(template, target, fallback)
+    assert np.abs(root[:2] - truth[:2]).max() < 0.005
+    assert abs(root[2] - (truth[2] + 4 * math.pi)) < 0.005  # continuous with the fallback's yaw
+    exact = align_ground_plane(template, local_to_world(template, truth), truth)
+    assert np.allclose(exact, truth, atol=1e-9)
+
+
+def test_align_ground_plane_falls_back_on_degenerate_input() -> None:
+    point = np.array([[0.1, 0.2, 1.0]])
+    fallback = np.array([1.0, 2.0, 0.7])
+    root = align_ground_plane(point, local_to_world(point, np.array([3.0, 4.0, 0.7])), fallback)
+    assert root[2] == pytest.approx(0.7)  # one point: no direction, the fallback's yaw
+    assert np.allclose(local_to_world(point, root), local_to_world(point, np.array([3.0, 4.0, 0.7])))
+
+
+# ----------------------------------------------------------------------------- stream_eval
+
+
+def baseline_completers(clips: list[Clip]) -> dict[str, StreamingCompleter]:
+    joints = np.concatenate([c.joints for c in clips]).astype(np.float64)
+    mean_pose = joints.mean(axis=0)
+    ridge = RidgeCompletion.fit(joints, SKELETON.missing_sets, alpha=1e-2)
+    config = CompletionConfig(num_futures=2, horizon=5)
+    fillers = {"hold_last": HoldLastFiller(mean_pose), "constant_velocity": ConstantVelocityFiller(mean_pose),
+               "linear": LinearFiller(ridge, mean_pose)}
+    return {name: StreamingCompleter(SKELETON, 20.0, filler, config) for name, filler in fillers.items()}
+
+
+def test_stream_clip_shapes_and_passthrough(fixture_clips: list[Clip], tiny_checkpoint: Path) -> None:
+    clip = fixture_clips[2]
+    world = to_world(clip)
+    mask = np.ones(world.shape[:2], dtype=bool)
+    mask[:, RA] = False
+    flow = StreamingCompleter.from_checkpoint(
+        tiny_checkpoint, CompletionConfig(num_candidates=4, num_futures=2, horizon=5), device="cpu")
+    methods = {"flow": flow, **baseline_completers(fixture_clips)}
+    for name, method in methods.items():
+        run = stream_clip(method, world, mask, clip.controls.astype(np.float64), futures_every=10)
+        assert run.completed.shape == world.shape and run.uncertainty.shape == world.shape[:2], name
+        assert run.futures.shape == (len(world), 2, 5, 21, 3) and run.inference_ms.shape == (len(world),)
+        assert np.isfinite(run.completed).all() and np.isfinite(run.futures[::10]).all()
+        assert np.isnan(run.futures[1::10]).all()  # futures only every 10th tick
+        assert np.abs(run.completed[mask] - world[mask]).max() < 1e-9, name
+        metrics = pooled_metrics([run], [world], [mask], SKELETON.bones, np.ones(len(SKELETON.bones)), warmup=10)
+        assert metrics["passthrough_cm_max"] < 1e-6 and metrics["filled_joints"] == 3 * (len(world) - 10)
+        assert metrics["filled_error_cm_mean"] > 0 and "ade_cm" in metrics
+
+
+def test_linear_filler_beats_hold_last_on_the_right_arm(fixture_clips: list[Clip]) -> None:
+    """The ridge baseline uses the same frame's body, hold-last ignores it (DESIGN §7)."""
+    result = evaluate_streams(baseline_completers(fixture_clips), fixture_clips[:2], ["RA"], SKELETON,
+                              futures_every=0, warmup=10)
+    scores = result["scenarios"]["RA"]
+    assert set(scores) == {"hold_last", "constant_velocity", "linear"}
+    assert scores["linear"]["filled_error_cm_mean"] < scores["hold_last"]["filled_error_cm_mean"]
+    assert all(s["passthrough_cm_max"] < 1e-6 for s in scores.values())
