@@ -110,6 +110,11 @@ class Batch:
     mask: torch.Tensor | None  # (B, T, V) history validity, True = observed
     current_mask: torch.Tensor | None  # (B, T, V) what the condition sees of each target frame
 
+    def share(self, rank: int, world_size: int) -> "Batch":
+        """One rank's part of a global batch: every ``world_size``-th sample from ``rank`` on."""
+        parts = (getattr(self, f.name) for f in fields(self))
+        return Batch(*(None if part is None else part[rank::world_size] for part in parts))
+
 
 class Trainer:
     """Owns the data, the model, the optimiser and the checkpoint folder of one training run."""
@@ -133,8 +138,8 @@ class Trainer:
         self.rank, self.world_size = _distributed_rank()
         self.device = _resolve_device(device, self.rank)
         self.data_path = Path(data_path)
+        prepared = load_prepared(self.data_path)  # first: names a missing or corrupt file clearly
         self.data_hash = file_sha256(self.data_path)
-        prepared = load_prepared(self.data_path)
         self.skeleton = prepared.skeleton
         self.fps = float(prepared.fps)
         train_clips = [c for c, s in zip(prepared.clips, prepared.splits) if s == "train"]
@@ -145,6 +150,9 @@ class Trainer:
         self.standardiser = Standardiser.fit(train_clips)
         self.train_set = WindowDataset(train_clips, self.standardiser, config.window_frames, config.window_stride)
         self.val_set = WindowDataset(val_clips, self.standardiser, config.window_frames, config.window_frames)
+        if config.batch_size % self.world_size:
+            # DDP averages the ranks' mean losses: the global mean only when every rank has as many samples.
+            raise ValueError(f"batch size {config.batch_size} is not a multiple of the {self.world_size} ranks")
         if len(self.train_set) < config.batch_size:
             raise ValueError(f"{self.data_path}: {len(self.train_set)} training windows < batch size")
         self.mask_config = MaskConfig.from_dict(config.mask)
@@ -162,7 +170,9 @@ class Trainer:
             self._check_resumable(payload, checkpoint, variant, preset)
             model_config = ModelConfig.from_dict(payload["model_config"])
             self.standardiser = Standardiser.from_dict(payload["standardiser"])
-        self.flow = MotionFlow(model_config, self.skeleton.parents, self.skeleton.centre).to(self.device)
+        with torch.random.fork_rng(devices=[]):  # the initial weights are a function of the seed alone
+            torch.manual_seed(seed)
+            self.flow = MotionFlow(model_config, self.skeleton.parents, self.skeleton.centre).to(self.device)
         self.optimiser = torch.optim.Adam(self.flow.parameters(), lr=config.learning_rate)
         if payload is not None:
             self.flow.load_state_dict(payload["model_state"])
@@ -197,16 +207,19 @@ class Trainer:
         if payload.get("data_hash") != self.data_hash:
             raise CheckpointError(f"{path}: was trained on other data than {self.data_path} (hash mismatch)")
 
-    def batch(self, step: int, split: str = "train") -> Batch:
-        """The global batch of ``step`` restricted to this rank's share (deterministic in ``(seed, step)``)."""
+    def batch(self, step: int, split: str = "train", shard: bool = True) -> Batch:
+        """The global batch of ``step`` (windows, noise and masks deterministic in ``(seed, step)``), restricted to
+        this rank's share unless ``shard`` is False. The whole batch is drawn on every rank and then split, so a
+        distributed run trains on exactly the samples of a single-process run."""
         dataset = self.train_set if split == "train" else self.val_set
         size = self.config.batch_size
         epoch, offset = divmod(step * size, len(dataset))
         order = np.random.default_rng([self.seed, epoch]).permutation(len(dataset))
         indices = np.concatenate([order, np.random.default_rng([self.seed, epoch + 1]).permutation(len(dataset))])
-        chosen = indices[offset: offset + size][self.rank:: self.world_size]
+        chosen = indices[offset: offset + size]
         generator = torch.Generator().manual_seed(self.seed * 1_000_003 + step)
-        return self._make_batch([dataset[int(i)] for i in chosen], generator)
+        batch = self._make_batch([dataset[int(i)] for i in chosen], generator)
+        return batch.share(self.rank, self.world_size) if shard else batch
 
     def _make_batch(self, items: list[tuple[torch.Tensor, torch.Tensor]], generator: torch.Generator) -> Batch:
         clean = poses = torch.stack([p for p, _ in items])
@@ -228,8 +241,8 @@ class Trainer:
         return Batch(move(poses), move(clean), move(controls), move(mask), move(current))
 
     def _initialise_actnorm(self) -> None:
-        """Data-dependent ActNorm initialisation from the first batch, once, before any DDP wrapping."""
-        batch = self.batch(0)
+        """Data-dependent ActNorm initialisation from the whole first global batch, once, before any DDP wrapping."""
+        batch = self.batch(0, shard=False)
         self.flow.train()
         with torch.no_grad():
             self.flow.log_prob(batch.poses, batch.controls, batch.mask, current_mask=batch.current_mask,
