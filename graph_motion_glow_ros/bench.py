@@ -138,6 +138,38 @@ def bench_sampling(args: argparse.Namespace) -> list[Row]:
     return rows
 
 
+def bench_training(args: argparse.Namespace) -> list[Row]:
+    """Training throughput: median optimisation-step time (forward, backward, Adam) on random standardised
+    windows with mask-aware random occlusion, as frames predicted per second."""
+    from graph_motion_glow_ros.core.masking import MaskConfig, random_training_mask
+
+    skeleton = Skeleton.load(args.skeleton)
+    rows: list[Row] = []
+    for preset in args.presets:
+        for variant in args.variants:
+            torch.manual_seed(0)
+            config = ModelConfig.from_preset(preset, variant, num_joints=skeleton.num_joints, mask_aware=True)
+            model = MotionFlow(config, skeleton.parents, skeleton.centre).train()
+            optimiser = torch.optim.Adam(model.parameters(), lr=1e-4)
+            generator = torch.Generator().manual_seed(0)
+            batch, window = args.train_batch, args.train_window
+            poses = torch.randn((batch, window, skeleton.num_joints, 3), generator=generator)
+            controls = torch.randn((batch, window, 3), generator=generator)
+            mask = random_training_mask(batch, window, skeleton, generator, MaskConfig())
+
+            def step() -> None:
+                logp, _ = model.log_prob(poses, controls, mask)
+                optimiser.zero_grad(set_to_none=True)
+                (-logp.mean()).backward()
+                optimiser.step()
+
+            seconds = median_ms(step, args.train_repeats, warmup=1) / 1e3
+            frames = batch * (window - config.history_len)
+            rows.append({"variant": variant, "preset": Path(preset).stem, "batch": batch, "window": window,
+                         "step_s": seconds, "frames_per_s": frames / seconds, "params": model.num_parameters()})
+    return rows
+
+
 # ------------------------------------------------------------------------------------ untrained model
 
 
@@ -449,6 +481,11 @@ PARTS: dict[str, Part] = {
         ("variant", "preset", "batch", "ms_per_frame", "eager_ms_per_frame", "speedup", "params"),
         "per-frame sampling cost, fast plan vs eager, every variant x preset at batch 1 and 8",
     ),
+    "training": Part(
+        bench_training,
+        ("variant", "preset", "batch", "window", "step_s", "frames_per_s", "params"),
+        "training throughput: frames per second of forward + backward + Adam, every variant x preset",
+    ),
     "tick": Part(
         bench_tick,
         ("model_source", "ticks", "skipped", "degraded", "p50_ms", "p99_ms", "max_ms", "inference_p99_ms",
@@ -480,6 +517,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--batches", nargs="+", type=int, default=[1, 8])
     parser.add_argument("--skeleton", default="bandai21", help="skeleton name or YAML path")
     parser.add_argument("--threads", type=int, default=BENCH_THREADS, help="torch threads (DESIGN §7: 2)")
+    training = parser.add_argument_group("training", "optimisation-step throughput")
+    training.add_argument("--train-batch", type=int, default=16, help="windows per step (default 16)")
+    training.add_argument("--train-window", type=int, default=40, help="frames per window (default 40)")
+    training.add_argument("--train-repeats", type=int, default=3, help="timed steps (median, default 3)")
     tick = parser.add_argument_group("tick", "the completer node end to end (its torch threads: --threads)")
     tick.add_argument("--duration", type=float, default=60.0, help="measured seconds (default 60)")
     tick.add_argument("--warmup", type=float, default=5.0, help="seconds of markers before measuring (default 5)")
