@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
         "a rosbag2, evaluate the recording against the clip's ground truth and print the figures.",
     )
     parser.add_argument("--clip", default=str(DEFAULT_CLIP), help="prepared .npz or .bvh clip to replay")
-    parser.add_argument("--clip-name", default="dataset-1_walk_musical_001", help="clip inside a prepared .npz")
+    parser.add_argument("--clip-name", default="dataset-2_walk-turn-left_elderly_002", help="clip inside a prepared .npz")
     parser.add_argument("--occlusion", default="RA", help="occlusion scenario, e.g. RA, LL, RA+LL, R4M, RA/bursts")
     parser.add_argument("--model", default="", help="checkpoint (default: the bundled realtime STMG)")
     parser.add_argument("--out", default="out/demo", help="output folder (bag, ground truth, JSON, picture)")
