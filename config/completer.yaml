@@ -24,11 +24,11 @@ completer:
     tick_budget: 0.8            # fraction of the period after which futures are reduced
     min_futures: 0              # fewest futures of a degraded tick
     # completion (read-only; core.completion.CompletionConfig)
-    num_candidates: 8 
+    num_candidates: 16
     num_futures: 8              # K
     horizon: 20                 # H frames
     temperature: 1.0
-    candidate_temperature: 1.0
+    candidate_temperature: 0.5
     agreement_sigma_m: 0.05
     lost_after_s: 0.5
     seed: 0

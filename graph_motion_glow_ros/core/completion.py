@@ -52,11 +52,11 @@ class ModelLoadError(ValueError):
 class CompletionConfig:
     """Streaming completion settings (the node's parameters of the same names)."""
 
-    num_candidates: int = 8  # flow draws per tick for the completion estimate
+    num_candidates: int = 16  # flow draws per tick for the completion estimate
     num_futures: int = 8  # K
     horizon: int = 20  # H frames (1 s at 20 fps)
     temperature: float = 1.0  # futures
-    candidate_temperature: float = 1.0  # completion candidates
+    candidate_temperature: float = 0.5  # completion candidates (their spread is rescaled by 1/T)
     agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
     lost_after_s: float = 0.5  # all markers missing longer than this: pure prediction, then resync
     seed: int = 0
@@ -180,7 +180,10 @@ class FlowFiller:
         candidates = self.standardiser.denormalise_poses(samples.double().cpu().numpy())  # (N, V, 3)
         weights = self._agreement_weights(candidates, observed, mask)
         mean = np.einsum("n,nvc->vc", weights, candidates)
+        # Draws at temperature T < 1 concentrate around the posterior's centre, which lowers the Monte Carlo
+        # error of the mean; their spread scaled by 1/T estimates the spread at T = 1 (exact for a linear flow).
         spread = np.sqrt(np.einsum("n,nv->v", weights, ((candidates - mean) ** 2).mean(axis=-1)))
+        spread = spread / max(self.config.candidate_temperature, 1e-6)
         completed = np.where(mask[:, None], observed, mean)
         uncertainty = np.where(mask, 0.0, spread)
         # The recurrent state goes on from the candidate nearest the estimate: sampling a frame leaves the

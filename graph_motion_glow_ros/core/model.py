@@ -33,11 +33,11 @@ import yaml
 from torch import nn
 from torch.nn import functional as F
 
+from graph_motion_glow_ros.core.config_files import resolve_config
 from graph_motion_glow_ros.core.flow import FlowStep, LSTMState, StepPlan
 from graph_motion_glow_ros.core.graph import NORMALISATIONS, GraphConv, partition_adjacency
 
 VARIANTS = ("stmg", "smg", "mg")
-MODEL_CONFIG_DIR = Path(__file__).resolve().parents[2] / "config" / "models"
 LOG_2PI = math.log(2.0 * math.pi)
 
 
@@ -140,19 +140,7 @@ class ModelConfig:
 
 
 def _preset_path(name: str | Path) -> Path:
-    path = Path(name)
-    if path.suffix in (".yaml", ".yml"):
-        return path
-    candidates = [MODEL_CONFIG_DIR / f"{name}.yaml"]
-    with contextlib.suppress(Exception):  # ament index absent or package not installed
-        from ament_index_python.packages import get_package_share_directory
-
-        share = Path(get_package_share_directory("graph_motion_glow_ros"))
-        candidates.append(share / "config" / "models" / f"{name}.yaml")
-    for candidate in candidates:
-        if candidate.is_file():
-            return candidate
-    raise FileNotFoundError(f"unknown model preset {str(name)!r}: looked for {candidates[0]}")
+    return resolve_config("models", name, "model preset")
 
 
 @dataclass(frozen=True)

@@ -15,18 +15,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-SKELETON_DIR = Path(__file__).resolve().parents[2] / "config" / "skeletons"
+from graph_motion_glow_ros.core.config_files import resolve_config
+
 DEFAULT_SKELETON = "bandai21"
-
-
-def _installed_skeleton_dir() -> Path | None:
-    """The skeleton folder of an installed package share directory, if any."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return Path(get_package_share_directory("graph_motion_glow_ros")) / "config" / "skeletons"
-    except Exception:  # noqa: BLE001 - ament index absent or package not installed
-        return None
 
 
 @dataclass(frozen=True)
@@ -124,16 +115,7 @@ class Skeleton:
     @classmethod
     def load(cls, name_or_path: str | Path = DEFAULT_SKELETON) -> "Skeleton":
         """Load a skeleton by name (``config/skeletons/<name>.yaml``) or from a YAML path."""
-        path = Path(name_or_path)
-        if path.suffix not in (".yaml", ".yml"):
-            candidates = [SKELETON_DIR / f"{name_or_path}.yaml"]
-            installed = _installed_skeleton_dir()
-            if installed is not None:
-                candidates.append(installed / f"{name_or_path}.yaml")
-            found = [c for c in candidates if c.is_file()]
-            if not found:
-                raise FileNotFoundError(f"unknown skeleton {name_or_path!r}: looked for {candidates[0]}")
-            path = found[0]
+        path = resolve_config("skeletons", name_or_path, "skeleton")
         with open(path, encoding="utf-8") as handle:
             data = yaml.safe_load(handle)
         if not isinstance(data, dict):

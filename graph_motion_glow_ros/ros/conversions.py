@@ -28,9 +28,9 @@ from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from graph_motion_glow_ros.core.config_files import resolve_config
 from graph_motion_glow_ros.core.skeleton import Skeleton
 
-MARKER_DIR = Path(__file__).resolve().parents[2] / "config" / "markers"
 DEFAULT_MAPPING = "joints21"
 MAX_ABS_POSITION_M = 100.0  # farther than any capture volume: treated as corrupt
 MAX_ABS_CONTROL = 50.0  # m/s or rad/s beyond which a velocity command is corrupt
@@ -40,16 +40,6 @@ _UP_AXIS_ROTATION = {
     "z": np.eye(3),
     "y": np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
 }
-
-
-def _installed_marker_dir() -> Path | None:
-    """The marker-mapping folder of the installed package share directory, if any."""
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        return Path(get_package_share_directory("graph_motion_glow_ros")) / "config" / "markers"
-    except Exception:  # noqa: BLE001 - ament index absent or package not installed
-        return None
 
 
 @dataclass(frozen=True)
@@ -147,16 +137,7 @@ class MarkerMapping:
     @classmethod
     def load(cls, name_or_path: str | Path = DEFAULT_MAPPING, skeleton: Skeleton | None = None) -> "MarkerMapping":
         """Load by name (``config/markers/<name>.yaml``) or from a YAML path."""
-        path = Path(name_or_path)
-        if path.suffix not in (".yaml", ".yml"):
-            candidates = [MARKER_DIR / f"{name_or_path}.yaml"]
-            installed = _installed_marker_dir()
-            if installed is not None:
-                candidates.append(installed / f"{name_or_path}.yaml")
-            found = [c for c in candidates if c.is_file()]
-            if not found:
-                raise FileNotFoundError(f"unknown marker mapping {name_or_path!r}: looked in {candidates}")
-            path = found[0]
+        path = resolve_config("markers", name_or_path, "marker mapping")
         try:
             with open(path, encoding="utf-8") as handle:
                 data = yaml.safe_load(handle)
