@@ -40,6 +40,21 @@ def test_sampling_part_writes_one_row_per_variant_and_batch(tmp_path: Path, caps
     assert "eager_ms_per_frame" in table and "tiny" in table
 
 
+def test_training_part_reports_frames_per_second_per_variant(tmp_path: Path) -> None:
+    preset = tmp_path / "tiny.yaml"
+    preset.write_text(yaml.safe_dump(TINY_PRESET))
+    out = tmp_path / "bench.json"
+    code = bench.main(["--only", "training", "--json", str(out), "--presets", str(preset), "--threads", "1",
+                       "--train-batch", "4", "--train-window", "8", "--train-repeats", "2"])
+    assert code == 0
+    rows = json.loads(out.read_text())["training"]
+    assert [r["variant"] for r in rows] == ["stmg", "smg", "mg"]
+    for row in rows:
+        assert row["frames_per_s"] > 0 and row["step_s"] > 0
+        # frames predicted per step: every window frame after the 3-frame history of the tiny preset
+        assert abs(row["frames_per_s"] * row["step_s"] - 4 * (8 - 3)) < 1e-6
+
+
 def test_every_registered_part_has_a_table_layout() -> None:
     for name, part in bench.PARTS.items():
         assert callable(part.run) and part.columns and part.description, name
