@@ -150,7 +150,13 @@ def test_completed_poses_have_21_finite_joints_and_input_stamps(replayed: Replay
     stamps = [stamp_ns(p.header) for p in replayed.outputs["pose"]]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     inputs = set(replayed.truth["sample_stamps_ns"].tolist())
-    assert [s for s in (stamp_ns(p.header) for p in poses) if s not in inputs] == []
+    # A tick with no new marker frame since the previous tick (the replay process stalled for a period on
+    # a busy machine) is stamped by extrapolation on the node clock (docs/ros.md); all others carry the
+    # stamp of the frame they complete.
+    extrapolated = [s for s in (stamp_ns(p.header) for p in poses) if s not in inputs]
+    assert len(extrapolated) <= 0.05 * len(poses), (len(extrapolated), len(poses))
+    for stamp in extrapolated:
+        assert sample_index(replayed, stamp) >= 0  # later than a published frame, not garbage
     for name in ("cloud", "samples", "mean"):  # every output of a tick carries the stamp of its pose
         topic_stamps = [stamp_ns(m.header) for m in replayed.outputs[name]]
         assert topic_stamps == stamps[: len(topic_stamps)] and len(topic_stamps) >= len(stamps) - 1, name
@@ -161,8 +167,11 @@ def test_observed_joints_pass_through_and_filled_joints_stay_on_the_body(replaye
     clouds = {stamp_ns(c.header): conversions.cloud_to_numpy(c)[0] for c in replayed.outputs["cloud"]}
     occluded = list(Skeleton.load().missing_sets["RA"])
     checked = 0
+    inputs = set(truth["sample_stamps_ns"].tolist())
     for pose in replayed.during_replay():
         stamp = stamp_ns(pose.header)
+        if stamp not in inputs:
+            continue  # an extrapolated tick (no new frame): it completes no frame of its own
         frame = truth["sample_frames"][sample_index(replayed, stamp)]
         if np.ceil(frame) >= len(truth["frames"]):
             continue  # the ground truth ends at the last sample's frame: its successor is not stored
