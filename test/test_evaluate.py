@@ -43,13 +43,7 @@ TINY = dict(num_steps=2, lstm_hidden=16, lstm_layers=1, gcn_hidden=4, history_hi
             history_features=8, graph_scales=1, temporal_kernel=3)
 
 
-@pytest.fixture(autouse=True)
-def single_thread():
-    """Tiny models gain nothing from threads, and OpenMP threads stall on a busy shared machine."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("single_torch_thread")
 
 
 @pytest.fixture(scope="module")

@@ -11,13 +11,7 @@ from torch import nn
 from graph_motion_glow_ros.core.flow import ActNorm, AffineCoupling, FlowStep, InvertibleConv1x1
 
 
-@pytest.fixture(autouse=True)
-def single_thread():
-    """Tiny tensors gain nothing from threads, and OpenMP threads stall on a busy shared machine."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("single_torch_thread")
 
 
 class LinearNetwork(nn.Module):

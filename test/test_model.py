@@ -23,13 +23,7 @@ SKELETON = Skeleton.load("bandai21")
 HISTORY = 4
 
 
-@pytest.fixture(autouse=True)
-def single_thread():
-    """Tiny models gain nothing from threads, and OpenMP threads stall on a busy shared machine."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("single_torch_thread")
 
 
 def tiny_config(variant: str, **overrides) -> ModelConfig:
