@@ -132,7 +132,7 @@ class LoadedModel:
 
     @property
     def model_id(self) -> str:
-        """Short identifier for logs and diagnostics: variant, preset and a file hash prefix."""
+        """Short identifier for logs and diagnostics: variant, preset and the code version it was trained with."""
         return f"{self.payload.get('variant')}-{self.payload.get('preset')}@{self.payload.get('code_version', '?')}"
 
 
