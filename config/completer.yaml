@@ -32,3 +32,4 @@ completer:
     agreement_sigma_m: 0.05
     lost_after_s: 0.5
     seed: 0
+    traced: true                # the flow step as one TorchScript call (false: eager, same numbers)

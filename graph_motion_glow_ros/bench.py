@@ -459,6 +459,8 @@ def bench_tick(args: argparse.Namespace) -> list[Row]:
         model_path, source, description = tick_model(args.checkpoint, clip, Path(tmp))
         command, node_env = completer_command()
         command += ["--ros-args", "-p", f"model_path:={model_path}"]
+        for assignment in args.node_param:
+            command += ["-p", assignment]
         node_env.update(ros_env, OMP_NUM_THREADS=str(args.threads))
         log_path = Path(tmp) / "completer.log"
         with spinning(clip, args.occlusion, ros_env) as probe, running(command, node_env, log_path) as node:
@@ -467,6 +469,7 @@ def bench_tick(args: argparse.Namespace) -> list[Row]:
         "marker_rate_hz": args.marker_rate,
         "occlusion": args.occlusion,
         "node_threads": args.threads,
+        "node_parameters": list(args.node_param),
         "model": description,
         "model_source": source,
         "clip": f"{clip_path}" + (f":{clip_name}" if clip_name else ""),
@@ -531,6 +534,8 @@ def build_parser() -> argparse.ArgumentParser:
     tick.add_argument("--clip-name", help="clip of a prepared .npz (default: its first)")
     tick.add_argument("--occlusion", default="RA", help="core.masking scenario of the markers (default RA)")
     tick.add_argument("--marker-rate", type=float, default=200.0, help="marker frames per second (default 200)")
+    tick.add_argument("--node-param", action="append", default=[], metavar="NAME:=VALUE",
+                      help="a completer parameter, e.g. traced:=false (repeatable)")
     tick.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the run (default: private, from the pid)")
     return parser
 

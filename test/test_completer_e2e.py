@@ -34,6 +34,7 @@ from graph_motion_glow_ros.ros.replay_node import interpolate
 
 CLIP = bandai_clip_path("dataset-2_walk_active_001")
 REPLAY_S = 4.0
+TICK_NS = 50_000_000  # the tiny model's 20 fps
 COMPLETER_ENV = {"OMP_NUM_THREADS": "1"}
 OUTPUTS = {
     "pose": (PoseArray, "/completer/completed_pose"),
@@ -133,6 +134,12 @@ def replayed(tmp_path_factory: pytest.TempPathFactory, tiny_checkpoint: Path) ->
     return ReplayedRun(truth, outputs, bag, node_tool.stderr())
 
 
+def replay_pauses_ns(run: ReplayedRun) -> np.ndarray:
+    """Intervals between two marker publications of ``replay`` longer than half a tick period."""
+    gaps = np.diff(run.truth["sample_published_ns"])
+    return gaps[gaps > TICK_NS // 2]
+
+
 def sample_index(run: ReplayedRun, stamp: int) -> int:
     """The published sample a completion stamped ``stamp`` completes (the newest at or before it)."""
     return int(np.searchsorted(run.truth["sample_stamps_ns"], stamp, side="right")) - 1
@@ -150,11 +157,14 @@ def test_completed_poses_have_21_finite_joints_and_input_stamps(replayed: Replay
     stamps = [stamp_ns(p.header) for p in replayed.outputs["pose"]]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     inputs = set(replayed.truth["sample_stamps_ns"].tolist())
-    # A tick with no new marker frame since the previous tick (the replay process stalled for a period on
-    # a busy machine) is stamped by extrapolation on the node clock (docs/ros.md); all others carry the
-    # stamp of the frame they complete.
+    # A tick with no new marker frame since the previous tick is stamped by extrapolation on the node clock
+    # (docs/ros.md); all others carry the stamp of the frame they complete. Frames stop coming when the
+    # replay process itself pauses on a busy machine (its publication times show it): those ticks are
+    # allowed, and 5 % more for delivery jitter.
     extrapolated = [s for s in (stamp_ns(p.header) for p in poses) if s not in inputs]
-    assert len(extrapolated) <= 0.05 * len(poses), (len(extrapolated), len(poses))
+    pauses = replay_pauses_ns(replayed)
+    allowed = 0.05 * len(poses) + sum(int(np.ceil(pause / TICK_NS)) for pause in pauses)
+    assert len(extrapolated) <= allowed, (len(extrapolated), len(poses), "replay pauses (ms):", pauses / 1e6)
     for stamp in extrapolated:
         assert sample_index(replayed, stamp) >= 0  # later than a published frame, not garbage
     for name in ("cloud", "samples", "mean"):  # every output of a tick carries the stamp of its pose

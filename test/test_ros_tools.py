@@ -64,6 +64,9 @@ def test_replay_publishes_every_sample_and_matching_ground_truth(
     header = (lambda m: m.header) if marker_type == "posearray" else (lambda m: m.markers[0].header)
     assert [stamp_ns(header(m)) for m in received] == truth["sample_stamps_ns"].tolist()
     assert np.allclose(np.diff(truth["sample_stamps_ns"]), 1e9 / 80, atol=1)
+    published = truth["sample_published_ns"]  # when each sample actually went out: after its stamp (timer
+    assert len(published) == expected_samples and (np.diff(published) >= 0).all()  # waits may end ~1 ms early)
+    assert (published >= truth["sample_stamps_ns"] - 2_000_000).all()
 
     ra = list(skeleton.missing_sets["RA"])
     assert not truth["masks"][:, ra].any() and truth["masks"].sum() == num_frames * (21 - len(ra))

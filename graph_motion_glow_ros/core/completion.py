@@ -40,6 +40,8 @@ from graph_motion_glow_ros.core.representation import (
     world_to_local,
 )
 from graph_motion_glow_ros.core.skeleton import Skeleton
+from graph_motion_glow_ros.core.model import FlowState
+from graph_motion_glow_ros.core.traced import TracedSampleStep
 
 BUNDLED_MODEL = Path(__file__).resolve().parents[1] / "models" / "stmg_realtime.pt"
 
@@ -60,6 +62,7 @@ class CompletionConfig:
     agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
     lost_after_s: float = 0.5  # all markers missing longer than this: pure prediction, then resync
     seed: int = 0
+    traced: bool = True  # run the flow's sampling step as one TorchScript call (core.traced); False: eager
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any]) -> "CompletionConfig":
@@ -142,6 +145,7 @@ class FlowFiller:
         self.device = next(self.model.parameters()).device
         self.generator = torch.Generator(device=self.device).manual_seed(config.seed)
         self.conditioned = bool(getattr(self.model.config, "condition_on_current", False))
+        self.traced = TracedSampleStep(self.model) if config.traced else None
         self.reset()
 
     def reset(self) -> None:
@@ -159,6 +163,17 @@ class FlowFiller:
         )
         return as_tensor(poses), as_tensor(masks, torch.bool), as_tensor(controls)
 
+    def _sample(
+        self, hist: torch.Tensor, hist_mask: torch.Tensor, controls: torch.Tensor, state: FlowState,
+        temperature: float, current: torch.Tensor | None = None, current_mask: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, FlowState]:
+        """One flow draw per batch entry at ``temperature`` (traced or eager: the same latents)."""
+        shape = (hist.shape[0], self.model.config.num_joints, 3)
+        z = torch.randn(shape, generator=self.generator, device=self.device) * temperature
+        if self.traced is not None:
+            return self.traced(hist, hist_mask, controls, state, z, current, current_mask)
+        return self.model.sample_step(hist, hist_mask, controls, state, current=current, current_mask=current_mask, z=z)
+
     def _current(self, observed: np.ndarray, mask: np.ndarray, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
         standard = np.where(mask[:, None], self.standardiser.normalise_poses(np.nan_to_num(observed)), 0.0)
         current = torch.as_tensor(standard, dtype=torch.float32, device=self.device)[None].expand(batch, -1, -1)
@@ -172,10 +187,11 @@ class FlowFiller:
         count = max(1, self.config.num_candidates)
         hist, hist_mask, controls = self._tensors(history, control, count)
         current, current_mask = self._current(observed, mask, count)
-        extra = {"current": current, "current_mask": current_mask} if self.conditioned else {}
-        samples, states = self.model.sample_step(
-            hist, hist_mask, controls, self.state.repeat_interleave(count),
-            temperature=self.config.candidate_temperature, generator=self.generator, **extra,
+        if not self.conditioned:
+            current, current_mask = None, None
+        samples, states = self._sample(
+            hist, hist_mask, controls, self.state.repeat_interleave(count), self.config.candidate_temperature,
+            current, current_mask,
         )
         candidates = self.standardiser.denormalise_poses(samples.double().cpu().numpy())  # (N, V, 3)
         weights = self._agreement_weights(candidates, observed, mask)
@@ -212,18 +228,9 @@ class FlowFiller:
             return np.zeros((max(count, 0), max(horizon, 0), num_joints, 3))
         hist, hist_mask, controls = (t.clone() for t in self._tensors(history, control, count))
         state = self.state.repeat_interleave(count)
-        extra: dict[str, torch.Tensor] = {}
-        if self.conditioned:
-            extra = {
-                "current": torch.zeros(count, num_joints, 3, device=self.device),
-                "current_mask": torch.zeros(count, num_joints, dtype=torch.bool, device=self.device),
-            }
         frames = []
-        for _ in range(horizon):
-            pose, state = self.model.sample_step(
-                hist, hist_mask, controls, state, temperature=self.config.temperature, generator=self.generator,
-                **extra,
-            )
+        for _ in range(horizon):  # nothing of a future frame is observed
+            pose, state = self._sample(hist, hist_mask, controls, state, self.config.temperature)
             frames.append(pose)
             hist = torch.cat([hist[:, 1:], pose[:, None]], dim=1)
             hist_mask = torch.cat([hist_mask[:, 1:], torch.ones_like(hist_mask[:, :1])], dim=1)

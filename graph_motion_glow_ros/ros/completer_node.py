@@ -79,6 +79,7 @@ COMPLETION_PARAMETERS: dict[str, str] = {
     "agreement_sigma_m": "distance scale weighting candidates by agreement with the observed markers",
     "lost_after_s": "all markers missing longer than this: pure prediction, then resynchronise",
     "seed": "random seed of the completer",
+    "traced": "run the flow's sampling step as one TorchScript call (false: eager PyTorch, same numbers)",
 }
 CHOICES = {
     "marker_type": ("posearray", "markerarray"),

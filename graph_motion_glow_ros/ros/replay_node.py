@@ -110,6 +110,7 @@ class GroundTruth:
     masks: list = field(default_factory=list)  # (T, V) per pass
     frame_stamps: list = field(default_factory=list)  # (T,) int64 ns per pass
     sample_stamps: list = field(default_factory=list)  # int ns per published sample
+    sample_published: list = field(default_factory=list)  # int ns: node clock right after its publication
     sample_frames: list = field(default_factory=list)  # float per published sample
     sample_passes: list = field(default_factory=list)  # int per published sample
 
@@ -133,6 +134,7 @@ class GroundTruth:
             "frames": frame_index[played],
             "passes": pass_index[played],
             "sample_stamps_ns": np.asarray(self.sample_stamps, dtype=np.int64),
+            "sample_published_ns": np.asarray(self.sample_published, dtype=np.int64),
             "sample_frames": np.asarray(self.sample_frames, dtype=np.float64),
             "sample_passes": np.asarray(self.sample_passes, dtype=np.int64),
             "joint_names": np.array(clip.skeleton.joints, dtype=np.str_),
@@ -208,6 +210,7 @@ class Replayer(Node):
                     previous_frame = nearest[i]
                 self.markers_pub.publish(self._build(header, positions[i], mask[nearest[i]], self.mapping))
                 self.truth.sample_stamps.append(stamp)
+                self.truth.sample_published.append(self.get_clock().now().nanoseconds)
                 self.truth.sample_frames.append(float(frames[i]))
                 self.truth.sample_passes.append(passes)
                 sent += 1

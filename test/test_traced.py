@@ -1,0 +1,82 @@
+"""The traced sampling step (core/traced.py) gives the eager numbers, for every variant and any batch."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from model_fixtures import fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
+from test_model import HISTORY, tiny_model
+
+from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
+from graph_motion_glow_ros.core.model import VARIANTS
+from graph_motion_glow_ros.core.representation import Clip, to_world
+from graph_motion_glow_ros.core.traced import TRACE_BATCH, TracedSampleStep
+
+pytestmark = pytest.mark.usefixtures("single_torch_thread")
+
+
+def step_inputs(model, batch: int, seed: int = 3) -> dict[str, torch.Tensor]:
+    generator = torch.Generator().manual_seed(seed)
+    state = model.initial_state(batch)
+    state.h.normal_(generator=generator)
+    state.c.normal_(generator=generator)
+    return {
+        "history": torch.randn((batch, HISTORY, 21, 3), generator=generator),
+        "history_mask": torch.rand((batch, HISTORY, 21), generator=generator) > 0.3,
+        "controls": torch.randn((batch, HISTORY + 1, 3), generator=generator),
+        "state": state,
+        "z": torch.randn((batch, 21, 3), generator=generator),
+        "current": torch.randn((batch, 21, 3), generator=generator),
+        "current_mask": torch.rand((batch, 21), generator=generator) > 0.5,
+    }
+
+
+@pytest.mark.parametrize("conditioned", [False, True])
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_traced_step_equals_eager_at_any_batch(variant: str, conditioned: bool) -> None:
+    model = tiny_model(variant, mask_aware=True, condition_on_current=conditioned)
+    traced = TracedSampleStep(model)
+    for batch in (1, TRACE_BATCH + 1):
+        inputs = step_inputs(model, batch)
+        if not conditioned:
+            inputs.pop("current"), inputs.pop("current_mask")
+        with torch.inference_mode():
+            expected, expected_state = model.sample_step(**inputs, fast=False)
+        pose, state = traced(**inputs)
+        assert pose.shape == (batch, 21, 3)
+        torch.testing.assert_close(pose, expected, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(state.h, expected_state.h, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(state.c, expected_state.c, atol=1e-5, rtol=1e-5)
+
+
+def test_traced_step_without_current_observes_nothing() -> None:
+    model = tiny_model("stmg", condition_on_current=True)
+    inputs = step_inputs(model, 2)
+    inputs.pop("current"), inputs.pop("current_mask")
+    with torch.inference_mode():
+        expected, _ = model.sample_step(**inputs)
+    torch.testing.assert_close(TracedSampleStep(model)(**inputs)[0], expected, atol=1e-5, rtol=1e-5)
+
+
+def test_tracing_leaves_the_model_trainable() -> None:
+    model = tiny_model("stmg")
+    model.steps[0].actnorm.bias.requires_grad_(False)
+    before = {name: p.requires_grad for name, p in model.named_parameters()}
+    TracedSampleStep(model)
+    assert {name: p.requires_grad for name, p in model.named_parameters()} == before
+
+
+def test_streaming_completer_traced_equals_eager(fixture_clips: list[Clip], tiny_checkpoint: Path) -> None:
+    world = to_world(fixture_clips[0])[:12]
+    mask = np.ones(21, dtype=bool)
+    mask[[14, 15, 16, 17]] = False  # right arm
+    results = {}
+    for traced in (False, True):
+        completer = StreamingCompleter.from_checkpoint(tiny_checkpoint, CompletionConfig(traced=traced))
+        results[traced] = [completer.tick(np.where(mask[:, None], frame, np.nan), mask) for frame in world]
+    for eager, traced in zip(results[False], results[True]):
+        np.testing.assert_allclose(traced.completed, eager.completed, atol=1e-4)
+        np.testing.assert_allclose(traced.futures, eager.futures, atol=1e-4)
