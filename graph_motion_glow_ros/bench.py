@@ -44,7 +44,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from graph_motion_glow_ros.core.checkpoint import make_payload, save_atomic
 from graph_motion_glow_ros.core.completion import BUNDLED_MODEL
@@ -63,6 +65,10 @@ SAMPLES_DIR = PACKAGE_PARENT / "graph_motion_glow_ros" / "samples"
 SHARED_TICK_CLIP = (PACKAGE_PARENT.parent / "shared" / "data" / "bandai-namco-locomotion" / "dataset-2"
                     / "dataset-2_walk_active_001.bvh")
 WARMUP_FRAMES = 5
+# outputs the tick probe subscribes to besides the completed pose (DESIGN §6; RViz markers excluded)
+LOADED_OUTPUTS = (
+    (PointCloud2, "completed_cloud"), (PointCloud2, "future/samples"), (MultiDOFJointTrajectory, "future/mean"),
+)
 Row = dict[str, Any]
 
 
@@ -279,6 +285,8 @@ class TickProbe(Node):
         self.markers = self.create_publisher(PoseArray, "markers", reliable)
         self.commands = self.create_publisher(Twist, "cmd_vel", reliable)
         self.create_subscription(PoseArray, f"/{NODE_NAME}/completed_pose", self._on_pose, reliable)
+        for message_type, topic in LOADED_OUTPUTS:  # a user recording everything: the node builds every output
+            self.create_subscription(message_type, f"/{NODE_NAME}/{topic}", lambda _: None, reliable)
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, reliable)
         self._lock = threading.Lock()
         self._sent: set[int] = set()  # stamps of the published marker frames

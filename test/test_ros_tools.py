@@ -257,8 +257,10 @@ def test_node_resynchronises_when_stamps_jump_back(ros_env: dict[str, str], monk
 def test_node_degrades_futures_before_skipping_ticks(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
     fake = FakeCompleter(seconds_per_future=0.008)  # 8 futures: 64 ms > 0.8 x 50 ms
     with completer_setup(ros_env, monkeypatch, fake, min_futures=1) as (node, completer):
+        Collector(node, *OUTPUTS["samples"])  # futures are sampled for subscribers only
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
-        wait_for(lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription")
+        wait_for(lambda: markers.get_subscription_count() > 0 and completer._samples_pub.get_subscription_count() > 0,
+                 10.0, "the completer's subscription and the futures subscriber")
         start = node.get_clock().now().nanoseconds
         for i in range(80):
             markers.publish(frame(node, walking_pose(i / 100), start + i * 10_000_000))
@@ -267,6 +269,33 @@ def test_node_degrades_futures_before_skipping_ticks(ros_env: dict[str, str], mo
     assert futures[0] == 8 and min(futures) < 8
     assert max(futures[-5:]) <= 5  # settled where a tick fits the budget (5 x 8 ms = 40 ms)
     assert completer.counters["degraded_ticks"] >= 1
+
+
+def test_node_samples_futures_only_while_someone_subscribes_to_them(
+    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    fake = FakeCompleter()
+    with completer_setup(ros_env, monkeypatch, fake) as (node, completer):
+        poses = Collector(node, *OUTPUTS["pose"])
+        markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
+        wait_for(lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription")
+        start = node.get_clock().now().nanoseconds
+
+        def play(first: int, count: int) -> list[int]:
+            calls = len(fake.calls)
+            for i in range(first, first + count):
+                markers.publish(frame(node, walking_pose(i / 100), start + i * 10_000_000))
+                time.sleep(0.01)
+            return [call[3] for call in fake.calls[calls:]]
+
+        alone = play(0, 40)
+        mean = Collector(node, *OUTPUTS["mean"])
+        wait_for(lambda: completer._mean_pub.get_subscription_count() > 0, 10.0, "the future mean subscriber")
+        watched = play(40, 40)
+    assert len(alone) >= 4 and set(alone) == {0}  # completion only
+    assert len(poses.snapshot()) >= len(alone)
+    assert len(watched) >= 4 and min(watched[1:]) > 0 and max(watched) == 8 and mean.snapshot()  # (a slow tick
+    # on a busy machine may halve them for a while)
 
 
 def test_node_passes_fresh_cmd_vel_and_ignores_stale_or_invalid(

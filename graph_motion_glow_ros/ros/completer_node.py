@@ -7,7 +7,8 @@ that runs ``StreamingCompleter.tick`` and publishes, so the executor never block
 on inference.  Every output of a tick carries the stamp and frame of the newest
 input frame it completes (extrapolated on the node clock when no new frame came).
 
-A tick that overruns its budget halves the number of futures (down to
+Futures are sampled only while someone subscribes to ``~/future/samples``,
+``~/future/mean`` or ``~/visualization``. A tick that overruns its budget halves the number of futures (down to
 ``min_futures``) before ticks are skipped; stamps that jump (bag loop, clock
 jump) resynchronise the completer.  Bad input is dropped and counted, never
 published as NaN; counters go to ``/diagnostics`` at 1 Hz.
@@ -337,7 +338,12 @@ class CompleterNode(Node):
         header = Header(frame_id=self._frame_id or self._default_frame_id)
         header.stamp = Time(nanoseconds=stamp).to_msg()
         reset, self._reset_pending = self._reset_pending, False
-        return TickJob(header, positions, mask, self._control if fresh else None, self._num_futures, reset)
+        return TickJob(header, positions, mask, self._control if fresh else None, self._futures_wanted(), reset)
+
+    def _futures_wanted(self) -> int:
+        """The current number of futures, or 0 while no one subscribes to an output that shows them."""
+        publishers = (self._samples_pub, self._mean_pub, self._vis_pub)
+        return self._num_futures if any(p.get_subscription_count() > 0 for p in publishers) else 0
 
     # ----------------------------------------------------------- worker thread
 
@@ -394,10 +400,14 @@ class CompleterNode(Node):
         header = job.header
         self._pose_pub.publish(conversions.joints_to_pose_array(header, completed))
         self._cloud_pub.publish(conversions.completed_cloud(header, completed, observed, uncertainty))
-        self._samples_pub.publish(conversions.future_samples_cloud(header, futures))
-        self._mean_pub.publish(
-            conversions.future_mean_trajectory(header, future_mean, 1.0 / self.period_s, self.skeleton.joints)
-        )
+        # Futures and RViz markers are built only for subscribers: the mean trajectory alone is 420
+        # message objects (a few ms of the tick).
+        if self._samples_pub.get_subscription_count() > 0:
+            self._samples_pub.publish(conversions.future_samples_cloud(header, futures))
+        if self._mean_pub.get_subscription_count() > 0:
+            self._mean_pub.publish(
+                conversions.future_mean_trajectory(header, future_mean, 1.0 / self.period_s, self.skeleton.joints)
+            )
         if self._vis_pub.get_subscription_count() > 0:
             self._vis_pub.publish(
                 conversions.visualization_markers(header, completed, observed, self.skeleton.bones, future_mean)

@@ -22,7 +22,7 @@ import numpy as np
 import yaml
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Pose, PoseArray, Transform, Twist, TwistStamped, Vector3
+from geometry_msgs.msg import Point, Pose, PoseArray, Transform, Twist, TwistStamped
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
@@ -407,7 +407,12 @@ def future_mean_trajectory(
     one translation-only transform per joint."""
     points = []
     for h, frame in enumerate(finite(mean).tolist()):
-        transforms = [Transform(translation=Vector3(x=x, y=y, z=z)) for x, y, z in frame]  # identity rotations
+        transforms = []
+        for x, y, z in frame:  # filling the default members: a third of the cost of constructing new ones
+            transform = Transform()  # identity rotation
+            translation = transform.translation
+            translation.x, translation.y, translation.z = x, y, z
+            transforms.append(transform)
         points.append(MultiDOFJointTrajectoryPoint(transforms=transforms, time_from_start=_duration((h + 1) / fps)))
     return MultiDOFJointTrajectory(header=header, joint_names=list(joint_names), points=points)
 
