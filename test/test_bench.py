@@ -71,7 +71,7 @@ TICK_KEYS = {"p50_ms", "p99_ms", "max_ms", "skipped", "ticks", "rss_mb", "cpu_pe
 def test_tick_part_times_the_installed_completer_node(tmp_path: Path, ros_env: dict[str, str]) -> None:
     out = tmp_path / "tick.json"
     args = ["--only", "tick", "--json", str(out), "--duration", "4", "--warmup", "1", "--threads", "1",
-            "--domain-id", ros_env["ROS_DOMAIN_ID"]]
+            "--domain-id", ros_env["ROS_DOMAIN_ID"], "--node-param", "seed:=3"]
     with RosTool("bench", args, ros_env, installed=True) as tool:
         assert tool.wait(120.0) == 0, tool.stderr()
     tick = json.loads(out.read_text())["tick"]  # one object, not a list of rows
@@ -80,6 +80,7 @@ def test_tick_part_times_the_installed_completer_node(tmp_path: Path, ros_env: d
     if tick["model_source"] == "untrained":
         assert tick["model_id"].startswith("stmg-realtime") and "untrained" in tick["model"]
     assert tick["node_command"].split()[0].endswith("lib/graph_motion_glow_ros/completer")  # what ros2 run starts
+    assert tick["node_parameters"] == ["seed:=3"] and tick["node_command"].endswith("-p seed:=3")
     assert 0 < tick["p50_ms"] <= tick["p99_ms"] <= tick["max_ms"] < 1000
     assert tick["ticks"] + tick["skipped"] >= 0.7 * 4 * 20
     assert tick["extrapolated"] <= 0.1 * tick["ticks"]  # at 200 Hz nearly every tick has a new frame
