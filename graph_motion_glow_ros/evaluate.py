@@ -5,6 +5,7 @@ Examples::
     evaluate paper --data data/bandai.npz --checkpoints mg.pt smg.pt stmg.pt --json out/paper.json --plots out/
     evaluate stream --data data/bandai.npz --checkpoint stmg.pt --mg-checkpoint mg.pt --json out/stream.json
     evaluate bag --bag run1 --ground-truth run1_truth.npz --baseline-data data/bandai.npz --json out/bag.json
+    evaluate training --runs runs/mg runs/smg runs/stmg --json out/nll.json --markdown out/nll.md
 
 Definitions of every number: docs/evaluation.md.
 """
@@ -27,11 +28,12 @@ from tqdm import tqdm
 
 from graph_motion_glow_ros.core import bag_eval, paper_eval
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
-from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
+from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model, read_payload
 from graph_motion_glow_ros.core.completion import CompletionConfig, FlowFiller, StreamingCompleter
 from graph_motion_glow_ros.core.dataset import PreparedData, load_prepared
 from graph_motion_glow_ros.core.masking import SCENARIOS, joint_set_indices, parse_scenario
 from graph_motion_glow_ros.core.skeleton import Skeleton
+from graph_motion_glow_ros.core.training import compare_runs
 from graph_motion_glow_ros.core.stream_eval import (
     ConstantVelocityFiller,
     HoldLastFiller,
@@ -306,6 +308,46 @@ def bag_summary(result: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def run_training(args: argparse.Namespace) -> int:
+    labels = args.labels or [None] * len(args.runs)
+    if len(labels) != len(args.runs):
+        raise EvaluationError("give one --labels entry per run")
+    runs = {}
+    for folder, label in zip(args.runs, labels):
+        path = folder / "latest.pt"
+        payload = read_payload(path)
+        if not payload.get("history"):
+            raise EvaluationError(f"{path}: has no validation history (not a trainer checkpoint)")
+        config = payload["model_config"]
+        runs[label or f"{payload['variant'].upper()} ({folder.name})"] = {
+            "history": payload["history"], "variant": payload["variant"], "preset": payload["preset"],
+            "params": load_model(path).model.num_parameters(), "mask_aware": bool(config.get("mask_aware")),
+            "condition_on_current": bool(config.get("condition_on_current")), "run": str(folder),
+        }
+    result = compare_runs(runs)
+    write_json(result, args.json)
+    table = training_table(result)
+    if args.markdown is not None:
+        args.markdown.parent.mkdir(parents=True, exist_ok=True)
+        args.markdown.write_text(table + "\n", encoding="utf-8")
+    print(table)
+    return 0
+
+
+def training_table(result: dict[str, Any]) -> str:
+    step, minutes = result["common_step"], result["common_minutes"]
+    lines = [
+        f"| run | params | steps | minutes | best val NLL | val NLL at step {step} | val NLL at {minutes:.1f} min |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, run in result["runs"].items():
+        lines.append(
+            f"| {label} | {run['params']:,} | {run['steps']} | {run['minutes']:.1f} | {run['best_val_nll']:.2f} | "
+            f"{_cell(run['val_nll_at_common_step'], 2)} | {_cell(run['val_nll_at_common_minutes'], 2)} |"
+        )
+    return "\n".join(lines)
+
+
 # --------------------------------------------------------------------------- CLI
 
 
@@ -366,6 +408,13 @@ def build_parser() -> argparse.ArgumentParser:
     bag.add_argument("--fps", type=float, default=20.0, help="nominal tick rate (gaps: intervals > 1.5 periods)")
     common(bag)
     bag.set_defaults(run=run_bag)
+
+    training = commands.add_parser("training", help="validation NLL of training runs at equal steps and wall time")
+    training.add_argument("--runs", required=True, nargs="+", type=Path, help="train --out folders (latest.pt)")
+    training.add_argument("--labels", nargs="+", help="one label per run (default: variant and folder)")
+    training.add_argument("--markdown", type=Path, help="also write the table here")
+    common(training)
+    training.set_defaults(run=run_training)
     return parser
 
 

@@ -22,12 +22,13 @@ import torch
 import yaml
 from model_fixtures import bandai_clip_path
 
-from graph_motion_glow_ros import train
+from graph_motion_glow_ros import evaluate, train
 from graph_motion_glow_ros.core import checkpoint
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import load_model, read_payload, save_atomic
 from graph_motion_glow_ros.core.dataset import Standardiser, augment, load_prepared, save_prepared
 from graph_motion_glow_ros.core.skeleton import Skeleton
+from graph_motion_glow_ros.core.training import compare_runs
 from graph_motion_glow_ros.core.training import Trainer, TrainConfig, learning_rate
 from graph_motion_glow_ros.prepare_data import convert_bvh_file
 
@@ -347,6 +348,34 @@ def test_resume_against_an_incompatible_checkpoint(mismatch, stmg_run, data_file
     assert len(lines) == 1 and lines[0].startswith("train: error: ") and str(out / "latest.pt") in lines[0], lines
     assert {"data": "other data", "variant": "stmg", "corrupt": "not a readable checkpoint"}[mismatch] in lines[0]
     assert (out / "latest.pt").read_bytes() == before, "a refused resume must not touch the checkpoint"
+
+
+# --------------------------------------------------------------------------- run comparison
+
+
+def test_compare_runs_at_equal_steps_and_equal_wall_time() -> None:
+    fast = [{"step": s, "val_nll": -s / 100, "minutes": s / 100} for s in (200, 400, 600, 800)]  # 8 min
+    slow = [{"step": s, "val_nll": -s / 50, "minutes": s / 40} for s in (200, 400)]  # 10 min
+    result = compare_runs({"MG": {"history": fast, "params": 10}, "STMG": {"history": slow, "params": 9}})
+    assert result["common_step"] == 400 and result["common_minutes"] == 8.0
+    mg, stmg = result["runs"]["MG"], result["runs"]["STMG"]
+    assert mg["val_nll_at_common_step"] == -4.0 and stmg["val_nll_at_common_step"] == -8.0
+    assert mg["val_nll_at_common_minutes"] == -8.0  # step 800, at 8 min
+    assert stmg["val_nll_at_common_minutes"] == -4.0  # step 200 (5 min); step 400 came at 10 min
+    assert mg["best_val_nll"] == -8.0 and stmg["steps"] == 400 and stmg["params"] == 9
+    with pytest.raises(ValueError, match="validation entry"):
+        compare_runs({"empty": {"history": []}})
+
+
+def test_evaluate_training_reads_run_folders(stmg_run: Path, tmp_path: Path) -> None:
+    out, table = tmp_path / "nll.json", tmp_path / "nll.md"
+    assert evaluate.main(["training", "--runs", str(stmg_run), "--labels", "STMG", "--json", str(out),
+                          "--markdown", str(table)]) == 0
+    run = json.loads(out.read_text())["runs"]["STMG"]
+    assert run["steps"] == 2 and run["variant"] == "stmg" and run["params"] > 0
+    assert math.isfinite(run["best_val_nll"]) and run["run"] == str(stmg_run)
+    assert table.read_text().startswith("| run | params |") and "| STMG |" in table.read_text()
+    assert evaluate.main(["training", "--runs", str(tmp_path), "--json", str(out)]) == 2  # no latest.pt
 
 
 # --------------------------------------------------------------------------- atomic checkpoints

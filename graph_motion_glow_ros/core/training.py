@@ -375,3 +375,32 @@ def _global_mean(value: torch.Tensor, world_size: int) -> float:
         dist.all_reduce(value)
         value /= world_size
     return float(value)
+
+
+def compare_runs(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Validation NLL of training runs side by side, at equal steps and at equal wall time.
+
+    ``runs``: label -> {"history": the trainer's validation entries (step, val_nll, minutes), "params": ...,
+    any other keys copied}. Per run: steps, minutes, best and final validation NLL, the NLL at the largest
+    step every run validated at, and the last NLL each run had reached by the shortest run's wall time.
+    """
+    if not runs or any(not run["history"] for run in runs.values()):
+        raise ValueError("every run needs at least one validation entry")
+    common_steps = set.intersection(*({entry["step"] for entry in run["history"]} for run in runs.values()))
+    common_step = max(common_steps) if common_steps else None
+    common_minutes = min(run["history"][-1]["minutes"] for run in runs.values())
+    table = {}
+    for label, run in runs.items():
+        history = run["history"]
+        by_minutes = [entry for entry in history if entry["minutes"] <= common_minutes + 1e-9]
+        table[label] = {
+            **{key: value for key, value in run.items() if key != "history"},
+            "steps": history[-1]["step"],
+            "minutes": history[-1]["minutes"],
+            "best_val_nll": min(entry["val_nll"] for entry in history),
+            "final_val_nll": history[-1]["val_nll"],
+            "val_nll_at_common_step": next(
+                (entry["val_nll"] for entry in history if entry["step"] == common_step), None),
+            "val_nll_at_common_minutes": by_minutes[-1]["val_nll"] if by_minutes else None,
+        }
+    return {"common_step": common_step, "common_minutes": common_minutes, "runs": table}
