@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseArray, Twist
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -44,6 +45,7 @@ from graph_motion_glow_ros.prepare_data import convert_bvh_file
 from graph_motion_glow_ros.ros import conversions
 
 MODEL_FPS = 20.0
+FLUSH_TIMEOUT_S = 5.0  # at the end, reliable subscribers get this long to acknowledge the last frames
 
 
 @dataclass
@@ -165,6 +167,11 @@ class Replayer(Node):
         self.cmd_vel_pub = self.create_publisher(Twist, "cmd_vel", qos)
         self.truth = GroundTruth()
 
+    def flush(self, timeout_s: float) -> bool:
+        """Wait until reliable subscribers have acknowledged every message (before the publishers go away)."""
+        timeout = Duration(nanoseconds=int(timeout_s * 1e9))
+        return all(p.wait_for_all_acked(timeout) for p in (self.markers_pub, self.cmd_vel_pub))
+
     def wait_for_subscribers(self, count: int, timeout_s: float, stop: threading.Event) -> bool:
         deadline = time.monotonic() + timeout_s
         publishers = (self.markers_pub, self.cmd_vel_pub)
@@ -264,6 +271,8 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         sent = node.run(stop)
         node.get_logger().info(f"published {sent} marker frames of {clip.name}")
+        if not node.flush(FLUSH_TIMEOUT_S):
+            node.get_logger().warn(f"some frames were not acknowledged by a subscriber within {FLUSH_TIMEOUT_S} s")
         if args.ground_truth is not None:
             meta = {"clip_name": clip.name, "source": str(args.clip), "scenario": args.occlusion, "rate": args.rate,
                     "speed": args.speed, "marker_type": args.marker_type, "frame_id": args.frame_id}
