@@ -231,7 +231,10 @@ def test_node_outputs_every_tick_with_the_input_stamp_and_never_nan(
     last = outputs["diagnostics"].snapshot()[-1]
     assert diagnostic(last, "model_id") == "fake-model"
     assert int(diagnostic(last, "non_finite_output")) > 0  # replaced, and counted
-    assert float(diagnostic(last, "input_rate_hz")) > 20.0
+    sent_rate = len(published) / ((published[-1] - published[0]) / 1e9)  # ~100 Hz, less on a busy machine
+    reported = [float(diagnostic(m, "input_rate_hz")) for m in outputs["diagnostics"].snapshot()]
+    assert 0.4 * sent_rate < max(reported) < 1.5 * sent_rate, (sent_rate, reported)  # the best 1 s window holds
+    # at least half of the ~1 s of publishing
 
 
 def test_node_resynchronises_when_stamps_jump_back(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
