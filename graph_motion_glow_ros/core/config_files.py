@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import contextlib
+from dataclasses import fields
 from pathlib import Path
+from typing import Any, Iterable
 
 PACKAGE = "graph_motion_glow_ros"
 SOURCE_CONFIG = Path(__file__).resolve().parents[2] / "config"
@@ -29,3 +31,11 @@ def resolve_config(kind: str, name_or_path: str | Path, label: str) -> Path:
         if candidate.is_file():
             return candidate
     raise FileNotFoundError(f"unknown {label} {str(name_or_path)!r}: looked for {', '.join(map(str, candidates))}")
+
+
+def reject_unknown_keys(config_type: type, keys: Iterable[Any], label: str) -> None:
+    """Raise ValueError naming ``label`` when ``keys`` holds names that are not fields of ``config_type``."""
+    known = {f.name for f in fields(config_type)}
+    unknown = sorted(set(keys) - known)
+    if unknown:
+        raise ValueError(f"{label}: unknown keys {unknown}; known keys are {sorted(known)}")

@@ -29,12 +29,13 @@ Scenario names combine both: ``"<joint set>/<pattern>"``; a joint set alone mean
 from __future__ import annotations
 
 import re
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
 import torch
 
+from .config_files import reject_unknown_keys
 from .skeleton import Skeleton
 
 PATTERN_DEFAULTS: dict[str, dict[str, float | None]] = {
@@ -258,10 +259,7 @@ class MaskConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "MaskConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"MaskConfig: unknown keys {unknown}; known keys are {sorted(known)}")
+        reject_unknown_keys(cls, data, "MaskConfig")
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 

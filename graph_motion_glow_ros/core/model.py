@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import math
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
@@ -33,7 +33,7 @@ import yaml
 from torch import nn
 from torch.nn import functional as F
 
-from graph_motion_glow_ros.core.config_files import resolve_config
+from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_config
 from graph_motion_glow_ros.core.flow import FlowStep, LSTMState, StepPlan
 from graph_motion_glow_ros.core.graph import NORMALISATIONS, GraphConv, partition_adjacency
 
@@ -116,10 +116,7 @@ class ModelConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "ModelConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
-        if unknown:
-            raise ValueError(f"model config: unknown keys {unknown}")
+        reject_unknown_keys(cls, data, "model config")
         return cls(**data)
 
     @classmethod

@@ -29,6 +29,7 @@ from graph_motion_glow_ros.core.checkpoint import (
     read_payload,
     save_atomic,
 )
+from graph_motion_glow_ros.core.config_files import reject_unknown_keys
 from graph_motion_glow_ros.core.dataset import Standardiser, WindowDataset, augment, load_prepared
 from graph_motion_glow_ros.core.masking import MaskConfig, random_training_mask
 from graph_motion_glow_ros.core.model import ModelConfig, MotionFlow
@@ -64,10 +65,7 @@ class TrainConfig:
     def load(cls, path: str | Path | None = None, **overrides: Any) -> "TrainConfig":
         path = Path(path) if path else CONFIG_DIR / "train.yaml"
         data = yaml.safe_load(path.read_text()) if path.is_file() else {}
-        known = {f.name for f in fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"{path}: unknown training keys {sorted(unknown)}")
+        reject_unknown_keys(cls, data, f"{path}: training config")
         data.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**data)
 
