@@ -28,7 +28,7 @@ from tqdm import tqdm
 
 from graph_motion_glow_ros.core import bag_eval, paper_eval
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
-from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model, read_payload
+from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
 from graph_motion_glow_ros.core.completion import CompletionConfig, FlowFiller, StreamingCompleter
 from graph_motion_glow_ros.core.dataset import PreparedData, load_prepared
 from graph_motion_glow_ros.core.masking import SCENARIOS, joint_set_indices, parse_scenario
@@ -315,14 +315,14 @@ def run_training(args: argparse.Namespace) -> int:
     runs = {}
     for folder, label in zip(args.runs, labels):
         path = folder / "latest.pt"
-        payload = read_payload(path)
+        loaded = load_model(path)
+        payload, config = loaded.payload, loaded.model.config
         if not payload.get("history"):
             raise EvaluationError(f"{path}: has no validation history (not a trainer checkpoint)")
-        config = payload["model_config"]
         runs[label or f"{payload['variant'].upper()} ({folder.name})"] = {
             "history": payload["history"], "variant": payload["variant"], "preset": payload["preset"],
-            "params": load_model(path).model.num_parameters(), "mask_aware": bool(config.get("mask_aware")),
-            "condition_on_current": bool(config.get("condition_on_current")), "run": str(folder),
+            "params": loaded.model.num_parameters(), "mask_aware": config.mask_aware,
+            "condition_on_current": config.condition_on_current, "run": str(folder),
         }
     result = compare_runs(runs)
     write_json(result, args.json)

@@ -23,11 +23,16 @@ from pathlib import Path
 
 import pytest
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from graph_motion_glow_ros.ros.completer_node import CompleterNode
 
@@ -35,6 +40,15 @@ REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "graph_motion_glow_ros"
 INSTALL_PREFIX = REPO / "install" / PACKAGE
 RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+# every output of the completer (DESIGN §6): name -> (message type, topic)
+COMPLETER_OUTPUTS = {
+    "pose": (PoseArray, "/completer/completed_pose"),
+    "cloud": (PointCloud2, "/completer/completed_cloud"),
+    "samples": (PointCloud2, "/completer/future/samples"),
+    "mean": (MultiDOFJointTrajectory, "/completer/future/mean"),
+    "vis": (MarkerArray, "/completer/visualization"),
+    "diagnostics": (DiagnosticArray, "/diagnostics"),
+}
 
 
 def wait_for(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:

@@ -21,11 +21,9 @@ from geometry_msgs.msg import PoseArray, Twist
 from model_fixtures import bandai_clip_path, fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
 from rclpy.node import Node
 from rclpy.time import Time
-from ros_helpers import RELIABLE, Collector, RosTool, in_process_ros, stamp_ns, wait_for
-from sensor_msgs.msg import PointCloud2
+from ros_helpers import COMPLETER_OUTPUTS, RELIABLE, Collector, RosTool, in_process_ros, stamp_ns, wait_for
 from std_msgs.msg import Header
 from test_record import read_bag
-from trajectory_msgs.msg import MultiDOFJointTrajectory
 
 from graph_motion_glow_ros.core.representation import Clip, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
@@ -36,13 +34,7 @@ CLIP = bandai_clip_path("dataset-2_walk_active_001")
 REPLAY_S = 4.0
 TICK_NS = 50_000_000  # the tiny model's 20 fps
 COMPLETER_ENV = {"OMP_NUM_THREADS": "1"}
-OUTPUTS = {
-    "pose": (PoseArray, "/completer/completed_pose"),
-    "cloud": (PointCloud2, "/completer/completed_cloud"),
-    "samples": (PointCloud2, "/completer/future/samples"),
-    "mean": (MultiDOFJointTrajectory, "/completer/future/mean"),
-    "diagnostics": (DiagnosticArray, "/diagnostics"),
-}
+OUTPUTS = {name: spec for name, spec in COMPLETER_OUTPUTS.items() if name != "vis"}  # no RViz subscriber
 DIAGNOSTIC_KEYS = {
     "input_rate_hz", "tick_rate_hz", "inference_ms_mean", "inference_ms_max", "observed_fraction", "num_futures",
     "cmd_vel_age_s", "predicted_only", "model_id", "skipped_ticks", "degraded_ticks", "resets", "out_of_order",

@@ -21,11 +21,9 @@ from geometry_msgs.msg import PoseArray, Twist
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time
-from ros_helpers import RELIABLE, REPO, Collector, RosTool, in_process_ros, stamp_ns, wait_for
+from ros_helpers import COMPLETER_OUTPUTS, RELIABLE, REPO, Collector, RosTool, in_process_ros, stamp_ns, wait_for
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
-from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from graph_motion_glow_ros.core.completion import TickResult
@@ -170,16 +168,6 @@ def walking_pose(t: float) -> np.ndarray:
     return base + [1.2 * t, 0.0, 0.0]
 
 
-OUTPUTS = {
-    "pose": (PoseArray, "/completer/completed_pose"),
-    "cloud": (PointCloud2, "/completer/completed_cloud"),
-    "samples": (PointCloud2, "/completer/future/samples"),
-    "mean": (MultiDOFJointTrajectory, "/completer/future/mean"),
-    "vis": (MarkerArray, "/completer/visualization"),
-    "diagnostics": (DiagnosticArray, "/diagnostics"),
-}
-
-
 def diagnostic(msg: DiagnosticArray, key: str) -> str:
     return {kv.key: kv.value for kv in msg.status[0].values}[key]
 
@@ -189,7 +177,7 @@ def test_node_outputs_every_tick_with_the_input_stamp_and_never_nan(
 ) -> None:
     fake = FakeCompleter()
     with completer_setup(ros_env, monkeypatch, fake) as (node, completer):
-        outputs = {name: Collector(node, *spec) for name, spec in OUTPUTS.items()}
+        outputs = {name: Collector(node, *spec) for name, spec in COMPLETER_OUTPUTS.items()}
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
         wait_for(lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription")
         occluded = list(fake.skeleton.missing_sets["RA"])
@@ -260,7 +248,7 @@ def test_node_resynchronises_when_stamps_jump_back(ros_env: dict[str, str], monk
 def test_node_degrades_futures_before_skipping_ticks(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
     fake = FakeCompleter(seconds_per_future=0.008)  # 8 futures: 64 ms > 0.8 x 50 ms
     with completer_setup(ros_env, monkeypatch, fake, min_futures=1) as (node, completer):
-        Collector(node, *OUTPUTS["samples"])  # futures are sampled for subscribers only
+        Collector(node, *COMPLETER_OUTPUTS["samples"])  # futures are sampled for subscribers only
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
         wait_for(lambda: markers.get_subscription_count() > 0 and completer._samples_pub.get_subscription_count() > 0,
                  10.0, "the completer's subscription and the futures subscriber")
@@ -279,7 +267,7 @@ def test_node_samples_futures_only_while_someone_subscribes_to_them(
 ) -> None:
     fake = FakeCompleter()
     with completer_setup(ros_env, monkeypatch, fake) as (node, completer):
-        poses = Collector(node, *OUTPUTS["pose"])
+        poses = Collector(node, *COMPLETER_OUTPUTS["pose"])
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
         wait_for(lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription")
         start = node.get_clock().now().nanoseconds
@@ -292,7 +280,7 @@ def test_node_samples_futures_only_while_someone_subscribes_to_them(
             return [call[3] for call in fake.calls[calls:]]
 
         alone = play(0, 40)
-        mean = Collector(node, *OUTPUTS["mean"])
+        mean = Collector(node, *COMPLETER_OUTPUTS["mean"])
         wait_for(lambda: completer._mean_pub.get_subscription_count() > 0, 10.0, "the future mean subscriber")
         watched = play(40, 40)
     assert len(alone) >= 4 and set(alone) == {0}  # completion only

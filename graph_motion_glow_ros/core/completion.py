@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
+from graph_motion_glow_ros.core.model import FlowState
 from graph_motion_glow_ros.core.representation import (
     RootFrameEstimator,
     controls_from_root,
@@ -40,7 +41,6 @@ from graph_motion_glow_ros.core.representation import (
     world_to_local,
 )
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.model import FlowState
 from graph_motion_glow_ros.core.traced import TracedSampleStep
 
 BUNDLED_MODEL = Path(__file__).resolve().parents[1] / "models" / "stmg_realtime.pt"
