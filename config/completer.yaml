@@ -7,6 +7,7 @@ completer:
     model_path: ""              # checkpoint file; empty = the bundled realtime model
     device: auto                # auto, cpu or cuda[:N]
     torch_threads: 1            # torch CPU threads for inference (1 is fastest for per-tick batches)
+    switch_interval_ms: 1.0     # Python thread switch interval (0 = Python's default, 5 ms)
     # inputs (read-only)
     marker_type: posearray      # 'markers' topic type: posearray or markerarray
     marker_mapping: joints21    # config/markers/<name>.yaml or a YAML path

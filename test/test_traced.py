@@ -52,6 +52,26 @@ def test_traced_step_equals_eager_at_any_batch(variant: str, conditioned: bool) 
         torch.testing.assert_close(state.c, expected_state.c, atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.parametrize("conditioned", [False, True])
+def test_traced_rollout_equals_eager_loop(conditioned: bool) -> None:
+    model = tiny_model("stmg", mask_aware=True, condition_on_current=conditioned)
+    inputs = step_inputs(model, 3)
+    z = torch.randn((4, 3, 21, 3), generator=torch.Generator().manual_seed(5))
+    history, mask, controls, state = inputs["history"], inputs["history_mask"], inputs["controls"], inputs["state"]
+    poses, final = TracedSampleStep(model).rollout(history, mask, controls, state, z)
+    expected = []
+    with torch.inference_mode():
+        for latent in z:
+            pose, state = model.sample_step(history, mask, controls, state, z=latent, fast=False)
+            expected.append(pose)
+            history = torch.cat([history[:, 1:], pose[:, None]], dim=1)
+            mask = torch.cat([mask[:, 1:], torch.ones_like(mask[:, :1])], dim=1)
+            controls = torch.cat([controls[:, 1:], controls[:, -1:]], dim=1)
+    assert poses.shape == (3, 4, 21, 3)
+    torch.testing.assert_close(poses, torch.stack(expected, dim=1), atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(final.h, state.h, atol=1e-5, rtol=1e-5)
+
+
 def test_traced_step_without_current_observes_nothing() -> None:
     model = tiny_model("stmg", condition_on_current=True)
     inputs = step_inputs(model, 2)

@@ -226,17 +226,22 @@ class FlowFiller:
         num_joints = self.model.config.num_joints
         if count <= 0 or horizon <= 0:
             return np.zeros((max(count, 0), max(horizon, 0), num_joints, 3))
-        hist, hist_mask, controls = (t.clone() for t in self._tensors(history, control, count))
+        hist, hist_mask, controls = (t.contiguous() for t in self._tensors(history, control, count))
         state = self.state.repeat_interleave(count)
-        frames = []
-        for _ in range(horizon):  # nothing of a future frame is observed
-            pose, state = self._sample(hist, hist_mask, controls, state, self.config.temperature)
-            frames.append(pose)
-            hist = torch.cat([hist[:, 1:], pose[:, None]], dim=1)
-            hist_mask = torch.cat([hist_mask[:, 1:], torch.ones_like(hist_mask[:, :1])], dim=1)
-            controls = torch.cat([controls[:, 1:], controls[:, -1:]], dim=1)
-        samples = torch.stack(frames, dim=1).double().cpu().numpy()
-        return self.standardiser.denormalise_poses(samples)
+        z = torch.randn((horizon, count, num_joints, 3), generator=self.generator, device=self.device)
+        z = z * self.config.temperature
+        if self.traced is not None:  # one TorchScript call for the whole rollout
+            samples, _ = self.traced.rollout(hist, hist_mask, controls, state, z)
+        else:
+            frames = []
+            for latent in z:  # nothing of a future frame is observed
+                pose, state = self.model.sample_step(hist, hist_mask, controls, state, z=latent)
+                frames.append(pose)
+                hist = torch.cat([hist[:, 1:], pose[:, None]], dim=1)
+                hist_mask = torch.cat([hist_mask[:, 1:], torch.ones_like(hist_mask[:, :1])], dim=1)
+                controls = torch.cat([controls[:, 1:], controls[:, -1:]], dim=1)
+            samples = torch.stack(frames, dim=1)
+        return self.standardiser.denormalise_poses(samples.double().cpu().numpy())
 
 
 class StreamingCompleter:

@@ -1,19 +1,24 @@
-"""One sampling step of a trained flow traced to TorchScript, for the live completer.
+"""The sampling step of a trained flow, and whole future rollouts, compiled to TorchScript for the live completer.
 
 ``MotionFlow.sample_step`` (fast mode) runs a few hundred small tensor operations per frame,
 each dispatched from Python. Traced once, the same operations run as one TorchScript call: no
-Python between them, and the interpreter holds no Python lock while it runs, so the node's
-executor thread keeps receiving markers during a tick. The numbers are the eager ones (same
-operations on the same constants; ``test_traced.py`` checks it).
+Python between them, and the interpreter holds no Python lock while it runs. A rollout of H
+frames (the futures of a tick) is one scripted loop over that traced step, so it takes the
+Python lock once per tick rather than once per frame: in the node another thread (the executor
+receiving markers) holds that lock often, and every re-acquisition can wait for Python's switch
+interval. The numbers are the eager ones (same operations on the same constants;
+``test_traced.py`` checks it).
 
 The trace captures the model's parameters as they are at construction: it serves a model that
-is no longer trained (the completer's). The latent is an input, so a seeded generator gives the
+is no longer trained (the completer's). The latents are inputs, so a seeded generator gives the
 same draws as the eager path.
 """
 
 from __future__ import annotations
 
+import contextlib
 import warnings
+from typing import Iterator
 
 import torch
 from torch import nn
@@ -24,21 +29,67 @@ TRACE_BATCH = 4  # batch of the example inputs; the traced graph takes any batch
 
 
 class _SampleStep(nn.Module):
-    """``(history, history_mask, controls, h, c, z[, current, current_mask]) -> (pose, h, c)``."""
+    """``(history, history_mask, controls, h, c, z, current, current_mask) -> (pose, h, c)``.
+
+    ``current`` and ``current_mask`` are ignored by a model without ``condition_on_current``.
+    """
 
     def __init__(self, model: MotionFlow) -> None:
         super().__init__()
         self.model = model
 
-    def forward(self, history, history_mask, controls, h, c, z, current=None, current_mask=None):  # noqa: ANN001
+    def forward(self, history, history_mask, controls, h, c, z, current, current_mask):  # noqa: ANN001
         pose, state = self.model.sample_step(
             history, history_mask, controls, FlowState(h, c), current=current, current_mask=current_mask, z=z
         )
         return pose, state.h, state.c
 
 
+class _Rollout(nn.Module):
+    """H frames sampled in a row, each fed back as an observed history frame, the controls held.
+
+    ``(history (B, Th, V, 3), history_mask (B, Th, V), controls (B, Th + 1, 3), h, c, z (H, B, V, 3),
+    current (B, V, 3), current_mask (B, V)) -> (poses (B, H, V, 3), h, c)``; the current frame of every
+    sampled frame is the given one (for futures: nothing observed).
+    """
+
+    def __init__(self, step: torch.jit.ScriptModule) -> None:
+        super().__init__()
+        self.step = step
+
+    def forward(
+        self,
+        history: torch.Tensor,
+        history_mask: torch.Tensor,
+        controls: torch.Tensor,
+        h: torch.Tensor,
+        c: torch.Tensor,
+        z: torch.Tensor,
+        current: torch.Tensor,
+        current_mask: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        observed = torch.ones_like(history_mask[:, :1])
+        held = controls[:, -1:]
+        frames: list[torch.Tensor] = []
+        for index in range(z.shape[0]):
+            pose, h, c = self.step(history, history_mask, controls, h, c, z[index], current, current_mask)
+            frames.append(pose)
+            history = torch.cat([history[:, 1:], pose.unsqueeze(1)], dim=1)
+            history_mask = torch.cat([history_mask[:, 1:], observed], dim=1)
+            controls = torch.cat([controls[:, 1:], held], dim=1)
+        return torch.stack(frames, dim=1), h, c
+
+
+@contextlib.contextmanager
+def _quiet_compilation() -> Iterator[None]:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)
+        warnings.simplefilter("ignore", DeprecationWarning)  # TorchScript: still in the pinned torch
+        yield
+
+
 class TracedSampleStep:
-    """``MotionFlow.sample_step`` with an explicit latent, as one TorchScript call.
+    """``MotionFlow.sample_step`` with an explicit latent as one TorchScript call, and rollouts of it.
 
     history (B, Th, V, 3), history_mask (B, Th, V) bool, controls (B, Th + 1, 3), state for B,
     z (B, V, 3) standard-normal latent already scaled by the temperature; for a model with
@@ -46,34 +97,39 @@ class TracedSampleStep:
     """
 
     def __init__(self, model: MotionFlow) -> None:
-        self.conditioned = bool(model.config.condition_on_current)
         config, device = model.config, next(model.parameters()).device
         joints, frames = config.num_joints, config.history_len
         state = model.initial_state(TRACE_BATCH, device)
-        example = [
+        example = (
             torch.zeros(TRACE_BATCH, frames, joints, 3, device=device),
             torch.ones(TRACE_BATCH, frames, joints, dtype=torch.bool, device=device),
             torch.zeros(TRACE_BATCH, frames + 1, 3, device=device),
             state.h.contiguous(),
             state.c.contiguous(),
             torch.zeros(TRACE_BATCH, joints, 3, device=device),
-        ]
-        if self.conditioned:
-            example += [
-                torch.zeros(TRACE_BATCH, joints, 3, device=device),
-                torch.zeros(TRACE_BATCH, joints, dtype=torch.bool, device=device),
-            ]
+            torch.zeros(TRACE_BATCH, joints, 3, device=device),
+            torch.zeros(TRACE_BATCH, joints, dtype=torch.bool, device=device),
+        )
         flags = {p: p.requires_grad for p in model.parameters()}
         model.requires_grad_(False)  # parameters become constants of the trace
         try:
-            with torch.inference_mode(), warnings.catch_warnings():
+            with torch.inference_mode(), _quiet_compilation():
                 model.inference_plan()  # built before the trace, so that the trace holds its result, not its making
-                warnings.simplefilter("ignore", torch.jit.TracerWarning)
-                warnings.simplefilter("ignore", DeprecationWarning)  # TorchScript: still in the pinned torch
-                self._traced = torch.jit.trace(_SampleStep(model).eval(), tuple(example), check_trace=False)
+                self._step = torch.jit.trace(_SampleStep(model).eval(), example, check_trace=False)
+                self._rollout = torch.jit.script(_Rollout(self._step))
         finally:
             for parameter, flag in flags.items():
                 parameter.requires_grad_(flag)
+
+    @staticmethod
+    def _current(
+        z: torch.Tensor, current: torch.Tensor | None, current_mask: torch.Tensor | None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The given current frame, or one with nothing observed, shaped like one frame of ``z``."""
+        if current is None or current_mask is None:
+            frame = z.shape[-3:]
+            return z.new_zeros(frame), torch.zeros(frame[:-1], dtype=torch.bool, device=z.device)
+        return current, current_mask
 
     @torch.inference_mode()
     def __call__(
@@ -86,10 +142,21 @@ class TracedSampleStep:
         current: torch.Tensor | None = None,
         current_mask: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, FlowState]:
-        inputs = [history, history_mask, controls, state.h.contiguous(), state.c.contiguous(), z]
-        if self.conditioned:
-            if current is None or current_mask is None:
-                current, current_mask = torch.zeros_like(z), torch.zeros(z.shape[:2], dtype=torch.bool, device=z.device)
-            inputs += [current, current_mask]
-        pose, h, c = self._traced(*inputs)
+        current, current_mask = self._current(z, current, current_mask)
+        pose, h, c = self._step(
+            history, history_mask, controls, state.h.contiguous(), state.c.contiguous(), z, current, current_mask
+        )
         return pose, FlowState(h, c)
+
+    @torch.inference_mode()
+    def rollout(
+        self, history: torch.Tensor, history_mask: torch.Tensor, controls: torch.Tensor, state: FlowState,
+        z: torch.Tensor,
+    ) -> tuple[torch.Tensor, FlowState]:
+        """``z (H, B, V, 3)`` -> H frames ``(B, H, V, 3)`` sampled in a row with nothing of them observed,
+        each fed back as history, the last control held; and the state after the last."""
+        current, current_mask = self._current(z[0], None, None)
+        poses, h, c = self._rollout(
+            history, history_mask, controls, state.h.contiguous(), state.c.contiguous(), z, current, current_mask
+        )
+        return poses, FlowState(h, c)

@@ -55,6 +55,9 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, bool]] = {
     "model_path": ("", "checkpoint file; empty = the bundled realtime model", True),
     "device": ("auto", "torch device: auto, cpu or cuda[:N]", True),
     "torch_threads": (1, "torch CPU threads for inference (1 is fastest for the small per-tick batches)", True),
+    "switch_interval_ms": (
+        1.0, "Python thread switch interval: the longest the inference thread waits for the executor's lock", True
+    ),
     "marker_type": ("posearray", "input message type on 'markers': posearray or markerarray", True),
     "marker_mapping": ("joints21", "marker slots -> joints: a name in config/markers/ or a YAML path", True),
     "cmd_vel_type": ("twist", "input message type on 'cmd_vel': twist or twist_stamped", True),
@@ -203,6 +206,9 @@ class CompleterNode(Node):
         threads = int(self.get_parameter("torch_threads").value)
         if threads > 0:
             torch.set_num_threads(threads)
+        switch_ms = float(self.get_parameter("switch_interval_ms").value)
+        if switch_ms > 0:
+            sys.setswitchinterval(switch_ms / 1000.0)
         return StreamingCompleter.from_checkpoint(path, CompletionConfig.from_mapping(values), device)
 
     def _load_mapping(self) -> conversions.MarkerMapping:
