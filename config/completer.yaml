@@ -24,6 +24,7 @@ completer:
     cmd_vel_timeout_s: 0.5      # older cmd_vel is ignored: the estimated control is used
     tick_budget: 0.8            # fraction of the period after which futures are reduced
     min_futures: 0              # fewest futures of a degraded tick
+    tick_queue: 1               # (read-only) ticks that may wait for a running one before ticks are skipped
     # completion (read-only; core.completion.CompletionConfig)
     num_candidates: 16
     num_futures: 8              # K

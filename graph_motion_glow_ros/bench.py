@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import gc
 import json
 import os
 import signal
@@ -428,6 +429,8 @@ def measure_tick(probe: TickProbe, node: subprocess.Popen, log_path: Path, args:
             raise RuntimeError(f"bench tick: the completer did not come up: {log_path.read_text().strip()}")
         time.sleep(0.1)
     stats, stop = ProcessStats(node.pid), threading.Event()
+    gc.collect()
+    gc.freeze()  # the probe's own full collections (~100 ms with torch loaded) would delay markers and receipts
     publisher = threading.Thread(target=probe.publish_until, args=(stop, args.marker_rate), daemon=True)
     publisher.start()
     try:

@@ -38,6 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-minutes", type=float, default=None, help="stop after this wall time (minutes)")
     parser.add_argument("--steps", type=int, default=None, help="stop after this many optimisation steps")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/latest.pt if it exists")
+    parser.add_argument("--init-from", metavar="CKPT",
+                        help="warm start: take every weight of CKPT whose name and shape fit this model "
+                             "(fresh optimiser and step count)")
     parser.add_argument("--seed", type=int, default=0, help="seed for initialisation, batches and masks")
     parser.add_argument("--mask-aware", action="store_true",
                         help="random occlusion of history markers with the mask as an input channel")
@@ -110,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
             condition_on_current=args.condition_on_current or None,
         )
         trainer = Trainer(args.data, args.out, args.variant, args.preset, config, seed=args.seed,
-                          device=args.device, resume=args.resume, model_overrides=overrides)
+                          device=args.device, resume=args.resume, model_overrides=overrides,
+                          init_from=args.init_from)
     except (CheckpointError, ValueError, FileNotFoundError) as exc:
         print(f"train: error: {exc}", file=sys.stderr)
         return 2

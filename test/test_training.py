@@ -350,6 +350,27 @@ def test_resume_against_an_incompatible_checkpoint(mismatch, stmg_run, data_file
     assert (out / "latest.pt").read_bytes() == before, "a refused resume must not touch the checkpoint"
 
 
+def test_warm_start_takes_every_fitting_tensor(stmg_run, data_file, train_yaml, tmp_path, capsys) -> None:
+    """A model with one encoder layer fewer starts from a trained one: every tensor it shares is copied,
+    the dropped layer is simply not there; a model that shares nothing is refused clearly."""
+    assert run_train(data_file, tmp_path / "two", train_yaml, "--model-set", "history_layers=2", "--steps", "1") == 0
+    source = torch.load(tmp_path / "two" / "best.pt", weights_only=False)["model_state"]
+    out = tmp_path / "warm"
+    args = ["--init-from", str(tmp_path / "two" / "best.pt"), "--model-set", "history_layers=1", "--steps", "0"]
+    assert run_train(data_file, out, train_yaml, *args) == 0
+    warm = torch.load(out / "latest.pt", weights_only=False)["model_state"]
+    assert not any(name.startswith("encoder.layers.1.") for name in warm)
+    assert any(name.startswith("encoder.layers.1.") for name in source)
+    for name, value in warm.items():
+        assert torch.equal(value, source[name]), name
+    capsys.readouterr()
+    assert run_train(data_file, tmp_path / "mg", train_yaml, "--variant", "mg", "--init-from",
+                     str(stmg_run / "best.pt"), "--model-set", "lstm_hidden=5", "--model-set", "num_steps=1",
+                     "--steps", "0") == 2
+    lines = error_lines(capsys)
+    assert len(lines) == 1 and "no tensor of it fits this model" in lines[0], lines
+
+
 # --------------------------------------------------------------------------- run comparison
 
 

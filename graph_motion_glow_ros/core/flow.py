@@ -18,13 +18,23 @@ from typing import Any
 
 import torch
 from torch import nn
-from torch.nn import functional as F
 
 SCALE_OFFSET = 2.0  # s = sigmoid(raw + 2) starts close to 1 (0.88), as in MoGlow
 SCALE_EPS = 1e-6
 ACTNORM_EPS = 1e-6
 
 LSTMState = tuple[Any, Any]  # (h, c): each (layers, B, H), or per-layer (B, H) tuples on an inference plan
+
+
+def affine(x: torch.Tensor, weight_t: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+    """``x (..., In) @ weight_t (In, Out) + bias (Out,)`` as one ``addmm`` on a pre-transposed weight.
+
+    The inference plans store weights this way: for the few-row products of per-frame sampling it is
+    markedly faster than ``F.linear`` on an ``(Out, In)`` weight.
+    """
+    if x.dim() == 2:
+        return torch.addmm(bias, x, weight_t)
+    return torch.addmm(bias, x.reshape(-1, x.shape[-1]), weight_t).view(*x.shape[:-1], weight_t.shape[1])
 
 
 class ActNorm(nn.Module):
@@ -159,12 +169,13 @@ class AffineCoupling(nn.Module):
 
 @dataclass(frozen=True)
 class StepPlan:
-    """Inference constants of one flow step: ActNorm then 1x1 conv folded into ``F.linear`` maps."""
+    """Inference constants of one flow step: ActNorm then 1x1 conv folded into one affine map per
+    direction, weights pre-transposed for :func:`affine`."""
 
-    forward_weight: torch.Tensor  # (F, F): x -> W (x + bias) * exp(log_scale)
+    forward_weight: torch.Tensor  # (F, F): x -> W (x + bias) * exp(log_scale), as x @ forward_weight + forward_bias
     forward_bias: torch.Tensor  # (F,)
     forward_logdet: torch.Tensor  # scalar, ActNorm + 1x1 conv
-    inverse_weight: torch.Tensor  # (F, F): the exact inverse map
+    inverse_weight: torch.Tensor  # (F, F): the exact inverse map, as y @ inverse_weight + inverse_bias
     inverse_bias: torch.Tensor  # (F,)
     network: Any  # the coupling network's own plan
 
@@ -187,7 +198,7 @@ class FlowStep(nn.Module):
             x, logdet_mix = self.invconv(x)
             logdet = logdet_norm + logdet_mix
         else:
-            x, logdet = F.linear(x, plan.forward_weight, plan.forward_bias), plan.forward_logdet
+            x, logdet = affine(x, plan.forward_weight, plan.forward_bias), plan.forward_logdet
         y, logdet_coupling, state = self.coupling(x, cond, state, None if plan is None else plan.network)
         return y, logdet_coupling + logdet, state
 
@@ -197,7 +208,7 @@ class FlowStep(nn.Module):
         x, state = self.coupling.inverse(y, cond, state, None if plan is None else plan.network)
         if plan is None:
             return self.actnorm.inverse(self.invconv.inverse(x)), state
-        return F.linear(x, plan.inverse_weight, plan.inverse_bias), state
+        return affine(x, plan.inverse_weight, plan.inverse_bias), state
 
     @torch.no_grad()
     def plan(self) -> StepPlan:
@@ -206,10 +217,10 @@ class FlowStep(nn.Module):
         mix = self.invconv.dense(self.invconv.weight())
         unmix = self.invconv.dense(self.invconv.weight_inverse())
         return StepPlan(
-            forward_weight=mix * scale[None, :],
+            forward_weight=(mix * scale[None, :]).T.contiguous(),
             forward_bias=mix @ (bias * scale),
             forward_logdet=self.actnorm.log_scale.sum() + self.invconv.log_abs_det(),
-            inverse_weight=unmix / scale[:, None],
+            inverse_weight=(unmix / scale[:, None]).T.contiguous(),
             inverse_bias=-bias,
             network=self.coupling.network.plan(),
         )

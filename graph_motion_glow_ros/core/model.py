@@ -34,7 +34,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_config
-from graph_motion_glow_ros.core.flow import FlowStep, LSTMState, StepPlan
+from graph_motion_glow_ros.core.flow import FlowStep, LSTMState, StepPlan, affine
 from graph_motion_glow_ros.core.graph import NORMALISATIONS, GraphConv, partition_adjacency
 
 VARIANTS = ("stmg", "smg", "mg")
@@ -193,17 +193,17 @@ class SpatialFeatures(nn.Module):
 
     def forward(self, x: torch.Tensor, dense: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
         if dense is not None:
-            return F.relu(F.linear(x, dense[0], dense[1]))
+            return affine(x, *dense).relu_()
         joints_last = x.unflatten(-1, (self.in_channels, self.conv.num_joints)).transpose(-1, -2)  # (B, T, V, C1)
         return F.relu(self.conv(joints_last.flatten(0, 1)).flatten(1).unflatten(0, x.shape[:2]))
 
     @torch.no_grad()
     def dense(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """``F.linear`` weight ``(V * width, C1 * V)`` (channel-major input) and bias."""
+        """:func:`affine` weight ``(C1 * V, V * width)`` (channel-major input) and bias."""
         weight, bias = self.conv.dense()  # rows in joint-major (v, c) order
         joints = self.conv.num_joints
         weight = weight.unflatten(0, (joints, self.in_channels)).transpose(0, 1).flatten(0, 1)
-        return weight.T.contiguous(), bias
+        return weight.contiguous(), bias
 
 
 def fused_lstm_cell(
@@ -233,9 +233,9 @@ def _fuse_gates(weight: torch.Tensor) -> torch.Tensor:
 class NetworkPlan:
     """Inference constants of a coupling network: dense S-GCN, fused-gate LSTM input weights, output."""
 
-    features: tuple[torch.Tensor, torch.Tensor] | None  # F.linear weight, bias of the dense S-GCN
+    features: tuple[torch.Tensor, torch.Tensor] | None  # affine weight, bias of the dense S-GCN
     input_weights: tuple[torch.Tensor, ...]  # per layer (In, 4H); layer 0: the x_b1 features only
-    output: tuple[torch.Tensor, torch.Tensor]  # F.linear weight, bias
+    output: tuple[torch.Tensor, torch.Tensor]  # affine weight (H, 2 * S2), bias
 
 
 @dataclass(frozen=True)
@@ -295,7 +295,7 @@ class RecurrentCouplingNetwork(nn.Module):
             layer_input, c = fused_lstm_cell(layer_input, state[1][layer], weight, gate_inputs[layer])
             hs.append(layer_input)
             cs.append(c)
-        return F.linear(layer_input, *plan.output), (tuple(hs), tuple(cs))
+        return affine(layer_input, *plan.output), (tuple(hs), tuple(cs))
 
     @torch.no_grad()
     def recurrent_weights(self) -> RecurrentWeights:
@@ -317,17 +317,24 @@ class RecurrentCouplingNetwork(nn.Module):
         return NetworkPlan(
             features=None if self.features is None else self.features.dense(),
             input_weights=tuple(_fuse_gates(w) for w in inputs),
-            output=(self.output.weight, self.output.bias),
+            output=(self.output.weight.T.contiguous(), self.output.bias),
         )
 
 
 @dataclass(frozen=True)
 class LayerPlan:
-    """Inference constants of an ST-GCN layer: dense spatial conv and the causal temporal conv as a
-    block-Toeplitz matrix over (frame, channel) per joint."""
+    """Inference constants of an ST-GCN layer, weights pre-transposed for :func:`affine`.
 
-    spatial: tuple[torch.Tensor, torch.Tensor]  # F.linear weight (V*C, V*C_in), bias
-    temporal: tuple[torch.Tensor, torch.Tensor]  # F.linear weight (T*C, T*C), bias (T*C,)
+    The spatial convolution stays factorised: one channel map for all subsets at once, then the graph
+    aggregation as one ``(V, V * K)`` matrix (a third of the multiply-adds of the dense map over joints
+    and channels). The causal temporal convolution is a block-Toeplitz matrix over (frame, channel).
+    """
+
+    channels: torch.Tensor  # (C_in, K * C): per-subset features in (subset, channel) order
+    aggregate: torch.Tensor  # (V, V * K): [target, source * K + subset] = A[subset, target, source]
+    spatial_bias: torch.Tensor  # (C,)
+    temporal: tuple[torch.Tensor, torch.Tensor]  # (T * C, T * C) pre-transposed, bias (T * C,)
+    residual: tuple[torch.Tensor, torch.Tensor] | None  # (C_in, C), bias; None: identity
 
 
 class STGCNLayer(nn.Module):
@@ -341,32 +348,55 @@ class STGCNLayer(nn.Module):
 
     def forward(self, x: torch.Tensor, plan: LayerPlan | None = None) -> torch.Tensor:
         """x (N, T, V, C_in) -> (N, T, V, C_out); output frame t sees input frames t - kernel + 1 .. t."""
-        n, t, v, _ = x.shape
-        if plan is None:
-            y = F.relu(self.spatial(x.flatten(0, 1))).unflatten(0, (n, t)).permute(0, 3, 1, 2)  # (N, C, T, V)
-            y = self.temporal(F.pad(y, (0, 0, self.temporal.kernel_size[0] - 1, 0))).permute(0, 2, 3, 1)
-        else:
-            y = F.relu(F.linear(x.reshape(n, t, -1), *plan.spatial)).unflatten(-1, (v, -1))  # (N, T, V, C)
-            y = F.linear(y.transpose(1, 2).flatten(2), *plan.temporal)  # (N, V, T * C)
-            y = y.unflatten(-1, (t, -1)).transpose(1, 2)
+        if plan is not None:
+            return self._planned(x, plan)
+        n, t = x.shape[:2]
+        y = F.relu(self.spatial(x.flatten(0, 1))).unflatten(0, (n, t)).permute(0, 3, 1, 2)  # (N, C, T, V)
+        y = self.temporal(F.pad(y, (0, 0, self.temporal.kernel_size[0] - 1, 0))).permute(0, 2, 3, 1)
         return F.relu(y + self.residual(x))
+
+    @staticmethod
+    def _planned(x: torch.Tensor, plan: LayerPlan) -> torch.Tensor:
+        n, t, v, c_in = x.shape
+        c_out = plan.spatial_bias.shape[0]
+        per_subset = (x.reshape(-1, c_in) @ plan.channels).view(n * t, -1, c_out)  # (N*T, V*K, C)
+        y = torch.matmul(plan.aggregate, per_subset).add_(plan.spatial_bias).relu_()  # (N*T, V, C)
+        y = affine(y.view(n, t, v, c_out).transpose(1, 2).reshape(n, v, t * c_out), *plan.temporal)
+        y = y.view(n, v, t, c_out).transpose(1, 2)  # (N, T, V, C)
+        residual = x if plan.residual is None else affine(x, *plan.residual)
+        return torch.add(residual, y).relu_()
 
     @torch.no_grad()
     def plan(self, frames: int) -> LayerPlan:
-        weight, bias = self.spatial.dense()
+        weight = self.spatial.weight  # (K, C_in, C)
+        subsets, c_in, c_out = weight.shape
+        joints = self.spatial.num_joints
         kernel = self.temporal.kernel_size[0]
         taps = self.temporal.weight[..., 0]  # (C_out, C, kernel)
-        c_out, c_in = taps.shape[:2]
-        toeplitz = taps.new_zeros(frames, c_out, frames, c_in)  # [out frame, out channel, in frame, in channel]
+        toeplitz = taps.new_zeros(frames, c_out, frames, c_out)  # [out frame, out channel, in frame, in channel]
         for out_frame in range(frames):
             for tap in range(kernel):
                 in_frame = out_frame - (kernel - 1) + tap
                 if in_frame >= 0:
                     toeplitz[out_frame, :, in_frame, :] = taps[:, :, tap]
+        residual = None
+        if isinstance(self.residual, nn.Linear):
+            residual = (self.residual.weight.T.contiguous(), self.residual.bias)
         return LayerPlan(
-            spatial=(weight.T.contiguous(), bias),
-            temporal=(toeplitz.reshape(frames * c_out, frames * c_in), self.temporal.bias.repeat(frames)),
+            channels=weight.permute(1, 0, 2).reshape(c_in, subsets * c_out).contiguous(),
+            aggregate=self.spatial.adjacency.permute(1, 2, 0).reshape(joints, joints * subsets).contiguous(),
+            spatial_bias=self.spatial.bias,
+            temporal=(toeplitz.reshape(frames * c_out, frames * c_out).T.contiguous(), self.temporal.bias.repeat(frames)),
+            residual=residual,
         )
+
+
+@dataclass(frozen=True)
+class EncoderPlan:
+    """Inference constants of the history encoder: its layers and the projection (pre-transposed)."""
+
+    layers: tuple[LayerPlan, ...]
+    project: tuple[torch.Tensor, torch.Tensor]  # (T * V * C, features), bias
 
 
 class HistoryEncoder(nn.Module):
@@ -384,14 +414,21 @@ class HistoryEncoder(nn.Module):
         )
         self.project = nn.Linear(frames * adjacency.shape[1] * hidden, features)
 
-    def forward(self, x: torch.Tensor, plan: tuple[LayerPlan, ...] | None = None) -> torch.Tensor:
-        for index, layer in enumerate(self.layers):
-            x = layer(x, None if plan is None else plan[index])
-        return self.project(x.flatten(1))
+    def forward(self, x: torch.Tensor, plan: EncoderPlan | None = None) -> torch.Tensor:
+        if plan is None:
+            for layer in self.layers:
+                x = layer(x)
+            return self.project(x.flatten(1))
+        for layer, layer_plan in zip(self.layers, plan.layers):
+            x = layer(x, layer_plan)
+        return affine(x.flatten(1), *plan.project)
 
     @torch.no_grad()
-    def plan(self) -> tuple[LayerPlan, ...]:
-        return tuple(layer.plan(self.frames) for layer in self.layers)
+    def plan(self) -> EncoderPlan:
+        return EncoderPlan(
+            layers=tuple(layer.plan(self.frames) for layer in self.layers),
+            project=(self.project.weight.T.contiguous(), self.project.bias),
+        )
 
 
 @dataclass(frozen=True)
@@ -403,7 +440,7 @@ class InferencePlan:
     cond_weight: torch.Tensor  # (D, K * 4H): every step's layer-0 gate weights for the condition
     hidden_weight: torch.Tensor  # (K * L, H, 4H): every step's and layer's W_hh
     hidden_bias: torch.Tensor  # (K * L, 1, 4H)
-    encoder: tuple[LayerPlan, ...] | None = field(default=None)
+    encoder: EncoderPlan | None = field(default=None)
 
     @classmethod
     def build(cls, model: "MotionFlow", key: tuple) -> "InferencePlan":
@@ -420,13 +457,13 @@ class InferencePlan:
     def gate_inputs(self, cond: torch.Tensor, state: "FlowState") -> list[tuple[torch.Tensor, ...]]:
         """Everything of the LSTM gates known before the frame's flow runs, for all steps in a few ops.
 
-        cond (B, D), state h (K, L, B, H) -> per step, per layer (B, 4H): biases + W_hh h, plus the
-        condition term on layer 0.
+        cond (B, D') with D' <= D (a condition whose trailing entries are zero may leave them out), state h
+        (K, L, B, H) -> per step, per layer (B, 4H): biases + W_hh h, plus the condition term on layer 0.
         """
         steps, layers, batch, hidden = state.h.shape
         gates = torch.baddbmm(self.hidden_bias, state.h.reshape(steps * layers, batch, hidden), self.hidden_weight)
         gates = gates.view(steps, layers, batch, -1)
-        gates[:, 0] += (cond @ self.cond_weight).view(batch, steps, -1).transpose(0, 1)
+        gates[:, 0] += (cond @ self.cond_weight[: cond.shape[-1]]).view(batch, steps, -1).transpose(0, 1)
         per_layer = gates.flatten(0, 1).unbind(0)
         return [per_layer[k * layers: (k + 1) * layers] for k in range(steps)]
 
@@ -550,8 +587,11 @@ class MotionFlow(nn.Module):
             history_mask = torch.ones(history.shape[:3], dtype=torch.bool, device=history.device)
         masked = torch.where(history_mask[..., None], history, torch.zeros((), dtype=history.dtype, device=history.device))
         parts: list[torch.Tensor] = []
+        # On a plan, a frame with nothing observed leaves the current-frame part of the condition out (it
+        # is zero, and it comes last): the gate products then skip those rows (InferencePlan.gate_inputs).
+        nothing_observed = current is None or current_mask is None
         if config.condition_on_current:
-            if current is None or current_mask is None:
+            if nothing_observed:
                 current = torch.zeros_like(history[:, 0])
                 current_mask = torch.zeros((n, joints), dtype=torch.bool, device=history.device)
             current_masked = torch.where(current_mask[..., None], current, torch.zeros_like(current))
@@ -570,7 +610,7 @@ class MotionFlow(nn.Module):
             if config.mask_aware:
                 parts.append(history_mask.flatten(1).to(history.dtype))
         parts.append(controls.flatten(1))
-        if config.condition_on_current:
+        if config.condition_on_current and not (plan is not None and nothing_observed):
             parts += [current_masked.flatten(1), current_flag]
         return torch.cat(parts, dim=-1)
 

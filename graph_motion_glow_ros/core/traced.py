@@ -26,19 +26,24 @@ from torch import nn
 from graph_motion_glow_ros.core.model import FlowState, MotionFlow
 
 TRACE_BATCH = 4  # batch of the example inputs; the traced graph takes any batch size
+WARMUP_CALLS = 2  # TorchScript profiles the first calls of a graph (tens of ms each): done at construction
 
 
 class _SampleStep(nn.Module):
     """``(history, history_mask, controls, h, c, z, current, current_mask) -> (pose, h, c)``.
 
-    ``current`` and ``current_mask`` are ignored by a model without ``condition_on_current``.
+    ``current`` and ``current_mask`` are ignored by a model without ``condition_on_current``, and with
+    ``observed=False`` (a frame of which nothing is observed: the condition then skips that part).
     """
 
-    def __init__(self, model: MotionFlow) -> None:
+    def __init__(self, model: MotionFlow, observed: bool) -> None:
         super().__init__()
         self.model = model
+        self.observed = observed
 
     def forward(self, history, history_mask, controls, h, c, z, current, current_mask):  # noqa: ANN001
+        if not self.observed:
+            current = current_mask = None
         pose, state = self.model.sample_step(
             history, history_mask, controls, FlowState(h, c), current=current, current_mask=current_mask, z=z
         )
@@ -115,8 +120,12 @@ class TracedSampleStep:
         try:
             with torch.inference_mode(), _quiet_compilation():
                 model.inference_plan()  # built before the trace, so that the trace holds its result, not its making
-                self._step = torch.jit.trace(_SampleStep(model).eval(), example, check_trace=False)
-                self._rollout = torch.jit.script(_Rollout(self._step))
+                self._step = torch.jit.trace(_SampleStep(model, observed=True).eval(), example, check_trace=False)
+                unobserved = torch.jit.trace(_SampleStep(model, observed=False).eval(), example, check_trace=False)
+                self._rollout = torch.jit.script(_Rollout(unobserved))
+                for _ in range(WARMUP_CALLS):
+                    self._step(*example)
+                    self._rollout(*example[:5], example[5][None].expand(2, -1, -1, -1), *example[6:])
         finally:
             for parameter, flag in flags.items():
                 parameter.requires_grad_(flag)

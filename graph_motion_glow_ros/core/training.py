@@ -128,6 +128,7 @@ class Trainer:
         device: str = "auto",
         resume: bool = False,
         model_overrides: dict[str, Any] | None = None,
+        init_from: str | Path | None = None,
     ) -> None:
         self.config = config
         self.seed = seed
@@ -180,7 +181,9 @@ class Trainer:
             self.history = list(payload.get("history", []))
             LOG.info("resumed %s at step %d", checkpoint, self.step)
         else:
-            self._initialise_actnorm()
+            if init_from is not None:
+                self._warm_start(Path(init_from))
+            self._initialise_actnorm()  # the ActNorms not taken from init_from
         self.objective: nn.Module = NegativeLogLikelihood(self.flow)
         if self.world_size > 1:
             # DDP broadcasts rank 0's parameters (ActNorm already initialised) to every rank here.
@@ -237,6 +240,26 @@ class Trainer:
                 current = mask & ~unseen
         move = lambda t: None if t is None else t.to(self.device)  # noqa: E731
         return Batch(move(poses), move(clean), move(controls), move(mask), move(current))
+
+    def _warm_start(self, path: Path) -> None:
+        """Start from the weights of another checkpoint wherever a tensor has the same name and shape
+        (e.g. a model with one history-encoder layer fewer); the rest keeps its fresh initialisation."""
+        payload = read_payload(path)
+        source = payload["model_state"]
+        own = self.flow.state_dict()
+        taken = {name: value for name, value in source.items() if name in own and own[name].shape == value.shape}
+        # An ActNorm counts as initialised only if its own parameters came along (else: data-dependent init).
+        for flag in [name for name in taken if name.endswith(".initialised")]:
+            prefix = flag[: -len("initialised")]
+            if not {prefix + "bias", prefix + "log_scale"} <= taken.keys():
+                del taken[flag]
+        if not taken:
+            raise CheckpointError(f"{path}: no tensor of it fits this model")
+        self.flow.load_state_dict(taken, strict=False)
+        if payload.get("standardiser") != self.standardiser.to_dict():
+            LOG.warning("%s was trained with another standardiser (other data?): its weights may fit poorly", path)
+        LOG.info("warm start from %s: %d of %d tensors (%d of %d values)", path, len(taken), len(own),
+                 sum(v.numel() for v in taken.values()), sum(v.numel() for v in own.values()))
 
     def _initialise_actnorm(self) -> None:
         """Data-dependent ActNorm initialisation from the whole first global batch, once, before any DDP wrapping."""

@@ -9,14 +9,16 @@ input frame it completes (extrapolated on the node clock when no new frame came)
 
 Futures are sampled only while someone subscribes to ``~/future/samples``,
 ``~/future/mean`` or ``~/visualization``. A tick that overruns its budget halves the number of futures (down to
-``min_futures``) before ticks are skipped; stamps that jump (bag loop, clock
-jump) resynchronise the completer.  Bad input is dropped and counted, never
+``min_futures``); a tick that fires while the previous one still runs waits for it (up to
+``tick_queue`` ticks wait, stamped with their own frames) and only beyond that is skipped; stamps that
+jump (bag loop, clock jump) resynchronise the completer.  Bad input is dropped and counted, never
 published as NaN; counters go to ``/diagnostics`` at 1 Hz.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import sys
 import threading
 import time
@@ -72,6 +74,7 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, bool]] = {
     "cmd_vel_timeout_s": (0.5, "a cmd_vel older than this is ignored (estimated control is used)", False),
     "tick_budget": (0.8, "fraction of the tick period after which the number of futures is reduced", False),
     "min_futures": (0, "fewest futures a degraded tick computes before ticks are skipped", False),
+    "tick_queue": (1, "ticks that may wait for a running one (then run late) before further ticks are skipped", True),
 }
 # CompletionConfig fields exposed as parameters (defaults come from the dataclass).
 COMPLETION_PARAMETERS: dict[str, str] = {
@@ -157,7 +160,7 @@ class CompleterNode(Node):
 
         self._create_interfaces()
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="completer-tick")
-        self._pending: Future | None = None
+        self._queued: list[Future] = []  # submitted ticks not finished yet (running or waiting)
         self._tick_timer = self.create_timer(self.period_s, self._on_tick)
         self._diagnostics_timer = self.create_timer(
             1.0, self._on_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
@@ -198,6 +201,7 @@ class CompleterNode(Node):
         self._cmd_vel_timeout_ns = int(float(value("cmd_vel_timeout_s")) * 1e9)
         self._tick_budget = float(value("tick_budget"))
         self._min_futures = int(value("min_futures"))
+        self._tick_queue = max(0, int(value("tick_queue")))
 
     def _load_completer(self) -> StreamingCompleter:
         values = {name: self.get_parameter(name).value for name in COMPLETION_PARAMETERS}
@@ -325,12 +329,13 @@ class CompleterNode(Node):
         self._last_tick_ns = now
         if self._frame_stamp_ns is None:
             return  # nothing observed yet: nothing to complete
-        if self._pending is not None and not self._pending.done():
+        self._queued = [job for job in self._queued if not job.done()]
+        if len(self._queued) > self._tick_queue:
             with self._lock:
                 self.counters["skipped_ticks"] += 1
-            self._warn("skipped_ticks", "tick skipped: the previous one is still running")
+            self._warn("skipped_ticks", f"tick skipped: {len(self._queued)} earlier ones still running or waiting")
             return
-        self._pending = self._pool.submit(self._run_tick, self._snapshot(now))
+        self._queued.append(self._pool.submit(self._run_tick, self._snapshot(now)))
 
     def _snapshot(self, now: int) -> TickJob:
         stamp = self._frame_stamp_ns
@@ -499,6 +504,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
         rclpy.try_shutdown()
         return 1
+    # Everything built so far (model, messages, modules) lives as long as the node: out of the collector's
+    # reach, a full collection scans only what the ticks allocate (about 0.1 ms instead of about 100 ms,
+    # which held Python's lock and stalled the tick in flight).
+    gc.collect()
+    gc.freeze()
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
