@@ -15,9 +15,11 @@ observed part of the current frame, and the recurrent state of every coupling LS
 The recurrent state is explicit (:class:`FlowState`); no module stores it. Sampling and encoding run
 either eagerly on the modules (``fast=False``) or through a cached :class:`InferencePlan`
 (``fast=True``, under ``torch.inference_mode``): the same modules and weights, with ActNorm and the
-1x1 convolution (and its inverse) folded into one dense map, graph convolutions folded into dense
-matmuls, the recurrent and condition terms of every LSTM gate computed for all steps in one batched
-matmul per frame, and LSTM cells stepped with fused gates.
+1x1 convolution (and its inverse) folded into one dense map, the couplings' graph convolutions folded
+into dense matmuls and the encoder's kept factorised (channel map, then graph aggregation), the
+futures' condition without the all-zero current-frame part, the recurrent and condition terms of
+every LSTM gate computed for all steps in one batched matmul per frame, and LSTM cells stepped with
+fused gates. Plan weights are stored pre-transposed for ``addmm`` (``flow.affine``).
 """
 
 from __future__ import annotations
@@ -386,7 +388,7 @@ class STGCNLayer(nn.Module):
             channels=weight.permute(1, 0, 2).reshape(c_in, subsets * c_out).contiguous(),
             aggregate=self.spatial.adjacency.permute(1, 2, 0).reshape(joints, joints * subsets).contiguous(),
             spatial_bias=self.spatial.bias,
-            temporal=(toeplitz.reshape(frames * c_out, frames * c_out).T.contiguous(), self.temporal.bias.repeat(frames)),
+            temporal=(toeplitz.reshape(frames * c_out, -1).T.contiguous(), self.temporal.bias.repeat(frames)),
             residual=residual,
         )
 
