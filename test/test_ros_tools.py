@@ -120,11 +120,12 @@ def test_completer_exits_with_one_line_naming_a_bad_model_file(
 class FakeCompleter:
     """Stands in for StreamingCompleter: echoes the observation (NaN included) as the completion."""
 
-    def __init__(self, seconds_per_future: float = 0.0) -> None:
+    def __init__(self, seconds_per_future: float = 0.0, slow_call: int = -1, slow_s: float = 0.0) -> None:
         self.skeleton = Skeleton.load()
         self.fps = 20.0
         self.model_id = "fake-model"
         self.seconds_per_future = seconds_per_future
+        self.slow_call, self.slow_s = slow_call, slow_s  # one tick (by call index) that overruns
         self.calls: list[tuple[np.ndarray, np.ndarray, np.ndarray | None, int]] = []
         self.resets = 0
 
@@ -134,7 +135,7 @@ class FakeCompleter:
     def tick(self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None,
              num_futures: int) -> TickResult:
         self.calls.append((positions.copy(), mask.copy(), control, num_futures))
-        time.sleep(self.seconds_per_future * num_futures)
+        time.sleep(self.seconds_per_future * num_futures + (self.slow_s if len(self.calls) - 1 == self.slow_call else 0))
         futures = np.broadcast_to(positions, (num_futures, 4, *positions.shape)).copy()
         return TickResult(
             completed=positions.copy(), observed=mask.copy(), uncertainty=np.where(mask, 0.0, np.nan),
@@ -260,6 +261,37 @@ def test_node_degrades_futures_before_skipping_ticks(ros_env: dict[str, str], mo
     assert futures[0] == 8 and min(futures) < 8
     assert max(futures[-5:]) <= 5  # settled where a tick fits the budget (5 x 8 ms = 40 ms)
     assert completer.counters["degraded_ticks"] >= 1
+
+
+@pytest.mark.parametrize("tick_queue", [0, 1])
+def test_a_tick_that_overruns_delays_the_next_instead_of_skipping_it(
+    tick_queue: int, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """One tick of 70 ms (period 50 ms): with ``tick_queue: 1`` the tick that fires meanwhile waits and
+    runs late with its own stamp; with 0 it is skipped and counted."""
+    fake = FakeCompleter(slow_call=5, slow_s=0.07)
+    with completer_setup(ros_env, monkeypatch, fake, tick_queue=tick_queue) as (node, completer):
+        poses = Collector(node, *COMPLETER_OUTPUTS["pose"])
+        markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
+        wait_for(lambda: markers.get_subscription_count() > 0 and completer._pose_pub.get_subscription_count() > 0,
+                 10.0, "the completer's subscription and the pose subscriber")
+        published = []
+        for i in range(100):  # 1 s at 100 Hz
+            stamp = node.get_clock().now().nanoseconds
+            markers.publish(frame(node, walking_pose(i / 100), stamp))
+            published.append(stamp)
+            time.sleep(0.01)
+        time.sleep(0.2)
+        skipped = completer.counters["skipped_ticks"]
+    assert len(fake.calls) > fake.slow_call + 3
+    if tick_queue == 0:
+        assert skipped >= 1
+    else:
+        assert skipped == 0
+        stamps = [stamp_ns(p.header) for p in poses.snapshot()]
+        assert all(b > a for a, b in zip(stamps, stamps[1:]))
+        late = stamps[fake.slow_call + 1]  # the tick that waited completes the frame of its own time
+        assert late in set(published) and late > stamps[fake.slow_call]
 
 
 def test_node_samples_futures_only_while_someone_subscribes_to_them(
