@@ -41,7 +41,7 @@ from graph_motion_glow_ros.core.representation import (
     world_to_local,
 )
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.traced import TracedSampleStep
+from graph_motion_glow_ros.core.traced import TracedSampleStep, eager_rollout
 
 BUNDLED_MODEL = Path(__file__).resolve().parents[1] / "models" / "stmg_realtime.pt"
 
@@ -233,14 +233,7 @@ class FlowFiller:
         if self.traced is not None:  # one TorchScript call for the whole rollout
             samples, _ = self.traced.rollout(hist, hist_mask, controls, state, z)
         else:
-            frames = []
-            for latent in z:  # nothing of a future frame is observed
-                pose, state = self.model.sample_step(hist, hist_mask, controls, state, z=latent)
-                frames.append(pose)
-                hist = torch.cat([hist[:, 1:], pose[:, None]], dim=1)
-                hist_mask = torch.cat([hist_mask[:, 1:], torch.ones_like(hist_mask[:, :1])], dim=1)
-                controls = torch.cat([controls[:, 1:], controls[:, -1:]], dim=1)
-            samples = torch.stack(frames, dim=1)
+            samples, _ = eager_rollout(self.model, hist, hist_mask, controls, state, z)
         return self.standardiser.denormalise_poses(samples.double().cpu().numpy())
 
 

@@ -37,6 +37,11 @@ def affine(x: torch.Tensor, weight_t: torch.Tensor, bias: torch.Tensor) -> torch
     return torch.addmm(bias, x.reshape(-1, x.shape[-1]), weight_t).view(*x.shape[:-1], weight_t.shape[1])
 
 
+def affine_weights(linear: nn.Linear) -> tuple[torch.Tensor, torch.Tensor]:
+    """``linear``'s weight pre-transposed for :func:`affine` ``(In, Out)``, and its bias."""
+    return linear.weight.T.contiguous(), linear.bias
+
+
 class ActNorm(nn.Module):
     """Per-element affine ``y = (x + bias) * exp(log_scale)`` with parameters of shape ``(C, V)``.
 

@@ -36,7 +36,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_config
-from graph_motion_glow_ros.core.flow import FlowStep, LSTMState, StepPlan, affine
+from graph_motion_glow_ros.core.flow import FlowStep, LSTMState, StepPlan, affine, affine_weights
 from graph_motion_glow_ros.core.graph import NORMALISATIONS, GraphConv, partition_adjacency
 
 VARIANTS = ("stmg", "smg", "mg")
@@ -319,7 +319,7 @@ class RecurrentCouplingNetwork(nn.Module):
         return NetworkPlan(
             features=None if self.features is None else self.features.dense(),
             input_weights=tuple(_fuse_gates(w) for w in inputs),
-            output=(self.output.weight.T.contiguous(), self.output.bias),
+            output=affine_weights(self.output),
         )
 
 
@@ -381,15 +381,12 @@ class STGCNLayer(nn.Module):
                 in_frame = out_frame - (kernel - 1) + tap
                 if in_frame >= 0:
                     toeplitz[out_frame, :, in_frame, :] = taps[:, :, tap]
-        residual = None
-        if isinstance(self.residual, nn.Linear):
-            residual = (self.residual.weight.T.contiguous(), self.residual.bias)
         return LayerPlan(
             channels=weight.permute(1, 0, 2).reshape(c_in, subsets * c_out).contiguous(),
             aggregate=self.spatial.adjacency.permute(1, 2, 0).reshape(joints, joints * subsets).contiguous(),
             spatial_bias=self.spatial.bias,
             temporal=(toeplitz.reshape(frames * c_out, -1).T.contiguous(), self.temporal.bias.repeat(frames)),
-            residual=residual,
+            residual=affine_weights(self.residual) if isinstance(self.residual, nn.Linear) else None,
         )
 
 
@@ -429,7 +426,7 @@ class HistoryEncoder(nn.Module):
     def plan(self) -> EncoderPlan:
         return EncoderPlan(
             layers=tuple(layer.plan(self.frames) for layer in self.layers),
-            project=(self.project.weight.T.contiguous(), self.project.bias),
+            project=affine_weights(self.project),
         )
 
 

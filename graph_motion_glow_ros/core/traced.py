@@ -85,6 +85,23 @@ class _Rollout(nn.Module):
         return torch.stack(frames, dim=1), h, c
 
 
+def _unobserved_frame(z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """A current frame (zeros) and mask (all False) with nothing observed, shaped like one frame ``z (B, V, 3)``."""
+    return z.new_zeros(z.shape), torch.zeros(z.shape[:-1], dtype=torch.bool, device=z.device)
+
+
+@torch.inference_mode()
+def eager_rollout(
+    model: MotionFlow, history: torch.Tensor, history_mask: torch.Tensor, controls: torch.Tensor, state: FlowState,
+    z: torch.Tensor,
+) -> tuple[torch.Tensor, FlowState]:
+    """:meth:`TracedSampleStep.rollout` without TorchScript: the same loop over ``sample_step`` (fast plan)."""
+    poses, h, c = _Rollout(_SampleStep(model, observed=False))(
+        history, history_mask, controls, state.h, state.c, z, *_unobserved_frame(z[0])
+    )
+    return poses, FlowState(h, c)
+
+
 @contextlib.contextmanager
 def _quiet_compilation() -> Iterator[None]:
     with warnings.catch_warnings():
@@ -130,16 +147,6 @@ class TracedSampleStep:
             for parameter, flag in flags.items():
                 parameter.requires_grad_(flag)
 
-    @staticmethod
-    def _current(
-        z: torch.Tensor, current: torch.Tensor | None, current_mask: torch.Tensor | None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """The given current frame, or one with nothing observed, shaped like one frame of ``z``."""
-        if current is None or current_mask is None:
-            frame = z.shape[-3:]
-            return z.new_zeros(frame), torch.zeros(frame[:-1], dtype=torch.bool, device=z.device)
-        return current, current_mask
-
     @torch.inference_mode()
     def __call__(
         self,
@@ -151,7 +158,8 @@ class TracedSampleStep:
         current: torch.Tensor | None = None,
         current_mask: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, FlowState]:
-        current, current_mask = self._current(z, current, current_mask)
+        if current is None or current_mask is None:
+            current, current_mask = _unobserved_frame(z)
         pose, h, c = self._step(
             history, history_mask, controls, state.h.contiguous(), state.c.contiguous(), z, current, current_mask
         )
@@ -164,8 +172,7 @@ class TracedSampleStep:
     ) -> tuple[torch.Tensor, FlowState]:
         """``z (H, B, V, 3)`` -> H frames ``(B, H, V, 3)`` sampled in a row with nothing of them observed,
         each fed back as history, the last control held; and the state after the last."""
-        current, current_mask = self._current(z[0], None, None)
         poses, h, c = self._rollout(
-            history, history_mask, controls, state.h.contiguous(), state.c.contiguous(), z, current, current_mask
+            history, history_mask, controls, state.h.contiguous(), state.c.contiguous(), z, *_unobserved_frame(z[0])
         )
         return poses, FlowState(h, c)
