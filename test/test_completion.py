@@ -22,7 +22,6 @@ from graph_motion_glow_ros.core.completion import (
 from graph_motion_glow_ros.core.representation import (
     Clip,
     RootFrameEstimator,
-    integrate_controls,
     local_to_world,
     to_world,
 )
@@ -63,6 +62,14 @@ def assert_finite(result: TickResult) -> None:
         assert np.isfinite(getattr(result, name)).all(), name
 
 
+def in_root_frame(world: np.ndarray, root: np.ndarray) -> np.ndarray:
+    """World joints (V, 3) in the frame of ``root`` = (x, y, yaw), written out by hand: the
+    horizontal offset from the root rotated by -yaw, heights unchanged."""
+    c, s = math.cos(root[2]), math.sin(root[2])
+    dx, dy = world[:, 0] - root[0], world[:, 1] - root[1]
+    return np.stack([c * dx + s * dy, -s * dx + c * dy, world[:, 2]], axis=1)
+
+
 # ----------------------------------------------------------------------------- one tick
 
 
@@ -80,7 +87,7 @@ def test_observed_joints_pass_through_exactly_and_nothing_is_nan(
         assert np.array_equal(result.observed, mask)
         assert np.abs(result.completed[mask] - world[t][mask]).max() < 1e-9
         assert (result.uncertainty[mask] == 0).all() and (result.uncertainty >= 0).all()
-        assert np.allclose(local_to_world(result.local, result.root), result.completed)
+        assert np.abs(result.local - in_root_frame(result.completed, result.root)).max() < 1e-9
 
 
 def test_observed_joints_pass_through_before_any_facing_is_seen(
@@ -122,7 +129,10 @@ def test_state_and_ring_buffer_advance(completer: StreamingCompleter, walk: tupl
         result = completer.tick(observe(world[t], mask), mask)
         states.append(filler.state.h.clone())
         assert len(completer.history.poses) == min(t + 1, completer.history.length)
-        assert np.array_equal(completer.history.poses[-1], result.local)  # the completed frame enters the buffer
+        # the completed frame enters the buffer in its root frame: the observation and the fills
+        expected = np.where(mask[:, None], world[t], result.completed)
+        buffered = completer.history.poses[-1]
+        assert np.abs(buffered - in_root_frame(expected, result.root)).max() < 1e-9
         assert np.array_equal(completer.history.masks[-1], mask)  # with what was observed, not what was filled
     assert all(not torch.equal(a, b) for a, b in zip(states, states[1:]))
 
@@ -145,16 +155,23 @@ def test_futures_have_shape_k_h_v_3(
     assert completer.tick(world[3], np.ones(21, dtype=bool), num_futures=2).futures.shape == (2, 6, 21, 3)
 
 
-def test_futures_follow_the_commanded_control(completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]) -> None:
-    """The futures' root frames integrate the held control: the hips (root-local x, y ~ 0 in the
-    training data, so the flow's samples keep them there) end where 1 s of the command leads."""
+@pytest.mark.parametrize("forward, left", [(1.0, 0.0), (0.0, 1.0)])
+def test_futures_follow_the_commanded_control(
+    completer: StreamingCompleter, walk: tuple[Clip, np.ndarray], forward: float, left: float
+) -> None:
+    """The futures' root frames follow the held control: the hips (root-local x, y ~ 0 in the
+    training data, so the flow's samples keep them there) move on a straight line along the root's
+    facing (forward) or its left, 1 m/s x 0.05 s per future frame."""
     _, world = walk
-    control = np.array([1.0, 0.0, 0.0])
+    control = np.array([forward, left, 0.0])
     for t in range(5):
         result = completer.tick(world[t], np.ones(21, dtype=bool), control=control)
-    horizon = completer.config.horizon
-    expected = integrate_controls(np.repeat(control[None], horizon + 1, axis=0), completer.fps, result.root)[1:]
-    assert np.abs(result.futures[:, :, HIPS, :2] - expected[None, :, :2]).max() < 0.02
+    x, y, yaw = result.root
+    heading = np.array([math.cos(yaw), math.sin(yaw)])
+    leftward = np.array([-math.sin(yaw), math.cos(yaw)])
+    steps = 0.05 * np.arange(1, completer.config.horizon + 1)[:, None]  # metres after h + 1 frames
+    expected = np.array([x, y]) + steps * (forward * heading + left * leftward)
+    assert np.abs(result.futures[:, :, HIPS, :2] - expected[None]).max() < 0.02
 
 
 # ------------------------------------------------------------------- marker loss and return
@@ -227,8 +244,11 @@ def test_missing_hips_and_too_few_joints_dead_reckon(
     mask = np.zeros(21, dtype=bool)
     mask[12] = True  # only the head: no ground-plane fit from one joint
     result = completer.tick(observe(world[5], mask), mask, control=control)
-    expected = integrate_controls(np.stack([control, control]), completer.fps, previous.root)[1]
-    assert np.allclose(result.root, expected)
+    # one frame (0.05 s) of the control: 1.2 m/s forward, 0.1 m/s left in the previous root frame
+    x0, y0, yaw0 = previous.root
+    c, s = math.cos(yaw0), math.sin(yaw0)
+    expected = [x0 + 0.05 * (1.2 * c - 0.1 * s), y0 + 0.05 * (1.2 * s + 0.1 * c), yaw0 + 0.015]
+    assert np.allclose(result.root, expected, atol=1e-12)
 
 
 @pytest.mark.parametrize("seed", range(5))
@@ -256,8 +276,21 @@ def test_align_ground_plane_falls_back_on_degenerate_input() -> None:
 # ----------------------------------------------------------------------------- stream_eval
 
 
-def baseline_completers(clips: list[Clip]) -> dict[str, StreamingCompleter]:
-    joints = np.concatenate([c.joints for c in clips]).astype(np.float64)
+def performance(clip: Clip) -> str:
+    """``dataset-2_walk_active_001`` → ``dataset-2_walk_active`` (takes of one performance)."""
+    return clip.name.rsplit("_", 1)[0]
+
+
+@pytest.fixture(scope="module")
+def ridge_clips(bandai_sample_clips: list[Clip], fixture_clips: list[Clip]) -> list[Clip]:
+    """Real clips of other performances than the scored ``fixture_clips``: the ridge never sees a
+    take of what it is scored on."""
+    scored = {performance(c) for c in fixture_clips}
+    return [c for c in bandai_sample_clips if performance(c) not in scored]
+
+
+def baseline_completers(training_clips: list[Clip]) -> dict[str, StreamingCompleter]:
+    joints = np.concatenate([c.joints for c in training_clips]).astype(np.float64)
     mean_pose = joints.mean(axis=0)
     ridge = RidgeCompletion.fit(joints, SKELETON.missing_sets, alpha=1e-2)
     config = CompletionConfig(num_futures=2, horizon=5)
@@ -266,14 +299,16 @@ def baseline_completers(clips: list[Clip]) -> dict[str, StreamingCompleter]:
     return {name: StreamingCompleter(SKELETON, 20.0, filler, config) for name, filler in fillers.items()}
 
 
-def test_stream_clip_shapes_and_passthrough(fixture_clips: list[Clip], tiny_checkpoint: Path) -> None:
+def test_stream_clip_shapes_and_passthrough(
+    fixture_clips: list[Clip], ridge_clips: list[Clip], tiny_checkpoint: Path
+) -> None:
     clip = fixture_clips[2]
     world = to_world(clip)
     mask = np.ones(world.shape[:2], dtype=bool)
     mask[:, RA] = False
     flow = StreamingCompleter.from_checkpoint(
         tiny_checkpoint, CompletionConfig(num_candidates=4, num_futures=2, horizon=5), device="cpu")
-    methods = {"flow": flow, **baseline_completers(fixture_clips)}
+    methods = {"flow": flow, **baseline_completers(ridge_clips)}
     for name, method in methods.items():
         run = stream_clip(method, world, mask, clip.controls.astype(np.float64), futures_every=10)
         assert run.completed.shape == world.shape and run.uncertainty.shape == world.shape[:2], name
@@ -286,10 +321,16 @@ def test_stream_clip_shapes_and_passthrough(fixture_clips: list[Clip], tiny_chec
         assert metrics["filled_error_cm_mean"] > 0 and "ade_cm" in metrics
 
 
-def test_linear_filler_beats_hold_last_on_the_right_arm(fixture_clips: list[Clip]) -> None:
-    """The ridge baseline uses the same frame's body, hold-last ignores it (DESIGN §7)."""
-    result = evaluate_streams(baseline_completers(fixture_clips), fixture_clips[:2], ["RA"], SKELETON,
-                              futures_every=0, warmup=10)
+def test_linear_filler_beats_hold_last_on_the_right_arm(
+    fixture_clips: list[Clip], ridge_clips: list[Clip]
+) -> None:
+    """The ridge baseline uses the same frame's body, hold-last ignores it; fitted on other
+    performances than the scored ones."""
+    fitted, scored = {performance(c) for c in ridge_clips}, {performance(c) for c in fixture_clips}
+    assert ridge_clips and not fitted & scored
+    methods = baseline_completers(ridge_clips)
+    result = evaluate_streams(methods, fixture_clips[:2], ["RA"], SKELETON, futures_every=0,
+                              warmup=10)
     scores = result["scenarios"]["RA"]
     assert set(scores) == {"hold_last", "constant_velocity", "linear"}
     assert scores["linear"]["filled_error_cm_mean"] < scores["hold_last"]["filled_error_cm_mean"]
