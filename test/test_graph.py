@@ -88,9 +88,23 @@ def test_graph_conv_dense_form_equals_the_einsum(skeleton: Skeleton) -> None:
     torch.testing.assert_close(x.flatten(1) @ weight + bias, conv(x).flatten(1), atol=1e-5, rtol=1e-5)
 
 
-def test_graph_conv_only_mixes_joints_within_the_scale(skeleton: Skeleton) -> None:
+def test_graph_conv_moves_a_joint_into_its_one_hop_neighbours(skeleton: Skeleton) -> None:
+    """Scale 1, subset normalisation, weights (root, farther, nearer) = (1, 2), (3, 4), (5, 6) set
+    by hand. The left hand (16) is a leaf: its one neighbour, the lower arm (15), is nearer the
+    chest; for the lower arm the hand is its one farther neighbour (one-joint subsets: weight 1).
+    An impulse at the hand gives the hand the root weight and the lower arm the farther weight; an
+    impulse at the lower arm gives the hand the nearer weight. Every other joint keeps the bias."""
     conv = GraphConv(partition_adjacency(skeleton.parents, skeleton.centre, 1), 1, 2)
-    x = torch.zeros(1, 21, 1)
-    x[0, 16, 0] = 1.0  # left hand
-    moved = (conv(x) - conv(torch.zeros_like(x))).abs().sum(dim=-1)[0]
-    assert set(torch.nonzero(moved).flatten().tolist()) <= {15, 16}
+    with torch.no_grad():
+        conv.weight.copy_(torch.tensor([[[1.0, 2.0]], [[3.0, 4.0]], [[5.0, 6.0]]]))
+        conv.bias.copy_(torch.tensor([0.5, -0.5]))
+    hand, lower_arm = torch.zeros(1, 21, 1), torch.zeros(1, 21, 1)
+    hand[0, 16, 0] = lower_arm[0, 15, 0] = 1.0
+    expected = torch.zeros(21, 2)
+    expected[16], expected[15] = torch.tensor([1.0, 2.0]), torch.tensor([3.0, 4.0])
+    torch.testing.assert_close(conv(hand)[0] - conv.bias, expected)
+    moved = conv(lower_arm)[0] - conv.bias
+    torch.testing.assert_close(moved[16], torch.tensor([5.0, 6.0]))  # hand: nearer neighbour
+    torch.testing.assert_close(moved[15], torch.tensor([1.0, 2.0]))  # itself
+    torch.testing.assert_close(moved[14], torch.tensor([3.0, 4.0]))  # upper arm: farther one
+    assert set(torch.nonzero(moved.abs().sum(dim=-1)).flatten().tolist()) == {14, 15, 16}

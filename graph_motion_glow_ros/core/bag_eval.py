@@ -22,6 +22,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from graph_motion_glow_ros.core.bag_source import open_bag
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
 from graph_motion_glow_ros.core.metrics import (
@@ -105,7 +106,6 @@ def read_completion_bag(
     before are skipped and counted. Clouds are matched to poses by header stamp; a pose without a
     cloud is dropped when the bag has a cloud topic at all.
     """
-    from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
     path = Path(path)
@@ -116,11 +116,7 @@ def read_completion_bag(
     clouds: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     order: list[int] = []
     frame_ids: set[str] = set()
-    try:
-        reader = Reader(path)
-        reader.open()
-    except Exception as exc:  # noqa: BLE001 - rosbags raises its own error types for unreadable bags
-        raise ValueError(f"{path}: not a readable rosbag2 ({type(exc).__name__}: {exc})") from exc
+    reader = open_bag(path)
     try:
         available = {c.topic: c.msgtype for c in reader.connections}
         pose_name = _resolve_topic(pose_topic, available, POSE_TYPE, path, required=True)

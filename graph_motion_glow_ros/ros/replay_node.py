@@ -42,7 +42,7 @@ from graph_motion_glow_ros.core.masking import scenario_mask
 from graph_motion_glow_ros.core.representation import to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.prepare_data import convert_bvh_file
-from graph_motion_glow_ros.ros import conversions
+from graph_motion_glow_ros.ros import bag_player, conversions
 
 MODEL_FPS = 20.0
 FLUSH_TIMEOUT_S = 5.0  # at the end, reliable subscribers get this long to acknowledge the last frames
@@ -227,7 +227,10 @@ class Replayer(Node):
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="replay", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--clip", required=True, type=Path, help=".bvh file or prepared .npz")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--clip", type=Path, help=".bvh file or prepared .npz")
+    source.add_argument("--bag", type=Path, help="rosbag2 of markers and cmd_vel (mcap or sqlite3), played "
+                        "with its recorded timing (options below)")
     parser.add_argument("--clip-name", help="clip of a prepared .npz with several clips")
     parser.add_argument("--rate", type=float, default=200.0, help="marker rate in Hz (default 200)")
     parser.add_argument("--jitter-ms", type=float, default=2.0, help="random publication delay, ms (default 2)")
@@ -244,6 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--ground-truth", type=Path, help="write what was played to this .npz")
     parser.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
                         help="wait (up to 30 s) until markers and cmd_vel have N subscribers each")
+    bag_player.add_arguments(parser)
     return parser
 
 
@@ -253,6 +257,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.rate <= 0 or args.speed <= 0 or args.jitter_ms < 0:
         print("replay: error: --rate and --speed must be positive, --jitter-ms non-negative", file=sys.stderr)
         return 2
+    if args.bag is not None:
+        return bag_player.main(args, argv)
     try:
         clip = load_clip(args.clip, args.clip_name)
         scenario_mask(args.occlusion, clip.num_frames, clip.fps, clip.skeleton, np.random.default_rng(0))
