@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 import yaml
 from ros_helpers import RosTool
 
@@ -36,11 +37,10 @@ def test_sampling_part_writes_one_row_per_variant_and_batch(tmp_path: Path, caps
         assert row["ms_per_frame"] > 0 and row["eager_ms_per_frame"] > 0
         assert isinstance(row["params"], int) and row["params"] > 0
     assert rows[0]["params"] == rows[1]["params"]  # same model at both batch sizes
-    table = capsys.readouterr().out
-    assert "eager_ms_per_frame" in table and "tiny" in table
+    assert_printed_table(capsys.readouterr().out, "sampling", rows)
 
 
-def test_training_part_reports_frames_per_second_per_variant(tmp_path: Path) -> None:
+def test_training_part_reports_frames_per_second_per_variant(tmp_path: Path, capsys) -> None:
     preset = tmp_path / "tiny.yaml"
     preset.write_text(yaml.safe_dump(TINY_PRESET))
     out = tmp_path / "bench.json"
@@ -53,11 +53,27 @@ def test_training_part_reports_frames_per_second_per_variant(tmp_path: Path) -> 
         assert row["frames_per_s"] > 0 and row["step_s"] > 0
         # frames predicted per step: every window frame after the 3-frame history of the tiny preset
         assert abs(row["frames_per_s"] * row["step_s"] - 4 * (8 - 3)) < 1e-6
+    assert_printed_table(capsys.readouterr().out, "training", rows)
 
 
-def test_every_registered_part_has_a_table_layout() -> None:
-    for name, part in bench.PARTS.items():
-        assert callable(part.run) and part.columns and part.description, name
+def assert_printed_table(output: str, part: str, rows: list[dict]) -> None:
+    """Under ``== part:`` the printed table has the part's columns as its header and one line per
+    JSON row holding that row's values (floats to the 3 printed decimals)."""
+    lines = output.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(f"== {part}:"))
+    columns = list(bench.PARTS[part].columns)
+    assert lines[start + 1].split() == columns
+    body = lines[start + 2: start + 2 + len(rows)]
+    assert len(body) == len(rows)
+    for line, row in zip(body, rows):
+        cells = line.split()
+        assert len(cells) == len(columns), line
+        for column, cell in zip(columns, cells):
+            value = row[column]
+            if isinstance(value, float):
+                assert float(cell) == pytest.approx(value, abs=5e-4), column
+            else:
+                assert cell == str(value), column
 
 
 def test_bad_repeats_is_an_error(capsys) -> None:
