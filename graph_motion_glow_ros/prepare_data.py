@@ -1,7 +1,7 @@
 """Prepare motion-capture data for training: BVH folder (or MoGlow npz) → one prepared npz.
 
 Every clip is converted to the canonical representation (20 fps, metres, REP 103 axes,
-causal root frame, controls) and assigned a deterministic by-file split. A JSON file with
+causal root frame, controls) and assigned a deterministic split by performance group (or by file). A JSON file with
 sanity statistics can be written next to it.
 
     python -m graph_motion_glow_ros.prepare_data --bvh-dir DIR --out data/bandai.npz --json stats.json
@@ -23,13 +23,19 @@ from typing import Any, Iterable, Iterator, Sequence
 import numpy as np
 from tqdm import tqdm
 
-from .core.bvh import BvhError, bvh_to_world_joints, parse_bvh
-from .core.dataset import MOGLOW_UNITS_PER_METRE, SPLITS, load_moglow_npz, save_prepared, split_of
+from .core.bvh import BvhError
+from .core.clips import convert_bvh_file, find_bvh_files
+from .core.dataset import (
+    MOGLOW_UNITS_PER_METRE,
+    SPLIT_BY,
+    SPLITS,
+    load_moglow_npz,
+    save_prepared,
+    split_of,
+)
 from .core.representation import (
     DEFAULT_HEADING_TIME_CONSTANT_S,
     Clip,
-    clip_from_world,
-    content_label,
     integrate_controls,
     wrap_angle,
 )
@@ -39,30 +45,11 @@ LOG = logging.getLogger("prepare_data")
 MOGLOW_VALIDATION_CLIPS = 100  # MoGlow holds out the last 100 training clips for validation
 
 
-def convert_bvh_file(
-    path: Path,
-    skeleton: Skeleton,
-    fps: float = 20.0,
-    scale: float = 0.01,
-    up_axis: str = "y",
-    heading_time_constant_s: float = DEFAULT_HEADING_TIME_CONSTANT_S,
-) -> Clip:
-    """One BVH file → Clip named by the file stem, labelled by ``content_label``."""
-    world = bvh_to_world_joints(parse_bvh(path), skeleton, fps=fps, scale=scale, up_axis=up_axis)
-    if world.shape[0] < 2:
-        raise BvhError(f"{path}: shorter than 2 frames at {fps:g} fps")
-    return clip_from_world(world, skeleton, fps, path.stem, content_label(path.name), heading_time_constant_s)
-
-
 def _convert_or_reason(path: Path, **settings: Any) -> Clip | str:
     try:
         return convert_bvh_file(path, **settings)
     except (BvhError, ValueError) as exc:
         return str(exc)
-
-
-def find_bvh_files(directory: Path) -> list[Path]:
-    return sorted(p for p in directory.rglob("*") if p.suffix.lower() == ".bvh" and p.is_file())
 
 
 def convert_bvh_dir(
@@ -184,18 +171,20 @@ def build_parser() -> argparse.ArgumentParser:
         description=(
             "Convert motion capture into one prepared training file (npz): every clip resampled\n"
             "to --fps, in metres and REP 103 axes (x forward, y left, z up), with a causal root\n"
-            "frame, controls (forward m/s, left m/s, yaw rate rad/s) and a deterministic by-file\n"
-            "train/val/test split. Bad BVH files are skipped with a warning and listed in the\n"
+            "frame, controls (forward m/s, left m/s, yaw rate rad/s) and a deterministic\n"
+            "train/val/test split by performance group (--split-by). Bad BVH files are skipped with a warning and listed in the\n"
             "statistics (--json). See docs/data.md."
         ),
         epilog=(
             "example:\n  python -m graph_motion_glow_ros.prepare_data \\\n"
-            "      --bvh-dir ../shared/data/bandai-namco-locomotion --out data/bandai.npz --json data/bandai.json"
+            "      --bvh-dir ../shared/data/bandai-namco-locomotion ../shared/data/bandai-namco-gestures \\\n"
+            "      --out data/bandai.npz --json data/bandai.json"
         ),
         formatter_class=_HelpFormatter,
     )
     source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--bvh-dir", type=Path, help="folder searched recursively for .bvh files")
+    source.add_argument("--bvh-dir", type=Path, nargs="+",
+                        help="folder(s) searched recursively for .bvh files (clip names must be unique)")
     source.add_argument(
         "--moglow-npz",
         type=Path,
@@ -214,8 +203,15 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_HEADING_TIME_CONSTANT_S,
         help="time constant (s) of the causal facing-direction smoother",
     )
-    parser.add_argument("--val-fraction", type=float, default=0.1, help="fraction of BVH files in the val split")
-    parser.add_argument("--test-fraction", type=float, default=0.1, help="fraction of BVH files in the test split")
+    parser.add_argument("--val-fraction", type=float, default=0.1, help="fraction of groups (or files) in val")
+    parser.add_argument("--test-fraction", type=float, default=0.1, help="fraction of groups (or files) in test")
+    parser.add_argument(
+        "--split-by",
+        choices=SPLIT_BY,
+        default="group",
+        help="group: every take of one (dataset, content, style) performance on one side (measures "
+        "generalisation); file: by file name (repeat takes on both sides; history only)",
+    )
     parser.add_argument(
         "--moglow-units-per-metre",
         type=float,
@@ -234,26 +230,54 @@ Prepared = tuple[list[Clip], list[str], list[dict[str, str]], dict[str, Any]]
 
 
 def _prepare_bvh(args: argparse.Namespace, skeleton: Skeleton) -> Prepared:
-    """Clips, splits, skipped files and source description of a BVH folder."""
-    clips, skipped = convert_bvh_dir(
-        args.bvh_dir,
-        skeleton,
-        args.workers,
-        fps=args.fps,
-        scale=args.scale,
-        up_axis=args.up_axis,
-        heading_time_constant_s=args.heading_time_constant,
-    )
-    splits = [split_of(c.name, args.val_fraction, args.test_fraction) for c in clips]
+    """Clips, splits, skipped files and source description of one or more BVH folders."""
+    clips: list[Clip] = []
+    skipped: list[dict[str, str]] = []
+    for directory in args.bvh_dir:
+        found, bad = convert_bvh_dir(
+            directory,
+            skeleton,
+            args.workers,
+            fps=args.fps,
+            scale=args.scale,
+            up_axis=args.up_axis,
+            heading_time_constant_s=args.heading_time_constant,
+        )
+        clips += found
+        skipped += bad
+    clips, duplicates = _unique_names(clips)
+    skipped += duplicates
+    splits = [split_of(c.name, args.val_fraction, args.test_fraction, args.split_by) for c in clips]
+    attribution = args.attribution
+    if attribution is None:
+        attribution = "\n\n".join(_directory_attribution(d) for d in args.bvh_dir).strip()
     source = {
         "kind": "bvh",
-        "path": str(args.bvh_dir),
+        "path": [str(d) for d in args.bvh_dir],
         "scale": args.scale,
         "up_axis": args.up_axis,
         "heading_time_constant_s": args.heading_time_constant,
-        "attribution": args.attribution if args.attribution is not None else _directory_attribution(args.bvh_dir),
+        "split_by": args.split_by,
+        "val_fraction": args.val_fraction,
+        "test_fraction": args.test_fraction,
+        "attribution": attribution,
     }
     return clips, splits, skipped, source
+
+
+def _unique_names(clips: Sequence[Clip]) -> tuple[list[Clip], list[dict[str, str]]]:
+    """Clips with the first occurrence of each name kept; later duplicates (other folders) skipped."""
+    kept: list[Clip] = []
+    skipped: list[dict[str, str]] = []
+    seen: set[str] = set()
+    for clip in clips:
+        if clip.name in seen:
+            LOG.warning("skipping a second clip named %r", clip.name)
+            skipped.append({"file": clip.name, "reason": f"duplicate clip name {clip.name!r}"})
+            continue
+        seen.add(clip.name)
+        kept.append(clip)
+    return kept, skipped
 
 
 def _prepare_moglow(args: argparse.Namespace, skeleton: Skeleton) -> Prepared:

@@ -31,6 +31,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from graph_motion_glow_ros.core.body import BodyEstimator, BodyMap, BodyReference
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
 from graph_motion_glow_ros.core.model import FlowState
 from graph_motion_glow_ros.core.representation import (
@@ -63,6 +64,11 @@ class CompletionConfig:
     lost_after_s: float = 0.5  # all markers missing longer than this: pure prediction, then resync
     seed: int = 0
     traced: bool = True  # run the flow's sampling step as one TorchScript call (core.traced); False: eager
+    uncertainty_scale: float = 1.0  # published spread = candidate spread x this (calibrated on val)
+    body_estimation: bool = True  # estimate the performer's bones online and map them to the model's
+    body_window: int = 200  # length samples per bone in the running median (10 s at 20 fps)
+    body_min_samples: int = 5  # samples before a bone counts as calibrated and outliers are rejected
+    body_outlier_ratio: float = 0.25  # a sample this far (relative) from a calibrated estimate is rejected
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any]) -> "CompletionConfig":
@@ -84,6 +90,7 @@ class TickResult:
     estimated_control: np.ndarray  # (3,) forward m/s, left m/s, yaw rad/s
     root: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (x, y, yaw)
     local: np.ndarray | None = None  # (V, 3) completed pose in the root frame
+    body_scale: float = 1.0  # estimated performer / canonical body scale
 
 
 @dataclass
@@ -248,6 +255,7 @@ class StreamingCompleter:
         config: CompletionConfig | None = None,
         history_length: int = 10,
         model_id: str = "",
+        body_reference: BodyReference | None = None,
     ) -> None:
         self.skeleton = skeleton
         self.fps = fps
@@ -256,6 +264,14 @@ class StreamingCompleter:
         self.model_id = model_id
         self.history = History(history_length)
         self.estimator = RootFrameEstimator(skeleton, fps)
+        self.body: BodyEstimator | None = None
+        self.body_map: BodyMap | None = None
+        if body_reference is not None and self.config.body_estimation:
+            self.body = BodyEstimator(
+                body_reference, skeleton, self.config.body_window, self.config.body_min_samples,
+                self.config.body_outlier_ratio,
+            )
+            self.body_map = BodyMap(body_reference, skeleton)
         self.reset()
 
     @classmethod
@@ -276,10 +292,19 @@ class StreamingCompleter:
         return cls(
             loaded.skeleton, float(loaded.payload.get("fps", 20.0)), FlowFiller(loaded, config), config,
             history_length=loaded.model.config.history_len, model_id=loaded.model_id,
+            body_reference=body_reference_of(loaded),
         )
 
     def reset(self) -> None:
-        """Forget everything: root frame, ring buffer, recurrent state (resynchronisation)."""
+        """Forget everything, the performer's body included (a new performer or clip)."""
+        if self.body is not None:
+            self.body.reset()
+        if self.body_map is not None:
+            self.body_map.set_bone_factors(np.ones(self.skeleton.num_joints))
+        self.resynchronise()
+
+    def resynchronise(self) -> None:
+        """Forget the motion: root frame, ring buffer, recurrent state; keep the body estimate."""
         self.history.clear()
         self.estimator.reset()
         self.filler.reset()
@@ -312,7 +337,7 @@ class StreamingCompleter:
         self.lost_frames = 0 if mask.any() else self.lost_frames + 1
         lost = self.lost_frames > self.config.lost_after_s * self.fps
         if mask.any() and self.root is not None and self.lost_frames == 0 and self._was_lost:
-            self.reset()  # markers came back after a total loss: resynchronise on them
+            self.resynchronise()  # markers came back after a total loss: resynchronise on them
         self._was_lost = lost
         root = self._root_frame(positions, mask, held)
         if root is None:  # no facing seen since start: a provisional frame (yaw 0) under the observed joints
@@ -320,12 +345,19 @@ class StreamingCompleter:
             root = np.array([centre[0], centre[1], 0.0])
         observed_local = world_to_local(np.where(mask[:, None], positions, 0.0), root)
         estimated = self._estimated_control(root)
-        completed, uncertainty = self.filler.complete(self.history, observed_local, mask, estimated)
-        self.history.push(completed, mask, estimated)
+        body = self._body_map(observed_local, mask)
+        canonical, uncertainty = self.filler.complete(
+            self.history, body.to_canonical(observed_local), mask, body.control_to_canonical(estimated)
+        )
+        completed = np.where(mask[:, None], observed_local, body.to_performer(canonical))
+        uncertainty = uncertainty * body.joint_factors * self.config.uncertainty_scale
+        self.history.push(canonical, mask, body.control_to_canonical(estimated))
         self.root, self.last_local, self.control = root, completed, estimated if control is None else held
         count = self.config.num_futures if num_futures is None else num_futures
         future_control = held if control is not None and np.all(np.isfinite(control)) else estimated
-        local_futures = self.filler.futures(self.history, future_control, count, self.config.horizon)
+        local_futures = body.to_performer(self.filler.futures(
+            self.history, body.control_to_canonical(future_control), count, self.config.horizon
+        ))
         futures = self._futures_to_world(local_futures, root, future_control)
         return TickResult(
             completed=local_to_world(completed, root),
@@ -339,7 +371,15 @@ class StreamingCompleter:
             estimated_control=estimated,
             root=root,
             local=completed,
+            body_scale=self.body.scale if self.body is not None else 1.0,
         )
+
+    def _body_map(self, observed_local: np.ndarray, mask: np.ndarray) -> BodyMap | IdentityBodyMap:
+        """The performer ↔ canonical map after adding this frame's bones to the body estimate."""
+        if self.body is None or self.body_map is None:
+            return IDENTITY_BODY
+        self.body_map.set_bone_factors(self.body.update(observed_local, mask))
+        return self.body_map
 
     def _estimated_control(self, root: np.ndarray) -> np.ndarray:
         if self.root is None:
@@ -350,6 +390,29 @@ class StreamingCompleter:
         horizon = local.shape[1] if local.ndim == 4 else 0
         roots = integrate_controls(np.repeat(control[None], horizon + 1, axis=0), self.fps, root)[1:]
         return local_to_world(local, np.broadcast_to(roots, (*local.shape[:2], 3)))
+
+
+class IdentityBodyMap:
+    """The map of a model without a body reference: the performer is taken as the canonical body."""
+
+    joint_factors = 1.0
+
+    @staticmethod
+    def to_canonical(local: np.ndarray) -> np.ndarray:
+        return local
+
+    to_performer = to_canonical
+    control_to_canonical = to_canonical
+    control_to_performer = to_canonical
+
+
+IDENTITY_BODY = IdentityBodyMap()
+
+
+def body_reference_of(loaded: LoadedModel) -> BodyReference | None:
+    """The training body stored in a checkpoint (None for checkpoints written before it was stored)."""
+    data = loaded.payload.get("body_reference")
+    return BodyReference.from_dict(data) if data is not None else None
 
 
 def align_ground_plane(template: np.ndarray, target: np.ndarray, fallback: np.ndarray) -> np.ndarray:

@@ -22,13 +22,14 @@ from typing import Any, NamedTuple, Sequence, TypeVar
 import numpy as np
 import torch
 
-from .representation import Clip, controls_from_root, reverse_time, rotate_xy
+from .representation import Clip, controls_from_root, performance_group, reverse_time, rotate_xy
 from .representation import mirror as mirror_clip
 from .skeleton import Skeleton
 
 LOG = logging.getLogger(__name__)
 FORMAT_VERSION = 1
 SPLITS = ("train", "val", "test")
+SPLIT_BY = ("group", "file")
 STD_FLOOR = 1e-3
 MIRROR_SUFFIX = "~mirror"
 REVERSE_SUFFIX = "~reverse"
@@ -114,11 +115,18 @@ class Standardiser:
 # --------------------------------------------------------------------------- splits and augmentation
 
 
-def split_of(name: str, val_fraction: float = 0.1, test_fraction: float = 0.1) -> str:
-    """'train', 'val' or 'test' for a clip file name, by a stable hash (sha1) of the name."""
+def split_of(name: str, val_fraction: float = 0.1, test_fraction: float = 0.1, split_by: str = "file") -> str:
+    """'train', 'val' or 'test' for a clip file name, by a stable hash (sha1) of the name.
+
+    ``split_by="group"`` hashes the clip's performance group (``performance_group``: dataset, content
+    and style without the take number) instead, so that every take of a performance lands on one side.
+    """
     if val_fraction < 0 or test_fraction < 0 or val_fraction + test_fraction > 1:
         raise ValueError("split fractions must be >= 0 and sum to at most 1")
-    unit = int(hashlib.sha1(name.encode("utf-8")).hexdigest()[:12], 16) / float(16**12)
+    if split_by not in SPLIT_BY:
+        raise ValueError(f"unknown split_by {split_by!r}; expected one of {SPLIT_BY}")
+    key = performance_group(name) if split_by == "group" else name
+    unit = int(hashlib.sha1(key.encode("utf-8")).hexdigest()[:12], 16) / float(16**12)
     if unit < test_fraction:
         return "test"
     if unit < test_fraction + val_fraction:

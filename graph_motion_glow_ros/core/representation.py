@@ -229,3 +229,16 @@ def content_label(file_name: str | Path) -> str:
     stem = Path(file_name).stem
     match = _BANDAI_NAME.match(stem)
     return match.group("content") if match else stem
+
+
+def performance_group(name: str | Path) -> str:
+    """The performance a take belongs to: ``dataset-2_walk_active_041`` → ``dataset-2_walk_active``.
+
+    Repeat takes of one (dataset, content, style) are near-duplicates, so splits keep a group on one
+    side. Names outside the Bandai pattern drop a trailing ``_<digits>`` take number, if any.
+    """
+    stem = Path(name).stem
+    match = _BANDAI_NAME.match(stem)
+    if match:
+        return stem[: match.start("id") - 1]
+    return re.sub(r"_\d+$", "", stem)

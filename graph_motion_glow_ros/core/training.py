@@ -22,6 +22,7 @@ import torch.distributed as dist
 import yaml
 from torch import nn
 
+from graph_motion_glow_ros.core.body import BodyReference, random_body_factors, rescale_bones
 from graph_motion_glow_ros.core.checkpoint import (
     CheckpointError,
     file_sha256,
@@ -59,6 +60,9 @@ class TrainConfig:
     mask_aware: bool = False
     condition_on_current: bool = False
     prediction_fraction: float = 0.25  # samples whose current frame is wholly unseen (the futures' case)
+    body_fraction: float = 0.0  # training windows given a random body (bone lengths), the rest canonical
+    body_scale_range: tuple[float, float] = (0.8, 1.25)  # uniform body scale, log-uniform in this range
+    bone_length_jitter: float = 0.1  # per-segment length factor 1 ± this (left and right alike)
     mask: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -67,6 +71,8 @@ class TrainConfig:
         data = yaml.safe_load(path.read_text()) if path.is_file() else {}
         reject_unknown_keys(cls, data, f"{path}: training config")
         data.update({k: v for k, v in overrides.items() if v is not None})
+        if "body_scale_range" in data:
+            data["body_scale_range"] = tuple(float(v) for v in data["body_scale_range"])
         return cls(**data)
 
 
@@ -147,6 +153,7 @@ class Trainer:
             raise ValueError(f"{self.data_path}: needs clips in both the train and val splits")
         train_clips = augment(train_clips, self.skeleton, mirror=config.mirror, reverse=config.reverse_time)
         self.standardiser = Standardiser.fit(train_clips)
+        self.body_reference = BodyReference.from_poses(np.concatenate([c.joints for c in train_clips]), self.skeleton)
         self.train_set = WindowDataset(train_clips, self.standardiser, config.window_frames, config.window_stride)
         self.val_set = WindowDataset(val_clips, self.standardiser, config.window_frames, config.window_frames)
         if config.batch_size % self.world_size:
@@ -219,12 +226,17 @@ class Trainer:
         indices = np.concatenate([order, np.random.default_rng([self.seed, epoch + 1]).permutation(len(dataset))])
         chosen = indices[offset: offset + size]
         generator = torch.Generator().manual_seed(self.seed * 1_000_003 + step)
-        batch = self._make_batch([dataset[int(i)] for i in chosen], generator)
+        batch = self._make_batch([dataset[int(i)] for i in chosen], generator, random_bodies=split == "train")
         return batch.share(self.rank, self.world_size) if shard else batch
 
-    def _make_batch(self, items: list[tuple[torch.Tensor, torch.Tensor]], generator: torch.Generator) -> Batch:
+    def _make_batch(
+        self, items: list[tuple[torch.Tensor, torch.Tensor]], generator: torch.Generator, random_bodies: bool = False
+    ) -> Batch:
         clean = poses = torch.stack([p for p, _ in items])
         controls = torch.stack([c for _, c in items])
+        if random_bodies and self.config.body_fraction > 0:
+            clean, controls = self._random_bodies(clean, controls, generator)
+            poses = clean
         if self.config.target_noise_m > 0:
             # Dequantisation noise in metres: bounds the density of the two constant hip coordinates
             # (the root-frame origin is the hips' floor projection) and of mocap's ~1 mm precision.
@@ -240,6 +252,25 @@ class Trainer:
                 current = mask & ~unseen
         move = lambda t: None if t is None else t.to(self.device)  # noqa: E731
         return Batch(move(poses), move(clean), move(controls), move(mask), move(current))
+
+    def _random_bodies(
+        self, poses: torch.Tensor, controls: torch.Tensor, generator: torch.Generator
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Give ``body_fraction`` of the windows another body: bone lengths scaled (uniform scale and
+        per-segment jitter), linear velocities scaled with the body. poses (B, T, V, 3) and controls
+        (B, T, 3) standardised in and out."""
+        count = poses.shape[0]
+        scale, factors = random_body_factors(
+            (count,), self.skeleton, self.config.body_scale_range, self.config.bone_length_jitter, generator
+        )
+        keep = torch.rand(count, generator=generator) >= self.config.body_fraction
+        scale = torch.where(keep, torch.ones_like(scale), scale)
+        factors = torch.where(keep[:, None], torch.ones_like(factors), factors)
+        metres = self.standardiser.denormalise_poses(poses)
+        metres = rescale_bones(metres, factors[:, None, :].expand(-1, poses.shape[1], -1), self.skeleton)
+        velocity = self.standardiser.denormalise_controls(controls)
+        velocity = torch.cat([velocity[..., :2] * scale[:, None, None], velocity[..., 2:]], dim=-1)
+        return self.standardiser.normalise_poses(metres), self.standardiser.normalise_controls(velocity)
 
     def _warm_start(self, path: Path) -> None:
         """Start from the weights of another checkpoint wherever a tensor has the same name and shape
@@ -296,6 +327,7 @@ class Trainer:
             "train_config": asdict(self.config),
             "seed": self.seed,
             "data_path": str(self.data_path),
+            "body_reference": self.body_reference.to_dict(),
         }
         payload = make_payload(
             self.flow, self.skeleton, self.standardiser, preset=self.preset, data_hash=self.data_hash, fps=self.fps, extra=extra

@@ -1,0 +1,253 @@
+"""The performer's body: bone lengths, body-shape augmentation and the canonical-proportion map.
+
+The training data has one skeleton; a user's performer does not. Three pieces live here:
+
+- :func:`rescale_bones` changes the bone lengths of root-local poses (training augmentation and the
+  ``--proportion-jitter`` evaluation);
+- :class:`BodyEstimator` estimates the performer's bone lengths online from observed joints (robust
+  running medians, starting from the canonical skeleton);
+- :class:`BodyMap` maps root-local poses between the performer's proportions and the canonical ones
+  (one factor per joint from the bone lengths on its path to the hips), and back.
+
+Joint arrays are ``(..., V, 3)`` root-local metres (origin on the floor under the hips, z up).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import numpy as np
+import torch
+
+from graph_motion_glow_ros.core.skeleton import Skeleton
+
+Array = TypeVar("Array", np.ndarray, torch.Tensor)
+
+
+def bone_lengths(joints: np.ndarray, skeleton: Skeleton) -> np.ndarray:
+    """(..., V, 3) → (..., V): length of the bone ending at each joint (0 at the root)."""
+    parents = np.maximum(np.asarray(skeleton.parents), 0)
+    lengths = np.linalg.norm(joints - joints[..., parents, :], axis=-1)
+    lengths[..., 0] = 0.0
+    return lengths
+
+
+def path_matrix(skeleton: Skeleton) -> np.ndarray:
+    """(V, V) 0/1 matrix: ``P[j, b] = 1`` when the bone ending at joint b lies on the path hips → j.
+
+    The hips' own row holds the bones of the paths to the heels (their mean gives the hips height).
+    """
+    num = skeleton.num_joints
+    paths = np.zeros((num, num))
+    for joint in range(1, num):
+        node = joint
+        while node > 0:
+            paths[joint, node] = 1.0
+            node = skeleton.parents[node]
+    heels = list(skeleton.heels) or [j for j in range(num) if j not in skeleton.parents]
+    paths[0] = paths[heels].mean(axis=0)
+    return paths
+
+
+def joint_factors(bone_factors: np.ndarray, reference: np.ndarray, paths: np.ndarray) -> np.ndarray:
+    """Per-joint length factor: bone factors (..., V) averaged along each joint's path, weighted by
+    the reference bone lengths (V,). Returns (..., V)."""
+    weights = paths * reference[None, :]
+    return (bone_factors @ weights.T) / np.maximum(weights.sum(axis=1), 1e-9)
+
+
+def rescale_bones(joints: Array, factors: Array, skeleton: Skeleton) -> Array:
+    """Scale every bone of root-local poses by its factor, keeping every bone direction.
+
+    joints (..., V, 3); factors (..., V): factor of the bone ending at each joint (the root entry
+    is ignored). The pose is rebuilt from the hips down the tree; the hips height is scaled by the
+    length-weighted factor of the leg chains so that the feet stay near the floor. Works on numpy
+    arrays and torch tensors alike.
+    """
+    out = joints.clone() if isinstance(joints, torch.Tensor) else joints.copy()
+    lengths = bone_lengths(np.asarray(joints.detach().cpu() if isinstance(joints, torch.Tensor) else joints,
+                                      dtype=np.float64), skeleton)
+    reference = lengths.reshape(-1, skeleton.num_joints).mean(axis=0)
+    heels = path_matrix(skeleton)[0] * reference
+    weights = heels / max(heels.sum(), 1e-9)
+    if isinstance(factors, torch.Tensor):
+        hips_factor = factors @ torch.as_tensor(weights, dtype=factors.dtype, device=factors.device)
+    else:
+        hips_factor = factors @ weights
+    out[..., 0, 2] = joints[..., 0, 2] * hips_factor
+    for joint, parent in skeleton.bones:
+        bone = joints[..., joint, :] - joints[..., parent, :]
+        out[..., joint, :] = out[..., parent, :] + bone * factors[..., joint, None]
+    return out
+
+
+def random_body_factors(
+    shape: tuple[int, ...], skeleton: Skeleton, scale_range: tuple[float, float], jitter: float,
+    generator: torch.Generator,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Random bodies: a uniform scale (log-uniform in ``scale_range``) times a per-segment factor
+    (uniform in 1 ± ``jitter``, the same for a left segment and its mirror image).
+
+    Returns (scale (*shape,), bone factors (*shape, V)).
+    """
+    low, high = np.log(scale_range[0]), np.log(scale_range[1])
+    scale = torch.exp(low + (high - low) * torch.rand(shape, generator=generator))
+    segment = 1.0 + jitter * (2.0 * torch.rand((*shape, skeleton.num_joints), generator=generator) - 1.0)
+    first_of_pair = torch.as_tensor(np.minimum(np.arange(skeleton.num_joints), skeleton.mirror_permutation))
+    return scale, scale[..., None] * segment[..., first_of_pair]
+
+
+@dataclass(frozen=True)
+class BodyReference:
+    """The canonical body of a model's training data: bone lengths (V,) and hips height, metres."""
+
+    bone_lengths: np.ndarray
+    hips_height: float
+
+    @classmethod
+    def from_poses(cls, joints: np.ndarray, skeleton: Skeleton) -> "BodyReference":
+        """Median bone lengths and hips height of root-local poses (N, V, 3)."""
+        lengths = np.median(bone_lengths(joints.reshape(-1, skeleton.num_joints, 3), skeleton), axis=0)
+        return cls(lengths, float(np.median(joints[..., skeleton.hips, 2])))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"bone_lengths": self.bone_lengths.tolist(), "hips_height": self.hips_height}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "BodyReference":
+        try:
+            return cls(np.asarray(data["bone_lengths"], dtype=np.float64), float(data["hips_height"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"invalid body reference: {exc}") from exc
+
+
+class BodyEstimator:
+    """Online estimate of the performer's bone lengths from observed joints.
+
+    Every frame in which both ends of a bone are observed adds one length sample; a bone's estimate is
+    the median of its last ``window`` samples. Once a bone has ``min_samples`` samples, a sample more
+    than ``outlier_ratio`` away from the current estimate is rejected (a swapped or ghost marker). A bone
+    never seen takes the factor of its mirror image if that one is calibrated, else the median factor
+    of the calibrated bones (one body scale), else 1: the estimate starts from the canonical skeleton.
+    """
+
+    def __init__(
+        self, reference: BodyReference, skeleton: Skeleton, window: int = 200, min_samples: int = 5,
+        outlier_ratio: float = 0.25,
+    ) -> None:
+        self.reference = reference
+        self.skeleton = skeleton
+        self.window = max(1, int(window))
+        self.min_samples = max(1, int(min_samples))
+        self.outlier_ratio = float(outlier_ratio)
+        self._children = np.array([c for c, _ in skeleton.bones])
+        self._parents = np.array([p for _, p in skeleton.bones])
+        self._mirror = skeleton.mirror_permutation
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to the canonical skeleton (a new performer)."""
+        self._samples = np.full((self.skeleton.num_joints, self.window), np.nan)
+        self._next = np.zeros(self.skeleton.num_joints, dtype=np.int64)
+        self._count = np.zeros(self.skeleton.num_joints, dtype=np.int64)
+        self.rejected = 0
+        self._factors = np.ones(self.skeleton.num_joints)
+
+    @property
+    def calibrated(self) -> np.ndarray:
+        """(V,) bool: bones (by child joint) with at least ``min_samples`` accepted samples."""
+        return self._count >= self.min_samples
+
+    @property
+    def scale(self) -> float:
+        """One body scale: the median factor of the calibrated bones (1 before any)."""
+        calibrated = self.calibrated
+        return float(np.median(self._factors[calibrated])) if calibrated.any() else 1.0
+
+    def update(self, local: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """Add the bones of one root-local frame (V, 3) with its mask (V,); returns bone factors (V,)."""
+        both = mask[self._children] & mask[self._parents]
+        if both.any():
+            children = self._children[both]
+            lengths = np.linalg.norm(local[children] - local[self._parents[both]], axis=-1)
+            ratios = lengths / np.maximum(self.reference.bone_lengths[children], 1e-6)
+            current = self._own_factors()[children]
+            settled = self._count[children] >= self.min_samples
+            outlier = settled & (np.abs(ratios / current - 1.0) > self.outlier_ratio)
+            outlier |= ~np.isfinite(ratios) | (ratios <= 0.0)
+            self.rejected += int(outlier.sum())
+            for joint, ratio in zip(children[~outlier], ratios[~outlier]):
+                self._samples[joint, self._next[joint]] = ratio
+                self._next[joint] = (self._next[joint] + 1) % self.window
+                self._count[joint] += 1
+            self._factors = self._filled(self._own_factors())
+        return self._factors
+
+    def bone_factors(self) -> np.ndarray:
+        """(V,) performer / canonical length of the bone ending at each joint (1 at the root)."""
+        return self._factors
+
+    def _own_factors(self) -> np.ndarray:
+        seen = self._count > 0
+        factors = np.ones(self.skeleton.num_joints)
+        if seen.any():
+            factors[seen] = np.nanmedian(self._samples[seen], axis=1)
+        return factors
+
+    def _filled(self, own: np.ndarray) -> np.ndarray:
+        calibrated = self.calibrated
+        factors = np.where(calibrated, own, own[self._mirror])
+        fallback = float(np.median(own[calibrated])) if calibrated.any() else 1.0
+        factors = np.where(calibrated | calibrated[self._mirror], factors, fallback)
+        factors[0] = 1.0
+        return factors
+
+    def summary(self) -> dict[str, Any]:
+        """Diagnostics: body scale, which bones are calibrated, rejected samples."""
+        calibrated = self.calibrated
+        return {
+            "scale": self.scale,
+            "calibrated_bones": [self.skeleton.joints[j] for j in self._children if calibrated[j]],
+            "uncalibrated_bones": [self.skeleton.joints[j] for j in self._children if not calibrated[j]],
+            "rejected_samples": self.rejected,
+        }
+
+
+class BodyMap:
+    """Maps root-local poses between the performer's proportions and the canonical ones.
+
+    Each joint j has one factor ``k_j``: the performer / canonical length of its path from the hips
+    (the hips' own: of the legs). ``to_canonical`` moves every joint's offset from the hips' reference
+    point by ``1 / k_j`` about that point, and the point itself by the legs' factor; ``to_performer`` is
+    its exact inverse. Exact for a uniformly scaled body, a first-order correction for other
+    proportions, and defined for any set of observed joints. Linear velocities scale with the legs.
+    """
+
+    def __init__(self, reference: BodyReference, skeleton: Skeleton) -> None:
+        self.reference = reference
+        self._paths = path_matrix(skeleton)
+        self.set_bone_factors(np.ones(skeleton.num_joints))
+
+    def set_bone_factors(self, bone_factors: np.ndarray) -> None:
+        """Bone factors (V,) from :class:`BodyEstimator`."""
+        self.joint_factors = joint_factors(np.asarray(bone_factors, float), self.reference.bone_lengths, self._paths)
+        self.leg_factor = float(self.joint_factors[0])
+        self._canonical_hips = np.array([0.0, 0.0, self.reference.hips_height])
+        self._performer_hips = self._canonical_hips * self.leg_factor
+
+    def to_canonical(self, local: np.ndarray) -> np.ndarray:
+        """(..., V, 3) performer → canonical proportions."""
+        return self._canonical_hips + (local - self._performer_hips) / self.joint_factors[:, None]
+
+    def to_performer(self, canonical: np.ndarray) -> np.ndarray:
+        """(..., V, 3) canonical → performer proportions."""
+        return self._performer_hips + (canonical - self._canonical_hips) * self.joint_factors[:, None]
+
+    def control_to_canonical(self, control: np.ndarray) -> np.ndarray:
+        """(..., 3) forward, left m/s and yaw rad/s of the performer → of the canonical body."""
+        return np.concatenate([control[..., :2] / self.leg_factor, control[..., 2:]], axis=-1)
+
+    def control_to_performer(self, control: np.ndarray) -> np.ndarray:
+        return np.concatenate([control[..., :2] * self.leg_factor, control[..., 2:]], axis=-1)

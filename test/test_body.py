@@ -1,0 +1,208 @@
+"""The performer's body: bone rescaling, the online bone-length estimate and the canonical map."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from graph_motion_glow_ros.core.body import (
+    BodyEstimator,
+    BodyMap,
+    BodyReference,
+    bone_lengths,
+    random_body_factors,
+    rescale_bones,
+)
+from graph_motion_glow_ros.core.representation import Clip
+from graph_motion_glow_ros.core.skeleton import Skeleton
+
+RIGHT_ARM = (18, 19, 20)
+LEFT_ARM = (14, 15, 16)
+
+
+@pytest.fixture(scope="module")
+def clip(bandai_sample_clips: list[Clip]) -> Clip:
+    return next(c for c in bandai_sample_clips if c.label == "walk")
+
+
+@pytest.fixture(scope="module")
+def reference(clip: Clip, bandai21: Skeleton) -> BodyReference:
+    return BodyReference.from_poses(clip.joints.astype(np.float64), bandai21)
+
+
+def test_uniform_factor_scales_the_pose_about_the_floor_point_under_the_hips(clip: Clip, bandai21: Skeleton) -> None:
+    joints = clip.joints.astype(np.float64)
+    scaled = rescale_bones(joints, np.full(joints.shape[:2], 1.15), bandai21)
+    np.testing.assert_allclose(scaled, 1.15 * joints, atol=1e-9)
+
+
+def test_one_bone_factor_changes_that_bone_only_and_keeps_every_direction(clip: Clip, bandai21: Skeleton) -> None:
+    joints = clip.joints[:5].astype(np.float64)
+    factors = np.ones(joints.shape[:2])
+    factors[:, 15] = 1.3  # the left upper arm (the bone UpperArm_L -> LowerArm_L ends at joint 15)
+    scaled = rescale_bones(joints, factors, bandai21)
+    ratio = bone_lengths(scaled, bandai21)[:, 1:] / bone_lengths(joints, bandai21)[:, 1:]
+    expected = np.ones(20)
+    expected[15 - 1] = 1.3
+    np.testing.assert_allclose(ratio, np.broadcast_to(expected, ratio.shape), atol=1e-9)
+    for child, parent in bandai21.bones:
+        before = joints[:, child] - joints[:, parent]
+        after = scaled[:, child] - scaled[:, parent]
+        cosine = (before * after).sum(-1) / np.linalg.norm(before, axis=-1) / np.linalg.norm(after, axis=-1)
+        np.testing.assert_allclose(cosine, 1.0, atol=1e-9)
+    # the joints above that bone and the other arm did not move
+    np.testing.assert_allclose(scaled[:, LEFT_ARM[0]], joints[:, LEFT_ARM[0]], atol=1e-12)
+    np.testing.assert_allclose(scaled[:, RIGHT_ARM], joints[:, RIGHT_ARM], atol=1e-12)
+
+
+def test_rescale_bones_agrees_on_numpy_and_torch(clip: Clip, bandai21: Skeleton) -> None:
+    generator = torch.Generator().manual_seed(3)
+    _, factors = random_body_factors((4,), bandai21, (0.8, 1.25), 0.1, generator)
+    joints = np.repeat(clip.joints[None, :6].astype(np.float64), 4, axis=0)
+    per_frame = factors[:, None, :].expand(-1, 6, -1)
+    from_torch = rescale_bones(torch.as_tensor(joints), per_frame.double(), bandai21).numpy()
+    np.testing.assert_allclose(from_torch, rescale_bones(joints, per_frame.numpy().astype(float), bandai21), atol=1e-9)
+
+
+def test_random_bodies_stay_in_range_and_symmetric(bandai21: Skeleton) -> None:
+    scale, factors = random_body_factors((500,), bandai21, (0.8, 1.25), 0.1, torch.Generator().manual_seed(0))
+    assert 0.8 <= float(scale.min()) and float(scale.max()) <= 1.25
+    relative = factors / scale[:, None]
+    assert float((relative - 1).abs().max()) <= 0.1 + 1e-6
+    for left, right in bandai21.mirror_pairs:
+        torch.testing.assert_close(factors[:, left], factors[:, right])
+    assert float(relative[:, 19].std()) > 0.03  # segments really vary
+
+
+def test_estimator_starts_canonical_and_finds_a_uniform_scale(
+    clip: Clip, bandai21: Skeleton, reference: BodyReference
+) -> None:
+    estimator = BodyEstimator(reference, bandai21)
+    np.testing.assert_array_equal(estimator.bone_factors(), np.ones(21))
+    assert estimator.scale == 1.0 and not estimator.calibrated.any()
+    joints = 1.12 * clip.joints.astype(np.float64)
+    mask = np.ones(21, dtype=bool)
+    for frame in joints[:20]:
+        factors = estimator.update(frame, mask)
+    np.testing.assert_allclose(factors[1:], 1.12, rtol=2e-3)
+    assert estimator.scale == pytest.approx(1.12, rel=2e-3)
+    assert estimator.summary()["uncalibrated_bones"] == []
+
+
+def test_estimator_rejects_outliers(clip: Clip, bandai21: Skeleton, reference: BodyReference) -> None:
+    estimator = BodyEstimator(reference, bandai21, min_samples=5, outlier_ratio=0.25)
+    mask = np.ones(21, dtype=bool)
+    for frame in clip.joints[:10].astype(np.float64):
+        estimator.update(frame, mask)
+    before = estimator.bone_factors().copy()
+    for frame in clip.joints[10:14].astype(np.float64):
+        ghost = frame.copy()
+        ghost[20] += np.array([0.0, 0.0, 0.6])  # a ghost marker 60 cm above the right hand
+        estimator.update(ghost, mask)
+    assert estimator.rejected == 4
+    np.testing.assert_allclose(estimator.bone_factors(), before, atol=0.02)
+
+
+def test_an_occluded_limb_takes_its_mirror_image_then_the_body_scale(
+    clip: Clip, bandai21: Skeleton, reference: BodyReference
+) -> None:
+    joints = rescale_bones(clip.joints.astype(np.float64), np.full(clip.joints.shape[:2], 0.9), bandai21)
+    joints = rescale_bones(joints, _factors_with({15: 1.2, 19: 1.2}), bandai21)  # long forearms
+    mask = np.ones(21, dtype=bool)
+    mask[list(RIGHT_ARM)] = False
+    estimator = BodyEstimator(reference, bandai21)
+    for frame in joints[:30]:
+        factors = estimator.update(frame, mask)
+    assert factors[19] == pytest.approx(factors[15], rel=1e-9)  # the unseen right forearm = the left one
+    assert factors[15] == pytest.approx(0.9 * 1.2, rel=5e-3)
+    no_arms = np.ones(21, dtype=bool)
+    no_arms[list(RIGHT_ARM + LEFT_ARM)] = False
+    estimator.reset()
+    for frame in joints[:30]:
+        factors = estimator.update(frame, no_arms)
+    assert factors[19] == pytest.approx(0.9, rel=5e-3)  # neither arm seen: the body scale
+
+
+def _factors_with(values: dict[int, float]) -> np.ndarray:
+    factors = np.ones(21)
+    for joint, value in values.items():
+        factors[joint] = value
+    return factors
+
+
+def test_body_map_is_exact_for_a_scaled_body_and_invertible(
+    clip: Clip, bandai21: Skeleton, reference: BodyReference
+) -> None:
+    body = BodyMap(reference, bandai21)
+    body.set_bone_factors(np.full(21, 1.15))
+    joints = clip.joints.astype(np.float64)
+    np.testing.assert_allclose(body.to_canonical(1.15 * joints), joints, atol=1e-9)
+    np.testing.assert_allclose(body.to_performer(joints), 1.15 * joints, atol=1e-9)
+    control = np.array([1.0, -0.2, 0.4])
+    np.testing.assert_allclose(body.control_to_canonical(control), [1.0 / 1.15, -0.2 / 1.15, 0.4])
+    body.set_bone_factors(np.random.default_rng(0).uniform(0.8, 1.2, 21))
+    np.testing.assert_allclose(body.to_performer(body.to_canonical(joints)), joints, atol=1e-9)
+
+
+def test_body_map_reduces_the_error_of_other_proportions(
+    clip: Clip, bandai21: Skeleton, reference: BodyReference
+) -> None:
+    """Long legs and short arms: mapped back with the estimated bones, the pose is much closer to the
+    canonical pose than the raw performer pose is."""
+    joints = clip.joints.astype(np.float64)
+    factors = _factors_with({1: 1.1, 2: 1.1, 3: 1.1, 5: 1.1, 6: 1.1, 7: 1.1, 15: 0.9, 16: 0.9, 19: 0.9, 20: 0.9})
+    performer = rescale_bones(joints, np.broadcast_to(factors, joints.shape[:2]), bandai21)
+    estimator = BodyEstimator(reference, bandai21)
+    for frame in performer[:20]:
+        estimator.update(frame, np.ones(21, dtype=bool))
+    body = BodyMap(reference, bandai21)
+    body.set_bone_factors(estimator.bone_factors())
+    raw = np.linalg.norm(performer - joints, axis=-1).mean()
+    mapped = np.linalg.norm(body.to_canonical(performer) - joints, axis=-1).mean()
+    assert mapped < 0.35 * raw
+
+
+def _linear_completer(
+    train: list[Clip], bandai21: Skeleton, body: BodyReference | None
+) -> "StreamingCompleter":
+    from graph_motion_glow_ros.core.baselines import RidgeCompletion
+    from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
+    from graph_motion_glow_ros.core.stream_eval import LinearFiller
+
+    frames = np.concatenate([c.joints for c in train]).astype(np.float64)
+    ridge = RidgeCompletion.fit(frames, {"RA": RIGHT_ARM}, alpha=1e-2)
+    config = CompletionConfig(num_futures=0)
+    return StreamingCompleter(bandai21, 20.0, LinearFiller(ridge, frames.mean(axis=0)), config, body_reference=body)
+
+
+def test_the_completer_maps_a_taller_performer_into_the_training_body(
+    bandai_sample_clips: list[Clip], bandai21: Skeleton
+) -> None:
+    """A performer 15 % taller with the right arm occluded: with the online body estimate the ridge's
+    filled-joint error stays near its error on the training body; without, it grows several-fold."""
+    from graph_motion_glow_ros.core.representation import to_world
+
+    held_out = next(c for c in bandai_sample_clips if c.label == "walk")
+    train = [c for c in bandai_sample_clips if c is not held_out]
+    reference = BodyReference.from_poses(np.concatenate([c.joints for c in train]).astype(float), bandai21)
+    world = to_world(held_out)
+    mask = np.ones(world.shape[:2], dtype=bool)
+    mask[:, list(RIGHT_ARM)] = False
+
+    def error(completer: "StreamingCompleter", scale: float) -> float:
+        completer.reset()
+        errors = []
+        for frame, seen in zip(scale * world, mask):
+            result = completer.tick(np.where(seen[:, None], frame, np.nan), seen)
+            errors.append(np.linalg.norm(result.completed - frame, axis=-1)[~seen].mean())
+        return float(np.mean(errors[10:]))
+
+    with_body = _linear_completer(train, bandai21, reference)
+    without_body = _linear_completer(train, bandai21, None)
+    canonical = error(with_body, 1.0)
+    assert error(without_body, 1.0) == pytest.approx(canonical, rel=0.05)
+    taller_with, taller_without = error(with_body, 1.15), error(without_body, 1.15)
+    assert with_body.body is not None and with_body.body.scale == pytest.approx(1.15, rel=0.01)
+    assert taller_with < 1.3 * 1.15 * canonical  # errors grow with the body, little more
+    assert taller_without > 2.0 * taller_with
