@@ -8,6 +8,7 @@ import pytest
 import torch
 from torch import nn
 
+from graph_motion_glow_ros.core.generation import generate, reconstruct_history
 from graph_motion_glow_ros.core.graph import GraphConv
 from graph_motion_glow_ros.core.model import (
     VARIANTS,
@@ -275,8 +276,9 @@ def test_inference_plan_is_rebuilt_when_parameters_change() -> None:
 def test_generation_is_reproducible_with_a_seeded_generator(variant: str) -> None:
     model = tiny_model(variant)
     poses, controls, mask = random_inputs(2, HISTORY + 6)
-    run = lambda seed, fast=True: model.generate(  # noqa: E731
-        poses[:, :HISTORY], mask[:, :HISTORY], controls, generator=torch.Generator().manual_seed(seed), fast=fast
+    run = lambda seed, fast=True: generate(  # noqa: E731
+        model, poses[:, :HISTORY], mask[:, :HISTORY], controls, generator=torch.Generator().manual_seed(seed),
+        fast=fast,
     )
     first = run(7)
     assert first.shape == (2, 6, 21, 3) and torch.isfinite(first).all()
@@ -348,8 +350,8 @@ def test_batched_futures_from_a_repeated_state() -> None:
     repeated = state.repeat_interleave(k)
     assert repeated.batch_size == 2 * k
     torch.testing.assert_close(repeated.select(k).h, state.select(1).h)
-    futures = model.generate(
-        poses[:, 1: HISTORY + 1].repeat_interleave(k, 0), None, controls[:, 1:].repeat_interleave(k, 0),
+    futures = generate(
+        model, poses[:, 1: HISTORY + 1].repeat_interleave(k, 0), None, controls[:, 1:].repeat_interleave(k, 0),
         generator=torch.Generator().manual_seed(0), state=repeated,
     )
     assert futures.shape == (2 * k, 2, 21, 3)
@@ -364,14 +366,18 @@ def test_reconstruction_fills_only_the_missing_markers(variant: str) -> None:
     mask = torch.ones(2, HISTORY, 21, dtype=torch.bool)
     mask[:, :, [18, 19, 20]] = False  # right arm missing
     history = poses[:, :HISTORY].masked_fill(~mask[..., None], math.nan)
-    reconstructed, generated = model.reconstruct_history(
-        history, mask, controls, controls.flip(1), generator=torch.Generator().manual_seed(0)
+    reconstructed, generated = reconstruct_history(
+        model, history, mask, controls, controls.flip(1), generator=torch.Generator().manual_seed(0)
     )
     assert generated.shape == (2, 2 * HISTORY, 21, 3)
     assert torch.isfinite(reconstructed).all()
     torch.testing.assert_close(reconstructed[mask], poses[:, :HISTORY][mask], atol=0, rtol=0)
+    eager, _ = reconstruct_history(
+        model, history, mask, controls, controls.flip(1), generator=torch.Generator().manual_seed(0), fast=False
+    )
+    torch.testing.assert_close(eager, reconstructed, atol=1e-4, rtol=0)
     with pytest.raises(ValueError, match="N >= history_len"):
-        model.reconstruct_history(history, mask, controls[:, : HISTORY + 2], controls[:, : HISTORY + 2].flip(1))
+        reconstruct_history(model, history, mask, controls[:, : HISTORY + 2], controls[:, : HISTORY + 2].flip(1))
 
 
 # ---------------------------------------------------------------------------- training signal

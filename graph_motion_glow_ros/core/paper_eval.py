@@ -5,7 +5,7 @@ frames seed the model, which then generates 100 frames driven by the clip's own 
 settings (none, RA, LL, RA+LL, R4M) hide markers of the seed only; hidden markers are zeroed in
 standardised space (the training mean, the paper's "set to zero") and the mask is passed as well, so
 mask-aware checkpoints also see it as an input channel. With missing markers the seed is also
-reconstructed by the paper's time-reversal procedure (``MotionFlow.reconstruct_history``), whose
+reconstructed by the paper's time-reversal procedure (``generation.reconstruct_history``), whose
 forward pass is the generated sequence.
 
 - Table I, footsteps: heels in world coordinates — the generated root-local frames placed on the root
@@ -28,6 +28,7 @@ import numpy as np
 import torch
 
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
+from graph_motion_glow_ros.core.generation import generate, reconstruct_history
 from graph_motion_glow_ros.core.masking import scenario_mask
 from graph_motion_glow_ros.core.metrics import (
     DEFAULT_TOLERANCES_CM_S,
@@ -186,12 +187,12 @@ def run_model(
             part = slice(start, start + batch_size)
             seed_t, mask_t, controls_t = tensor(seeds[part]), tensor(masks[part], torch.bool), tensor(controls[part])
             if reconstruct:
-                history, future = model.reconstruct_history(
-                    seed_t, mask_t, controls_t, tensor(reversed_controls[part]), temperature, generator
+                history, future = reconstruct_history(
+                    model, seed_t, mask_t, controls_t, tensor(reversed_controls[part]), temperature, generator
                 )
                 reconstructed.append(history.double().cpu().numpy())
             else:
-                future = model.generate(seed_t, mask_t, controls_t, temperature, generator)
+                future = generate(model, seed_t, mask_t, controls_t, temperature, generator)
             generated.append(future.double().cpu().numpy())
     return ModelOutput(
         standardiser.denormalise_poses(np.concatenate(generated)),
