@@ -61,6 +61,24 @@ def test_split_is_deterministic_by_name() -> None:
         ds.split_of("a", 0.6, 0.6)
 
 
+def test_group_split_keeps_every_take_of_a_performance_on_one_side() -> None:
+    from graph_motion_glow_ros.core.representation import performance_group
+
+    assert performance_group("dataset-2_walk-turn-left_active_041") == "dataset-2_walk-turn-left_active"
+    assert performance_group("dataset-1_raise-up-both-hands_normal_003.bvh") == "dataset-1_raise-up-both-hands_normal"
+    assert performance_group("my_take_07") == "my_take"
+    groups = [f"dataset-{d}_{c}_{s}" for d in (1, 2) for c in ("walk", "run", "bow", "wave-left-hand")
+              for s in ("active", "normal", "tired", "proud", "sad", "old")]
+    names = [f"{g}_{take:03d}" for g in groups for take in range(1, 9)]
+    by_group = {g: {ds.split_of(n, split_by="group") for n in names if n.startswith(g + "_")} for g in groups}
+    assert all(len(sides) == 1 for sides in by_group.values())
+    assert {side for sides in by_group.values() for side in sides} == {"train", "val", "test"}
+    by_file = {g: {ds.split_of(n, split_by="file") for n in names if n.startswith(g + "_")} for g in groups}
+    assert sum(len(sides) > 1 for sides in by_file.values()) > len(groups) // 2  # what the group split prevents
+    with pytest.raises(ValueError):
+        ds.split_of("a", split_by="take")
+
+
 def test_augment_quadruples_and_keeps_labels(bandai21: Skeleton, bandai_sample_clips) -> None:  # noqa: F811
     clips = bandai_sample_clips[:3]
     out = ds.augment(clips, bandai21)

@@ -26,11 +26,11 @@ from graph_motion_glow_ros import evaluate, train
 from graph_motion_glow_ros.core import checkpoint
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import load_model, read_payload, save_atomic
+from graph_motion_glow_ros.core.clips import convert_bvh_file
 from graph_motion_glow_ros.core.dataset import Standardiser, augment, load_prepared, save_prepared
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.training import compare_runs
 from graph_motion_glow_ros.core.training import Trainer, TrainConfig, learning_rate
-from graph_motion_glow_ros.prepare_data import convert_bvh_file
 
 REPO = Path(__file__).resolve().parents[1]
 CLIPS = {  # clip -> split: both splits hold walking, running and turning
@@ -452,3 +452,30 @@ def test_export_refuses_other_data(stmg_run, other_data_file, tmp_path, capsys) 
     lines = error_lines(capsys)
     assert len(lines) == 1 and str(stmg_run / "latest.pt") in lines[0], lines
     assert not target.exists()
+
+
+def test_random_bodies_change_training_bones_but_never_validation(data_file, train_yaml, tmp_path) -> None:
+    """body_fraction 1: every training window gets other bone lengths (within the configured scale
+    and jitter) and proportionally scaled linear velocities; validation windows stay canonical."""
+    from graph_motion_glow_ros.core.body import bone_lengths
+
+    def trainer(fraction: float) -> Trainer:
+        config = TrainConfig.load(train_yaml, body_fraction=fraction, target_noise_m=0.0)
+        return Trainer(data_file, tmp_path / f"bodies{fraction}", "stmg", "realtime", config,
+                       model_overrides=dict(TINY_MODEL))
+
+    canonical, varied = trainer(0.0), trainer(1.0)
+    plain, bodies = canonical.batch(3, shard=False), varied.batch(3, shard=False)
+    metres = lambda t, poses: t.standardiser.denormalise_poses(poses.double().numpy())  # noqa: E731
+    ratio = bone_lengths(metres(varied, bodies.clean_poses), varied.skeleton)[..., 1:] / bone_lengths(
+        metres(canonical, plain.clean_poses), canonical.skeleton)[..., 1:]
+    assert ratio.min() > 0.8 * 0.9 - 1e-3 and ratio.max() < 1.25 * 1.1 + 1e-3
+    assert np.ptp(ratio, axis=1).max() < 1e-4  # one body per window, constant over its frames
+    assert ratio[:, 0].std(axis=0).min() > 0.03  # and bodies differ between windows
+    speed = varied.standardiser.denormalise_controls(bodies.controls.double().numpy())
+    plain_speed = canonical.standardiser.denormalise_controls(plain.controls.double().numpy())
+    np.testing.assert_allclose(speed[..., 2], plain_speed[..., 2], atol=1e-5)  # yaw rate unchanged
+    moving = np.abs(plain_speed[..., 0]) > 0.2
+    assert not np.allclose(speed[..., 0][moving], plain_speed[..., 0][moving], rtol=1e-3)
+    val_plain, val_bodies = canonical.batch(0, "val", shard=False), varied.batch(0, "val", shard=False)
+    torch.testing.assert_close(val_plain.clean_poses, val_bodies.clean_poses)
