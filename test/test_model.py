@@ -1,4 +1,8 @@
-"""MotionFlow (core/model.py): configs and presets, invertibility, exact likelihood, state, sampling paths."""
+"""MotionFlow (core/model.py): configs, presets, invertibility, exact likelihood, state, sampling.
+
+Also the fast sampler (core/fast_sampler.py) against the eager modules, and generation and
+reconstruction (core/generation.py).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import math
 
 import pytest
 import torch
+from flow_checks import brute_force_log_det
 from torch import nn
 
 from graph_motion_glow_ros.core.generation import generate, reconstruct_history
@@ -29,15 +34,23 @@ pytestmark = pytest.mark.usefixtures("single_torch_thread")
 
 def tiny_config(variant: str, **overrides) -> ModelConfig:
     values = dict(
-        variant=variant, num_steps=3, lstm_hidden=8, graph_scales=[1, 2, 3], gcn_hidden=2, history_len=HISTORY,
-        history_hidden=4, history_layers=2, history_features=6, temporal_kernel=3,
+        variant=variant,
+        num_steps=3,
+        lstm_hidden=8,
+        graph_scales=[1, 2, 3],
+        gcn_hidden=2,
+        history_len=HISTORY,
+        history_hidden=4,
+        history_layers=2,
+        history_features=6,
+        temporal_kernel=3,
     )
     values.update(overrides)
     return ModelConfig(**values)
 
 
 def tiny_model(variant: str, seed: int = 0, perturb: bool = True, **overrides) -> MotionFlow:
-    """A tiny model with non-trivial ActNorm and non-zero coupling outputs (zero-init layers perturbed)."""
+    """A tiny model with non-trivial ActNorm and non-zero couplings (zero-init perturbed)."""
     torch.manual_seed(seed)
     model = MotionFlow(tiny_config(variant, **overrides), SKELETON.parents, SKELETON.centre).eval()
     if perturb:
@@ -59,12 +72,14 @@ def random_inputs(batch: int, frames: int, seed: int = 1):
 
 
 def smooth_clip(frames: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """A deterministic walking-like clip: every coordinate a sinusoid with its own phase, 20 fps."""
+    """A deterministic walking-like clip: each coordinate a sinusoid with its own phase, 20 fps."""
     t = torch.arange(frames, dtype=torch.float32)[:, None, None] / 20.0
     joint = torch.arange(21, dtype=torch.float32)[None, :, None]
     axis = torch.arange(3, dtype=torch.float32)[None, None, :]
     poses = torch.sin(2 * math.pi * 1.2 * t + 0.3 * joint + 1.1 * axis) + 0.1 * joint / 21
-    controls = torch.stack([torch.full((frames,), 1.0), 0.2 * torch.sin(t[:, 0, 0]), torch.zeros(frames)], -1)
+    controls = torch.stack(
+        [torch.full((frames,), 1.0), 0.2 * torch.sin(t[:, 0, 0]), torch.zeros(frames)], -1
+    )
     return poses, controls
 
 
@@ -83,7 +98,9 @@ def test_presets_load_for_every_variant(preset: str, variant: str) -> None:
     config = ModelConfig.from_preset(preset, variant)
     assert config.variant == variant and config.num_joints == 21 and config.history_len == 10
     assert config.lstm_layers == 2
-    assert config.temporal_kernel == (1 if variant == "smg" else 9 if preset == "paper" else config.temporal_kernel)
+    assert config.temporal_kernel == (
+        1 if variant == "smg" else 9 if preset == "paper" else config.temporal_kernel
+    )
     assert ModelConfig.from_dict(config.to_dict()) == config
 
 
@@ -117,7 +134,9 @@ def test_smg_differs_from_stmg_only_in_the_temporal_kernel() -> None:
     a = shapes(MotionFlow(stmg, SKELETON.parents, SKELETON.centre))
     b = shapes(MotionFlow(smg, SKELETON.parents, SKELETON.centre))
     assert a.keys() == b.keys()
-    assert {k for k in a if a[k] != b[k]} == {f"encoder.layers.{i}.temporal.weight" for i in range(2)}
+    assert {k for k in a if a[k] != b[k]} == {
+        f"encoder.layers.{i}.temporal.weight" for i in range(2)
+    }
 
 
 def test_mg_has_no_graph_modules_and_stmg_has_them() -> None:
@@ -125,7 +144,11 @@ def test_mg_has_no_graph_modules_and_stmg_has_them() -> None:
     assert tiny_model("mg").encoder is None
     graph_convs = [m for m in tiny_model("stmg").modules() if isinstance(m, GraphConv)]
     assert len(graph_convs) == 3 + 2  # one S-GCN per coupling, one per ST-GCN layer
-    scales = [m.adjacency.shape[0] for m in tiny_model("stmg").steps.modules() if isinstance(m, GraphConv)]
+    scales = [
+        m.adjacency.shape[0]
+        for m in tiny_model("stmg").steps.modules()
+        if isinstance(m, GraphConv)
+    ]
     assert scales == [3, 5, 7]  # 1 + 2D subsets for D = 1, 2, 3
 
 
@@ -145,7 +168,10 @@ def test_mismatched_skeleton_is_rejected() -> None:
 CASES = [
     pytest.param(variant, flags, id=f"{variant}-{name}")
     for variant in VARIANTS
-    for name, flags in (("plain", {}), ("mask-current", {"mask_aware": True, "condition_on_current": True}))
+    for name, flags in (
+        ("plain", {}),
+        ("mask-current", {"mask_aware": True, "condition_on_current": True}),
+    )
 ]
 
 
@@ -155,9 +181,16 @@ def test_inverse_of_forward_recovers_the_pose(variant: str, flags: dict) -> None
     poses, controls, mask = random_inputs(3, HISTORY + 1)
     args = (poses[:, :HISTORY], mask[:, :HISTORY], controls)
     for fast in (False, True):
-        z, _, _ = model.encode_step(poses[:, HISTORY], *args, current=poses[:, HISTORY], current_mask=mask[:, HISTORY],
-                                    fast=fast)
-        pose, _ = model.sample_step(*args, current=poses[:, HISTORY], current_mask=mask[:, HISTORY], z=z, fast=fast)
+        z, _, _ = model.encode_step(
+            poses[:, HISTORY],
+            *args,
+            current=poses[:, HISTORY],
+            current_mask=mask[:, HISTORY],
+            fast=fast,
+        )
+        pose, _ = model.sample_step(
+            *args, current=poses[:, HISTORY], current_mask=mask[:, HISTORY], z=z, fast=fast
+        )
         torch.testing.assert_close(pose, poses[:, HISTORY], atol=1e-4, rtol=0)
 
 
@@ -172,18 +205,16 @@ def test_log_determinant_equals_the_brute_force_jacobian(variant: str, flags: di
         for h in (state.h, state.c):
             h.normal_(std=0.5)
 
-    def to_latent(flat: torch.Tensor) -> torch.Tensor:
-        z, _, _ = model.encode_step(flat.view(1, 21, 3), history, mask[:, :HISTORY], controls, state,
-                                    current=poses[:, HISTORY], current_mask=mask[:, HISTORY], fast=False)
-        return z.flatten()
+    def encode(pose: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, FlowState]:
+        current = dict(current=poses[:, HISTORY], current_mask=mask[:, HISTORY])
+        return model.encode_step(
+            pose, history, mask[:, :HISTORY], controls, state, **current, fast=False
+        )
 
-    jacobian = torch.autograd.functional.jacobian(to_latent, target.flatten())
-    _, logdet, _ = model.encode_step(target[None], history, mask[:, :HISTORY], controls, state,
-                                     current=poses[:, HISTORY], current_mask=mask[:, HISTORY], fast=False)
-    sign, brute = torch.slogdet(jacobian)
-    assert sign.item() != 0
-    assert logdet.item() == pytest.approx(brute.item(), abs=1e-3)
-    assert abs(brute.item()) > 1.0  # the check is not trivially 0 = 0
+    brute = brute_force_log_det(lambda v: encode(v.view(1, 21, 3))[0].flatten(), target.flatten())
+    _, logdet, _ = encode(target[None])
+    assert logdet.item() == pytest.approx(brute, abs=1e-3)
+    assert abs(brute) > 1.0  # the check is not trivially 0 = 0
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
@@ -201,7 +232,9 @@ def test_log_prob_does_not_depend_on_batch_composition(variant: str) -> None:
     poses, controls, mask = random_inputs(4, HISTORY + 5)
     together, _ = model.log_prob(poses, controls, mask)
     for index in range(4):
-        alone, _ = model.log_prob(poses[index:index + 1], controls[index:index + 1], mask[index:index + 1])
+        alone, _ = model.log_prob(
+            poses[index : index + 1], controls[index : index + 1], mask[index : index + 1]
+        )
         torch.testing.assert_close(alone[0], together[index], atol=1e-4, rtol=1e-5)
 
 
@@ -216,10 +249,18 @@ def test_encoding_frame_by_frame_equals_teacher_forced_log_prob(variant: str, fl
         state = model.initial_state(2)
         for t in range(HISTORY, frames):
             z, logdet, state = model.encode_step(
-                poses[:, t], poses[:, t - HISTORY: t], mask[:, t - HISTORY: t], controls[:, t - HISTORY: t + 1],
-                state, current=poses[:, t], current_mask=current_mask[:, t], fast=fast,
+                poses[:, t],
+                poses[:, t - HISTORY : t],
+                mask[:, t - HISTORY : t],
+                controls[:, t - HISTORY : t + 1],
+                state,
+                current=poses[:, t],
+                current_mask=current_mask[:, t],
+                fast=fast,
             )
-            torch.testing.assert_close(standard_normal_log_prob(z) + logdet, logp[:, t - HISTORY], atol=1e-3, rtol=1e-5)
+            torch.testing.assert_close(
+                standard_normal_log_prob(z) + logdet, logp[:, t - HISTORY], atol=1e-3, rtol=1e-5
+            )
         torch.testing.assert_close(state.h, final.h, atol=1e-5, rtol=1e-5)
         torch.testing.assert_close(state.c, final.c, atol=1e-5, rtol=1e-5)
 
@@ -228,7 +269,9 @@ def test_log_prob_continues_from_a_given_state() -> None:
     model = tiny_model("stmg")
     poses, controls, mask = random_inputs(2, HISTORY + 8)
     whole, _ = model.log_prob(poses, controls, mask)
-    first, state = model.log_prob(poses[:, : HISTORY + 4], controls[:, : HISTORY + 4], mask[:, : HISTORY + 4])
+    first, state = model.log_prob(
+        poses[:, : HISTORY + 4], controls[:, : HISTORY + 4], mask[:, : HISTORY + 4]
+    )
     second, _ = model.log_prob(poses[:, 4:], controls[:, 4:], mask[:, 4:], state=state)
     torch.testing.assert_close(torch.cat([first, second], 1), whole, atol=1e-4, rtol=1e-5)
 
@@ -253,18 +296,20 @@ def test_fast_path_equals_eager_path(variant: str, flags: dict) -> None:
     torch.testing.assert_close(fast_state.c, eager_state.c, atol=1e-5, rtol=0)
 
 
-def test_inference_plan_is_rebuilt_when_parameters_change() -> None:
+def test_fast_sampler_is_rebuilt_when_parameters_change() -> None:
     model = tiny_model("stmg")
     poses, controls, mask = random_inputs(2, HISTORY)
     z = torch.randn(2, 21, 3)
-    args = (poses, mask, controls[:, : HISTORY], None)
-    model.sample_step(poses, mask, torch.randn(2, HISTORY + 1, 3), z=z)  # build and cache a plan
-    plan = model.inference_plan()
-    assert model.inference_plan() is plan
+    args = (poses, mask, controls[:, :HISTORY], None)
+    model.sample_step(
+        poses, mask, torch.randn(2, HISTORY + 1, 3), z=z
+    )  # build and cache a sampler
+    sampler = model.fast_sampler()
+    assert model.fast_sampler() is sampler
     with torch.no_grad():
         model.steps[0].coupling.network.output.bias.add_(0.5)
         model.steps[1].invconv.log_abs_diag.add_(0.1)
-    assert model.inference_plan() is not plan
+    assert model.fast_sampler() is not sampler
     controls = torch.randn(2, HISTORY + 1, 3)
     fast, _ = model.sample_step(args[0], args[1], controls, z=z, fast=True)
     with torch.no_grad():
@@ -276,9 +321,15 @@ def test_inference_plan_is_rebuilt_when_parameters_change() -> None:
 def test_generation_is_reproducible_with_a_seeded_generator(variant: str) -> None:
     model = tiny_model(variant)
     poses, controls, mask = random_inputs(2, HISTORY + 6)
-    run = lambda seed, fast=True: generate(  # noqa: E731
-        model, poses[:, :HISTORY], mask[:, :HISTORY], controls, generator=torch.Generator().manual_seed(seed),
-        fast=fast,
+    run = (
+        lambda seed, fast=True: generate(  # noqa: E731
+            model,
+            poses[:, :HISTORY],
+            mask[:, :HISTORY],
+            controls,
+            generator=torch.Generator().manual_seed(seed),
+            fast=fast,
+        )
     )
     first = run(7)
     assert first.shape == (2, 6, 21, 3) and torch.isfinite(first).all()
@@ -288,7 +339,9 @@ def test_generation_is_reproducible_with_a_seeded_generator(variant: str) -> Non
 
 
 def test_temperature_scales_the_latent() -> None:
-    model = tiny_model("stmg", perturb=False)  # ActNorm identity, zero couplings: pose = W^-1 z / s
+    model = tiny_model(
+        "stmg", perturb=False
+    )  # ActNorm identity, zero couplings: pose = W^-1 z / s
     poses, controls, mask = random_inputs(1, HISTORY + 1)
     args = (poses[:, :HISTORY], mask[:, :HISTORY], controls)
     cold, _ = model.sample_step(*args, temperature=0.0, generator=torch.Generator().manual_seed(0))
@@ -303,8 +356,12 @@ def test_missing_history_markers_are_ignored_even_when_not_finite() -> None:
     poses, controls, mask = random_inputs(2, HISTORY + 1)
     history, history_mask = poses[:, :HISTORY], mask[:, :HISTORY]
     z = torch.randn(2, 21, 3)
-    zeroed, _ = model.sample_step(history.masked_fill(~history_mask[..., None], 0.0), history_mask, controls, z=z)
-    garbage, _ = model.sample_step(history.masked_fill(~history_mask[..., None], math.nan), history_mask, controls, z=z)
+    zeroed, _ = model.sample_step(
+        history.masked_fill(~history_mask[..., None], 0.0), history_mask, controls, z=z
+    )
+    garbage, _ = model.sample_step(
+        history.masked_fill(~history_mask[..., None], math.nan), history_mask, controls, z=z
+    )
     torch.testing.assert_close(garbage, zeroed)
     full, _ = model.sample_step(history, None, controls, z=z)
     assert not torch.allclose(full, zeroed)
@@ -338,7 +395,9 @@ def test_condition_on_current_uses_the_observed_markers(variant: str) -> None:
     moved, _ = model.sample_step(*args, current=seen_changed, current_mask=visible, z=z)
     assert not torch.allclose(moved, base)
     nothing, _ = model.sample_step(*args, z=z)  # no current frame = nothing observed
-    none_visible, _ = model.sample_step(*args, current=poses[:, HISTORY], current_mask=torch.zeros_like(visible), z=z)
+    none_visible, _ = model.sample_step(
+        *args, current=poses[:, HISTORY], current_mask=torch.zeros_like(visible), z=z
+    )
     torch.testing.assert_close(nothing, none_visible)
 
 
@@ -351,8 +410,12 @@ def test_batched_futures_from_a_repeated_state() -> None:
     assert repeated.batch_size == 2 * k
     torch.testing.assert_close(repeated.select(k).h, state.select(1).h)
     futures = generate(
-        model, poses[:, 1: HISTORY + 1].repeat_interleave(k, 0), None, controls[:, 1:].repeat_interleave(k, 0),
-        generator=torch.Generator().manual_seed(0), state=repeated,
+        model,
+        poses[:, 1 : HISTORY + 1].repeat_interleave(k, 0),
+        None,
+        controls[:, 1:].repeat_interleave(k, 0),
+        generator=torch.Generator().manual_seed(0),
+        state=repeated,
     )
     assert futures.shape == (2 * k, 2, 21, 3)
     assert not torch.allclose(futures[0], futures[1])  # independent samples per copy
@@ -367,17 +430,30 @@ def test_reconstruction_fills_only_the_missing_markers(variant: str) -> None:
     mask[:, :, [18, 19, 20]] = False  # right arm missing
     history = poses[:, :HISTORY].masked_fill(~mask[..., None], math.nan)
     reconstructed, generated = reconstruct_history(
-        model, history, mask, controls, controls.flip(1), generator=torch.Generator().manual_seed(0)
+        model,
+        history,
+        mask,
+        controls,
+        controls.flip(1),
+        generator=torch.Generator().manual_seed(0),
     )
     assert generated.shape == (2, 2 * HISTORY, 21, 3)
     assert torch.isfinite(reconstructed).all()
     torch.testing.assert_close(reconstructed[mask], poses[:, :HISTORY][mask], atol=0, rtol=0)
     eager, _ = reconstruct_history(
-        model, history, mask, controls, controls.flip(1), generator=torch.Generator().manual_seed(0), fast=False
+        model,
+        history,
+        mask,
+        controls,
+        controls.flip(1),
+        generator=torch.Generator().manual_seed(0),
+        fast=False,
     )
     torch.testing.assert_close(eager, reconstructed, atol=1e-4, rtol=0)
     with pytest.raises(ValueError, match="N >= history_len"):
-        reconstruct_history(model, history, mask, controls[:, : HISTORY + 2], controls[:, : HISTORY + 2].flip(1))
+        reconstruct_history(
+            model, history, mask, controls[:, : HISTORY + 2], controls[:, : HISTORY + 2].flip(1)
+        )
 
 
 # ---------------------------------------------------------------------------- training signal

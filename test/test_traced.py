@@ -1,4 +1,4 @@
-"""The traced sampling step (core/traced.py) gives the eager numbers, for every variant and any batch."""
+"""The traced sampling step (core/traced.py) gives the eager numbers: every variant, any batch."""
 
 from __future__ import annotations
 
@@ -57,7 +57,12 @@ def test_traced_rollout_equals_eager_loop(conditioned: bool) -> None:
     model = tiny_model("stmg", mask_aware=True, condition_on_current=conditioned)
     inputs = step_inputs(model, 3)
     z = torch.randn((4, 3, 21, 3), generator=torch.Generator().manual_seed(5))
-    history, mask, controls, state = inputs["history"], inputs["history_mask"], inputs["controls"], inputs["state"]
+    history, mask, controls, state = (
+        inputs["history"],
+        inputs["history_mask"],
+        inputs["controls"],
+        inputs["state"],
+    )
     poses, final = TracedSampleStep(model).rollout(history, mask, controls, state, z)
     expected = []
     with torch.inference_mode():
@@ -78,7 +83,9 @@ def test_traced_step_without_current_observes_nothing() -> None:
     inputs.pop("current"), inputs.pop("current_mask")
     with torch.inference_mode():
         expected, _ = model.sample_step(**inputs)
-    torch.testing.assert_close(TracedSampleStep(model)(**inputs)[0], expected, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(
+        TracedSampleStep(model)(**inputs)[0], expected, atol=1e-5, rtol=1e-5
+    )
 
 
 def test_tracing_leaves_the_model_trainable() -> None:
@@ -89,14 +96,20 @@ def test_tracing_leaves_the_model_trainable() -> None:
     assert {name: p.requires_grad for name, p in model.named_parameters()} == before
 
 
-def test_streaming_completer_traced_equals_eager(fixture_clips: list[Clip], tiny_checkpoint: Path) -> None:
+def test_streaming_completer_traced_equals_eager(
+    fixture_clips: list[Clip], tiny_checkpoint: Path
+) -> None:
     world = to_world(fixture_clips[0])[:12]
     mask = np.ones(21, dtype=bool)
     mask[[14, 15, 16, 17]] = False  # right arm
     results = {}
     for traced in (False, True):
-        completer = StreamingCompleter.from_checkpoint(tiny_checkpoint, CompletionConfig(traced=traced))
-        results[traced] = [completer.tick(np.where(mask[:, None], frame, np.nan), mask) for frame in world]
+        completer = StreamingCompleter.from_checkpoint(
+            tiny_checkpoint, CompletionConfig(traced=traced)
+        )
+        results[traced] = [
+            completer.tick(np.where(mask[:, None], frame, np.nan), mask) for frame in world
+        ]
     for eager, traced in zip(results[False], results[True]):
         np.testing.assert_allclose(traced.completed, eager.completed, atol=1e-4)
         np.testing.assert_allclose(traced.futures, eager.futures, atol=1e-4)

@@ -1,19 +1,17 @@
-"""Glow building blocks on flat per-frame tensors: ActNorm, LU-decomposed 1x1 convolution, affine coupling.
+"""Glow layers on flat per-frame tensors: ActNorm, LU-decomposed 1x1 convolution, affine coupling.
 
 A frame is ``C`` channels over ``V`` columns stored flat and channel-major, ``(..., C * V)`` with
-element ``(c, v)`` at ``c * V + v``: ``C=3, V=21`` (xyz channels over joints) for the graph variants,
-``C=63, V=1`` (flattened pose features) for MG. Leading dimensions are batch and time. Every block
-maps forward (data -> latent) with a log-determinant per frame and inverts exactly. The coupling
-network is recurrent, so couplings take and return its state explicitly.
+element ``(c, v)`` at ``c * V + v``: ``C=3, V=21`` (xyz channels over joints) for the graph
+variants, ``C=63, V=1`` (flattened pose features) for MG. Leading dimensions are batch and time.
 
-The optional ``plan`` arguments carry constants precomputed once for inference (ActNorm and the
-1x1 convolution folded into one dense affine map per direction, the network's own plan); without a
-plan every quantity is recomputed from the parameters (the 1x1 inverse included).
+Every layer maps forward (data -> latent) and inverse (latent -> data), and both directions
+return the output with the log-determinant of their own map per frame (the inverse's is the
+negated forward one), so one generic check covers them all. The coupling network is recurrent:
+couplings take and return its state explicitly.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import torch
@@ -23,31 +21,34 @@ SCALE_OFFSET = 2.0  # s = sigmoid(raw + 2) starts close to 1 (0.88), as in MoGlo
 SCALE_EPS = 1e-6
 ACTNORM_EPS = 1e-6
 
-LSTMState = tuple[Any, Any]  # (h, c): each (layers, B, H), or per-layer (B, H) tuples on an inference plan
+LSTMState = tuple[
+    Any, Any
+]  # (h, c): each (layers, B, H); per-layer (B, H) tuples on a FastSampler
 
 
-def affine(x: torch.Tensor, weight_t: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
-    """``x (..., In) @ weight_t (In, Out) + bias (Out,)`` as one ``addmm`` on a pre-transposed weight.
+def poses_to_frames(poses: torch.Tensor, graph: bool) -> torch.Tensor:
+    """Poses ``(..., V, 3)`` -> flat channel-major flow frames ``(..., 3 * V)``.
 
-    The inference plans store weights this way: for the few-row products of per-frame sampling it is
-    markedly faster than ``F.linear`` on an ``(Out, In)`` weight.
+    Graph variants: xyz channels over joints; MG: 63 channels ``3 j + axis``, one column.
     """
-    if x.dim() == 2:
-        return torch.addmm(bias, x, weight_t)
-    return torch.addmm(bias, x.reshape(-1, x.shape[-1]), weight_t).view(*x.shape[:-1], weight_t.shape[1])
+    if graph:
+        return poses.transpose(-1, -2).flatten(-2)
+    return poses.flatten(-2)
 
 
-def affine_weights(linear: nn.Linear) -> tuple[torch.Tensor, torch.Tensor]:
-    """``linear``'s weight pre-transposed for :func:`affine` ``(In, Out)``, and its bias."""
-    return linear.weight.T.contiguous(), linear.bias
+def frames_to_poses(frames: torch.Tensor, graph: bool, joints: int) -> torch.Tensor:
+    """The inverse of :func:`poses_to_frames`: ``(..., 3 * V)`` -> ``(..., V, 3)``."""
+    if graph:
+        return frames.unflatten(-1, (3, joints)).transpose(-1, -2)
+    return frames.unflatten(-1, (joints, 3))
 
 
 class ActNorm(nn.Module):
     """Per-element affine ``y = (x + bias) * exp(log_scale)`` with parameters of shape ``(C, V)``.
 
     Data-dependent initialisation: the first forward in training mode sets ``bias`` and
-    ``log_scale`` so that this batch has zero mean and unit variance per element; afterwards they are
-    ordinary trainable parameters. The ``initialised`` flag is a buffer, so checkpoints keep it.
+    ``log_scale`` so that this batch has zero mean and unit variance per element; afterwards they
+    are ordinary trainable parameters. The ``initialised`` flag is a buffer: checkpoints keep it.
     """
 
     def __init__(self, channels: int, columns: int) -> None:
@@ -70,10 +71,14 @@ class ActNorm(nn.Module):
         """x (..., C * V) -> (y (..., C * V), log-determinant per frame, a scalar)."""
         if self.training and not bool(self.initialised):
             self.initialise(x)
-        return (x + self.bias.flatten()) * torch.exp(self.log_scale.flatten()), self.log_scale.sum()
+        y = (x + self.bias.flatten()) * torch.exp(self.log_scale.flatten())
+        return y, self.log_scale.sum()
 
-    def inverse(self, y: torch.Tensor) -> torch.Tensor:
-        return y * torch.exp(-self.log_scale.flatten()) - self.bias.flatten()
+    def inverse(self, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """y (..., C * V) -> (x (..., C * V), its log-determinant per frame, a scalar)."""
+        return y * torch.exp(
+            -self.log_scale.flatten()
+        ) - self.bias.flatten(), -self.log_scale.sum()
 
 
 class InvertibleConv1x1(nn.Module):
@@ -100,8 +105,8 @@ class InvertibleConv1x1(nn.Module):
         """The ``(C, C)`` mixing matrix recomputed from its LU factors."""
         eye = torch.eye(self.lower.shape[0], dtype=self.lower.dtype, device=self.lower.device)
         lower = self.lower * self.lower_mask + eye
-        upper = self.upper * self.lower_mask.T + torch.diag(self.sign * torch.exp(self.log_abs_diag))
-        return self.permutation @ lower @ upper
+        diagonal = torch.diag(self.sign * torch.exp(self.log_abs_diag))
+        return self.permutation @ lower @ (self.upper * self.lower_mask.T + diagonal)
 
     def weight_inverse(self) -> torch.Tensor:
         """``W^-1``, inverted in double precision."""
@@ -112,6 +117,11 @@ class InvertibleConv1x1(nn.Module):
         """log|det| of the map on one frame (all ``V`` columns)."""
         return self.columns * self.log_abs_diag.sum()
 
+    def dense(self, weight: torch.Tensor) -> torch.Tensor:
+        """``weight`` (C, C) as the ``(C*V, C*V)`` matrix acting on flat channel-major frames."""
+        eye = torch.eye(self.columns, dtype=weight.dtype, device=weight.device)
+        return torch.kron(weight.contiguous(), eye)
+
     def _mix(self, weight: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         return (weight @ x.unflatten(-1, (weight.shape[0], self.columns))).flatten(-2)
 
@@ -119,25 +129,23 @@ class InvertibleConv1x1(nn.Module):
         """x (..., C * V) -> (W applied to every column, log-determinant per frame)."""
         return self._mix(self.weight(), x), self.log_abs_det()
 
-    def inverse(self, y: torch.Tensor) -> torch.Tensor:
-        return self._mix(self.weight_inverse(), y)
-
-    def dense(self, weight: torch.Tensor) -> torch.Tensor:
-        """``weight`` (C, C) as the ``(C*V, C*V)`` matrix acting on flat channel-major frames."""
-        return torch.kron(weight.contiguous(), torch.eye(self.columns, dtype=weight.dtype, device=weight.device))
+    def inverse(self, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """y (..., C * V) -> (W^-1 applied to every column, log-determinant per frame)."""
+        return self._mix(self.weight_inverse(), y), -self.log_abs_det()
 
 
-def coupling_scale(raw_scale: torch.Tensor) -> torch.Tensor:
-    """``sigmoid(raw + 2) + eps``: the positive coupling scale."""
-    return torch.sigmoid(raw_scale + SCALE_OFFSET) + SCALE_EPS
+def coupling_shift_scale(raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """A coupling network's output ``[shift, raw scale]`` -> (shift, ``sigmoid(raw + 2) + eps``)"""
+    shift, raw_scale = raw.chunk(2, dim=-1)
+    return shift, torch.sigmoid(raw_scale + SCALE_OFFSET) + SCALE_EPS
 
 
 class AffineCoupling(nn.Module):
     """Channel-split affine coupling ``[x1, x2] -> [x1, (x2 + shift) * scale]``.
 
-    ``x1`` is the first ``conditioning_size`` values of the flat frame (whole channels) and is passed
-    through. The network is called as ``network(x1 (B, T, S1), cond (B, T, D), state, plan) ->
-    (raw (B, T, 2 * S2), state)``, ``raw`` = [shift, raw scale] for ``x2``, and offers ``plan()``.
+    ``x1`` is the first ``conditioning_size`` values of the flat frame (whole channels) and is
+    passed through. The network is called as ``network(x1 (B, T, S1), cond (B, T, D), state) ->
+    (raw (B, T, 2 * S2), state)``, ``raw`` = [shift, raw scale] for ``x2``.
     """
 
     def __init__(self, network: nn.Module, conditioning_size: int) -> None:
@@ -145,87 +153,56 @@ class AffineCoupling(nn.Module):
         self.network = network
         self.conditioning_size = conditioning_size
 
-    def _shift_scale(
-        self, x_cond: torch.Tensor, cond: torch.Tensor, state: LSTMState, plan: Any
-    ) -> tuple[torch.Tensor, torch.Tensor, LSTMState]:
-        raw, state = self.network(x_cond, cond, state, plan)
-        shift, raw_scale = raw.chunk(2, dim=-1)
-        return shift, coupling_scale(raw_scale), state
-
-    def _split(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return x[..., : self.conditioning_size], x[..., self.conditioning_size:]
+    def split(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """x (..., F) -> (the passed-through x1 (..., S1), the transformed x2 (..., S2))."""
+        return x[..., : self.conditioning_size], x[..., self.conditioning_size :]
 
     def forward(
-        self, x: torch.Tensor, cond: torch.Tensor, state: LSTMState, plan: Any = None
+        self, x: torch.Tensor, cond: torch.Tensor, state: LSTMState
     ) -> tuple[torch.Tensor, torch.Tensor, LSTMState]:
-        """x (..., F) -> (y (..., F), log-determinant (...), state); leading dims (B, T), or (B,) on a plan."""
-        x_cond, x_change = self._split(x)
-        shift, scale, state = self._shift_scale(x_cond, cond, state, plan)
+        """x (B, T, F), cond (B, T, D) -> (y (B, T, F), log-determinant (B, T), state)."""
+        x_cond, x_change = self.split(x)
+        raw, state = self.network(x_cond, cond, state)
+        shift, scale = coupling_shift_scale(raw)
         y = torch.cat([x_cond, (x_change + shift) * scale], dim=-1)
         return y, torch.log(scale).sum(dim=-1), state
 
     def inverse(
-        self, y: torch.Tensor, cond: torch.Tensor, state: LSTMState, plan: Any = None
-    ) -> tuple[torch.Tensor, LSTMState]:
-        y_cond, y_change = self._split(y)
-        shift, scale, state = self._shift_scale(y_cond, cond, state, plan)
-        return torch.cat([y_cond, y_change / scale - shift], dim=-1), state
-
-
-@dataclass(frozen=True)
-class StepPlan:
-    """Inference constants of one flow step: ActNorm then 1x1 conv folded into one affine map per
-    direction, weights pre-transposed for :func:`affine`."""
-
-    forward_weight: torch.Tensor  # (F, F): x -> W (x + bias) * exp(log_scale), as x @ forward_weight + forward_bias
-    forward_bias: torch.Tensor  # (F,)
-    forward_logdet: torch.Tensor  # scalar, ActNorm + 1x1 conv
-    inverse_weight: torch.Tensor  # (F, F): the exact inverse map, as y @ inverse_weight + inverse_bias
-    inverse_bias: torch.Tensor  # (F,)
-    network: Any  # the coupling network's own plan
+        self, y: torch.Tensor, cond: torch.Tensor, state: LSTMState
+    ) -> tuple[torch.Tensor, torch.Tensor, LSTMState]:
+        """y (B, T, F), cond (B, T, D) -> (x (B, T, F), log-determinant (B, T), state)."""
+        y_cond, y_change = self.split(y)
+        raw, state = self.network(y_cond, cond, state)
+        shift, scale = coupling_shift_scale(raw)
+        x = torch.cat([y_cond, y_change / scale - shift], dim=-1)
+        return x, -torch.log(scale).sum(dim=-1), state
 
 
 class FlowStep(nn.Module):
-    """ActNorm -> invertible 1x1 convolution -> affine coupling, on flat frames ``(B, T, C * V)``."""
+    """ActNorm -> invertible 1x1 convolution -> affine coupling on frames ``(B, T, C * V)``."""
 
-    def __init__(self, channels: int, columns: int, network: nn.Module, conditioning_channels: int) -> None:
+    def __init__(
+        self, channels: int, columns: int, network: nn.Module, conditioning_channels: int
+    ) -> None:
         super().__init__()
         self.actnorm = ActNorm(channels, columns)
         self.invconv = InvertibleConv1x1(channels, columns)
         self.coupling = AffineCoupling(network, conditioning_channels * columns)
 
     def forward(
-        self, x: torch.Tensor, cond: torch.Tensor, state: LSTMState, plan: StepPlan | None = None
+        self, x: torch.Tensor, cond: torch.Tensor, state: LSTMState
     ) -> tuple[torch.Tensor, torch.Tensor, LSTMState]:
         """x (B, T, F), cond (B, T, D) -> (y, log-determinant (B, T), state)."""
-        if plan is None:
-            x, logdet_norm = self.actnorm(x)
-            x, logdet_mix = self.invconv(x)
-            logdet = logdet_norm + logdet_mix
-        else:
-            x, logdet = affine(x, plan.forward_weight, plan.forward_bias), plan.forward_logdet
-        y, logdet_coupling, state = self.coupling(x, cond, state, None if plan is None else plan.network)
-        return y, logdet_coupling + logdet, state
+        x, logdet_norm = self.actnorm(x)
+        x, logdet_mix = self.invconv(x)
+        y, logdet_coupling, state = self.coupling(x, cond, state)
+        return y, logdet_coupling + (logdet_norm + logdet_mix), state
 
     def inverse(
-        self, y: torch.Tensor, cond: torch.Tensor, state: LSTMState, plan: StepPlan | None = None
-    ) -> tuple[torch.Tensor, LSTMState]:
-        x, state = self.coupling.inverse(y, cond, state, None if plan is None else plan.network)
-        if plan is None:
-            return self.actnorm.inverse(self.invconv.inverse(x)), state
-        return affine(x, plan.inverse_weight, plan.inverse_bias), state
-
-    @torch.no_grad()
-    def plan(self) -> StepPlan:
-        scale = torch.exp(self.actnorm.log_scale.flatten())
-        bias = self.actnorm.bias.flatten()
-        mix = self.invconv.dense(self.invconv.weight())
-        unmix = self.invconv.dense(self.invconv.weight_inverse())
-        return StepPlan(
-            forward_weight=(mix * scale[None, :]).T.contiguous(),
-            forward_bias=mix @ (bias * scale),
-            forward_logdet=self.actnorm.log_scale.sum() + self.invconv.log_abs_det(),
-            inverse_weight=(unmix / scale[:, None]).T.contiguous(),
-            inverse_bias=-bias,
-            network=self.coupling.network.plan(),
-        )
+        self, y: torch.Tensor, cond: torch.Tensor, state: LSTMState
+    ) -> tuple[torch.Tensor, torch.Tensor, LSTMState]:
+        """y (B, T, F), cond (B, T, D) -> (x, log-determinant of the inverse (B, T), state)."""
+        x, logdet_coupling, state = self.coupling.inverse(y, cond, state)
+        x, logdet_mix = self.invconv.inverse(x)
+        x, logdet_norm = self.actnorm.inverse(x)
+        return x, logdet_coupling + (logdet_mix + logdet_norm), state

@@ -1,22 +1,16 @@
 """Generation and the paper's time-reversal reconstruction as functions over a ``MotionFlow``.
 
 Both run the flow one frame at a time through ``MotionFlow.sample_step`` and ``encode_step``;
-``fast`` selects the inference plan (default) or the eager modules. Inputs are standardised and
-time-major as everywhere in the model.
+``fast`` selects the fused :class:`~graph_motion_glow_ros.core.fast_sampler.FastSampler` (default)
+or the eager modules. Inputs are standardised and time-major as everywhere in the model.
 """
 
 from __future__ import annotations
 
-import contextlib
-
 import torch
 
+from graph_motion_glow_ros.core.fast_sampler import fast_mode
 from graph_motion_glow_ros.core.model import FlowState, MotionFlow
-
-
-def fast_mode(fast: bool) -> contextlib.AbstractContextManager:
-    """Inference mode for the fast path (its outputs are inference tensors); a no-op otherwise."""
-    return torch.inference_mode() if fast else contextlib.nullcontext()
 
 
 def _shift_in(window: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:
