@@ -1,0 +1,124 @@
+"""Regression test of the SHIPPED model (graph_motion_glow_ros/models/stmg_realtime.pt).
+
+The five bundled sample clips (validation split, ``graph_motion_glow_ros/samples/``) stream through
+``StreamingCompleter`` with the node's completion settings (``config/completer.yaml``) and, beside
+it, the linear baseline stored in the checkpoint (per-frame ridge regression fitted on the training
+split), under the RA and LL occlusions: the ``evaluate stream`` protocol, without futures (they do
+not change the completion's error, and they are what makes a tick slow). About 5-25 s on one core.
+
+The bounds below belong to one model file: a new bundled model changes its hash, the measured
+figures and the bounds in the same commit (``python test/test_shipped_model.py`` prints them).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import pytest
+import torch
+
+from graph_motion_glow_ros.core.baselines import RidgeCompletion
+from graph_motion_glow_ros.core.checkpoint import file_sha256, read_payload
+from graph_motion_glow_ros.core.completion import BUNDLED_MODEL, StreamingCompleter
+from graph_motion_glow_ros.core.dataset import load_prepared
+from graph_motion_glow_ros.core.stream_eval import LinearFiller, evaluate_streams
+from graph_motion_glow_ros.evaluate import completion_config
+
+SAMPLES = BUNDLED_MODEL.parents[1] / "samples" / "bandai_samples.npz"
+SCENARIOS = ("RA", "LL")
+
+# Measured on 2026-12-15 with the model of this hash, seed 0, one torch thread, 10 warm-up frames
+# per clip, 2091 filled joint-frames per scenario (the same figures with two threads):
+#   RA  model 8.37 cm, linear 8.76 cm (0.96x), bone RMSE 0.67 cm (linear 1.53)
+#   LL  model 6.40 cm, linear 8.90 cm (0.72x), bone RMSE 0.16 cm (linear 0.73)
+#   uncertainty coverage of the filled joints' axis errors (RA and LL): 44.3 % within 1σ,
+#   64.2 % within 2σ (nominal 68.3 / 95.4 %: the published spread is too narrow)
+# The bounds leave about 10 % for numerical differences between machines and library versions.
+# The sample clips include styles far from the validation clips of docs/results.md (a musical
+# walk, an angry walk-back): on RA the model beats the ridge there by 4 % only.
+SHIPPED_MODEL_SHA256 = "3af32762292b4e02321cacf4d33ff387dd574ae0f0cc220ed6a819c95caa10c5"
+BOUNDS: dict[str, dict[str, Any]] = {
+    "RA": {"filled_error_cm": 9.2, "ratio_to_linear": 1.0, "bone_rmse_cm": 0.75,
+           "linear_filled_error_cm": (8.3, 9.2)},
+    "LL": {"filled_error_cm": 7.0, "ratio_to_linear": 0.8, "bone_rmse_cm": 0.25,
+           "linear_filled_error_cm": (8.5, 9.4)},
+    "coverage": {"within_1sigma": (0.38, 0.52), "within_2sigma": (0.56, 0.73)},
+}
+
+
+def measure() -> dict[str, Any]:
+    """``evaluate_streams`` of the bundled model and its stored ridge on the sample clips."""
+    data = load_prepared(SAMPLES)
+    config = completion_config(None)
+    model = StreamingCompleter.from_checkpoint(None, config, device="cpu")
+    ridge = RidgeCompletion.from_dict(read_payload(BUNDLED_MODEL)["ridge"])
+    linear_filler = LinearFiller(ridge, ridge.mean.reshape(data.skeleton.num_joints, 3))
+    linear = StreamingCompleter(data.skeleton, data.fps, linear_filler, config)
+    methods = {"model": model, "linear": linear}
+    return evaluate_streams(methods, data.clips, SCENARIOS, data.skeleton, futures_every=0,
+                            calibrate=["model"])
+
+
+@pytest.fixture(scope="module")
+def shipped() -> dict[str, Any]:
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        return measure()
+    finally:
+        torch.set_num_threads(previous)
+
+
+def test_the_bounds_were_measured_on_the_bundled_model() -> None:
+    assert file_sha256(BUNDLED_MODEL) == SHIPPED_MODEL_SHA256, (
+        "the bundled model changed: measure it (python test/test_shipped_model.py) and update "
+        "SHIPPED_MODEL_SHA256, the figures and BOUNDS in test/test_shipped_model.py")
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_filled_error_below_its_bound_and_below_the_linear_baseline(
+    shipped: dict[str, Any], scenario: str
+) -> None:
+    scores, bounds = shipped["scenarios"][scenario], BOUNDS[scenario]
+    model = scores["model"]["filled_error_cm_mean"]
+    linear = scores["linear"]["filled_error_cm_mean"]
+    assert scores["model"]["filled_joints"] == scores["linear"]["filled_joints"] > 2000
+    assert model < bounds["filled_error_cm"], scores
+    assert model < bounds["ratio_to_linear"] * linear, scores
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_the_linear_baseline_reproduces_its_recorded_error(
+    shipped: dict[str, Any], scenario: str
+) -> None:
+    """The yardstick itself: a ridge that broke would make any model look good."""
+    low, high = BOUNDS[scenario]["linear_filled_error_cm"]
+    assert low < shipped["scenarios"][scenario]["linear"]["filled_error_cm_mean"] < high
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_bone_length_rmse_below_its_bound(shipped: dict[str, Any], scenario: str) -> None:
+    bone_rmse = shipped["scenarios"][scenario]["model"]["bone_rmse_cm"]
+    assert bone_rmse < BOUNDS[scenario]["bone_rmse_cm"]
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_observed_joints_pass_through_exactly(shipped: dict[str, Any], scenario: str) -> None:
+    assert shipped["scenarios"][scenario]["model"]["passthrough_cm_max"] < 1e-9
+
+
+def test_uncertainty_coverage_within_its_band(shipped: dict[str, Any]) -> None:
+    """Coverage of the published 1σ over every filled joint-frame of both scenarios: twice the
+    spread would cover about 64 %, half of it (no 1/T correction) well under 38 %."""
+    coverage = shipped["calibration"]["model"]["all"]
+    assert coverage["count"] > 4000
+    for key, (low, high) in BOUNDS["coverage"].items():
+        assert low < coverage[key] < high, (key, coverage)
+
+
+if __name__ == "__main__":
+    torch.set_num_threads(1)
+    figures = measure()
+    print(json.dumps({"sha256": file_sha256(BUNDLED_MODEL), "scenarios": figures["scenarios"],
+                      "calibration": figures["calibration"]}, indent=2))
