@@ -9,7 +9,9 @@ default two spinning intra-op threads make them several times slower (bench ``ti
 from __future__ import annotations
 
 import os
+import threading
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -21,10 +23,13 @@ from geometry_msgs.msg import PoseArray, Twist
 from model_fixtures import bandai_clip_path, fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
 from rclpy.node import Node
 from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
 from ros_helpers import COMPLETER_OUTPUTS, RELIABLE, Collector, RosTool, in_process_ros, stamp_ns, wait_for
 from std_msgs.msg import Header
 from test_record import read_bag
+from test_ros_tools import FakeCompleter, completer_setup, frame, walking_pose
 
+from graph_motion_glow_ros.core.completion import TickResult
 from graph_motion_glow_ros.core.representation import Clip, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.ros import conversions
@@ -228,15 +233,91 @@ def test_diagnostics_report_every_counter_and_no_problem(replayed: ReplayedRun) 
     assert all(m.status[0].level != DiagnosticStatus.ERROR for m in messages)
 
 
-def test_no_tick_skipped(replayed: ReplayedRun) -> None:
-    """A tick is skipped only when the previous one overran the period, and every tick that overran
-    0.8 of it was counted as degraded: with no degraded tick there must be no skipped one."""
-    last = status_values(replayed.outputs["diagnostics"][-1])
-    if int(last["degraded_ticks"]) > 0:
-        worst = max(float(status_values(m)["inference_ms_max"]) for m in replayed.outputs["diagnostics"])
-        pytest.skip(f"ticks overran 0.8 of the period on this machine (inference up to {worst:.0f} ms, CPU shared "
-                    f"with other work): {last['degraded_ticks']} degraded, {last['skipped_ticks']} skipped")
-    assert int(last["skipped_ticks"]) == 0, replayed.log
+def test_no_tick_skipped(replayed: ReplayedRun, record_property) -> None:
+    """Smoke test of the real processes on this machine: it reports skipped and degraded ticks (in
+    the junit properties and as a warning) instead of skipping itself; the guarantee is tested
+    deterministically below. What holds under any load: a tick is skipped only when one is running
+    and one waiting, i.e. after a tick overran the period, and every tick that overran 0.8 of it
+    was counted as degraded."""
+    messages = replayed.outputs["diagnostics"]
+    last = status_values(messages[-1])
+    skipped, degraded = int(last["skipped_ticks"]), int(last["degraded_ticks"])
+    worst = max(float(status_values(m)["inference_ms_max"]) for m in messages)
+    record_property("skipped_ticks", skipped)
+    record_property("degraded_ticks", degraded)
+    record_property("inference_ms_max", worst)
+    if skipped or degraded:
+        warnings.warn(f"completer on this machine: {skipped} skipped and {degraded} degraded "
+                      f"ticks, inference up to {worst:.0f} ms", stacklevel=1)
+    assert skipped == 0 or degraded > 0, replayed.log
+
+
+class GatedCompleter(FakeCompleter):
+    """A FakeCompleter whose ticks wait while ``gate`` is closed: an overrun of any length."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.gate = threading.Event()
+        self.started = 0
+
+    def tick(self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None,
+             num_futures: int) -> TickResult:
+        self.started += 1
+        assert self.gate.wait(30.0), "the test never opened the gate"
+        return super().tick(positions, mask, control, num_futures)
+
+
+@pytest.mark.parametrize("tick_queue", [1, 0])
+def test_a_tick_that_fires_during_an_overrun_waits_on_sim_time(
+    tick_queue: int, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The no-skip guarantee without timing: the node ticks on a simulated clock that only this
+    test advances, and a tick lasts until the test lets it finish. While one tick runs, the clock
+    moves one period: with ``tick_queue: 1`` (the default) the tick that fires waits and runs when
+    the first one finishes, none skipped; with 0 it is skipped and counted."""
+    fake = GatedCompleter()
+    with completer_setup(ros_env, monkeypatch, fake, use_sim_time=True, tick_queue=tick_queue) as (
+            node, completer):
+        poses = Collector(node, PoseArray, "/completer/completed_pose")
+        diagnostics = Collector(node, DiagnosticArray, "/diagnostics")
+        clock = node.create_publisher(Clock, "/clock", RELIABLE)
+        markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
+        wait_for(lambda: min(clock.get_subscription_count(), markers.get_subscription_count(),
+                             completer.count_subscribers(COMPLETER_OUTPUTS["pose"][1])) > 0,
+                 10.0, "the completer's subscriptions and the pose subscriber")
+        frames = [1_000 * 20]  # sim time in periods, far from the wall clock
+
+        def advance() -> None:
+            """Move the node's clock by one period (the timer fires), then send a marker frame."""
+            frames[0] += 1
+            now = frames[0] * TICK_NS
+            clock.publish(Clock(clock=Time(nanoseconds=now).to_msg()))
+            wait_for(lambda: completer.get_clock().now().nanoseconds == now, 10.0, "the sim clock")
+            markers.publish(frame(node, walking_pose((frames[0] % 20) / 20), now))
+            time.sleep(0.3)  # the timer's callback runs before the next period
+
+        def skipped() -> int:
+            messages = diagnostics.snapshot()
+            return int(status_values(messages[-1])["skipped_ticks"]) if messages else -1
+
+        for _ in range(20):  # until a tick has a frame to complete: it starts, waits at the gate
+            advance()
+            if fake.started:
+                break
+        assert fake.started == 1
+        advance()  # the timer fires while the first tick runs
+        if tick_queue == 0:
+            wait_for(lambda: skipped() == 1, 5.0, "the skipped tick in the diagnostics")
+        fake.gate.set()
+        expected = 2 if tick_queue else 1  # the waiting tick runs when the first one is done
+        wait_for(lambda: len(poses.snapshot()) == expected, 10.0, "the completed poses")
+        time.sleep(0.3)
+        count = len(diagnostics.snapshot())
+        wait_for(lambda: len(diagnostics.snapshot()) > count, 5.0, "diagnostics after the ticks")
+    assert fake.started == len(fake.calls) == expected
+    assert skipped() == (1 if tick_queue == 0 else 0)
+    stamps = [stamp_ns(p.header) for p in poses.snapshot()]
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
 
 
 def test_record_bag_holds_every_completed_pose(replayed: ReplayedRun) -> None:
