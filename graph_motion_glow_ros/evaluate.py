@@ -2,9 +2,9 @@
 
 Examples::
 
-    evaluate paper --data data/bandai.npz --checkpoints mg.pt smg.pt stmg.pt --json out/paper.json --plots out/
-    evaluate stream --data data/bandai.npz --checkpoint stmg.pt --mg-checkpoint mg.pt --json out/stream.json
-    evaluate bag --bag run1 --ground-truth run1_truth.npz --baseline-data data/bandai.npz --json out/bag.json
+    evaluate paper --data data/bandai_all.npz --checkpoints mg.pt smg.pt stmg.pt --json out/paper.json --plots out/
+    evaluate stream --data data/bandai_all.npz --checkpoint stmg.pt --performer-scale 0.85 1 1.15 --json out/stream.json
+    evaluate bag --bag run1 --ground-truth run1_truth.npz --baseline-data data/bandai_all.npz --json out/bag.json
     evaluate training --runs runs/mg runs/smg runs/stmg --json out/nll.json --markdown out/nll.md
 
 Definitions of every number: docs/evaluation.md.
@@ -23,27 +23,35 @@ from typing import Any, Sequence
 
 import numpy as np
 import torch
-import yaml
 from tqdm import tqdm
 
-from graph_motion_glow_ros.core import bag_eval, paper_eval
+from graph_motion_glow_ros.core import bag_eval, completer_parameters, paper_eval
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
+from graph_motion_glow_ros.core.body import BodyReference
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
-from graph_motion_glow_ros.core.completion import CompletionConfig, FlowFiller, StreamingCompleter
+from graph_motion_glow_ros.core.completion import CompletionConfig, FlowFiller, StreamingCompleter, body_reference_of
+from graph_motion_glow_ros.core.config_files import resolve_device
 from graph_motion_glow_ros.core.dataset import PreparedData, load_prepared
-from graph_motion_glow_ros.core.masking import SCENARIOS, joint_set_indices, parse_scenario
+from graph_motion_glow_ros.core.masking import SCENARIOS, parse_scenario
+from graph_motion_glow_ros.core.performer import performers
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.training import compare_runs
 from graph_motion_glow_ros.core.stream_eval import (
     ConstantVelocityFiller,
     HoldLastFiller,
     LinearFiller,
-    evaluate_streams,
+    evaluate_performers,
+    first_frames,
+    fit_ridge,
 )
+from graph_motion_glow_ros.core.stream_report import cell as _cell
+from graph_motion_glow_ros.core.stream_report import stream_report
+from graph_motion_glow_ros.core.training import compare_runs
 
 LOG = logging.getLogger("evaluate")
-COMPLETER_CONFIG = Path(__file__).resolve().parents[1] / "config" / "completer.yaml"
 STREAM_SCENARIOS = tuple(f"{s}{p}" for p in ("", "/bursts", "/long") for s in ("RA", "LL", "RA+LL", "R4M"))
+# evaluate stream options that --quick may change (None on the command line = take these)
+STREAM_DEFAULTS = {"clips": 20, "scenarios": list(STREAM_SCENARIOS), "sweep_clips": 12, "futures_every": 5,
+                   "max_frames": 0}
 BASELINES = ("hold_last", "const_velocity", "linear")
 
 
@@ -55,7 +63,7 @@ class EvaluationError(ValueError):
 
 
 def _device(name: str) -> str:
-    return ("cuda" if torch.cuda.is_available() else "cpu") if name == "auto" else name
+    return str(resolve_device(name))
 
 
 def _load_model(path: Path, device: str) -> LoadedModel:
@@ -101,36 +109,12 @@ def write_json(result: dict[str, Any], path: Path) -> None:
     path.write_text(json.dumps(json_ready(result), indent=2, allow_nan=False) + "\n")
 
 
-def _cell(value: Any, digits: int = 1) -> str:
-    return "—" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
-
-
-def fit_ridge(data: PreparedData, scenarios: Sequence[str] = ()) -> RidgeCompletion:
-    """Ridge baseline fitted on the train split (root-local joints) for the skeleton's named sets and
-    the fixed joint sets of ``scenarios`` (random ones are solved on first use)."""
-    train = data.clips_of("train")
-    if not train:
-        raise EvaluationError("the data file has no train split to fit the linear baseline on")
-    sets = {name: tuple(joints) for name, joints in data.skeleton.missing_sets.items()}
-    for scenario in scenarios:
-        joint_set = parse_scenario(scenario).joint_set
-        try:
-            sets.setdefault(joint_set, tuple(joint_set_indices(joint_set, data.skeleton).tolist()))
-        except ValueError:  # random joints (R<k>M): no fixed set to tune alpha for
-            continue
-    sets = {k: v for k, v in sets.items() if 0 < len(v) < data.skeleton.num_joints}
-    return RidgeCompletion.fit(np.concatenate([c.joints for c in train]), sets)
-
-
 def completion_config(path: Path | None) -> CompletionConfig:
     """CompletionConfig from the completer's parameter file (its ``ros__parameters``)."""
-    path = path or COMPLETER_CONFIG
-    if not path.is_file():
-        return CompletionConfig()
-    with open(path, encoding="utf-8") as handle:
-        data = yaml.safe_load(handle) or {}
-    parameters = next((v.get("ros__parameters", {}) for v in data.values() if isinstance(v, dict)), {})
-    return CompletionConfig.from_mapping(parameters)
+    try:
+        return completer_parameters.completion_config(completer_parameters.read_completer_file(path or "completer"))
+    except (OSError, ValueError) as exc:
+        raise EvaluationError(str(exc)) from exc
 
 
 # --------------------------------------------------------------------------- paper
@@ -178,78 +162,96 @@ def run_paper(args: argparse.Namespace) -> int:
 
 def stream_methods(args: argparse.Namespace, data: PreparedData, config: CompletionConfig
                    ) -> tuple[dict[str, StreamingCompleter], dict[str, Any]]:
-    """The flow completer(s) and the baselines, each in its own StreamingCompleter."""
+    """The flow completer(s) and the baselines, each in its own StreamingCompleter, all with one body
+    reference (the checkpoint's, else the train split's) for the online body estimate."""
     device = _device(args.device)
+    loaded_models = {}
+    for name, path in (("model", args.checkpoint), ("mg", args.mg_checkpoint)):
+        if path is not None:
+            loaded_models[name] = _load_model(path, device)
+            _check_compatible(loaded_models[name], data)
+    stored = [body_reference_of(loaded) for loaded in loaded_models.values()]
+    train = data.clips_of("train")
+    body = next((b for b in stored if b is not None), None)
+    if body is None and train:
+        body = BodyReference.from_poses(np.concatenate([c.joints for c in train]), data.skeleton)
     methods: dict[str, StreamingCompleter] = {}
     described: dict[str, Any] = {}
-    for name, path in (("model", args.checkpoint), ("mg", args.mg_checkpoint)):
-        if path is None:
-            continue
-        loaded = _load_model(path, device)
-        _check_compatible(loaded, data)
+    for name, loaded in loaded_models.items():
         methods[name] = StreamingCompleter(data.skeleton, data.fps, FlowFiller(loaded, config), config,
-                                           history_length=loaded.model.config.history_len, model_id=loaded.model_id)
-        described[name] = {"checkpoint": str(path), "model_id": loaded.model_id,
+                                           history_length=loaded.model.config.history_len,
+                                           model_id=loaded.model_id, body_reference=body)
+        described[name] = {"checkpoint": str(loaded.path), "model_id": loaded.model_id,
                            "mask_aware": loaded.model.config.mask_aware,
                            "condition_on_current": loaded.model.config.condition_on_current}
-    LOG.info("fitting the linear baseline on the train split of %s", args.data)
-    ridge = fit_ridge(data, args.scenarios)
+    LOG.info("fitting the linear baseline on the train split of %s, alphas on its val split", args.data)
+    ridge = fit_ridge(data, args.scenarios, sweep_clips=args.sweep_clips, seed=args.seed)
     mean_pose = ridge.mean.reshape(data.skeleton.num_joints, 3)
     baseline_fillers = {"hold_last": HoldLastFiller(mean_pose), "const_velocity": ConstantVelocityFiller(mean_pose),
                         "linear": LinearFiller(ridge, mean_pose)}
     for name, filler in baseline_fillers.items():
-        methods[name] = StreamingCompleter(data.skeleton, data.fps, filler, config)
-    described["linear"] = {"alphas": ridge.alphas, "default_alpha": ridge.default_alpha}
+        methods[name] = StreamingCompleter(data.skeleton, data.fps, filler, config, body_reference=body)
+    described["linear"] = {"alphas": ridge.alphas, "default_alpha": ridge.default_alpha, "sweep": ridge.sweep}
+    described["body_reference"] = "checkpoint" if any(b is not None for b in stored) else "train split"
     return methods, described
 
 
-def stream_table(result: dict[str, Any]) -> str:
-    """Filled-joint error mean / p95 (cm) per scenario and method, and the model / linear ratio."""
-    methods = list(next(iter(result["scenarios"].values())))
-    header = "| scenario | " + " | ".join(methods) + (" | model / linear |" if "model" in methods else " |")
-    lines = [header, "|" + "---|" * (len(methods) + 1 + ("model" in methods))]
-    for scenario, scores in result["scenarios"].items():
-        cells = [f"{_cell(scores[m]['filled_error_cm_mean'])} / {_cell(scores[m]['filled_error_cm_p95'])}"
-                 for m in methods]
-        if "model" in methods:
-            ratio = scores["model"]["filled_error_cm_mean"] / scores["linear"]["filled_error_cm_mean"]
-            cells.append(_cell(ratio, 2))
-        lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
-    return "filled-joint error, mean / p95 (cm)\n" + "\n".join(lines)
-
-
-def run_stream(args: argparse.Namespace) -> int:
-    data = _load_data(args.data)
-    clips = data.clips_of(args.split)
-    if not clips:
-        raise EvaluationError(f"{args.data}: no clips in the {args.split} split")
+def stream_settings(args: argparse.Namespace) -> None:
+    """``--quick``: a small fixed setting for smoke tests (explicit options still win)."""
+    if args.quick:
+        defaults = {"clips": 2, "scenarios": ["RA", "R4M/bursts"], "sweep_clips": 3, "futures_every": 10,
+                    "max_frames": 100}
+        for key, value in defaults.items():
+            if getattr(args, key) is None:
+                setattr(args, key, value)
+    for key, value in STREAM_DEFAULTS.items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
     for scenario in args.scenarios:
         try:
             parse_scenario(scenario)
         except ValueError as exc:
             raise EvaluationError(str(exc)) from exc
+
+
+def run_stream(args: argparse.Namespace) -> int:
+    stream_settings(args)
+    data = _load_data(args.data)
+    clips = data.clips_of(args.split)
+    if not clips:
+        raise EvaluationError(f"{args.data}: no clips in the {args.split} split")
     order = np.random.default_rng(args.seed).permutation(len(clips))
     clips = [clips[i] for i in sorted(order[: args.clips])] if args.clips else clips
+    clips = [first_frames(c, args.max_frames) for c in clips]
     config = completion_config(args.completer_config)
     config.seed = args.seed
+    for key in ("temperature", "num_futures"):
+        if getattr(args, key) is not None:
+            setattr(config, key, getattr(args, key))
     methods, described = stream_methods(args, data, config)
+    flows = [m for m in ("model", "mg") if m in methods]
+    bodies = performers(args.performer_scale, args.proportion_jitter)
     started = time.perf_counter()
-    with tqdm(total=len(args.scenarios) * len(clips), desc="stream", disable=args.quiet) as bar:
-        result = evaluate_streams(
-            methods, clips, args.scenarios, data.skeleton, seed=args.seed, futures_every=args.futures_every,
-            warmup=args.warmup, use_controls=not args.no_controls,
-            calibrate=[m for m in ("model", "mg") if m in methods], progress=bar.update,
+    with tqdm(total=len(bodies) * len(args.scenarios) * len(clips), desc="stream", disable=args.quiet) as bar:
+        result = evaluate_performers(
+            methods, clips, args.scenarios, data.skeleton, bodies, seed=args.seed,
+            futures_every=args.futures_every, warmup=args.warmup, use_controls=not args.no_controls,
+            calibrate=flows, progress=bar.update, futures_without_cmd_vel=flows if args.futures_without_cmd_vel else (),
         )
     result["settings"] = {
         "data": str(args.data), "data_hash": data.content_hash, "split": args.split,
         "clips": [c.name for c in clips], "frames": int(sum(c.num_frames for c in clips)),
-        "scenarios": list(args.scenarios), "seed": args.seed, "futures_every": args.futures_every,
-        "warmup_frames": args.warmup, "controls": "none" if args.no_controls else "clip controls as cmd_vel",
-        "completion": vars(config), "methods": described,
+        "max_frames": args.max_frames, "scenarios": list(args.scenarios), "seed": args.seed,
+        "futures_every": args.futures_every, "warmup_frames": args.warmup,
+        "controls": "none" if args.no_controls else "clip controls as cmd_vel",
+        "performers": [{"name": b.name, "scale": b.scale, "jitter": b.jitter} for b in bodies],
+        "completion": vars(config), "methods": described, "threads": torch.get_num_threads(),
         "seconds": round(time.perf_counter() - started, 1),
     }
     write_json(result, args.json)
-    print(stream_table(result))
+    report = stream_report(result)
+    args.json.with_suffix(".md").write_text(report + "\n")
+    print(report)
     return 0
 
 
@@ -381,15 +383,32 @@ def build_parser() -> argparse.ArgumentParser:
     stream.add_argument("--data", required=True, type=Path, help="prepared data file (.npz)")
     stream.add_argument("--checkpoint", type=Path, help="the completer's checkpoint (omit: baselines only)")
     stream.add_argument("--mg-checkpoint", type=Path, help="an MG checkpoint run through the same completer")
-    stream.add_argument("--split", default="val", choices=("train", "val", "test"))
-    stream.add_argument("--scenarios", nargs="+", default=list(STREAM_SCENARIOS),
-                        help=f"occlusion scenarios (core.masking; e.g. {', '.join(SCENARIOS[1:6])})")
-    stream.add_argument("--clips", type=int, default=20, help="clips drawn from the split (0 = all)")
-    stream.add_argument("--futures-every", type=int, default=5, help="sample futures every n-th tick (0 = never)")
+    stream.add_argument("--split", default="test", choices=("train", "val", "test"),
+                        help="clips scored (choose settings on val, report on test)")
+    stream.add_argument("--scenarios", nargs="+",
+                        help=f"occlusion scenarios (core.masking; e.g. {', '.join(SCENARIOS[1:6])}; "
+                        "default: RA LL RA+LL R4M, plain, /bursts and /long)")
+    stream.add_argument("--clips", type=int, help="clips drawn from the split (0 = all; default 20)")
+    stream.add_argument("--futures-every", type=int, help="sample futures every n-th tick (0 = never; default 5)")
+    stream.add_argument("--performer-scale", nargs="+", type=float, default=[1.0],
+                        help="performer body scales, each scored with every other setting equal (e.g. 0.85 1 1.15)")
+    stream.add_argument("--proportion-jitter", type=float, default=0.0,
+                        help="also score each scale with per-segment bone factors in 1 ± this (seeded per clip)")
+    stream.add_argument("--futures-without-cmd-vel", action="store_true",
+                        help="also stream the flow models without cmd_vel to score their futures on the "
+                        "estimated control")
+    stream.add_argument("--temperature", type=float, help="futures temperature (default: the completer config's)")
+    stream.add_argument("--num-futures", type=int, help="K sampled futures (default: the completer config's)")
+    stream.add_argument("--sweep-clips", type=int,
+                        help="val clips on which the linear baseline's alphas are swept (0 = all; default 12)")
+    stream.add_argument("--max-frames", type=int, help="score only the first n frames of each clip (0 = all)")
+    stream.add_argument("--quick", action="store_true",
+                        help="a small smoke-test setting: 2 clips of at most 100 frames, RA and R4M/bursts, 3 "
+                        "sweep clips, futures every 10th tick (explicit options win)")
     stream.add_argument("--warmup", type=int, default=10, help="frames skipped at the start of each clip")
     stream.add_argument("--no-controls", action="store_true", help="do not pass the clip's controls as cmd_vel")
     stream.add_argument("--completer-config", type=Path,
-                        help=f"completion parameters (default {COMPLETER_CONFIG.name})")
+                        help="completion parameters (default: the installed or source config/completer.yaml)")
     stream.add_argument("--seed", type=int, default=0)
     stream.add_argument("--device", default="auto", help="auto, cpu or cuda")
     common(stream)

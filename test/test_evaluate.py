@@ -16,17 +16,30 @@ import torch
 
 from graph_motion_glow_ros import evaluate
 from graph_motion_glow_ros.core import paper_eval
-from graph_motion_glow_ros.core.baselines import RidgeCompletion
+from graph_motion_glow_ros.core.baselines import ALPHA_GRID, RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import LoadedModel, make_payload, save_atomic
+from graph_motion_glow_ros.core.clips import convert_bvh_file
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
-from graph_motion_glow_ros.core.dataset import Standardiser, augment, save_prepared
+from graph_motion_glow_ros.core.dataset import Standardiser, augment, load_prepared, save_prepared
 from graph_motion_glow_ros.core.masking import joint_set_indices
-from graph_motion_glow_ros.core.metrics import footstep_statistics, horizontal_speeds
+from graph_motion_glow_ros.core.metrics import (
+    bone_length_errors,
+    bone_lengths,
+    footstep_statistics,
+    horizontal_speeds,
+    reference_bone_lengths,
+)
 from graph_motion_glow_ros.core.model import ModelConfig, MotionFlow
-from graph_motion_glow_ros.core.representation import Clip, to_world
+from graph_motion_glow_ros.core.performer import Performer, perform, performers
+from graph_motion_glow_ros.core.representation import Clip, controls_from_root, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.stream_eval import HoldLastFiller, LinearFiller, evaluate_streams
-from graph_motion_glow_ros.prepare_data import convert_bvh_file
+from graph_motion_glow_ros.core.stream_eval import (
+    HoldLastFiller,
+    LinearFiller,
+    evaluate_performers,
+    evaluate_streams,
+    fit_ridge,
+)
 
 BANDAI = Path(__file__).resolve().parents[2] / "shared" / "data" / "bandai-namco-locomotion"
 # (file, split): long clips so that the paper's 110-frame crops fit; walking, running, waving.
@@ -123,43 +136,53 @@ def test_world_path_of_ground_truth_matches_the_clip(clips) -> None:
 
 
 class OracleFlow(torch.nn.Module):
-    """A stand-in flow that 'generates' the ground truth (found by its controls) and checks its inputs."""
+    """A stand-in flow whose every sampling step returns the ground truth's next frame, found by the
+    window of controls it is given (forward windows while generating, time-reversed windows with the
+    current frame while reconstructing), and which checks its inputs."""
 
-    def __init__(self, poses: torch.Tensor, controls: torch.Tensor, config: ModelConfig) -> None:
+    def __init__(self, poses: torch.Tensor, controls: torch.Tensor, reversed_controls: torch.Tensor,
+                 config: ModelConfig) -> None:
         super().__init__()
-        self.poses, self.controls, self.config = poses, controls, config
+        self.config = config
+        self.tables = {"forward": (poses, controls), "reversed": (poses.flip(1), reversed_controls)}
         self.anchor = torch.nn.Parameter(torch.zeros(1))
         self.calls = 0
 
-    def _truth(self, seed: torch.Tensor, mask: torch.Tensor, controls: torch.Tensor) -> torch.Tensor:
-        assert (seed[~mask] == 0).all(), "missing markers must be zeroed in standardised space"
-        distance = (controls[:, None] - self.controls[None]).abs().flatten(2).amax(dim=2)
-        return self.poses[distance.argmin(dim=1)]
+    def _next_frame(self, table: str, controls: torch.Tensor) -> torch.Tensor:
+        poses, stored = self.tables[table]
+        width = controls.shape[1]
+        windows = stored.unfold(1, width, 1).transpose(-1, -2)  # (N, offsets, width, 3)
+        distance = (controls[:, None, None] - windows[None]).abs().flatten(3).amax(dim=3)  # (B, N, offsets)
+        flat = distance.flatten(1).argmin(dim=1)
+        sequence, offset = flat // windows.shape[1], flat % windows.shape[1]
+        assert distance.flatten(1).min(dim=1).values.max() < 1e-5, "controls window not found in the crops"
+        return poses[sequence, offset + width - 1]
 
-    def generate(self, seed, mask, controls, temperature, generator):  # noqa: ANN001 - MotionFlow API
+    def sample_step(self, history, history_mask, controls, state=None, temperature=1.0, current=None,  # noqa: ANN001
+                    current_mask=None, generator=None, z=None, *, fast=True):  # noqa: ANN001 - MotionFlow API
         self.calls += 1
-        return self._truth(seed, mask, controls)[:, 10:]
+        assert (history[~history_mask] == 0).all(), "missing markers must be zeroed in standardised space"
+        return self._next_frame("forward" if current is None else "reversed", controls), state
 
-    def reconstruct_history(self, seed, mask, controls, reversed_controls, temperature, generator):  # noqa: ANN001
-        self.calls += 1
-        assert reversed_controls.shape == controls.shape
-        truth = self._truth(seed, mask, controls)
-        return torch.where(mask[..., None], seed, truth[:, :10]), truth[:, 10:]
+    def encode_step(self, pose, history, history_mask, controls, state=None, current=None,  # noqa: ANN001
+                    current_mask=None, *, fast=True):  # noqa: ANN001 - MotionFlow API
+        return torch.zeros_like(pose), pose.new_zeros(pose.shape[0]), state
 
 
 def test_oracle_model_scores_exactly_the_ground_truth(clips, skeleton: Skeleton, standardiser: Standardiser) -> None:
     test_clips = [c for c, s in clips if s == "test"]
     plan = paper_eval.plan_crops([c.num_frames for c in test_clips], 8, 110, np.random.default_rng(3))
     data = paper_eval.crop_sequences(test_clips, plan, 110)
-    oracle = OracleFlow(
-        torch.as_tensor(standardiser.normalise_poses(data.joints), dtype=torch.float32),
-        torch.as_tensor(standardiser.normalise_controls(data.controls), dtype=torch.float32),
-        ModelConfig(variant="mg", **TINY),
-    )
+    reversed_controls = np.stack([controls_from_root(r[::-1], data.fps) for r in data.root])
+    as_tensor = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
+    oracle = OracleFlow(as_tensor(standardiser.normalise_poses(data.joints)),
+                        as_tensor(standardiser.normalise_controls(data.controls)),
+                        as_tensor(standardiser.normalise_controls(reversed_controls)), ModelConfig(variant="mg", **TINY))
     loaded = LoadedModel(oracle, skeleton, standardiser, {"variant": "oracle"}, Path("oracle.pt"))
     result = paper_eval.paper_evaluation({"oracle": loaded}, test_clips, skeleton, sequences=8, seed=3,
                                          batch_size=5)
-    assert oracle.calls == 2 * 5  # two batches per setting
+    settings = len(paper_eval.PAPER_SETTINGS)
+    assert oracle.calls == 2 * (settings * 100 + (settings - 1) * 10)  # 2 batches: 100 frames (+10 reconstructed)
     truth = result["ground_truth"]
     world = np.stack([to_world(test_clips[c])[s + 10: s + 110] for c, s in zip(plan.clip_indices, plan.starts)])
     direct = footstep_statistics([horizontal_speeds(w[:, list(skeleton.heels)], 20.0) for w in world], 20.0)
@@ -244,17 +267,83 @@ def test_streamed_baselines_equal_offline_baselines(clips, skeleton: Skeleton) -
 def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict) -> None:
     out = tmp_path / "stream.json"
     code = evaluate.main(["stream", "--data", str(prepared), "--checkpoint", str(checkpoints["stmg"]),
-                          "--mg-checkpoint", str(checkpoints["mg"]), "--split", "test", "--scenarios", "RA",
-                          "R4M/bursts", "--clips", "1", "--futures-every", "10", "--json", str(out), "--quiet"])
+                          "--mg-checkpoint", str(checkpoints["mg"]), "--quick", "--clips", "1", "--max-frames", "60",
+                          "--performer-scale", "1.15", "--proportion-jitter", "0.1",
+                          "--futures-without-cmd-vel", "--json", str(out), "--quiet"])
     assert code == 0
     result = json.loads(out.read_text())
-    assert list(result["scenarios"]) == ["RA", "R4M/bursts"]
-    for scores in result["scenarios"].values():
-        assert set(scores) == {"model", "mg", "hold_last", "const_velocity", "linear"}
-        for method in scores.values():
-            for key in ("filled_error_cm_mean", "filled_error_cm_p95", "bone_rmse_cm", "ade_cm", "fde_cm"):
-                assert np.isfinite(method[key]), key
-            assert method["passthrough_cm_max"] < 1e-6
-    calibration = result["calibration"]["model"]
-    assert set(calibration) == {"RA", "R4M/bursts", "all"} and 0 <= calibration["all"]["within_1sigma"] <= 1
-    assert len(result["settings"]["clips"]) == 1 and result["settings"]["methods"]["model"]["condition_on_current"]
+    assert list(result["performers"]) == ["x1.15", "x1.15~0.1"]
+    assert result["settings"]["split"] == "test" and len(result["settings"]["clips"]) == 1
+    for entry in result["performers"].values():
+        assert list(entry["scenarios"]) == ["RA", "R4M/bursts"]
+        for scores in entry["scenarios"].values():
+            assert set(scores) == {"model", "mg", "hold_last", "const_velocity", "linear"}
+            for method in scores.values():
+                for key in ("filled_error_cm_mean", "filled_error_cm_p95", "bone_rmse_cm", "ade_cm", "fde_cm"):
+                    assert np.isfinite(method[key]), key
+                assert method["passthrough_cm_max"] < 1e-6
+        futures = entry["futures"]["all"]
+        assert {"model", "mg", "model/no_cmd_vel", "mg/no_cmd_vel", "linear"} <= set(futures)
+        for coordinates in ("world", "root_relative"):
+            block = futures["model"][coordinates]
+            assert block["samples"]["ade_min_0.5s"] <= block["samples"]["ade_mean_0.5s"]
+            assert block["samples"]["fde_min_1s"] <= block["samples"]["fde_mean_1s"] and block["apd_cm"] > 0
+            assert np.isfinite(block["zero_velocity"]["ade_1s"]) and np.isfinite(block["constant_velocity"]["fde_1s"])
+        assert np.isfinite(futures["model"]["feet"]["ground_truth"]["skating_cm_s"])
+        calibration = entry["calibration"]["model"]
+        assert set(calibration) == {"RA", "R4M/bursts", "all"} and 0 <= calibration["all"]["within_1sigma"] <= 1
+        assert 0.5 <= calibration["all"]["best_scale"]["factor"] <= 3.0
+    linear = result["settings"]["methods"]["linear"]
+    assert linear["sweep"]["chosen"].keys() == {"RA", "R4M"} and linear["default_alpha"] == linear["sweep"]["chosen"]["R4M"]
+    report = out.with_suffix(".md").read_text()
+    assert "model vs linear per performer" in report and "futures, root_relative" in report
+
+
+def test_performer_bones_are_scored_against_the_performers_own(clips, skeleton: Skeleton) -> None:
+    """Nothing hidden: the completion is the ground truth, so the bone RMSE against the performer's own
+    bones is ~0 at every body, while the bones of the data's body are centimetres off."""
+    test_clips = [c for c, s in clips if s == "test"]
+    mean_pose = np.mean(test_clips[0].joints, axis=0)
+    methods = {"hold_last": StreamingCompleter(skeleton, 20.0, HoldLastFiller(mean_pose), CompletionConfig())}
+    bodies = performers([1.15], jitter=0.1)
+    result = evaluate_performers(methods, test_clips, ["none"], skeleton, bodies, futures_every=0)
+    for body in bodies:
+        scores = result["performers"][body.name]["scenarios"]["none"]["hold_last"]
+        assert scores["bone_rmse_cm"] < 0.01 and scores["passthrough_cm_max"] < 1e-6, body
+    canonical = reference_bone_lengths([c.joints for c in test_clips], skeleton.bones)
+    taller = perform(test_clips[0], bodies[0], bodies[0].bone_factors(skeleton, 0, 0), skeleton)
+    assert bone_length_errors(to_world(taller), skeleton.bones, canonical)["rmse_cm"] > 2.0
+
+
+def test_performer_scales_positions_and_controls(clips, skeleton: Skeleton) -> None:
+    clip = clips[5][0]
+    body = Performer(1.15)
+    taller = perform(clip, body, body.bone_factors(skeleton, 0, 0), skeleton)
+    np.testing.assert_allclose(to_world(taller), 1.15 * to_world(clip), atol=1e-5)
+    np.testing.assert_allclose(taller.controls[:, :2], 1.15 * clip.controls[:, :2], rtol=1e-5)
+    np.testing.assert_allclose(taller.controls[1:], controls_from_root(taller.root, clip.fps)[1:], atol=1e-4)
+    assert perform(clip, Performer(), np.ones(21), skeleton) is clip
+    jittered = Performer(0.85, 0.1)
+    factors = jittered.bone_factors(skeleton, 0, 3)
+    np.testing.assert_array_equal(factors, jittered.bone_factors(skeleton, 0, 3))  # seeded
+    assert not np.allclose(factors, jittered.bone_factors(skeleton, 0, 4))  # per clip
+    np.testing.assert_allclose(factors, factors[skeleton.mirror_permutation])  # left = right
+    assert np.all((factors[1:] >= 0.85 * 0.9 - 1e-9) & (factors[1:] <= 0.85 * 1.1 + 1e-9))
+    bones = bone_lengths(perform(clip, jittered, factors, skeleton).joints, skeleton.bones)
+    expected = bone_lengths(clip.joints, skeleton.bones) * factors[[c for c, _ in skeleton.bones]]
+    np.testing.assert_allclose(bones, expected, atol=1e-5)
+
+
+def test_ridge_alphas_are_swept_on_val_streams_inside_the_grid(prepared: Path) -> None:
+    """The linear baseline's alphas come from streams of the val split; the optimum of a fixed set and of
+    random 4-joint sets lies inside the grid, and the repaired ridge's R4M error is sane."""
+    data = load_prepared(prepared)
+    ridge = fit_ridge(data, ["RA", "R4M"], sweep_clips=0)
+    sweep = ridge.sweep
+    assert sweep["clips"] == 1 and sweep["grid"] == list(ALPHA_GRID) and not sweep["at_edge"]
+    for joint_set, alpha in sweep["chosen"].items():
+        assert ALPHA_GRID[0] < alpha < ALPHA_GRID[-1], (joint_set, sweep["errors_cm"][joint_set])
+    assert ridge.alphas == {"RA": sweep["chosen"]["RA"]} and ridge.default_alpha == sweep["chosen"]["R4M"]
+    r4m = sweep["errors_cm"]["R4M"]
+    assert min(r4m) < 6.0 and min(r4m) < r4m[0], r4m  # cm; the grid floor is worse
+    assert RidgeCompletion.from_dict(json.loads(json.dumps(ridge.to_dict()))).sweep == sweep

@@ -152,12 +152,17 @@ def test_min_of_k_ade_fde() -> None:
     assert ade == pytest.approx(9.0) and fde == pytest.approx(10.0)  # min over K taken separately
 
 
-def test_calibration_of_a_calibrated_gaussian() -> None:
-    rng = np.random.default_rng(0)
-    sigma = rng.uniform(0.01, 0.1, size=(4000, 21))
-    truth = rng.normal(size=(4000, 21, 3))
+def gaussian_predictions(seed: int, frames: int) -> tuple[np.ndarray, ...]:
+    """Predictions (T, V, 3) with Gaussian errors of a known σ (T, V) per joint, truth, and a mask."""
+    rng = np.random.default_rng(seed)
+    sigma = rng.uniform(0.01, 0.1, size=(frames, 21))
+    truth = rng.normal(size=(frames, 21, 3))
     pred = truth + sigma[..., None] * rng.normal(size=truth.shape)
-    mask = rng.random((4000, 21)) < 0.5
+    return pred, sigma, truth, rng.random((frames, 21)) < 0.5
+
+
+def test_calibration_of_a_calibrated_gaussian() -> None:
+    pred, sigma, truth, mask = gaussian_predictions(0, 4000)
     result = metrics.calibration(pred, sigma, truth, mask)
     assert result["count"] == (~mask).sum()
     assert result["within_1sigma"] == pytest.approx(result["nominal_1sigma"], abs=0.01)
@@ -165,3 +170,12 @@ def test_calibration_of_a_calibrated_gaussian() -> None:
     assert result["nominal_1sigma"] == pytest.approx(0.6827, abs=1e-4)
     overconfident = metrics.calibration(pred, sigma / 2, truth, mask)
     assert overconfident["within_1sigma"] == pytest.approx(math.erf(0.5 / math.sqrt(2)), abs=0.01)
+
+
+def test_calibration_scale_undoes_a_wrong_spread() -> None:
+    pred, sigma, truth, mask = gaussian_predictions(1, 3000)
+    assert metrics.calibration_scale(pred, sigma, truth, mask)["factor"] == pytest.approx(1.0, abs=0.05)
+    fitted = metrics.calibration_scale(pred, sigma / 2, truth, mask)  # overconfident by 2x
+    assert fitted["factor"] == pytest.approx(2.0, abs=0.1)
+    assert fitted["within_1sigma"] == pytest.approx(0.683, abs=0.02) and fitted["within_2sigma"] > 0.93
+    assert math.isnan(metrics.calibration_scale(pred, sigma, truth, np.ones_like(mask))["factor"])

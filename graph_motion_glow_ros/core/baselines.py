@@ -4,7 +4,7 @@
 - :func:`constant_velocity`: each missing joint moves on with the velocity of its last two
   observations; :func:`constant_velocity_future` extrapolates a history the same way;
 - :class:`RidgeCompletion`: per-frame ridge regression of the missing joints from the observed
-  joints of the same frame, the baseline the completer must beat (DESIGN §7).
+  joints of the same frame, the baseline the completer must beat (docs/evaluation.md).
 
 Observed joints are passed through unchanged and values at missing entries are never read
 (they may be NaN). Joints not observed yet take ``mean_pose`` (e.g. the training mean pose).
@@ -17,6 +17,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 DEFAULT_ALPHAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
+# Ridge strengths swept on validation streams (core.stream_eval.sweep_ridge_alphas): wide enough that
+# the optimum of every joint set, random ones included, lies inside.
+ALPHA_GRID = tuple(10.0**k for k in range(-6, 3))
 
 
 def _last_observed_frame(mask: np.ndarray) -> np.ndarray:
@@ -93,7 +96,7 @@ class RidgeCompletion:
     ``z_M = z_O (C_OO + α I)^-1 C_OM`` (the bias is the mean, unpenalised). Any missing set can
     therefore be solved from these statistics: the weights of each set are computed on first use
     and cached. ``alphas`` holds the ridge strength chosen for each named set; other sets use
-    ``default_alpha``.
+    ``default_alpha``; ``sweep`` records how they were chosen (plain data, kept by ``to_dict``).
     """
 
     def __init__(
@@ -104,6 +107,7 @@ class RidgeCompletion:
         missing_sets: Mapping[str, Sequence[int]],
         alphas: Mapping[str, float],
         default_alpha: float,
+        sweep: Mapping[str, Any] | None = None,
     ) -> None:
         self.mean = np.asarray(mean, dtype=np.float64)
         self.scale = np.asarray(scale, dtype=np.float64)
@@ -117,6 +121,7 @@ class RidgeCompletion:
         self.missing_sets = {name: tuple(int(j) for j in joints) for name, joints in missing_sets.items()}
         self.alphas = {name: float(a) for name, a in alphas.items()}
         self.default_alpha = float(default_alpha)
+        self.sweep = dict(sweep) if sweep is not None else None  # how the alphas were chosen
         self._alpha_by_set = {frozenset(self.missing_sets[name]): a for name, a in self.alphas.items()}
         self._weights: dict[frozenset[int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
@@ -176,6 +181,13 @@ class RidgeCompletion:
         default_alpha = grid[int(np.argmin(errors.mean(axis=0)))]
         return cls(*cls._statistics(frames), missing_sets, alphas, default_alpha)
 
+    def with_alphas(self, alphas: Mapping[str, float], default_alpha: float,
+                    missing_sets: Mapping[str, Sequence[int]] | None = None,
+                    sweep: Mapping[str, Any] | None = None) -> "RidgeCompletion":
+        """The same statistics with other ridge strengths (per named set, and for every other set)."""
+        sets = self.missing_sets if missing_sets is None else missing_sets
+        return RidgeCompletion(self.mean, self.scale, self.correlation, sets, alphas, default_alpha, sweep)
+
     def _weights_for(self, missing: frozenset[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Observed coordinate indices, missing coordinate indices and the weights between them."""
         if missing not in self._weights:
@@ -213,6 +225,7 @@ class RidgeCompletion:
             "missing_sets": {name: list(joints) for name, joints in self.missing_sets.items()},
             "alphas": dict(self.alphas),
             "default_alpha": self.default_alpha,
+            **({"sweep": self.sweep} if self.sweep is not None else {}),
         }
 
     @classmethod
@@ -220,7 +233,7 @@ class RidgeCompletion:
         try:
             return cls(
                 data["mean"], data["scale"], data["correlation"], data["missing_sets"], data["alphas"],
-                data["default_alpha"],
+                data["default_alpha"], data.get("sweep"),
             )
         except KeyError as exc:
             raise ValueError(f"RidgeCompletion.from_dict: missing key {exc}") from exc

@@ -53,13 +53,15 @@ def bone_length_errors(
 ) -> dict[str, float]:
     """Bone-length RMSE against ``reference`` and mean per-bone std over time, both in cm.
 
-    ``joints``: one sequence ``(T, V, 3)``, a batch ``(N, T, V, 3)`` or a list of sequences.
+    ``joints``: one sequence ``(T, V, 3)``, a batch ``(N, T, V, 3)`` or a list of sequences;
+    ``reference``: ``(n_bones,)`` for all of them or ``(N, n_bones)``, one per sequence.
     ``rmse_cm = sqrt(mean over sequences, frames, bones of (l - l*)^2)``;
     ``sigma_cm`` = std over time of each bone's length, averaged over bones and sequences.
     """
     lengths = [bone_lengths(s, bones) * scale_to_cm for s in _sequences(joints, 3)]
-    reference_cm = np.asarray(reference, dtype=np.float64) * scale_to_cm
-    squared = np.concatenate([((l - reference_cm) ** 2).ravel() for l in lengths])
+    references_cm = np.broadcast_to(np.asarray(reference, dtype=np.float64) * scale_to_cm,
+                                    (len(lengths), len(bones)))
+    squared = np.concatenate([((l - r) ** 2).ravel() for l, r in zip(lengths, references_cm)])
     sigma = np.mean([l.std(axis=0).mean() for l in lengths])
     return {"rmse_cm": float(np.sqrt(squared.mean())), "sigma_cm": float(sigma)}
 
@@ -186,3 +188,26 @@ def calibration(
         result[f"within_{k}sigma"] = float((error <= k * sigma).mean()) if error.size else math.nan
         result[f"nominal_{k}sigma"] = math.erf(k / math.sqrt(2.0))
     return result
+
+
+def calibration_scale(
+    pred_mean: np.ndarray, pred_std: np.ndarray, truth: np.ndarray, observed_mask: np.ndarray,
+    grid: np.ndarray = np.round(np.arange(0.5, 3.0001, 0.05), 2),
+) -> dict[str, float]:
+    """The factor c of ``grid`` for which ``c * pred_std`` is best calibrated at the filled joints.
+
+    Shapes as in :func:`calibration`. Best = the smallest largest deviation of the 1σ and 2σ coverage
+    from the nominal 0.683 / 0.954, each relative to its half tolerance band (0.08 and 0.04: the
+    target bands 60-76 % and 90-98 %). Returns the factor and the coverages at it.
+    """
+    missing = ~np.asarray(observed_mask, dtype=bool)
+    error = np.abs(np.asarray(pred_mean)[missing] - np.asarray(truth)[missing])
+    sigma = np.asarray(pred_std)[missing][:, None]
+    if not error.size:
+        return {"factor": math.nan, "within_1sigma": math.nan, "within_2sigma": math.nan}
+    nominal = [math.erf(k / math.sqrt(2.0)) for k in (1, 2)]
+    coverage = np.array([[(error <= k * c * sigma).mean() for k in (1, 2)] for c in grid])
+    deviation = np.maximum(np.abs(coverage[:, 0] - nominal[0]) / 0.08, np.abs(coverage[:, 1] - nominal[1]) / 0.04)
+    best = int(np.argmin(deviation))
+    return {"factor": float(grid[best]), "within_1sigma": float(coverage[best, 0]),
+            "within_2sigma": float(coverage[best, 1])}

@@ -9,25 +9,33 @@ root frame.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import logging
+from dataclasses import dataclass, replace
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from graph_motion_glow_ros.core.baselines import RidgeCompletion
-from graph_motion_glow_ros.core.completion import History, StreamingCompleter
-from graph_motion_glow_ros.core.masking import scenario_mask
+from graph_motion_glow_ros.core.baselines import ALPHA_GRID, RidgeCompletion
+from graph_motion_glow_ros.core.body import BodyReference
+from graph_motion_glow_ros.core.completion import CompletionConfig, History, StreamingCompleter
+from graph_motion_glow_ros.core.dataset import PreparedData
+from graph_motion_glow_ros.core.future_eval import FutureScores, contact_height
+from graph_motion_glow_ros.core.masking import joint_set_indices, parse_scenario, scenario_mask
 from graph_motion_glow_ros.core.metrics import (
     bone_length_errors,
     calibration,
+    calibration_scale,
     error_summary,
     filled_joint_errors,
     min_of_k_ade_fde,
     observed_passthrough_error,
     reference_bone_lengths,
 )
+from graph_motion_glow_ros.core.performer import Performer, perform, performer_bone_reference
 from graph_motion_glow_ros.core.representation import Clip, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
+
+LOG = logging.getLogger(__name__)
 
 
 class HoldLastFiller:
@@ -119,35 +127,27 @@ def stream_clip(
     return StreamRun(completed, uncertainty, futures, timing)
 
 
-def stream_metrics(
-    run: StreamRun, world: np.ndarray, mask: np.ndarray, bones: list[tuple[int, int]], reference: np.ndarray,
-    warmup: int = 10,
-) -> dict[str, float]:
-    """Filled-joint error (cm), bone-length RMSE of completed poses (cm) and min-of-K ADE/FDE at 1 s (cm)."""
-    keep = slice(warmup, None)
-    errors = filled_joint_errors(run.completed[keep], world[keep], mask[keep])
-    bone = bone_length_errors(run.completed[keep][None], bones, reference)
-    result = {
-        "filled_error_cm_mean": float(errors.mean()) if errors.size else float("nan"),
-        "filled_error_cm_p95": float(np.percentile(errors, 95)) if errors.size else float("nan"),
-        "filled_joints": int(errors.size),
-        "bone_rmse_cm": float(bone["rmse_cm"]),
-    }
-    horizon = run.futures.shape[2] if run.futures.ndim == 5 else 0
-    ticks = [t for t in range(warmup, len(world) - horizon) if run.futures.shape[1] and np.isfinite(run.futures[t]).all()]
-    if ticks:
-        pairs = [min_of_k_ade_fde(run.futures[t], world[t + 1: t + 1 + horizon]) for t in ticks]
-        result["ade_cm"] = float(np.mean([p[0] for p in pairs]))
-        result["fde_cm"] = float(np.mean([p[1] for p in pairs]))
-    return result
+def first_frames(clip: Clip, frames: int) -> Clip:
+    """The first ``frames`` frames of a clip (all of it when ``frames`` is 0 or more than it has)."""
+    if not frames or frames >= clip.num_frames:
+        return clip
+    return replace(clip, joints=clip.joints[:frames], controls=clip.controls[:frames], root=clip.root[:frames])
+
+
+def scenario_masks(scenario: str, index: int, clips: Sequence[Clip], skeleton: Skeleton, seed: int) -> list[np.ndarray]:
+    """The (T, V) mask of every clip under scenario number ``index``, drawn from
+    ``numpy.random.default_rng([seed, index, clip index])``."""
+    return [scenario_mask(scenario, c.num_frames, c.fps, skeleton, np.random.default_rng([seed, index, i]))
+            for i, c in enumerate(clips)]
 
 
 def pooled_metrics(
     runs: Sequence[StreamRun], worlds: Sequence[np.ndarray], masks: Sequence[np.ndarray],
     bones: list[tuple[int, int]], reference: np.ndarray, warmup: int = 10,
 ) -> dict[str, float]:
-    """:func:`stream_metrics` over several clips, pooled: filled-joint errors and bone lengths over all
-    clips' frames after ``warmup``, ADE/FDE over all their future ticks; plus the largest error at
+    """Several clips' scores, pooled: filled-joint errors (cm) and bone-length RMSE of the completed
+    poses against ``reference`` ((n_bones,) or one row per clip) over all frames after ``warmup``,
+    min-of-K ADE/FDE at the full horizon (world, cm) over all future ticks, and the largest error at
     observed joints (0 when observations pass through unchanged)."""
     keep = slice(warmup, None)
     errors = np.concatenate([filled_joint_errors(r.completed[keep], w[keep], m[keep])
@@ -161,13 +161,8 @@ def pooled_metrics(
         "passthrough_cm_max": max(observed_passthrough_error(r.completed[keep], w[keep], m[keep])
                                   for r, w, m in zip(runs, worlds, masks)),
     }
-    pairs = []
-    for run, world in zip(runs, worlds):
-        if run.futures.ndim != 5 or not run.futures.shape[1]:
-            continue
-        horizon = run.futures.shape[2]
-        pairs += [min_of_k_ade_fde(run.futures[t], world[t + 1: t + 1 + horizon])
-                  for t in range(warmup, len(world) - horizon) if np.isfinite(run.futures[t]).all()]
+    pairs = [min_of_k_ade_fde(run.futures[t], world[t + 1: t + 1 + run.futures.shape[2]])
+             for run, world in zip(runs, worlds) for t in future_ticks(run, len(world), warmup)]
     if pairs:
         result["ade_cm"] = float(np.mean([p[0] for p in pairs]))
         result["fde_cm"] = float(np.mean([p[1] for p in pairs]))
@@ -175,16 +170,42 @@ def pooled_metrics(
     return result
 
 
+def future_ticks(run: StreamRun, frames: int, warmup: int) -> list[int]:
+    """Ticks after ``warmup`` with sampled futures whose whole horizon lies inside the clip."""
+    if run.futures.ndim != 5 or not run.futures.shape[1]:
+        return []
+    horizon = run.futures.shape[2]
+    return [t for t in range(max(warmup, 1), frames - horizon) if np.isfinite(run.futures[t]).all()]
+
+
+def add_future_ticks(
+    scores: Sequence[FutureScores], runs: Sequence[StreamRun], worlds: Sequence[np.ndarray], skeleton: Skeleton,
+    warmup: int = 10,
+) -> None:
+    """Add every future tick of several clips to each of ``scores``
+    (:class:`~graph_motion_glow_ros.core.future_eval.FutureScores`)."""
+    for run, world in zip(runs, worlds):
+        contact = contact_height(world, skeleton.heels)
+        for t in future_ticks(run, len(world), warmup):
+            horizon = run.futures.shape[2]
+            for accumulator in scores:
+                accumulator.add(run.futures[t], world[t + 1: t + 1 + horizon], world[t], world[t - 1], contact)
+
+
 def pooled_calibration(
-    runs: Sequence[StreamRun], worlds: Sequence[np.ndarray], masks: Sequence[np.ndarray], warmup: int = 10
-) -> dict[str, float]:
+    runs: Sequence[StreamRun], worlds: Sequence[np.ndarray], masks: Sequence[np.ndarray], warmup: int = 10,
+    fit_scale: bool = False,
+) -> dict[str, Any]:
     """:func:`~graph_motion_glow_ros.core.metrics.calibration` of the published uncertainty at the
-    filled joints of several clips (frames after ``warmup``)."""
+    filled joints of several clips (frames after ``warmup``); with ``fit_scale`` also the factor on the
+    uncertainty that calibrates it best (:func:`~graph_motion_glow_ros.core.metrics.calibration_scale`)."""
     keep = slice(warmup, None)
-    return calibration(
-        np.concatenate([r.completed[keep] for r in runs]), np.concatenate([r.uncertainty[keep] for r in runs]),
-        np.concatenate([w[keep] for w in worlds]), np.concatenate([m[keep] for m in masks]),
-    )
+    arrays = (np.concatenate([r.completed[keep] for r in runs]), np.concatenate([r.uncertainty[keep] for r in runs]),
+              np.concatenate([w[keep] for w in worlds]), np.concatenate([m[keep] for m in masks]))
+    result: dict[str, Any] = calibration(*arrays)
+    if fit_scale:
+        result["best_scale"] = calibration_scale(*arrays)
+    return result
 
 
 def evaluate_streams(
@@ -198,36 +219,164 @@ def evaluate_streams(
     use_controls: bool = True,
     calibrate: Sequence[str] = (),
     progress: Callable[[], None] | None = None,
+    references: np.ndarray | None = None,
+    futures_without_cmd_vel: Sequence[str] = (),
 ) -> dict[str, Any]:
     """The live protocol offline: every clip under every occlusion scenario through every method.
 
-    Each (scenario, clip) mask is drawn once from ``numpy.random.default_rng([seed, scenario index,
-    clip index])`` and shared by all methods. Clip controls are passed as the ``cmd_vel`` of every tick
-    when ``use_controls``. Bone lengths are scored against the median bone lengths of the clips' ground
-    truth. Returns ``{"scenarios": {scenario: {method: pooled_metrics}}, "calibration": {method:
+    Masks come from :func:`scenario_masks` and are shared by all methods. Clip controls are passed as
+    the ``cmd_vel`` of every tick when ``use_controls``; the methods named in ``futures_without_cmd_vel``
+    are streamed once more without it, for their futures' scores (``"<name>/no_cmd_vel"``). Bone
+    lengths are scored against ``references`` ((n_bones,) or one row per clip; default: the median
+    bone lengths of the clips' ground truth). Returns ``{"scenarios": {scenario: {method:
+    pooled_metrics}}, "futures": {scenario | "all": {method: FutureScores.summary}}, "calibration": {method:
     {scenario: ..., "all": ...}}}`` with calibration for the methods named in ``calibrate``.
     """
     worlds = [to_world(c) for c in clips]
-    reference = reference_bone_lengths([c.joints for c in clips], skeleton.bones)
-    result: dict[str, Any] = {"scenarios": {}, "calibration": {name: {} for name in calibrate}}
+    if references is None:
+        references = reference_bone_lengths([c.joints for c in clips], skeleton.bones)
+    bare = [name for name in futures_without_cmd_vel if use_controls and futures_every > 0]
+    names = [*methods, *(f"{name}/no_cmd_vel" for name in bare)]
+    scores = lambda: FutureScores(clips[0].fps, skeleton.hips, skeleton.heels)  # noqa: E731
+    all_futures = {name: scores() for name in names}
+    result: dict[str, Any] = {"scenarios": {}, "futures": {}, "calibration": {name: {} for name in calibrate}}
     collected: dict[str, list[tuple[StreamRun, np.ndarray, np.ndarray]]] = {name: [] for name in calibrate}
     for s, scenario in enumerate(scenarios):
-        masks = [scenario_mask(scenario, c.num_frames, c.fps, skeleton, np.random.default_rng([seed, s, i]))
-                 for i, c in enumerate(clips)]
-        runs: dict[str, list[StreamRun]] = {name: [] for name in methods}
+        masks = scenario_masks(scenario, s, clips, skeleton, seed)
+        runs: dict[str, list[StreamRun]] = {name: [] for name in names}
         for clip, world, mask in zip(clips, worlds, masks):
             controls = clip.controls.astype(np.float64) if use_controls else None
             for name, completer in methods.items():
                 runs[name].append(stream_clip(completer, world, mask, controls, futures_every))
+                if name in bare:
+                    runs[f"{name}/no_cmd_vel"].append(stream_clip(completer, world, mask, None, futures_every))
             if progress is not None:
                 progress()
         result["scenarios"][scenario] = {
-            name: pooled_metrics(runs[name], worlds, masks, skeleton.bones, reference, warmup) for name in methods
+            name: pooled_metrics(runs[name], worlds, masks, skeleton.bones, references, warmup) for name in methods
         }
+        futures = {name: scores() for name in names}
+        for name in names:
+            add_future_ticks([futures[name], all_futures[name]], runs[name], worlds, skeleton, warmup)
+        result["futures"][scenario] = {name: f.summary() for name, f in futures.items() if f.ticks}
         for name in calibrate:
             result["calibration"][name][scenario] = pooled_calibration(runs[name], worlds, masks, warmup)
             collected[name] += list(zip(runs[name], worlds, masks))
     for name, items in collected.items():
         if items:
-            result["calibration"][name]["all"] = pooled_calibration(*zip(*items), warmup=warmup)
+            result["calibration"][name]["all"] = pooled_calibration(*zip(*items), warmup=warmup, fit_scale=True)
+    result["futures"]["all"] = {name: f.summary() for name, f in all_futures.items() if f.ticks}
     return result
+
+
+def evaluate_performers(
+    methods: Mapping[str, StreamingCompleter],
+    clips: Sequence[Clip],
+    scenarios: Sequence[str],
+    skeleton: Skeleton,
+    bodies: Sequence[Performer],
+    seed: int = 0,
+    **options: Any,
+) -> dict[str, Any]:
+    """:func:`evaluate_streams` once per performer (core.performer), every other setting equal.
+
+    Bone lengths are scored against each performer's own bones (the clips' median bone lengths times
+    its bone factors). Returns ``{"performers": {name: {"scale", "jitter", **evaluate_streams}}}``.
+    """
+    reference = reference_bone_lengths([c.joints for c in clips], skeleton.bones)
+    result: dict[str, Any] = {"performers": {}}
+    for body in bodies:
+        factors = [body.bone_factors(skeleton, seed, i) for i in range(len(clips))]
+        performed = [perform(c, body, f, skeleton) for c, f in zip(clips, factors)]
+        references = np.stack([performer_bone_reference(reference, f, skeleton) for f in factors])
+        scores = evaluate_streams(methods, performed, scenarios, skeleton, seed=seed, references=references,
+                                  **options)
+        result["performers"][body.name] = {"scale": body.scale, "jitter": body.jitter, **scores}
+    return result
+
+
+def sweep_ridge_alphas(
+    ridge: RidgeCompletion,
+    clips: Sequence[Clip],
+    joint_sets: Sequence[str],
+    skeleton: Skeleton,
+    grid: Sequence[float] = ALPHA_GRID,
+    seed: int = 0,
+    body_reference: BodyReference | None = None,
+    warmup: int = 10,
+) -> RidgeCompletion:
+    """Ridge strengths chosen on validation streams: for every joint set (a skeleton set, a union, or
+    ``R<k>M``: k random joints per clip) the alpha of ``grid`` with the lowest mean filled-joint error
+    of the linear filler streamed through the completer (estimated root frame and body, as in the
+    evaluation) over ``clips``, which must not be the scored ones. Fixed sets keep their alpha; every
+    other set (random ones) takes the alpha of the random sets (or the best on average).
+
+    Returns the ridge with these alphas and its ``sweep``: grid, errors (cm) per set, the choice, and
+    the sets whose optimum lies at an edge of the grid (the grid then needs widening).
+    """
+    worlds = [to_world(c) for c in clips]
+    mean_pose = ridge.mean.reshape(skeleton.num_joints, 3)
+    config = CompletionConfig(num_futures=0)
+    errors = np.zeros((len(joint_sets), len(grid)))
+    for row, joint_set in enumerate(joint_sets):
+        masks = scenario_masks(joint_set, 1000 + row, clips, skeleton, seed)
+        for col, alpha in enumerate(grid):
+            filler = LinearFiller(ridge.with_alphas({}, alpha), mean_pose)
+            completer = StreamingCompleter(skeleton, clips[0].fps, filler, config, body_reference=body_reference)
+            filled = [filled_joint_errors(stream_clip(completer, w, m).completed[warmup:], w[warmup:], m[warmup:])
+                      for w, m in zip(worlds, masks)]
+            errors[row, col] = np.concatenate(filled).mean()
+    best = errors.argmin(axis=1)
+    chosen = {joint_set: float(grid[b]) for joint_set, b in zip(joint_sets, best)}
+    fixed = {}
+    for joint_set in joint_sets:
+        try:
+            fixed[joint_set] = tuple(joint_set_indices(joint_set, skeleton).tolist())
+        except ValueError:  # random joints
+            continue
+    random_sets = [j for j in joint_sets if j not in fixed]
+    default = (float(np.median([chosen[j] for j in random_sets])) if random_sets
+               else float(grid[int(errors.mean(axis=0).argmin())]))
+    at_edge = [j for j, b in zip(joint_sets, best) if b in (0, len(grid) - 1)]
+    if at_edge:
+        LOG.warning("ridge alpha sweep: the optimum of %s lies at an edge of the grid", at_edge)
+    sweep = {"grid": [float(a) for a in grid], "errors_cm": {j: errors[r].tolist() for r, j in enumerate(joint_sets)},
+             "chosen": chosen, "default_alpha": default, "at_edge": at_edge, "clips": len(clips)}
+    return ridge.with_alphas({j: chosen[j] for j in fixed}, default, missing_sets=fixed, sweep=sweep)
+
+
+def scenario_joint_sets(scenarios: Sequence[str], skeleton: Skeleton) -> list[str]:
+    """The joint sets of ``scenarios`` (default: the skeleton's named missing sets), then ``R4M``,
+    which sets the alpha of every set that is not named."""
+    if scenarios:
+        sets = [parse_scenario(s).joint_set for s in scenarios]
+    else:
+        sets = [name for name, joints in skeleton.missing_sets.items() if 0 < len(joints) < skeleton.num_joints]
+    return [j for i, j in enumerate([*sets, "R4M"]) if j not in ("all", "none") and j not in sets[:i]]
+
+
+def fit_ridge(
+    data: PreparedData, scenarios: Sequence[str] = (), body_reference: BodyReference | None = None,
+    sweep_clips: int = 12, seed: int = 0,
+) -> RidgeCompletion:
+    """The linear baseline: ridge statistics of the train split (root-local joints), alphas swept on
+    ``sweep_clips`` clips of the val split (:func:`sweep_ridge_alphas` for the joint sets of
+    :func:`scenario_joint_sets`, random ones included) at the data's own body, where the online body
+    estimate is the identity (``body_reference`` None skips it; the sweep is then 3x faster).
+    Without a val split the alphas are swept on held-out blocks of the train split
+    (:meth:`RidgeCompletion.fit`). Raises ValueError without a train split."""
+    train = data.clips_of("train")
+    if not train:
+        raise ValueError("the data file has no train split to fit the linear baseline on")
+    frames = np.concatenate([c.joints for c in train]).astype(np.float64)
+    joint_sets = scenario_joint_sets(scenarios, data.skeleton)
+    val = data.clips_of("val")
+    if not val:
+        LOG.warning("no val split: the ridge's alphas are swept on held-out blocks of the train split")
+        fixed = {name: tuple(data.skeleton.missing_sets[name]) for name in joint_sets
+                 if name in data.skeleton.missing_sets}
+        return RidgeCompletion.fit(frames, fixed)
+    order = np.random.default_rng(seed).permutation(len(val))
+    chosen = [val[i] for i in sorted(order[:sweep_clips])] if sweep_clips else val
+    statistics = RidgeCompletion.fit(frames, {}, alpha=1.0)
+    return sweep_ridge_alphas(statistics, chosen, joint_sets, data.skeleton, seed=seed, body_reference=body_reference)
