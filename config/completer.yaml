@@ -1,4 +1,4 @@
-# Defaults of the `completer` node (DESIGN §5-6):
+# Defaults of the `completer` node (docs/ros.md):
 #   ros2 run graph_motion_glow_ros completer --ros-args --params-file config/completer.yaml
 # (read-only) parameters need a restart; the others can be set while running.
 completer:

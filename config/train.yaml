@@ -15,5 +15,5 @@ prediction_fraction: 0.25  # with --condition-on-current: samples whose current 
 body_fraction: 0.5        # training windows given a random body (the performer is never the training actor)
 body_scale_range: [0.8, 1.25]  # uniform body scale of those windows, log-uniform
 bone_length_jitter: 0.1   # and per-segment lengths 1 ± this (a left segment and its mirror alike)
-mirror: true              # augmentation of the training split (DESIGN §3.2)
+mirror: true              # augmentation of the training split (docs/data.md)
 reverse_time: true

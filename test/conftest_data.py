@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
+from graph_motion_glow_ros.core.clips import convert_bvh_file, find_bvh_files
 from graph_motion_glow_ros.core.representation import Clip, content_label
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.prepare_data import convert_bvh_file, find_bvh_files
 
 BVH_FIXTURES = Path(__file__).resolve().parent / "data"
 BANDAI_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "bandai-namco-locomotion"

@@ -3,7 +3,7 @@
 The checkpoint is a real one (``core.checkpoint`` format, loadable by the ``completer`` node): an
 STMG with ``condition_on_current`` and ``mask_aware``, its standardiser fitted on the clips below
 (augmented), ActNorm initialised by one teacher-forced pass in train mode
-(``bench.untrained_checkpoint``). Untrained, so its samples are roughly the training distribution's
+(``core.checkpoint.untrained_checkpoint``). Untrained, so its samples are roughly the training distribution's
 per-coordinate spread around the mean pose — fast and well-scaled, not accurate.
 
 Import the fixtures a test module needs: ``from model_fixtures import tiny_checkpoint``.
@@ -15,11 +15,11 @@ from pathlib import Path
 
 import pytest
 
-from graph_motion_glow_ros.bench import untrained_checkpoint
+from graph_motion_glow_ros.core.checkpoint import untrained_checkpoint
+from graph_motion_glow_ros.core.clips import convert_bvh_file
 from graph_motion_glow_ros.core.model import ModelConfig
 from graph_motion_glow_ros.core.representation import Clip
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.prepare_data import convert_bvh_file
 
 BANDAI_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "bandai-namco-locomotion"
 FIXTURE_CLIPS = ("dataset-2_walk_active_001", "dataset-2_run_normal_001", "dataset-2_walk-turn-left_active_001")

@@ -40,7 +40,7 @@ REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "graph_motion_glow_ros"
 INSTALL_PREFIX = REPO / "install" / PACKAGE
 RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-# every output of the completer (DESIGN §6): name -> (message type, topic)
+# every output of the completer (docs/ros.md): name -> (message type, topic)
 COMPLETER_OUTPUTS = {
     "pose": (PoseArray, "/completer/completed_pose"),
     "cloud": (PointCloud2, "/completer/completed_cloud"),

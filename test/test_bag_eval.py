@@ -16,11 +16,11 @@ from rosbags.typesys import Stores, get_typestore
 
 from graph_motion_glow_ros import evaluate
 from graph_motion_glow_ros.core import bag_eval
+from graph_motion_glow_ros.core.clips import convert_bvh_file
 from graph_motion_glow_ros.core.dataset import save_prepared
 from graph_motion_glow_ros.core.masking import joint_set_indices
 from graph_motion_glow_ros.core.representation import to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.prepare_data import convert_bvh_file
 
 BANDAI = Path(__file__).resolve().parents[2] / "shared" / "data" / "bandai-namco-locomotion"
 CLIP = "dataset-2/dataset-2_walk_elderly_004.bvh"

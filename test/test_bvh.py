@@ -9,9 +9,10 @@ import pytest
 from conftest_data import BANDAI_DATA, BVH_FIXTURES, bandai21  # noqa: F401 - fixture
 
 from graph_motion_glow_ros.core import bvh
+from graph_motion_glow_ros.core.clips import find_bvh_files
 from graph_motion_glow_ros.core.representation import mirror, reverse_time
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.prepare_data import convert_bvh_dir, dataset_stats, find_bvh_files
+from graph_motion_glow_ros.prepare_data import convert_bvh_dir, dataset_stats
 
 CHAIN = BVH_FIXTURES / "chain_zxy.bvh"
 

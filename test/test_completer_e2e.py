@@ -29,11 +29,12 @@ from std_msgs.msg import Header
 from test_record import read_bag
 from test_ros_tools import FakeCompleter, completer_setup, frame, walking_pose
 
+from graph_motion_glow_ros.core.clips import interpolate
 from graph_motion_glow_ros.core.completion import TickResult
+from graph_motion_glow_ros.core.problems import COUNTED
 from graph_motion_glow_ros.core.representation import Clip, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.ros import conversions
-from graph_motion_glow_ros.ros.replay_node import interpolate
 
 CLIP = bandai_clip_path("dataset-2_walk_active_001")
 REPLAY_S = 4.0
@@ -42,9 +43,7 @@ COMPLETER_ENV = {"OMP_NUM_THREADS": "1"}
 OUTPUTS = {name: spec for name, spec in COMPLETER_OUTPUTS.items() if name != "vis"}  # no RViz subscriber
 DIAGNOSTIC_KEYS = {
     "input_rate_hz", "tick_rate_hz", "inference_ms_mean", "inference_ms_max", "observed_fraction", "num_futures",
-    "cmd_vel_age_s", "predicted_only", "model_id", "skipped_ticks", "degraded_ticks", "resets", "out_of_order",
-    "unstamped", "non_finite", "out_of_range", "wrong_length", "unknown_id", "duplicate_id", "cmd_vel_invalid",
-    "non_finite_output", "tick_errors",
+    "cmd_vel_age_s", "predicted_only", "model_id", *(str(problem) for problem in COUNTED),
 }
 # An untrained flow (ActNorm-initialised, zero-initialised couplings) samples roughly the training
 # spread around the mean root-local pose, so a filled hand lands somewhere near where hands are, not

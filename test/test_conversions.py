@@ -14,9 +14,9 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 from visualization_msgs.msg import Marker, MarkerArray
 
+from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.ros import conversions
-from graph_motion_glow_ros.ros.conversions import MarkerMapping
 
 SKELETON = Skeleton.load()
 JOINTS21 = MarkerMapping.load("joints21", SKELETON)

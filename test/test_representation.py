@@ -1,4 +1,4 @@
-"""Canonical representation: root frame, controls, mirror, time reversal (DESIGN §3.2)."""
+"""Canonical representation: root frame, controls, mirror, time reversal (docs/data.md)."""
 
 from __future__ import annotations
 

@@ -26,10 +26,12 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
+from graph_motion_glow_ros.core.completer_parameters import parameter_defaults
 from graph_motion_glow_ros.core.completion import TickResult
+from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.ros import conversions
-from graph_motion_glow_ros.ros.completer_node import CompleterNode, StartupError, parameter_defaults
+from graph_motion_glow_ros.ros.completer_node import CompleterNode, StartupError
 
 CLIP = REPO.parent / "shared" / "data" / "bandai-namco-locomotion" / "dataset-2" / "dataset-2_run_active_031.bvh"
 
@@ -52,7 +54,7 @@ def test_replay_publishes_every_sample_and_matching_ground_truth(
         truth = np.load(truth_file)
         wait_for(lambda: len(markers.snapshot()) >= len(truth["sample_stamps_ns"]), 5.0, "all marker frames")
     skeleton = Skeleton.load()
-    mapping = conversions.MarkerMapping.load("joints21", skeleton)
+    mapping = MarkerMapping.load("joints21", skeleton)
     parse = conversions.pose_array_to_joints if marker_type == "posearray" else conversions.marker_array_to_joints
     received = markers.snapshot()
 
@@ -160,7 +162,7 @@ def frame(node: Node, positions: np.ndarray, stamp: int) -> PoseArray:
     header = Header(frame_id="mocap")
     header.stamp = Time(nanoseconds=stamp).to_msg()
     return conversions.observation_to_pose_array(header, positions, np.isfinite(positions).all(axis=1),
-                                                 conversions.MarkerMapping.load())
+                                                 MarkerMapping.load())
 
 
 def walking_pose(t: float) -> np.ndarray:
@@ -260,7 +262,7 @@ def test_node_degrades_futures_before_skipping_ticks(ros_env: dict[str, str], mo
     futures = [call[3] for call in fake.calls]
     assert futures[0] == 8 and min(futures) < 8
     assert max(futures[-5:]) <= 5  # settled where a tick fits the budget (5 x 8 ms = 40 ms)
-    assert completer.counters["degraded_ticks"] >= 1
+    assert completer.session.counters["degraded_ticks"] >= 1
 
 
 @pytest.mark.parametrize("tick_queue", [0, 1])
@@ -282,7 +284,7 @@ def test_a_tick_that_overruns_delays_the_next_instead_of_skipping_it(
             published.append(stamp)
             time.sleep(0.01)
         time.sleep(0.2)
-        skipped = completer.counters["skipped_ticks"]
+        skipped = completer.session.counters["skipped_ticks"]
     assert len(fake.calls) > fake.slow_call + 3
     if tick_queue == 0:
         assert skipped >= 1
@@ -344,7 +346,7 @@ def test_node_passes_fresh_cmd_vel_and_ignores_stale_or_invalid(
     controls = [call[2] for call in fake.calls]
     assert any(c is not None and np.allclose(c, [1.5, 0.0, 0.25]) for c in controls[:3])
     assert controls[-1] is None  # stale after the timeout; the NaN command was never used
-    assert completer.counters["cmd_vel_invalid"] == 1
+    assert completer.session.counters["cmd_vel_invalid"] == 1
 
 
 def test_node_rejects_a_bad_parameter(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
@@ -355,6 +357,9 @@ def test_node_rejects_a_bad_parameter(ros_env: dict[str, str], monkeypatch: pyte
         with pytest.raises(StartupError, match="nonexistent"):
             CompleterNode(FakeCompleter(), context=node.context,
                           parameter_overrides=[Parameter("marker_mapping", value="nonexistent")])
+        with pytest.raises(StartupError, match="stalenes_s"):  # a typo in a parameter file
+            CompleterNode(FakeCompleter(), context=node.context,
+                          parameter_overrides=[Parameter("stalenes_s", value=0.1)])
 
 
 def test_node_ticks_on_sim_time(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
@@ -381,12 +386,12 @@ def test_node_ticks_on_sim_time(ros_env: dict[str, str], monkeypatch: pytest.Mon
         ticks_while_running = len(fake.calls)
         time.sleep(0.5)  # sim time paused: no ticks
         ticks_after_pause = len(fake.calls)
-        resets_before_loop = completer.counters["resets"]
+        resets_before_loop = completer.session.counters["resets"]
         play(30)  # the bag loops: /clock and the stamps start over
         time.sleep(0.1)
     stamps = [stamp_ns(p.header) for p in poses.snapshot()]
     assert 12 <= ticks_while_running <= 22  # 20 Hz of sim time
     assert ticks_after_pause == ticks_while_running
     assert stamps and set(stamps) <= set(published)
-    assert resets_before_loop == 0 and completer.counters["resets"] == 1 and fake.resets == 1
+    assert resets_before_loop == 0 and completer.session.counters["resets"] == 1 and fake.resets == 1
     assert len(fake.calls) > ticks_after_pause and stamps[-1] < sim_start + 300_000_000

@@ -1,4 +1,4 @@
-"""The model skeleton definition (DESIGN §3.2)."""
+"""The model skeleton definition (docs/data.md)."""
 
 from __future__ import annotations
 

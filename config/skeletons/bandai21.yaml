@@ -1,4 +1,4 @@
-# The 21-joint model skeleton (DESIGN §3.2) and its mapping onto the
+# The 21-joint model skeleton (docs/data.md) and its mapping onto the
 # Bandai Namco Research Motion Dataset BVH hierarchy.
 name: bandai21
 # model joint name, parent (model index, -1 = root), BVH joint name

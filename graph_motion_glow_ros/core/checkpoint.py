@@ -15,13 +15,15 @@ import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
+import numpy as np
 import torch
 
 from graph_motion_glow_ros import __version__
-from graph_motion_glow_ros.core.dataset import Standardiser
+from graph_motion_glow_ros.core.dataset import Standardiser, WindowDataset, augment
 from graph_motion_glow_ros.core.model import ModelConfig, MotionFlow
+from graph_motion_glow_ros.core.representation import Clip
 from graph_motion_glow_ros.core.skeleton import Skeleton
 
 FORMAT = "graph_motion_glow_ros.checkpoint"
@@ -153,6 +155,38 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> LoadedMo
         )
     model.to(device).eval()
     return LoadedModel(model=model, skeleton=skeleton, standardiser=standardiser, payload=payload, path=Path(path))
+
+
+def untrained_checkpoint(
+    path: str | Path, config: ModelConfig, clips: Sequence[Clip], skeleton: Skeleton, preset: str,
+    seed: int = 0, window_frames: int = 20, max_windows: int = 64,
+) -> Path:
+    """Write an untrained but well-scaled checkpoint: the standardiser fitted on ``clips`` (augmented)
+    and ActNorm initialised by one teacher-forced ``log_prob`` pass in train mode over up to
+    ``max_windows`` of their windows, evenly spread.
+
+    ``bench``'s stand-in when no trained model is at hand and the tests' fixture models.
+    ``preset`` is the label stored in the checkpoint.
+    """
+    torch.manual_seed(seed)
+    augmented = augment(list(clips), skeleton)
+    standardiser = Standardiser.fit(augmented)
+    windows = WindowDataset(augmented, standardiser, max(window_frames, config.history_len + 1), stride=5)
+    if len(windows) == 0:
+        raise ValueError(f"untrained_checkpoint: no clip has {windows.window} frames")
+    chosen = np.unique(np.linspace(0, len(windows) - 1, min(max_windows, len(windows))).round().astype(int))
+    poses = torch.stack([windows[i].poses for i in chosen])
+    controls = torch.stack([windows[i].controls for i in chosen])
+    model = MotionFlow(config, skeleton.parents, skeleton.centre).train()
+    with torch.no_grad():
+        current = torch.ones(poses.shape[:3], dtype=torch.bool) if config.condition_on_current else None
+        model.log_prob(poses, controls, current_mask=current)
+    model.eval()
+    names = ",".join(sorted(c.name for c in clips))
+    payload = make_payload(model, skeleton, standardiser, preset=preset, fps=float(clips[0].fps),
+                           data_hash=f"untrained:{names}", extra={"untrained": True})
+    save_atomic(payload, path)
+    return Path(path)
 
 
 TRAINER_KEYS = ("optimiser", "history")

@@ -1,7 +1,9 @@
-"""Clip files and their playback: a BVH file or a prepared npz -> a world-frame clip at the model rate,
+"""Clip files and their playback: a BVH file or a prepared npz -> a world-frame clip at the model
+rate,
 resampled to any marker rate.
 
-``convert_bvh_file`` is the one BVH -> canonical ``Clip`` conversion (``prepare_data`` converts whole
+``convert_bvh_file`` is the one BVH -> canonical ``Clip`` conversion (``prepare_data`` converts
+whole
 folders with it); ``load_clip`` gives a :class:`ReplayClip` (world joints ``(T, V, 3)`` metres,
 REP 103, controls ``(T, 3)``) that ``replay``, ``bench`` and the tests publish;
 ``sample_frames``/``interpolate``/``nearest_frame`` resample it to a marker rate.
@@ -46,7 +48,9 @@ def convert_bvh_file(
     world = bvh_to_world_joints(parse_bvh(path), skeleton, fps=fps, scale=scale, up_axis=up_axis)
     if world.shape[0] < 2:
         raise BvhError(f"{path}: shorter than 2 frames at {fps:g} fps")
-    return clip_from_world(world, skeleton, fps, path.stem, content_label(path.name), heading_time_constant_s)
+    return clip_from_world(
+        world, skeleton, fps, path.stem, content_label(path.name), heading_time_constant_s
+    )
 
 
 @dataclass
@@ -64,8 +68,11 @@ class ReplayClip:
         return int(self.world.shape[0])
 
 
-def load_clip(path: str | Path, clip_name: str | None = None, skeleton: Skeleton | None = None) -> ReplayClip:
-    """A BVH file (converted as ``prepare_data`` does) or the clip ``clip_name`` of a prepared npz."""
+def load_clip(
+    path: str | Path, clip_name: str | None = None, skeleton: Skeleton | None = None
+) -> ReplayClip:
+    """A BVH file (converted as ``prepare_data`` does) or the clip ``clip_name`` of a prepared
+    npz."""
     path = Path(path)
     if path.suffix.lower() == ".bvh":
         skeleton = skeleton or Skeleton.load()
@@ -74,19 +81,29 @@ def load_clip(path: str | Path, clip_name: str | None = None, skeleton: Skeleton
         data = load_prepared(path)
         names = [c.name for c in data.clips]
         if clip_name is None and len(names) != 1:
-            raise ValueError(f"{path}: holds {len(names)} clips; choose one with --clip-name (e.g. {names[0]!r})")
-        clip = data.clips[0] if clip_name is None else next((c for c in data.clips if c.name == clip_name), None)
+            raise ValueError(
+                f"{path}: holds {len(names)} clips; "
+                f"choose one with --clip-name (e.g. {names[0]!r})"
+            )
+        clip = (
+            data.clips[0]
+            if clip_name is None
+            else next((c for c in data.clips if c.name == clip_name), None)
+        )
         if clip is None:
             more = " ..." if len(names) > 5 else ""
             raise ValueError(f"{path}: no clip named {clip_name!r} (it has {names[:5]}{more})")
         skeleton = data.skeleton
     else:
         raise ValueError(f"{path}: expected a .bvh or a prepared .npz file")
-    return ReplayClip(clip.name, to_world(clip), clip.controls.astype(np.float64), clip.fps, skeleton)
+    return ReplayClip(
+        clip.name, to_world(clip), clip.controls.astype(np.float64), clip.fps, skeleton
+    )
 
 
 def sample_frames(num_frames: int, fps: float, rate: float, speed: float) -> np.ndarray:
-    """Fractional frame positions (M,) of one pass at ``rate`` Hz of wall time, ``speed`` x real time."""
+    """Fractional frame positions (M,) of one pass at ``rate`` Hz of wall time, ``speed`` x real
+    time."""
     duration = (num_frames - 1) / fps
     count = int(math.floor(duration * rate / speed + 1e-9)) + 1
     return np.minimum(np.arange(count) * speed / rate * fps, num_frames - 1)

@@ -1,4 +1,4 @@
-"""Streaming completion: what the live node does on every tick (DESIGN §5), ROS-free.
+"""Streaming completion: what the live node does on every tick (docs/ros.md), ROS-free.
 
 One ``StreamingCompleter.tick`` takes the current world-frame observation (NaN =
 missing, plus a validity mask) and an optional control, and returns the completed
@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -33,6 +33,7 @@ import torch
 
 from graph_motion_glow_ros.core.body import BodyEstimator, BodyMap, BodyReference
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
+from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_device
 from graph_motion_glow_ros.core.model import FlowState
 from graph_motion_glow_ros.core.representation import (
     RootFrameEstimator,
@@ -72,8 +73,8 @@ class CompletionConfig:
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any]) -> "CompletionConfig":
-        known = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in values.items() if k in known})
+        reject_unknown_keys(cls, values, "completion config")
+        return cls(**values)
 
 
 @dataclass
@@ -280,8 +281,7 @@ class StreamingCompleter:
     ) -> "StreamingCompleter":
         """Load a checkpoint (None = the bundled model); raises ModelLoadError naming the file."""
         path = Path(path) if path else BUNDLED_MODEL
-        if device == "auto":
-            device = "cuda" if torch.cuda.is_available() else "cpu"
+        device = str(resolve_device(device))
         try:
             loaded = load_model(path, device)
         except CheckpointError as exc:

@@ -1,4 +1,4 @@
-"""The canonical clip representation (DESIGN §3.2), shared by training and the live node.
+"""The canonical clip representation (docs/data.md), shared by training and the live node.
 
 World joints (T, V, 3) are metres in REP 103 axes (x forward, y left, z up, floor at z = 0).
 The root frame of frame t is ``root[t] = (x, y, yaw)``: origin = the hips projected on the

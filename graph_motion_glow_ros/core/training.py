@@ -30,13 +30,12 @@ from graph_motion_glow_ros.core.checkpoint import (
     read_payload,
     save_atomic,
 )
-from graph_motion_glow_ros.core.config_files import reject_unknown_keys
+from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_config, resolve_device
 from graph_motion_glow_ros.core.dataset import Standardiser, WindowDataset, augment, load_prepared
 from graph_motion_glow_ros.core.masking import MaskConfig, random_training_mask
 from graph_motion_glow_ros.core.model import ModelConfig, MotionFlow
 
 LOG = logging.getLogger("graph_motion_glow_ros.train")
-CONFIG_DIR = Path(__file__).resolve().parents[2] / "config"
 
 
 @dataclass
@@ -67,8 +66,8 @@ class TrainConfig:
 
     @classmethod
     def load(cls, path: str | Path | None = None, **overrides: Any) -> "TrainConfig":
-        path = Path(path) if path else CONFIG_DIR / "train.yaml"
-        data = yaml.safe_load(path.read_text()) if path.is_file() else {}
+        path = resolve_config("", path or "train", "training config")
+        data = yaml.safe_load(path.read_text()) or {}
         reject_unknown_keys(cls, data, f"{path}: training config")
         data.update({k: v for k, v in overrides.items() if v is not None})
         if "body_scale_range" in data:
@@ -415,11 +414,7 @@ def _distributed_rank() -> tuple[int, int]:
 
 
 def _resolve_device(name: str, rank: int) -> torch.device:
-    if name == "auto":
-        name = "cuda" if torch.cuda.is_available() else "cpu"
-    if name == "cuda":
-        return torch.device("cuda", int(os.environ.get("LOCAL_RANK", rank)) % max(1, torch.cuda.device_count()))
-    return torch.device(name)
+    return resolve_device(name, int(os.environ.get("LOCAL_RANK", rank)))
 
 
 def _global_mean(value: torch.Tensor, world_size: int) -> float:

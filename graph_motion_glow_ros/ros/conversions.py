@@ -2,24 +2,20 @@
 
 Inputs are parsed defensively: bad data (non-finite or absurd coordinates, wrong
 array length, unknown or duplicate ids) never raises; it becomes *missing* and is
-counted in ``JointObservation.problems``.  Output builders never emit NaN.
+counted in ``JointObservation.problems`` (``core.problems.InputProblem``).  Output
+builders never emit NaN.
 
 Conventions: joints ``(V, 3)`` in model order, metres, REP 103 (x forward, y left,
-z up); masks ``(V,)`` bool, True = observed.  A *marker mapping*
-(``config/markers/*.yaml``) assigns every marker slot of the source (PoseArray
-index, MarkerArray id) to one model joint; several slots of one joint are averaged.
+z up); masks ``(V,)`` bool, True = observed.  Marker slots become joints through a
+``core.marker_mapping.MarkerMapping``.
 """
 
 from __future__ import annotations
 
 from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
 
 import numpy as np
-import yaml
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, Transform, Twist, TwistStamped
@@ -28,157 +24,13 @@ from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from graph_motion_glow_ros.core.config_files import resolve_config
-from graph_motion_glow_ros.core.skeleton import Skeleton
+from graph_motion_glow_ros.core.live_session import finite
+from graph_motion_glow_ros.core.marker_mapping import MAX_ABS_POSITION_M, JointObservation, MarkerMapping
+from graph_motion_glow_ros.core.problems import InputProblem
 
-DEFAULT_MAPPING = "joints21"
-MAX_ABS_POSITION_M = 100.0  # farther than any capture volume: treated as corrupt
 MAX_ABS_CONTROL = 50.0  # m/s or rad/s beyond which a velocity command is corrupt
 
-# Y-up sources: (x, y, z)_rep103 = (z, x, y)_source, a proper rotation (det +1).
-_UP_AXIS_ROTATION = {
-    "z": np.eye(3),
-    "y": np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
-}
-
-
-@dataclass(frozen=True)
-class MarkerMapping:
-    """Marker slots of a source -> model joints, plus the source's units and up axis.
-
-    ``slot_joints[s]`` is the model joint of slot ``s``; ``marker_ids[s]`` the
-    MarkerArray id of slot ``s`` (PoseArray uses the slot index itself).
-    """
-
-    name: str
-    slot_joints: tuple[int, ...]
-    marker_names: tuple[str, ...]
-    marker_ids: tuple[int, ...]
-    num_joints: int
-    position_scale: float = 1.0
-    up_axis: str = "z"
-    id_to_slot: dict[int, int] = field(init=False, repr=False, compare=False)
-
-    def __post_init__(self) -> None:
-        n = len(self.slot_joints)
-        if n == 0:
-            raise ValueError(f"marker mapping {self.name!r}: no slots")
-        if len(self.marker_names) != n or len(self.marker_ids) != n:
-            raise ValueError(f"marker mapping {self.name!r}: slots, names and ids differ in length")
-        if len(set(self.marker_ids)) != n:
-            raise ValueError(f"marker mapping {self.name!r}: duplicate marker ids")
-        if any(not 0 <= j < self.num_joints for j in self.slot_joints):
-            raise ValueError(f"marker mapping {self.name!r}: joint index out of range")
-        if not (np.isfinite(self.position_scale) and self.position_scale > 0):
-            raise ValueError(f"marker mapping {self.name!r}: position_scale must be positive")
-        if self.up_axis not in _UP_AXIS_ROTATION:
-            raise ValueError(f"marker mapping {self.name!r}: up_axis must be 'z' or 'y', got {self.up_axis!r}")
-        object.__setattr__(self, "id_to_slot", {i: s for s, i in enumerate(self.marker_ids)})
-
-    @property
-    def num_slots(self) -> int:
-        return len(self.slot_joints)
-
-    @property
-    def rotation(self) -> np.ndarray:
-        """(3, 3) source axes -> REP 103 axes."""
-        return _UP_AXIS_ROTATION[self.up_axis]
-
-    def to_model_frame(self, points: np.ndarray) -> np.ndarray:
-        """(..., 3) source units and axes -> metres, REP 103."""
-        return (np.asarray(points, dtype=np.float64) * self.position_scale) @ self.rotation.T
-
-    def to_source_frame(self, points: np.ndarray) -> np.ndarray:
-        """(..., 3) metres, REP 103 -> source units and axes (inverse of ``to_model_frame``)."""
-        return (np.asarray(points, dtype=np.float64) @ self.rotation) / self.position_scale
-
-    def slots_to_joints(self, points: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Average the valid slots of each joint.
-
-        points (S, 3) metres, valid (S,) bool -> positions (V, 3) with NaN where no
-        slot is valid, mask (V,) bool.
-        """
-        index = np.asarray(self.slot_joints)[valid]
-        counts = np.bincount(index, minlength=self.num_joints)
-        sums = np.zeros((self.num_joints, 3))
-        np.add.at(sums, index, points[valid])
-        mask = counts > 0
-        positions = np.full((self.num_joints, 3), np.nan)
-        positions[mask] = sums[mask] / counts[mask, None]
-        return positions, mask
-
-    def joints_to_slots(self, joints: np.ndarray) -> np.ndarray:
-        """(V, 3) metres, REP 103 -> (S, 3) source units: every marker at its joint."""
-        return self.to_source_frame(np.asarray(joints)[np.asarray(self.slot_joints)])
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any], skeleton: Skeleton | None = None) -> "MarkerMapping":
-        """Build from the YAML layout; joint names are resolved against ``skeleton``."""
-        try:
-            skeleton = skeleton or Skeleton.load(data.get("skeleton", "bandai21"))
-            slots = data["slots"]
-            if not isinstance(slots, list):
-                raise TypeError("'slots' must be a list")
-            unknown = sorted({str(s["joint"]) for s in slots} - set(skeleton.joints))
-            if unknown:
-                raise ValueError(f"joints {unknown} are not in skeleton {skeleton.name!r}")
-            return cls(
-                name=str(data["name"]),
-                slot_joints=tuple(skeleton.index(str(s["joint"])) for s in slots),
-                marker_names=tuple(str(s.get("marker", s["joint"])) for s in slots),
-                marker_ids=tuple(int(s.get("id", i)) for i, s in enumerate(slots)),
-                num_joints=skeleton.num_joints,
-                position_scale=float(data.get("position_scale", 1.0)),
-                up_axis=str(data.get("up_axis", "z")),
-            )
-        except (KeyError, TypeError, ValueError, AttributeError) as exc:
-            raise ValueError(f"invalid marker mapping: {exc}") from exc
-
-    @classmethod
-    def load(cls, name_or_path: str | Path = DEFAULT_MAPPING, skeleton: Skeleton | None = None) -> "MarkerMapping":
-        """Load by name (``config/markers/<name>.yaml``) or from a YAML path."""
-        path = resolve_config("markers", name_or_path, "marker mapping")
-        try:
-            with open(path, encoding="utf-8") as handle:
-                data = yaml.safe_load(handle)
-        except (OSError, yaml.YAMLError) as exc:
-            raise ValueError(f"{path}: cannot read marker mapping: {exc}") from exc
-        if not isinstance(data, dict):
-            raise ValueError(f"{path}: not a marker mapping")
-        try:
-            return cls.from_dict(data, skeleton)
-        except ValueError as exc:
-            raise ValueError(f"{path}: {exc}") from exc
-
-
-@dataclass
-class JointObservation:
-    """One input frame: positions (V, 3) metres with NaN = missing, mask (V,) True = observed."""
-
-    positions: np.ndarray
-    mask: np.ndarray
-    problems: Counter = field(default_factory=Counter)
-
-
 # ----------------------------------------------------------------------------- inputs
-
-
-def _observation(
-    raw: np.ndarray, mapping: MarkerMapping, problems: Counter, zero_is_missing: bool, max_abs_m: float
-) -> JointObservation:
-    """raw (S, 3) source slots (all-NaN = missing) -> validated, converted, averaged joints."""
-    all_nan = np.isnan(raw).all(axis=1)
-    valid = np.isfinite(raw).all(axis=1)
-    problems["non_finite"] += int((~valid & ~all_nan).sum())
-    if zero_is_missing:
-        valid &= ~(raw == 0.0).all(axis=1)
-    with np.errstate(over="ignore", invalid="ignore"):
-        points = mapping.to_model_frame(np.where(valid[:, None], raw, 0.0))
-    in_range = (np.abs(points) <= max_abs_m).all(axis=1)
-    problems["out_of_range"] += int((valid & ~in_range).sum())
-    valid &= in_range
-    positions, mask = mapping.slots_to_joints(points, valid)
-    return JointObservation(positions, mask, +problems)
 
 
 def pose_array_to_joints(
@@ -197,11 +49,11 @@ def pose_array_to_joints(
     problems: Counter = Counter()
     count = min(len(msg.poses), mapping.num_slots)
     if len(msg.poses) != mapping.num_slots:
-        problems["wrong_length"] += 1
+        problems[InputProblem.WRONG_LENGTH] += 1
     raw = np.full((mapping.num_slots, 3), np.nan)
     if count:
         raw[:count] = [(p.position.x, p.position.y, p.position.z) for p in msg.poses[:count]]
-    return _observation(raw, mapping, problems, zero_is_missing, max_abs_m)
+    return mapping.observe(raw, zero_is_missing, max_abs_m, problems)
 
 
 def marker_array_to_joints(
@@ -226,17 +78,17 @@ def marker_array_to_joints(
             continue
         slot = mapping.id_to_slot.get(marker.id)
         if slot is None:
-            problems["unknown_id"] += 1
+            problems[InputProblem.UNKNOWN_ID] += 1
             continue
         if slot in seen:
-            problems["duplicate_id"] += 1
+            problems[InputProblem.DUPLICATE_ID] += 1
         seen.add(slot)
         if marker.action == Marker.DELETE:
             raw[slot] = np.nan
         else:
             p = marker.pose.position
             raw[slot] = (p.x, p.y, p.z)
-    return _observation(raw, mapping, problems, zero_is_missing, max_abs_m)
+    return mapping.observe(raw, zero_is_missing, max_abs_m, problems)
 
 
 def twist_to_control(msg: Twist | TwistStamped, max_abs: float = MAX_ABS_CONTROL) -> np.ndarray | None:
@@ -284,12 +136,6 @@ def observation_to_marker_array(
 
 
 # --------------------------------------------------------------- output builders
-
-
-def finite(values: np.ndarray, fill: float = 0.0) -> np.ndarray:
-    """Float copy of ``values`` with every non-finite entry replaced by ``fill``."""
-    values = np.asarray(values, dtype=np.float64)
-    return np.where(np.isfinite(values), values, fill)
 
 
 def _points(positions: np.ndarray) -> list[Point]:

@@ -16,7 +16,6 @@ frame's instant; per published sample its stamp and fractional frame position.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import signal
 import sys
@@ -37,71 +36,12 @@ from rclpy.time import Time
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-from graph_motion_glow_ros.core.dataset import load_prepared
+from graph_motion_glow_ros.core.clips import ReplayClip, interpolate, load_clip, nearest_frame, sample_frames
+from graph_motion_glow_ros.core.marker_mapping import DEFAULT_MAPPING, MarkerMapping
 from graph_motion_glow_ros.core.masking import scenario_mask
-from graph_motion_glow_ros.core.representation import to_world
-from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.prepare_data import convert_bvh_file
 from graph_motion_glow_ros.ros import bag_player, conversions
 
-MODEL_FPS = 20.0
 FLUSH_TIMEOUT_S = 5.0  # at the end, reliable subscribers get this long to acknowledge the last frames
-
-
-@dataclass
-class ReplayClip:
-    """A clip in world coordinates at the model rate."""
-
-    name: str
-    world: np.ndarray  # (T, V, 3) metres, REP 103
-    controls: np.ndarray  # (T, 3) forward m/s, left m/s, yaw rate rad/s
-    fps: float
-    skeleton: Skeleton
-
-    @property
-    def num_frames(self) -> int:
-        return int(self.world.shape[0])
-
-
-def load_clip(path: str | Path, clip_name: str | None = None, skeleton: Skeleton | None = None) -> ReplayClip:
-    """A BVH file (converted as ``prepare_data`` does) or the clip ``clip_name`` of a prepared npz."""
-    path = Path(path)
-    if path.suffix.lower() == ".bvh":
-        skeleton = skeleton or Skeleton.load()
-        clip = convert_bvh_file(path, skeleton, fps=MODEL_FPS)
-    elif path.suffix.lower() == ".npz":
-        data = load_prepared(path)
-        names = [c.name for c in data.clips]
-        if clip_name is None and len(names) != 1:
-            raise ValueError(f"{path}: holds {len(names)} clips; choose one with --clip-name (e.g. {names[0]!r})")
-        clip = data.clips[0] if clip_name is None else next((c for c in data.clips if c.name == clip_name), None)
-        if clip is None:
-            more = " ..." if len(names) > 5 else ""
-            raise ValueError(f"{path}: no clip named {clip_name!r} (it has {names[:5]}{more})")
-        skeleton = data.skeleton
-    else:
-        raise ValueError(f"{path}: expected a .bvh or a prepared .npz file")
-    return ReplayClip(clip.name, to_world(clip), clip.controls.astype(np.float64), clip.fps, skeleton)
-
-
-def sample_frames(num_frames: int, fps: float, rate: float, speed: float) -> np.ndarray:
-    """Fractional frame positions (M,) of one pass at ``rate`` Hz of wall time, ``speed`` x real time."""
-    duration = (num_frames - 1) / fps
-    count = int(math.floor(duration * rate / speed + 1e-9)) + 1
-    return np.minimum(np.arange(count) * speed / rate * fps, num_frames - 1)
-
-
-def interpolate(world: np.ndarray, frames: np.ndarray) -> np.ndarray:
-    """world (T, V, 3) at fractional frame positions (M,) -> (M, V, 3), linear."""
-    lower = np.floor(frames).astype(int)
-    upper = np.minimum(lower + 1, len(world) - 1)
-    weight = (frames - lower)[:, None, None]
-    return world[lower] * (1.0 - weight) + world[upper] * weight
-
-
-def nearest_frame(frames: np.ndarray) -> np.ndarray:
-    """Nearest model frame (M,) int of fractional positions (rounding half up)."""
-    return np.floor(frames + 0.5).astype(int)
 
 
 @dataclass
@@ -156,7 +96,7 @@ class Replayer(Node):
     def __init__(self, clip: ReplayClip, args: argparse.Namespace, **node_kwargs: Any) -> None:
         super().__init__("replay", **node_kwargs)
         self.clip, self.args = clip, args
-        self.mapping = conversions.MarkerMapping.load(args.marker_mapping, clip.skeleton)
+        self.mapping = MarkerMapping.load(args.marker_mapping, clip.skeleton)
         self.rng = np.random.default_rng(args.seed)
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         if args.marker_type == "posearray":
@@ -240,7 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--occlusion", default="none", help="core.masking scenario, e.g. RA, RA+LL, R4M, RA/bursts, "
                         "total_loss:5 (default none)")
     parser.add_argument("--marker-type", choices=("posearray", "markerarray"), default="posearray")
-    parser.add_argument("--marker-mapping", default=conversions.DEFAULT_MAPPING,
+    parser.add_argument("--marker-mapping", default=DEFAULT_MAPPING,
                         help="config/markers/<name>.yaml or a YAML path: the source's slots, units and up axis")
     parser.add_argument("--frame-id", default="world")
     parser.add_argument("--seed", type=int, default=0, help="occlusion and jitter seed")
@@ -262,7 +202,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         clip = load_clip(args.clip, args.clip_name)
         scenario_mask(args.occlusion, clip.num_frames, clip.fps, clip.skeleton, np.random.default_rng(0))
-        conversions.MarkerMapping.load(args.marker_mapping, clip.skeleton)
+        MarkerMapping.load(args.marker_mapping, clip.skeleton)
     except (OSError, ValueError) as exc:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 1

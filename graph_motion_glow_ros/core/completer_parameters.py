@@ -1,0 +1,154 @@
+"""The ``completer`` node's parameters as data: names, defaults, descriptions, choices.
+
+``config/completer.yaml`` lists every one of them (``ros__parameters`` of ``completer``); the node
+declares them from :func:`parameter_table`, and offline tools read the same file with
+:func:`read_completer_file` (unknown names rejected) and :func:`completion_config`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from graph_motion_glow_ros.core.completion import CompletionConfig
+from graph_motion_glow_ros.core.config_files import DEVICES, reject_unknown_names, resolve_config
+from graph_motion_glow_ros.core.marker_mapping import MAX_ABS_POSITION_M
+
+NODE_NAME = "completer"
+COMPLETER_FILE = "completer"  # config/completer.yaml
+
+# name: (default, description, read_only)
+NODE_PARAMETERS: dict[str, tuple[Any, str, bool]] = {
+    "model_path": ("", "checkpoint file; empty = the bundled realtime model", True),
+    "device": ("auto", f"torch device: {DEVICES}", True),
+    "torch_threads": (
+        1,
+        "torch CPU threads for inference (1 is fastest for the small per-tick batches)",
+        True,
+    ),
+    "switch_interval_ms": (
+        1.0,
+        "Python thread switch interval: "
+        "the longest the inference thread waits for the executor's lock",
+        True,
+    ),
+    "marker_type": (
+        "posearray",
+        "input message type on 'markers': posearray or markerarray",
+        True,
+    ),
+    "marker_mapping": (
+        "joints21",
+        "marker slots -> joints: a name in config/markers/ or a YAML path",
+        True,
+    ),
+    "cmd_vel_type": ("twist", "input message type on 'cmd_vel': twist or twist_stamped", True),
+    "input_qos": ("sensor_data", "input QoS: sensor_data (best effort) or reliable", True),
+    "input_depth": (10, "input queue depth", True),
+    "output_depth": (10, "output queue depth (reliable)", True),
+    "default_frame_id": ("world", "frame of the outputs when the input header has none", True),
+    "zero_is_missing": (False, "treat a marker at exactly (0, 0, 0) as missing", False),
+    "max_abs_position_m": (
+        MAX_ABS_POSITION_M,
+        "coordinates beyond this (metres) are corrupt",
+        False,
+    ),
+    "staleness_s": (0.05, "a joint not observed for this long (input stamps) is missing", False),
+    "stamp_jump_s": (
+        1.0,
+        "input stamps drifting from the node clock by more than this resynchronise",
+        False,
+    ),
+    "cmd_vel_timeout_s": (
+        0.5,
+        "a cmd_vel older than this is ignored (estimated control is used)",
+        False,
+    ),
+    "tick_budget": (
+        0.8,
+        "fraction of the tick period after which the number of futures is reduced",
+        False,
+    ),
+    "min_futures": (0, "fewest futures a degraded tick computes before ticks are skipped", False),
+    "tick_queue": (
+        1,
+        "ticks that may wait for a running one (then run late) before further ticks are skipped",
+        True,
+    ),
+}
+# CompletionConfig fields exposed as parameters (defaults come from the dataclass).
+COMPLETION_PARAMETERS: dict[str, str] = {
+    "num_candidates": "flow draws per tick for the completion estimate",
+    "num_futures": "K sampled futures per tick",
+    "horizon": "H future frames",
+    "temperature": "sampling temperature of the futures",
+    "candidate_temperature": "sampling temperature of the completion candidates",
+    "agreement_sigma_m": (
+        "distance scale weighting candidates by agreement with the observed markers"
+    ),
+    "lost_after_s": "all markers missing longer than this: pure prediction, then resynchronise",
+    "seed": "random seed of the completer",
+    "traced": (
+        "run the flow's sampling step as one TorchScript call (false: eager PyTorch, same numbers)"
+    ),
+}
+CHOICES = {
+    "marker_type": ("posearray", "markerarray"),
+    "cmd_vel_type": ("twist", "twist_stamped"),
+    "input_qos": ("sensor_data", "reliable"),
+}
+
+
+def parameter_table() -> list[tuple[str, Any, str, bool]]:
+    """(name, default, description, read_only) of every declared parameter."""
+    completion = CompletionConfig()
+    table = [
+        (name, default, description, read_only)
+        for name, (default, description, read_only) in NODE_PARAMETERS.items()
+    ]
+    table += [
+        (name, getattr(completion, name), description, True)
+        for name, description in COMPLETION_PARAMETERS.items()
+    ]
+    return table
+
+
+def parameter_defaults() -> dict[str, Any]:
+    """Every declared parameter with its default (what config/completer.yaml lists)."""
+    return {name: default for name, default, _, _ in parameter_table()}
+
+
+def check_choices(values: Mapping[str, Any]) -> None:
+    """Raise ValueError for a parameter of :data:`CHOICES` set to anything else."""
+    for name, choices in CHOICES.items():
+        if name in values and values[name] not in choices:
+            raise ValueError(f"parameter {name}={values[name]!r}: expected one of {choices}")
+
+
+def read_completer_file(name_or_path: str | Path = COMPLETER_FILE) -> dict[str, Any]:
+    """The ``ros__parameters`` of the completer's parameter file (named or a path); unknown names
+    and
+    choices outside :data:`CHOICES` raise ValueError naming the file."""
+    path = resolve_config("", name_or_path, "completer parameter file")
+    with open(path, encoding="utf-8") as handle:
+        data = yaml.safe_load(handle) or {}
+    section = data.get(NODE_NAME, data.get("/**", {})) if isinstance(data, dict) else None
+    parameters = section.get("ros__parameters", {}) if isinstance(section, dict) else None
+    if not isinstance(parameters, dict):
+        raise ValueError(f"{path}: expected '{NODE_NAME}: ros__parameters:' with a mapping")
+    reject_unknown_names(parameters, parameter_defaults(), f"{path}: completer parameters")
+    try:
+        check_choices(parameters)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from exc
+    return parameters
+
+
+def completion_config(parameters: Mapping[str, Any]) -> CompletionConfig:
+    """The CompletionConfig part of the node's parameters (the others are ignored here)."""
+    return CompletionConfig.from_mapping(
+        {k: v for k, v in parameters.items() if k in COMPLETION_PARAMETERS}
+    )
