@@ -26,7 +26,6 @@ import torch
 from tqdm import tqdm
 
 from graph_motion_glow_ros.core import bag_eval, completer_parameters, paper_eval
-from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.body import BodyReference
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
 from graph_motion_glow_ros.core.completion import CompletionConfig, FlowFiller, StreamingCompleter, body_reference_of
@@ -258,29 +257,19 @@ def run_stream(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- bag
 
 
-def bag_baselines(args: argparse.Namespace, skeleton: Skeleton, loaded: LoadedModel | None
-                  ) -> tuple[np.ndarray | None, RidgeCompletion | None, str]:
-    """Mean pose and ridge for the bag's baselines: ``--baseline-data`` (fit on its train split) wins over
-    a ridge stored in ``--checkpoint`` (payload key ``ridge``, RidgeCompletion.to_dict())."""
-    if args.baseline_data is not None:
-        ridge = fit_ridge(_load_data(args.baseline_data))
-        return ridge.mean.reshape(skeleton.num_joints, 3), ridge, f"fitted on the train split of {args.baseline_data}"
-    if loaded is not None:
-        if "ridge" in loaded.payload:
-            ridge = RidgeCompletion.from_dict(loaded.payload["ridge"])
-            return ridge.mean.reshape(skeleton.num_joints, 3), ridge, f"stored in {loaded.path}"
-        return loaded.standardiser.pose_mean, None, f"{loaded.path} holds no ridge: hold-last only"
-    return None, None, "no --baseline-data or --checkpoint: baselines skipped"
-
-
 def run_bag(args: argparse.Namespace) -> int:
     loaded = _load_model(args.checkpoint, "cpu") if args.checkpoint is not None else None
     skeleton = loaded.skeleton if loaded is not None else Skeleton.load(args.skeleton)
     track = bag_eval.read_completion_bag(args.bag, skeleton.num_joints, args.pose_topic, args.cloud_topic)
     truth = bag_eval.load_ground_truth(args.ground_truth) if args.ground_truth is not None else None
-    mean_pose, ridge, source = bag_baselines(args, skeleton, loaded) if truth is not None else (None, None, "")
-    result = bag_eval.evaluate_track(track, skeleton, truth, args.fps, mean_pose, ridge)
+    mean_pose, ridge, source = None, None, ""
+    if truth is not None:
+        baseline_data = _load_data(args.baseline_data) if args.baseline_data is not None else None
+        mean_pose, ridge, source = bag_eval.bag_baselines(skeleton, baseline_data, args.baseline_data, loaded)
+    futures = bag_eval.read_future_bag(args.bag, skeleton.num_joints, args.future_topic) if truth is not None else None
+    result = bag_eval.evaluate_track(track, skeleton, truth, args.fps, mean_pose, ridge, futures)
     result["settings"] = {"bag": str(args.bag), "pose_topic": args.pose_topic, "cloud_topic": args.cloud_topic,
+                          "future_topic": args.future_topic,
                           "ground_truth": None if truth is None else str(args.ground_truth),
                           "nominal_fps": args.fps, "skeleton": skeleton.name}
     if truth is not None:
@@ -288,26 +277,8 @@ def run_bag(args: argparse.Namespace) -> int:
     write_json(result, args.json)
     if args.plot is not None:
         bag_eval.plot_strip(track, skeleton, args.plot, truth)
-    print(bag_summary(result))
+    print(bag_eval.summary(result))
     return 0
-
-
-def bag_summary(result: dict[str, Any]) -> str:
-    timing, bones = result["timing"], result["bone_lengths"]
-    lines = [
-        f"ticks {timing['ticks']} over {timing['duration_s']:.1f} s, rate {_cell(timing.get('rate_hz'))} Hz, "
-        f"gaps {timing['gaps']} (> {1e3 * timing['gap_limit_s']:.0f} ms)",
-        f"observed fraction {_cell(result['observed_fraction'], 3)}; bone RMSE {bones['rmse_cm']:.2f} cm, "
-        f"σ {bones['sigma_cm']:.2f} cm",
-    ]
-    comparison = result.get("ground_truth")
-    if comparison:
-        for name in ("model", "hold_last", "linear"):
-            if name in comparison:
-                entry = comparison[name]
-                lines.append(f"{name}: filled-joint error {_cell(entry['filled_error_cm_mean'])} cm mean, "
-                             f"{_cell(entry['filled_error_cm_p95'])} cm p95 ({entry['filled_joints']} joints)")
-    return "\n".join(lines)
 
 
 def run_training(args: argparse.Namespace) -> int:
@@ -420,6 +391,8 @@ def build_parser() -> argparse.ArgumentParser:
     bag.add_argument("--plot", type=Path, help="PNG strip of observed vs filled skeletons")
     bag.add_argument("--pose-topic", default=bag_eval.POSE_TOPIC)
     bag.add_argument("--cloud-topic", default=bag_eval.CLOUD_TOPIC)
+    bag.add_argument("--future-topic", default=bag_eval.FUTURE_TOPIC,
+                     help="sampled futures scored against the ground truth (skipped when the bag has none)")
     bag.add_argument("--baseline-data", type=Path, help="prepared data: fit the linear baseline on its train split")
     bag.add_argument("--checkpoint", type=Path, help="checkpoint: its skeleton, and its stored ridge ('ridge') "
                      "for the linear baseline")

@@ -82,16 +82,43 @@ def completed_cloud(stamp_ns: int, joints: np.ndarray, observed: np.ndarray, unc
         row_step=20 * len(joints), data=np.frombuffer(points.tobytes(), dtype=np.uint8), is_dense=True)
 
 
+def future_cloud(stamp_ns: int, samples: np.ndarray):
+    """samples (K, H, V, 3) -> the node's ``~/future/samples`` layout: K rows of H * V points."""
+    types = TYPESTORE.types
+    count, horizon, joints, _ = samples.shape
+    dtype = np.dtype({"names": ["x", "y", "z", "sample", "step", "joint"],
+                      "formats": ["<f4", "<f4", "<f4", "<u2", "<u2", "<u2"], "offsets": [0, 4, 8, 12, 14, 16],
+                      "itemsize": 18})
+    points = np.zeros((count, horizon * joints), dtype=dtype)
+    flat = samples.reshape(count, horizon * joints, 3)
+    points["x"], points["y"], points["z"] = flat[..., 0], flat[..., 1], flat[..., 2]
+    points["sample"] = np.arange(count)[:, None]
+    points["step"] = np.repeat(np.arange(horizon), joints)[None]
+    points["joint"] = np.tile(np.arange(joints), horizon)[None]
+    fields = [types["sensor_msgs/msg/PointField"](name=n, offset=o, datatype=d, count=1)
+              for n, o, d in (("x", 0, 7), ("y", 4, 7), ("z", 8, 7), ("sample", 12, 4), ("step", 14, 4),
+                              ("joint", 16, 4))]
+    return types["sensor_msgs/msg/PointCloud2"](
+        header=header(stamp_ns), height=count, width=horizon * joints, fields=fields, is_bigendian=False,
+        point_step=18, row_step=18 * horizon * joints, data=np.frombuffer(points.tobytes(), dtype=np.uint8),
+        is_dense=True)
+
+
 def write_bag(path: Path, storage: StoragePlugin, stamps: np.ndarray, joints: np.ndarray, observed: np.ndarray,
-              uncertainty: np.ndarray, pose_topic: str = bag_eval.POSE_TOPIC) -> None:
+              uncertainty: np.ndarray, pose_topic: str = bag_eval.POSE_TOPIC, futures: dict | None = None) -> None:
+    """A completion bag; ``futures``: {stamp: samples (K, H, V, 3)} on the future-samples topic."""
     with Writer(path, version=9, storage_plugin=storage) as writer:
         poses = writer.add_connection(pose_topic, bag_eval.POSE_TYPE, typestore=TYPESTORE)
         clouds = writer.add_connection(bag_eval.CLOUD_TOPIC, bag_eval.CLOUD_TYPE, typestore=TYPESTORE)
+        future = writer.add_connection(bag_eval.FUTURE_TOPIC, bag_eval.CLOUD_TYPE, typestore=TYPESTORE)
         for stamp, pose, seen, sigma in zip(stamps.tolist(), joints, observed, uncertainty):
             receive = stamp + 3_000_000
             writer.write(poses, receive, TYPESTORE.serialize_cdr(pose_array(stamp, pose), bag_eval.POSE_TYPE))
             message = completed_cloud(stamp, pose, seen, sigma)
             writer.write(clouds, receive + 1000, TYPESTORE.serialize_cdr(message, bag_eval.CLOUD_TYPE))
+            if futures is not None and stamp in futures:
+                message = future_cloud(stamp, futures[stamp])
+                writer.write(future, receive + 2000, TYPESTORE.serialize_cdr(message, bag_eval.CLOUD_TYPE))
 
 
 @pytest.fixture(scope="module")
@@ -211,3 +238,30 @@ def test_reads_the_replay_tools_ground_truth(tmp_path: Path, clip, skeleton: Ske
     assert truth.world.shape == (2 * clip.num_frames, 21, 3) and truth.fps == 20.0
     np.testing.assert_array_equal(truth.passes[clip.num_frames - 1: clip.num_frames + 1], [0, 1])
     np.testing.assert_array_equal(truth.mask[clip.num_frames + 5, 3], False)
+
+
+def test_bag_futures_against_ground_truth(tmp_path: Path, recording: dict, clip) -> None:
+    """Futures recorded at every tick: sample 0 is the ground truth of the next second (interpolated as
+    the ticks are), sample 1 the same 3 cm to the left: best-of-2 error 0, mean 1.5 cm, APD 3 cm."""
+    world, horizon = to_world(clip), 20
+    futures = {}
+    for tick, stamp in zip(recording["ticks"].tolist(), recording["stamps"].tolist()):
+        if 1 <= tick and tick + horizon + 2 < len(world):  # the tick before and 1 s after inside
+            steps = tick + 1 + np.arange(horizon)
+            exact = 0.6 * world[steps] + 0.4 * world[steps + 1]
+            futures[stamp] = np.stack([exact, exact + np.array([0.0, 0.03, 0.0])])
+    bag = tmp_path / "futures"
+    write_bag(bag, StoragePlugin.MCAP, recording["stamps"], recording["completed"], recording["observed"],
+              np.zeros(recording["observed"].shape), futures=futures)
+    out = tmp_path / "bag.json"
+    assert evaluate.main(["bag", "--bag", str(bag), "--ground-truth", str(recording["truth"]), "--json", str(out)]) == 0
+    scores = json.loads(out.read_text())["ground_truth"]["futures"]
+    assert scores["ticks"] == len(futures)
+    samples = scores["world"]["samples"]
+    assert samples["ade_min_1s"] == pytest.approx(0.0, abs=1e-4) and samples["fde_min_0.5s"] == pytest.approx(0.0, abs=1e-4)
+    assert samples["ade_mean_1s"] == pytest.approx(1.5, abs=1e-4) and samples["ade_traj_1s"] == pytest.approx(1.5, abs=1e-4)
+    assert scores["world"]["apd_cm"] == pytest.approx(3.0, abs=1e-4)
+    assert scores["root_relative"]["samples"]["ade_mean_1s"] == pytest.approx(0.0, abs=1e-4)
+    assert scores["world"]["zero_velocity"]["ade_1s"] > 10.0  # a walk: holding the pose falls behind
+    feet = scores["feet"]
+    assert feet["samples"]["skating_cm_s"] == pytest.approx(feet["ground_truth"]["skating_cm_s"], rel=1e-3)

@@ -24,7 +24,9 @@ import numpy as np
 
 from graph_motion_glow_ros.core.bag_source import open_bag
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
+from graph_motion_glow_ros.core.checkpoint import LoadedModel
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
+from graph_motion_glow_ros.core.future_eval import FutureScores, contact_height
 from graph_motion_glow_ros.core.metrics import (
     bone_length_errors,
     calibration,
@@ -36,10 +38,13 @@ from graph_motion_glow_ros.core.metrics import (
 )
 from graph_motion_glow_ros.core.representation import estimate_root, world_to_local
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.stream_eval import HoldLastFiller, LinearFiller, stream_clip
+from graph_motion_glow_ros.core.dataset import PreparedData
+from graph_motion_glow_ros.core.stream_eval import HoldLastFiller, LinearFiller, fit_ridge, stream_clip
+from graph_motion_glow_ros.core.stream_report import cell
 
 POSE_TOPIC = "/completer/completed_pose"
 CLOUD_TOPIC = "/completer/completed_cloud"
+FUTURE_TOPIC = "/completer/future/samples"
 POSE_TYPE = "geometry_msgs/msg/PoseArray"
 CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
 GAP_FACTOR = 1.5  # an interval longer than 1.5 nominal periods is a gap
@@ -162,6 +167,61 @@ def read_completion_bag(
         counts=counts,
         received_ns=np.array([received[s] for s in order], dtype=np.int64),
     )
+
+
+@dataclass
+class FutureTrack:
+    """Sampled futures of a bag (``~/future/samples``), one entry per header stamp."""
+
+    stamps_ns: np.ndarray  # (N,) int64
+    samples: np.ndarray  # (N, K, H, V, 3) world metres
+    skipped: int  # clouds of another shape than the most common one, or malformed
+
+
+def _future_samples(msg: Any, num_joints: int) -> np.ndarray | None:
+    """A ``~/future/samples`` cloud (fields x y z sample step joint) -> (K, H, V, 3), None if malformed."""
+    fields = cloud_fields(msg)
+    if not {"x", "y", "z", "sample", "step", "joint"} <= set(fields) or not len(fields["x"]):
+        return None
+    sample, step, joint = (fields[k].astype(np.int64) for k in ("sample", "step", "joint"))
+    count, horizon = int(sample.max()) + 1, int(step.max()) + 1
+    if len(sample) != count * horizon * num_joints or joint.max() >= num_joints:
+        return None
+    samples = np.full((count, horizon, num_joints, 3), np.nan)
+    samples[sample, step, joint] = np.stack([fields[k].astype(np.float64) for k in ("x", "y", "z")], axis=-1)
+    return samples if np.isfinite(samples).all() else None
+
+
+def read_future_bag(path: str | Path, num_joints: int, topic: str = FUTURE_TOPIC) -> FutureTrack | None:
+    """The sampled futures of a rosbag2 (None when it has no such topic or no usable cloud)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    path = Path(path)
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    futures: dict[int, np.ndarray] = {}
+    skipped = 0
+    reader = open_bag(path)
+    try:
+        available = {c.topic: c.msgtype for c in reader.connections}
+        name = _resolve_topic(topic, available, CLOUD_TYPE, path, required=False)
+        wanted = [c for c in reader.connections if c.topic == name]
+        for connection, _, raw in reader.messages(connections=wanted) if wanted else ():
+            msg = typestore.deserialize_cdr(raw, connection.msgtype)
+            samples = _future_samples(msg, num_joints)
+            stamp = _stamp_ns(msg.header)
+            if samples is None or stamp in futures:
+                skipped += 1
+            else:
+                futures[stamp] = samples
+    finally:
+        reader.close()
+    if not futures:
+        return None
+    shapes = [f.shape for f in futures.values()]
+    common = max(set(shapes), key=shapes.count)
+    stamps = sorted(s for s, f in futures.items() if f.shape == common)
+    skipped += len(futures) - len(stamps)
+    return FutureTrack(np.array(stamps, dtype=np.int64), np.stack([futures[s] for s in stamps]), skipped)
 
 
 # --------------------------------------------------------------------------- ground truth
@@ -311,6 +371,24 @@ def baseline_errors(
     return out
 
 
+def future_scores(futures: FutureTrack, truth: GroundTruth, skeleton: Skeleton) -> dict[str, Any] | None:
+    """:class:`~graph_motion_glow_ros.core.future_eval.FutureScores` of recorded futures against the
+    ground truth interpolated at each tick's stamp, the one before (one model period) and the H future
+    offsets ``(h + 1) / fps``; ticks whose window leaves the ground truth or crosses a replay loop are
+    skipped. None when no tick can be scored."""
+    period_ns = 1e9 / truth.fps
+    horizon = futures.samples.shape[2]
+    offsets = np.round(np.arange(-1, horizon + 1) * period_ns).astype(np.int64)
+    scores = FutureScores(truth.fps, skeleton.hips, skeleton.heels)
+    contact = contact_height(truth.world, skeleton.heels)
+    for stamp, samples in zip(futures.stamps_ns, futures.samples):
+        ticks, world, _ = join_ground_truth(truth, stamp + offsets)
+        nearest = np.clip(np.searchsorted(truth.stamps_ns, stamp + offsets), 0, len(truth.stamps_ns) - 1)
+        if len(ticks) == len(offsets) and len(set(truth.passes[nearest].tolist())) == 1:
+            scores.add(samples, world[2:], world[1], world[0], contact)
+    return scores.summary() if scores.ticks else None
+
+
 def evaluate_track(
     track: CompletedTrack,
     skeleton: Skeleton,
@@ -318,6 +396,7 @@ def evaluate_track(
     nominal_fps: float = 20.0,
     mean_pose: np.ndarray | None = None,
     ridge: RidgeCompletion | None = None,
+    futures: FutureTrack | None = None,
 ) -> dict[str, Any]:
     """Everything ``evaluate bag`` reports about one recorded completion (plain data)."""
     gap_s = GAP_FACTOR / nominal_fps
@@ -364,8 +443,55 @@ def evaluate_track(
         comparison["calibration"] = calibration(completed, track.uncertainty[ticks], world, observed)
     if mean_pose is not None:
         comparison.update(baseline_errors(world, observed, skeleton, nominal_fps, mean_pose, ridge))
+    if futures is not None:
+        comparison["futures"] = future_scores(futures, truth, skeleton)
+        comparison["futures_skipped_clouds"] = futures.skipped
     result["ground_truth"] = comparison
     return result
+
+
+def bag_baselines(
+    skeleton: Skeleton, baseline_data: PreparedData | None, data_label: Any, loaded: LoadedModel | None
+) -> tuple[np.ndarray | None, RidgeCompletion | None, str]:
+    """Mean pose, ridge and their source for the bag's baselines: ``baseline_data`` (ridge fitted on its
+    train split, alphas on its val split) wins over a ridge stored in the checkpoint ``loaded`` (payload
+    key ``ridge``, RidgeCompletion.to_dict())."""
+    if baseline_data is not None:
+        ridge = fit_ridge(baseline_data)
+        return ridge.mean.reshape(skeleton.num_joints, 3), ridge, f"fitted on the train split of {data_label}"
+    if loaded is not None:
+        if "ridge" in loaded.payload:
+            ridge = RidgeCompletion.from_dict(loaded.payload["ridge"])
+            return ridge.mean.reshape(skeleton.num_joints, 3), ridge, f"stored in {loaded.path}"
+        return loaded.standardiser.pose_mean, None, f"{loaded.path} holds no ridge: hold-last only"
+    return None, None, "no --baseline-data or --checkpoint: baselines skipped"
+
+
+def summary(result: dict[str, Any]) -> str:
+    """A few lines of text: timing, bones, errors against the ground truth, futures."""
+    timing, bones = result["timing"], result["bone_lengths"]
+    lines = [
+        f"ticks {timing['ticks']} over {timing['duration_s']:.1f} s, rate {cell(timing.get('rate_hz'))} Hz, "
+        f"gaps {timing['gaps']} (> {1e3 * timing['gap_limit_s']:.0f} ms)",
+        f"observed fraction {cell(result['observed_fraction'], 3)}; bone RMSE {bones['rmse_cm']:.2f} cm, "
+        f"σ {bones['sigma_cm']:.2f} cm",
+    ]
+    comparison = result.get("ground_truth")
+    if comparison:
+        for name in ("model", "hold_last", "linear"):
+            if name in comparison:
+                entry = comparison[name]
+                lines.append(f"{name}: filled-joint error {cell(entry['filled_error_cm_mean'])} cm mean, "
+                             f"{cell(entry['filled_error_cm_p95'])} cm p95 ({entry['filled_joints']} joints)")
+        futures = comparison.get("futures")
+        if futures:
+            world = futures["world"]
+            lines.append(
+                f"futures ({futures['ticks']} ticks, world): min-of-K ADE/FDE 1 s "
+                f"{cell(world['samples']['ade_min_1s'])} / {cell(world['samples']['fde_min_1s'])} cm, zero velocity "
+                f"{cell(world['zero_velocity']['ade_1s'])} / {cell(world['zero_velocity']['fde_1s'])} cm, "
+                f"APD {cell(world['apd_cm'])} cm")
+    return "\n".join(lines)
 
 
 # --------------------------------------------------------------------------- plot
