@@ -13,11 +13,13 @@ figures and the bounds in the same commit (``python test/test_shipped_model.py``
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import Any
 
 import pytest
 import torch
 
+import graph_motion_glow_ros
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import file_sha256, read_payload
 from graph_motion_glow_ros.core.completion import BUNDLED_MODEL, StreamingCompleter
@@ -25,7 +27,7 @@ from graph_motion_glow_ros.core.dataset import load_prepared
 from graph_motion_glow_ros.core.stream_eval import LinearFiller, evaluate_streams
 from graph_motion_glow_ros.evaluate import completion_config
 
-SAMPLES = BUNDLED_MODEL.parents[1] / "samples" / "bandai_samples.npz"
+SAMPLES = Path(graph_motion_glow_ros.__file__).resolve().parent / "samples" / "bandai_samples.npz"
 SCENARIOS = ("RA", "LL")
 
 # Measured on 2026-12-15 with the model of this hash, seed 0, one torch thread, 10 warm-up frames
