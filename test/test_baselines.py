@@ -43,7 +43,9 @@ def test_constant_velocity_completion() -> None:
     joints = line_sequence(7)
     mask = np.ones((7, 2), dtype=bool)
     mask[2:, 0] = False  # seen at frames 0, 1: extrapolated exactly
-    mask[[1, 3, 4, 5, 6], 1] = False  # seen at frames 0, 2 (irregular gap): extrapolated exactly after 2
+    mask[[1, 3, 4, 5, 6], 1] = (
+        False  # seen at frames 0, 2 (irregular gap): extrapolated exactly after 2
+    )
     expected = joints.copy()
     expected[1, 1] = joints[0, 1]  # at frame 1 seen once only: held
     joints[~mask] = NAN
@@ -57,7 +59,9 @@ def test_constant_velocity_future() -> None:
     history = line_sequence(10, num_joints=3)
     future = constant_velocity_future(history, horizon=4)
     np.testing.assert_allclose(future, line_sequence(14, num_joints=3)[10:])
-    np.testing.assert_allclose(constant_velocity_future(history[:1], 2), np.repeat(history[:1], 2, axis=0))
+    np.testing.assert_allclose(
+        constant_velocity_future(history[:1], 2), np.repeat(history[:1], 2, axis=0)
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -80,7 +84,10 @@ SETS = {"RA": (18, 19, 20), "LL": (2, 3, 4)}
 def test_ridge_recovers_a_linear_world_exactly() -> None:
     rng = np.random.default_rng(0)
     model = RidgeCompletion.fit(linear_world(500, rng), SETS)
-    assert model.alphas == {"RA": min(DEFAULT_ALPHAS), "LL": min(DEFAULT_ALPHAS)}  # no noise: least shrinkage
+    assert model.alphas == {
+        "RA": min(DEFAULT_ALPHAS),
+        "LL": min(DEFAULT_ALPHAS),
+    }  # no noise: least shrinkage
     test = linear_world(50, rng)
     mask = np.ones((50, 21), dtype=bool)
     mask[:20, [18, 19, 20]] = False  # RA
@@ -104,7 +111,9 @@ def test_ridge_beats_hold_last_and_handles_total_loss() -> None:
     hold = np.linalg.norm(hold_last_observed(test, mask) - test, axis=-1)[~mask].mean()
     assert ridge < 0.2 * hold
     nothing = np.zeros((60, 21), dtype=bool)
-    np.testing.assert_allclose(model.predict(test, nothing), np.broadcast_to(train.mean(axis=0), test.shape))
+    np.testing.assert_allclose(
+        model.predict(test, nothing), np.broadcast_to(train.mean(axis=0), test.shape)
+    )
 
 
 def test_ridge_fixed_alpha_and_round_trip() -> None:

@@ -52,8 +52,17 @@ FILES = (
     ("dataset-2/dataset-2_walk_elderly_004.bvh", "test"),
     ("dataset-2/dataset-2_walk-turn-left_masculine_007.bvh", "test"),
 )
-TINY = dict(num_steps=2, lstm_hidden=16, lstm_layers=1, gcn_hidden=4, history_hidden=4, history_layers=1,
-            history_features=8, graph_scales=1, temporal_kernel=3)
+TINY = dict(
+    num_steps=2,
+    lstm_hidden=16,
+    lstm_layers=1,
+    gcn_hidden=4,
+    history_hidden=4,
+    history_layers=1,
+    history_features=8,
+    graph_scales=1,
+    temporal_kernel=3,
+)
 
 
 pytestmark = pytest.mark.usefixtures("single_torch_thread")
@@ -74,7 +83,9 @@ def clips(skeleton: Skeleton) -> list[tuple[Clip, str]]:
 @pytest.fixture(scope="module")
 def prepared(tmp_path_factory: pytest.TempPathFactory, clips, skeleton: Skeleton) -> Path:
     path = tmp_path_factory.mktemp("data") / "small.npz"
-    save_prepared(path, [c for c, _ in clips], skeleton, {"test": True}, splits=[s for _, s in clips])
+    save_prepared(
+        path, [c for c, _ in clips], skeleton, {"test": True}, splits=[s for _, s in clips]
+    )
     return path
 
 
@@ -83,21 +94,36 @@ def standardiser(clips, skeleton: Skeleton) -> Standardiser:
     return Standardiser.fit(augment([c for c, s in clips if s == "train"], skeleton))
 
 
-def tiny_checkpoint(path: Path, variant: str, skeleton: Skeleton, standardiser: Standardiser, seed: int = 0,
-                    **overrides) -> Path:
+def tiny_checkpoint(
+    path: Path,
+    variant: str,
+    skeleton: Skeleton,
+    standardiser: Standardiser,
+    seed: int = 0,
+    **overrides,
+) -> Path:
     torch.manual_seed(seed)
-    model = MotionFlow(ModelConfig(variant=variant, **{**TINY, **overrides}), skeleton.parents, skeleton.centre)
-    save_atomic(make_payload(model, skeleton, standardiser, preset="tiny", data_hash="test", fps=20.0), path)
+    model = MotionFlow(
+        ModelConfig(variant=variant, **{**TINY, **overrides}), skeleton.parents, skeleton.centre
+    )
+    save_atomic(
+        make_payload(model, skeleton, standardiser, preset="tiny", data_hash="test", fps=20.0),
+        path,
+    )
     return path
 
 
 @pytest.fixture(scope="module")
-def checkpoints(tmp_path_factory: pytest.TempPathFactory, skeleton: Skeleton, standardiser: Standardiser) -> dict:
+def checkpoints(
+    tmp_path_factory: pytest.TempPathFactory, skeleton: Skeleton, standardiser: Standardiser
+) -> dict:
     folder = tmp_path_factory.mktemp("models")
     return {
         "mg": tiny_checkpoint(folder / "mg.pt", "mg", skeleton, standardiser),
         "smg": tiny_checkpoint(folder / "smg.pt", "smg", skeleton, standardiser, mask_aware=True),
-        "stmg": tiny_checkpoint(folder / "stmg.pt", "stmg", skeleton, standardiser, condition_on_current=True),
+        "stmg": tiny_checkpoint(
+            folder / "stmg.pt", "stmg", skeleton, standardiser, condition_on_current=True
+        ),
     }
 
 
@@ -116,10 +142,14 @@ def test_plan_crops_spreads_extra_crops_in_proportion_to_clip_length() -> None:
     lengths = [110, 330, 220]
     plan = paper_eval.plan_crops(lengths, 6, 110, np.random.default_rng(0))
     per_clip = np.bincount(plan.clip_indices, minlength=3)
-    np.testing.assert_array_equal(per_clip, [1, 3, 2])  # 110 frames per crop everywhere: disjoint crops
+    np.testing.assert_array_equal(
+        per_clip, [1, 3, 2]
+    )  # 110 frames per crop everywhere: disjoint crops
     for clip in (1, 2):
         starts = np.sort(plan.starts[plan.clip_indices == clip])
-        assert starts[0] == 0 and starts[-1] == lengths[clip] - 110 and np.all(np.diff(starts) >= 110)
+        assert (
+            starts[0] == 0 and starts[-1] == lengths[clip] - 110 and np.all(np.diff(starts) >= 110)
+        )
     assert "only 3 clips" in plan.note and plan.max_crops_per_clip == 3
     again = paper_eval.plan_crops(lengths, 6, 110, np.random.default_rng(0))
     np.testing.assert_array_equal(again.starts, plan.starts)
@@ -131,20 +161,32 @@ def test_world_path_of_ground_truth_matches_the_clip(clips) -> None:
     clip = clips[5][0]
     plan = paper_eval.CropPlan(np.array([0]), np.array([37]), 1, 1, "")
     data = paper_eval.crop_sequences([clip], plan, 110)
-    world = paper_eval.world_path(data.joints[:, 10:], data.controls[:, 10:], data.root[:, 10], clip.fps)
+    world = paper_eval.world_path(
+        data.joints[:, 10:], data.controls[:, 10:], data.root[:, 10], clip.fps
+    )
     np.testing.assert_allclose(world[0], to_world(clip)[47:147], atol=1e-4)
 
 
 class OracleFlow(torch.nn.Module):
-    """A stand-in flow whose every sampling step returns the ground truth's next frame, found by the
-    window of controls it is given (forward windows while generating, time-reversed windows with the
+    """A stand-in flow whose every sampling step returns the ground truth's next frame, found by
+    the
+    window of controls it is given (forward windows while generating, time-reversed windows with
+    the
     current frame while reconstructing), and which checks its inputs."""
 
-    def __init__(self, poses: torch.Tensor, controls: torch.Tensor, reversed_controls: torch.Tensor,
-                 config: ModelConfig) -> None:
+    def __init__(
+        self,
+        poses: torch.Tensor,
+        controls: torch.Tensor,
+        reversed_controls: torch.Tensor,
+        config: ModelConfig,
+    ) -> None:
         super().__init__()
         self.config = config
-        self.tables = {"forward": (poses, controls), "reversed": (poses.flip(1), reversed_controls)}
+        self.tables = {
+            "forward": (poses, controls),
+            "reversed": (poses.flip(1), reversed_controls),
+        }
         self.anchor = torch.nn.Parameter(torch.zeros(1))
         self.calls = 0
 
@@ -152,61 +194,121 @@ class OracleFlow(torch.nn.Module):
         poses, stored = self.tables[table]
         width = controls.shape[1]
         windows = stored.unfold(1, width, 1).transpose(-1, -2)  # (N, offsets, width, 3)
-        distance = (controls[:, None, None] - windows[None]).abs().flatten(3).amax(dim=3)  # (B, N, offsets)
+        distance = (
+            (controls[:, None, None] - windows[None]).abs().flatten(3).amax(dim=3)
+        )  # (B, N, offsets)
         flat = distance.flatten(1).argmin(dim=1)
         sequence, offset = flat // windows.shape[1], flat % windows.shape[1]
-        assert distance.flatten(1).min(dim=1).values.max() < 1e-5, "controls window not found in the crops"
+        assert (
+            distance.flatten(1).min(dim=1).values.max() < 1e-5
+        ), "controls window not found in the crops"
         return poses[sequence, offset + width - 1]
 
-    def sample_step(self, history, history_mask, controls, state=None, temperature=1.0, current=None,  # noqa: ANN001
-                    current_mask=None, generator=None, z=None, *, fast=True):  # noqa: ANN001 - MotionFlow API
+    def sample_step(
+        self,
+        history,
+        history_mask,
+        controls,
+        state=None,
+        temperature=1.0,
+        current=None,  # noqa: ANN001
+        current_mask=None,
+        generator=None,
+        z=None,
+        *,
+        fast=True,
+    ):  # noqa: ANN001 - MotionFlow API
         self.calls += 1
-        assert (history[~history_mask] == 0).all(), "missing markers must be zeroed in standardised space"
+        assert (
+            history[~history_mask] == 0
+        ).all(), "missing markers must be zeroed in standardised space"
         return self._next_frame("forward" if current is None else "reversed", controls), state
 
-    def encode_step(self, pose, history, history_mask, controls, state=None, current=None,  # noqa: ANN001
-                    current_mask=None, *, fast=True):  # noqa: ANN001 - MotionFlow API
+    def encode_step(
+        self,
+        pose,
+        history,
+        history_mask,
+        controls,
+        state=None,
+        current=None,  # noqa: ANN001
+        current_mask=None,
+        *,
+        fast=True,
+    ):  # noqa: ANN001 - MotionFlow API
         return torch.zeros_like(pose), pose.new_zeros(pose.shape[0]), state
 
 
-def test_oracle_model_scores_exactly_the_ground_truth(clips, skeleton: Skeleton, standardiser: Standardiser) -> None:
+def test_oracle_model_scores_exactly_the_ground_truth(
+    clips, skeleton: Skeleton, standardiser: Standardiser
+) -> None:
     test_clips = [c for c, s in clips if s == "test"]
-    plan = paper_eval.plan_crops([c.num_frames for c in test_clips], 8, 110, np.random.default_rng(3))
+    plan = paper_eval.plan_crops(
+        [c.num_frames for c in test_clips], 8, 110, np.random.default_rng(3)
+    )
     data = paper_eval.crop_sequences(test_clips, plan, 110)
     reversed_controls = np.stack([controls_from_root(r[::-1], data.fps) for r in data.root])
     as_tensor = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
-    oracle = OracleFlow(as_tensor(standardiser.normalise_poses(data.joints)),
-                        as_tensor(standardiser.normalise_controls(data.controls)),
-                        as_tensor(standardiser.normalise_controls(reversed_controls)), ModelConfig(variant="mg", **TINY))
+    oracle = OracleFlow(
+        as_tensor(standardiser.normalise_poses(data.joints)),
+        as_tensor(standardiser.normalise_controls(data.controls)),
+        as_tensor(standardiser.normalise_controls(reversed_controls)),
+        ModelConfig(variant="mg", **TINY),
+    )
     loaded = LoadedModel(oracle, skeleton, standardiser, {"variant": "oracle"}, Path("oracle.pt"))
-    result = paper_eval.paper_evaluation({"oracle": loaded}, test_clips, skeleton, sequences=8, seed=3,
-                                         batch_size=5)
+    result = paper_eval.paper_evaluation(
+        {"oracle": loaded}, test_clips, skeleton, sequences=8, seed=3, batch_size=5
+    )
     settings = len(paper_eval.PAPER_SETTINGS)
-    assert oracle.calls == 2 * (settings * 100 + (settings - 1) * 10)  # 2 batches: 100 frames (+10 reconstructed)
+    assert oracle.calls == 2 * (
+        settings * 100 + (settings - 1) * 10
+    )  # 2 batches: 100 frames (+10 reconstructed)
     truth = result["ground_truth"]
-    world = np.stack([to_world(test_clips[c])[s + 10: s + 110] for c, s in zip(plan.clip_indices, plan.starts)])
-    direct = footstep_statistics([horizontal_speeds(w[:, list(skeleton.heels)], 20.0) for w in world], 20.0)
+    world = np.stack(
+        [to_world(test_clips[c])[s + 10 : s + 110] for c, s in zip(plan.clip_indices, plan.starts)]
+    )
+    direct = footstep_statistics(
+        [horizontal_speeds(w[:, list(skeleton.heels)], 20.0) for w in world], 20.0
+    )
     assert truth["footsteps"]["f_est"] == pytest.approx(direct["f_est"])
     assert truth["footsteps"]["v_tol95"] == pytest.approx(direct["v_tol95"])
     assert truth["bone_lengths"]["rmse_cm"] < 0.2  # retargeted data: bones are rigid
     for setting, condition in result["models"]["oracle"]["conditions"].items():
         for key in ("f_est", "v_tol95", "step_duration_mean_s", "step_duration_std_s"):
-            assert condition["footsteps"][key] == pytest.approx(truth["footsteps"][key], abs=1e-6), (setting, key)
+            assert condition["footsteps"][key] == pytest.approx(
+                truth["footsteps"][key], abs=1e-6
+            ), (setting, key)
         assert condition["generation_bone_lengths"]["rmse_cm"] == pytest.approx(
-            truth["bone_lengths"]["rmse_cm"], abs=1e-3)
+            truth["bone_lengths"]["rmse_cm"], abs=1e-3
+        )
         if setting == "none":
             assert condition["reconstruction_bone_lengths"] is None
         else:
             assert condition["reconstruction_filled_error_cm"]["mean_cm"] < 1e-4
             assert condition["reconstruction_filled_error_cm"]["count"] > 0
-    np.testing.assert_allclose(result["footstep_curves"]["oracle"]["RA"], result["footstep_curves"]["ground_truth"])
+    np.testing.assert_allclose(
+        result["footstep_curves"]["oracle"]["RA"], result["footstep_curves"]["ground_truth"]
+    )
 
 
-def test_paper_cli_with_three_tiny_models(tmp_path: Path, prepared: Path, checkpoints: dict) -> None:
+def test_paper_cli_with_three_tiny_models(
+    tmp_path: Path, prepared: Path, checkpoints: dict
+) -> None:
     def run(out: Path, *extra: str) -> dict:
         models = [str(checkpoints[k]) for k in ("mg", "smg", "stmg")]
-        argv = ["paper", "--data", str(prepared), "--checkpoints", *models, "--json", str(out), "--sequences", "6",
-                "--quiet", *extra]
+        argv = [
+            "paper",
+            "--data",
+            str(prepared),
+            "--checkpoints",
+            *models,
+            "--json",
+            str(out),
+            "--sequences",
+            "6",
+            "--quiet",
+            *extra,
+        ]
         assert evaluate.main(argv) == 0
         return json.loads(out.read_text())
 
@@ -218,19 +320,33 @@ def test_paper_cli_with_three_tiny_models(tmp_path: Path, prepared: Path, checkp
     for entry in result["models"].values():
         assert list(entry["conditions"]) == list(paper_eval.PAPER_SETTINGS)
         ra = entry["conditions"]["RA"]
-        assert ra["generation_bone_lengths"]["rmse_cm"] > 0 and ra["reconstruction_bone_lengths"]["rmse_cm"] > 0
+        assert (
+            ra["generation_bone_lengths"]["rmse_cm"] > 0
+            and ra["reconstruction_bone_lengths"]["rmse_cm"] > 0
+        )
     report = out.with_suffix(".md").read_text()
     assert "Table I" in report and "Table II" in report and "| STMG | R4M |" in report
     plots = sorted(p.name for p in (tmp_path / "plots").iterdir())
-    assert plots == sorted(f"footsteps_{s.replace('+', '_')}.png" for s in paper_eval.PAPER_SETTINGS)
+    assert plots == sorted(
+        f"footsteps_{s.replace('+', '_')}.png" for s in paper_eval.PAPER_SETTINGS
+    )
     assert run(tmp_path / "again.json")["models"] == result["models"]  # deterministic with --seed
 
 
 def test_paper_cli_reports_bad_checkpoint(tmp_path: Path, prepared: Path) -> None:
     broken = tmp_path / "broken.pt"
     broken.write_bytes(b"not a checkpoint")
-    code = evaluate.main(["paper", "--data", str(prepared), "--checkpoints", str(broken), "--json",
-                          str(tmp_path / "x.json")])
+    code = evaluate.main(
+        [
+            "paper",
+            "--data",
+            str(prepared),
+            "--checkpoints",
+            str(broken),
+            "--json",
+            str(tmp_path / "x.json"),
+        ]
+    )
     assert code == 2
 
 
@@ -238,14 +354,17 @@ def test_paper_cli_reports_bad_checkpoint(tmp_path: Path, prepared: Path) -> Non
 
 
 def test_streamed_baselines_equal_offline_baselines(clips, skeleton: Skeleton) -> None:
-    """With LL hidden the hips and shoulders stay visible, so the completer's causal root frame is the
+    """With LL hidden the hips and shoulders stay visible, so the completer's causal root frame is
+    the
     clip's own: the streamed baselines must reproduce the offline ones exactly."""
     train = np.concatenate([c.joints for c, s in clips if s == "train"])
     ridge = RidgeCompletion.fit(train, skeleton.missing_sets, alpha=1e-3)
     mean_pose = ridge.mean.reshape(-1, 3)
     config = CompletionConfig(num_futures=2, horizon=5)
-    methods = {"hold_last": StreamingCompleter(skeleton, 20.0, HoldLastFiller(mean_pose), config),
-               "linear": StreamingCompleter(skeleton, 20.0, LinearFiller(ridge, mean_pose), config)}
+    methods = {
+        "hold_last": StreamingCompleter(skeleton, 20.0, HoldLastFiller(mean_pose), config),
+        "linear": StreamingCompleter(skeleton, 20.0, LinearFiller(ridge, mean_pose), config),
+    }
     test_clips = [c for c, s in clips if s == "test"]
     result = evaluate_streams(methods, test_clips, ["LL"], skeleton, futures_every=4, warmup=10)
     scores = result["scenarios"]["LL"]
@@ -254,11 +373,18 @@ def test_streamed_baselines_equal_offline_baselines(clips, skeleton: Skeleton) -
     mask = np.ones(truth.shape[:2], dtype=bool)
     mask[:, missing] = False
     hold = np.linalg.norm(mean_pose[missing] - truth[:, missing], axis=-1) * 100
-    linear = np.linalg.norm(ridge.predict(truth, mask)[:, missing] - truth[:, missing], axis=-1) * 100
+    linear = (
+        np.linalg.norm(ridge.predict(truth, mask)[:, missing] - truth[:, missing], axis=-1) * 100
+    )
     assert scores["hold_last"]["filled_error_cm_mean"] == pytest.approx(hold.mean(), rel=1e-5)
     assert scores["linear"]["filled_error_cm_mean"] == pytest.approx(linear.mean(), rel=1e-5)
-    assert scores["linear"]["filled_error_cm_p95"] == pytest.approx(np.percentile(linear, 95), rel=1e-5)
-    assert scores["linear"]["filled_error_cm_mean"] < 0.5 * scores["hold_last"]["filled_error_cm_mean"]
+    assert scores["linear"]["filled_error_cm_p95"] == pytest.approx(
+        np.percentile(linear, 95), rel=1e-5
+    )
+    assert (
+        scores["linear"]["filled_error_cm_mean"]
+        < 0.5 * scores["hold_last"]["filled_error_cm_mean"]
+    )
     assert scores["hold_last"]["filled_joints"] == truth.shape[0] * 3
     assert scores["linear"]["passthrough_cm_max"] < 1e-9
     assert scores["linear"]["future_ticks"] > 0 and scores["linear"]["ade_cm"] > 0
@@ -266,10 +392,30 @@ def test_streamed_baselines_equal_offline_baselines(clips, skeleton: Skeleton) -
 
 def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict) -> None:
     out = tmp_path / "stream.json"
-    code = evaluate.main(["stream", "--data", str(prepared), "--checkpoint", str(checkpoints["stmg"]),
-                          "--mg-checkpoint", str(checkpoints["mg"]), "--quick", "--clips", "1", "--max-frames", "60",
-                          "--performer-scale", "1.15", "--proportion-jitter", "0.1",
-                          "--futures-without-cmd-vel", "--json", str(out), "--quiet"])
+    code = evaluate.main(
+        [
+            "stream",
+            "--data",
+            str(prepared),
+            "--checkpoint",
+            str(checkpoints["stmg"]),
+            "--mg-checkpoint",
+            str(checkpoints["mg"]),
+            "--quick",
+            "--clips",
+            "1",
+            "--max-frames",
+            "60",
+            "--performer-scale",
+            "1.15",
+            "--proportion-jitter",
+            "0.1",
+            "--futures-without-cmd-vel",
+            "--json",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert code == 0
     result = json.loads(out.read_text())
     assert list(result["performers"]) == ["x1.15", "x1.15~0.1"]
@@ -279,7 +425,13 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
         for scores in entry["scenarios"].values():
             assert set(scores) == {"model", "mg", "hold_last", "const_velocity", "linear"}
             for method in scores.values():
-                for key in ("filled_error_cm_mean", "filled_error_cm_p95", "bone_rmse_cm", "ade_cm", "fde_cm"):
+                for key in (
+                    "filled_error_cm_mean",
+                    "filled_error_cm_p95",
+                    "bone_rmse_cm",
+                    "ade_cm",
+                    "fde_cm",
+                ):
                     assert np.isfinite(method[key]), key
                 assert method["passthrough_cm_max"] < 1e-6
         futures = entry["futures"]["all"]
@@ -287,24 +439,40 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
         for coordinates in ("world", "root_relative"):
             block = futures["model"][coordinates]
             assert block["samples"]["ade_min_0.5s"] <= block["samples"]["ade_mean_0.5s"]
-            assert block["samples"]["fde_min_1s"] <= block["samples"]["fde_mean_1s"] and block["apd_cm"] > 0
-            assert np.isfinite(block["zero_velocity"]["ade_1s"]) and np.isfinite(block["constant_velocity"]["fde_1s"])
+            assert (
+                block["samples"]["fde_min_1s"] <= block["samples"]["fde_mean_1s"]
+                and block["apd_cm"] > 0
+            )
+            assert np.isfinite(block["zero_velocity"]["ade_1s"]) and np.isfinite(
+                block["constant_velocity"]["fde_1s"]
+            )
         assert np.isfinite(futures["model"]["feet"]["ground_truth"]["skating_cm_s"])
         calibration = entry["calibration"]["model"]
-        assert set(calibration) == {"RA", "R4M/bursts", "all"} and 0 <= calibration["all"]["within_1sigma"] <= 1
+        assert (
+            set(calibration) == {"RA", "R4M/bursts", "all"}
+            and 0 <= calibration["all"]["within_1sigma"] <= 1
+        )
         assert 0.5 <= calibration["all"]["best_scale"]["factor"] <= 3.0
     linear = result["settings"]["methods"]["linear"]
-    assert linear["sweep"]["chosen"].keys() == {"RA", "R4M"} and linear["default_alpha"] == linear["sweep"]["chosen"]["R4M"]
+    assert (
+        linear["sweep"]["chosen"].keys() == {"RA", "R4M"}
+        and linear["default_alpha"] == linear["sweep"]["chosen"]["R4M"]
+    )
     report = out.with_suffix(".md").read_text()
     assert "model vs linear per performer" in report and "futures, root_relative" in report
 
 
 def test_performer_bones_are_scored_against_the_performers_own(clips, skeleton: Skeleton) -> None:
-    """Nothing hidden: the completion is the ground truth, so the bone RMSE against the performer's own
+    """Nothing hidden: the completion is the ground truth, so the bone RMSE against the performer's
+    own
     bones is ~0 at every body, while the bones of the data's body are centimetres off."""
     test_clips = [c for c, s in clips if s == "test"]
     mean_pose = np.mean(test_clips[0].joints, axis=0)
-    methods = {"hold_last": StreamingCompleter(skeleton, 20.0, HoldLastFiller(mean_pose), CompletionConfig())}
+    methods = {
+        "hold_last": StreamingCompleter(
+            skeleton, 20.0, HoldLastFiller(mean_pose), CompletionConfig()
+        )
+    }
     bodies = performers([1.15], jitter=0.1)
     result = evaluate_performers(methods, test_clips, ["none"], skeleton, bodies, futures_every=0)
     for body in bodies:
@@ -321,7 +489,9 @@ def test_performer_scales_positions_and_controls(clips, skeleton: Skeleton) -> N
     taller = perform(clip, body, body.bone_factors(skeleton, 0, 0), skeleton)
     np.testing.assert_allclose(to_world(taller), 1.15 * to_world(clip), atol=1e-5)
     np.testing.assert_allclose(taller.controls[:, :2], 1.15 * clip.controls[:, :2], rtol=1e-5)
-    np.testing.assert_allclose(taller.controls[1:], controls_from_root(taller.root, clip.fps)[1:], atol=1e-4)
+    np.testing.assert_allclose(
+        taller.controls[1:], controls_from_root(taller.root, clip.fps)[1:], atol=1e-4
+    )
     assert perform(clip, Performer(), np.ones(21), skeleton) is clip
     jittered = Performer(0.85, 0.1)
     factors = jittered.bone_factors(skeleton, 0, 3)
@@ -335,7 +505,8 @@ def test_performer_scales_positions_and_controls(clips, skeleton: Skeleton) -> N
 
 
 def test_ridge_alphas_are_swept_on_val_streams_inside_the_grid(prepared: Path) -> None:
-    """The linear baseline's alphas come from streams of the val split; the optimum of a fixed set and of
+    """The linear baseline's alphas come from streams of the val split; the optimum of a fixed set
+    and of
     random 4-joint sets lies inside the grid, and the repaired ridge's R4M error is sane."""
     data = load_prepared(prepared)
     ridge = fit_ridge(data, ["RA", "R4M"], sweep_clips=0)
@@ -343,7 +514,10 @@ def test_ridge_alphas_are_swept_on_val_streams_inside_the_grid(prepared: Path) -
     assert sweep["clips"] == 1 and sweep["grid"] == list(ALPHA_GRID) and not sweep["at_edge"]
     for joint_set, alpha in sweep["chosen"].items():
         assert ALPHA_GRID[0] < alpha < ALPHA_GRID[-1], (joint_set, sweep["errors_cm"][joint_set])
-    assert ridge.alphas == {"RA": sweep["chosen"]["RA"]} and ridge.default_alpha == sweep["chosen"]["R4M"]
+    assert (
+        ridge.alphas == {"RA": sweep["chosen"]["RA"]}
+        and ridge.default_alpha == sweep["chosen"]["R4M"]
+    )
     r4m = sweep["errors_cm"]["R4M"]
     assert min(r4m) < 6.0 and min(r4m) < r4m[0], r4m  # cm; the grid floor is worse
     assert RidgeCompletion.from_dict(json.loads(json.dumps(ridge.to_dict()))).sweep == sweep

@@ -21,7 +21,8 @@ SKELETON = Skeleton.load("bandai21")
 
 
 def walking_line(frames: int, speed: float = 1.0) -> np.ndarray:
-    """(frames, V, 3): a rigid random pose translated along x at ``speed`` m/s, heels on the floor."""
+    """(frames, V, 3): a rigid random pose translated along x at ``speed`` m/s, heels on the
+    floor."""
     pose = np.random.default_rng(0).normal(scale=0.3, size=(SKELETON.num_joints, 3))
     pose[:, 2] = np.abs(pose[:, 2]) + 0.3
     pose[list(SKELETON.heels), 2] = 0.05
@@ -32,7 +33,7 @@ def walking_line(frames: int, speed: float = 1.0) -> np.ndarray:
 def scores_of(samples: np.ndarray, world: np.ndarray, t: int = 5, contact_m: float = 0.07) -> dict:
     scores = FutureScores(FPS, SKELETON.hips, SKELETON.heels)
     horizon = samples.shape[1]
-    scores.add(samples, world[t + 1: t + 1 + horizon], world[t], world[t - 1], contact_m)
+    scores.add(samples, world[t + 1 : t + 1 + horizon], world[t], world[t - 1], contact_m)
     return scores.summary()
 
 
@@ -45,13 +46,18 @@ def test_exact_futures_score_zero_and_constant_velocity_is_exact_on_a_line() -> 
         assert all(value == pytest.approx(0.0, abs=1e-9) for value in samples.values())
         assert summary[coordinates]["apd_cm"] == pytest.approx(0.0, abs=1e-9)
         assert summary[coordinates]["constant_velocity"]["fde_1s"] == pytest.approx(0.0, abs=1e-9)
-    # the pose held: after h steps it lags h * 5 cm; ADE over 10 and 20 steps, FDE at step 10 and 20
+    # the pose held: after h steps it lags h * 5 cm; ADE over 10 and 20 steps, FDE at step 10 and
+    # 20
     zero = summary["world"]["zero_velocity"]
     assert zero["fde_0.5s"] == pytest.approx(50.0) and zero["fde_1s"] == pytest.approx(100.0)
     assert zero["ade_0.5s"] == pytest.approx(27.5) and zero["ade_1s"] == pytest.approx(52.5)
-    assert summary["root_relative"]["zero_velocity"]["ade_1s"] == pytest.approx(0.0, abs=1e-9)  # rigid motion
+    assert summary["root_relative"]["zero_velocity"]["ade_1s"] == pytest.approx(
+        0.0, abs=1e-9
+    )  # rigid motion
     feet = summary["feet"]
-    assert feet["samples"]["skating_cm_s"] == pytest.approx(100.0)  # heels slide at 1 m/s in contact
+    assert feet["samples"]["skating_cm_s"] == pytest.approx(
+        100.0
+    )  # heels slide at 1 m/s in contact
     assert feet["ground_truth"]["contact_fraction"] == pytest.approx(1.0)
 
 
@@ -62,7 +68,9 @@ def test_min_mean_and_trajectory_of_offset_samples() -> None:
     samples = np.stack([truth + np.array([0.0, d, 0.0]) for d in offsets])
     summary = scores_of(samples, world)
     world_scores = summary["world"]["samples"]
-    assert world_scores["ade_min_1s"] == pytest.approx(2.0) and world_scores["fde_min_0.5s"] == pytest.approx(2.0)
+    assert world_scores["ade_min_1s"] == pytest.approx(2.0) and world_scores[
+        "fde_min_0.5s"
+    ] == pytest.approx(2.0)
     assert world_scores["ade_mean_1s"] == pytest.approx(3.0)
     assert world_scores["ade_traj_1s"] == pytest.approx(1.0)  # the mean trajectory is 1 cm off
     assert summary["world"]["apd_cm"] == pytest.approx(6.0)
@@ -85,11 +93,14 @@ def test_heading_of_a_pose() -> None:
     assert heading(pose, (SKELETON.facing_hips, SKELETON.facing_shoulders)) == pytest.approx(0.0)
     turned = pose.copy()
     turned[..., :2] = pose[..., :2] @ np.array([[0.0, 1.0], [-1.0, 0.0]])  # rotated by +90°
-    assert heading(turned, (SKELETON.facing_hips, SKELETON.facing_shoulders)) == pytest.approx(math.pi / 2)
+    assert heading(turned, (SKELETON.facing_hips, SKELETON.facing_shoulders)) == pytest.approx(
+        math.pi / 2
+    )
 
 
 def mean_future_turn(yaw_rate: float, world: np.ndarray, controls: np.ndarray, tick: int) -> float:
-    """Heading change (rad) from the completed pose at ``tick`` to the last frame of the bundled model's
+    """Heading change (rad) from the completed pose at ``tick`` to the last frame of the bundled
+    model's
     mean future when cmd_vel holds the clip's linear velocity and ``yaw_rate``."""
     from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
 

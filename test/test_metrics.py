@@ -34,20 +34,28 @@ def test_bone_lengths_and_reference() -> None:
     expected = 0.1 + 0.01 * np.arange(20)
     assert lengths.shape == (30, 20)
     np.testing.assert_allclose(lengths, np.broadcast_to(expected, (30, 20)), atol=1e-12)
-    np.testing.assert_allclose(metrics.reference_bone_lengths([sequence, sequence[:5]], skeleton.bones), expected)
+    np.testing.assert_allclose(
+        metrics.reference_bone_lengths([sequence, sequence[:5]], skeleton.bones), expected
+    )
     errors = metrics.bone_length_errors(sequence, skeleton.bones, expected)
-    assert errors["rmse_cm"] == pytest.approx(0.0, abs=1e-9) and errors["sigma_cm"] == pytest.approx(0.0, abs=1e-9)
+    assert errors["rmse_cm"] == pytest.approx(0.0, abs=1e-9) and errors[
+        "sigma_cm"
+    ] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_stretched_bone_gives_the_predicted_rmse_and_sigma() -> None:
     skeleton = Skeleton.load()
     rng = np.random.default_rng(1)
     reference = 0.1 + 0.01 * np.arange(20)
-    sequences = np.stack([np.stack([rest_pose(skeleton, rng) for _ in range(40)]) for _ in range(3)])
+    sequences = np.stack(
+        [np.stack([rest_pose(skeleton, rng) for _ in range(40)]) for _ in range(3)]
+    )
     stretch = 0.02  # metres, on bone 19 (Hand_R), in every second frame
     hand, elbow = skeleton.bones[19]
     direction = sequences[:, 1::2, hand] - sequences[:, 1::2, elbow]
-    sequences[:, 1::2, hand] += stretch * direction / np.linalg.norm(direction, axis=-1, keepdims=True)
+    sequences[:, 1::2, hand] += (
+        stretch * direction / np.linalg.norm(direction, axis=-1, keepdims=True)
+    )
     errors = metrics.bone_length_errors(sequences, skeleton.bones, reference)
     # half of the frames of one bone in 20 are 2 cm off: RMSE = 2 cm * sqrt(1/2 * 1/20)
     assert errors["rmse_cm"] == pytest.approx(2.0 * math.sqrt(0.5 / 20), rel=1e-9)
@@ -61,13 +69,19 @@ def test_stretched_bone_gives_the_predicted_rmse_and_sigma() -> None:
 # Footsteps
 
 
-def walker_heels(steps: int, contact_frames: int, swing_frames: int, speed: float = 1.5) -> np.ndarray:
+def walker_heels(
+    steps: int, contact_frames: int, swing_frames: int, speed: float = 1.5
+) -> np.ndarray:
     """World heels ``(T, 2, 3)`` that each alternate ``contact_frames`` speed samples at rest and
     ``swing_frames`` samples moving forward at ``speed`` m/s (plus a vertical bob, which must not
     count), starting and ending with a swing: exactly ``steps`` footsteps per heel."""
-    velocity = np.concatenate([np.full(swing_frames, speed)] + [
-        np.concatenate([np.zeros(contact_frames), np.full(swing_frames, speed)]) for _ in range(steps)
-    ])
+    velocity = np.concatenate(
+        [np.full(swing_frames, speed)]
+        + [
+            np.concatenate([np.zeros(contact_frames), np.full(swing_frames, speed)])
+            for _ in range(steps)
+        ]
+    )
     x = np.concatenate([[0.0], np.cumsum(velocity) / FPS])
     heels = np.zeros((len(x), 2, 3))
     heels[:, 0, 0], heels[:, 1, 0] = x, x + 0.3
@@ -84,7 +98,9 @@ def test_horizontal_speed_ignores_height() -> None:
 
 
 def test_footstep_counts_and_durations_are_exact() -> None:
-    speeds = [metrics.horizontal_speeds(walker_heels(steps=5, contact_frames=6, swing_frames=8), FPS)] * 3
+    speeds = [
+        metrics.horizontal_speeds(walker_heels(steps=5, contact_frames=6, swing_frames=8), FPS)
+    ] * 3
     tolerances = np.array([0.0, 1.0, 100.0, 149.0, 151.0])
     np.testing.assert_allclose(metrics.footstep_curve(speeds, tolerances), [0, 10, 10, 10, 2])
     stats = metrics.footstep_statistics(speeds, FPS, tolerances)
@@ -96,10 +112,13 @@ def test_footstep_counts_and_durations_are_exact() -> None:
 
 
 def test_footstep_curve_rises_peaks_and_merges() -> None:
-    """Two contact speeds and single-peaked swings: steps appear as v_tol passes each contact speed,
+    """Two contact speeds and single-peaked swings: steps appear as v_tol passes each contact
+    speed,
     then merge into one run per heel once v_tol exceeds the swing peak."""
     swing = [50.0, 60.0, 70.0, 70.0, 60.0, 50.0]
-    column = np.concatenate([np.r_[swing, np.full(5, rest)] for rest in [2.0, 10.0] * 3])[len(swing):]
+    column = np.concatenate([np.r_[swing, np.full(5, rest)] for rest in [2.0, 10.0] * 3])[
+        len(swing) :
+    ]
     speeds = np.stack([column, column], axis=1)
     curve = metrics.footstep_curve([speeds], np.array([1.0, 5.0, 20.0, 90.0]))
     np.testing.assert_allclose(curve, [0, 6, 12, 2])
@@ -145,7 +164,9 @@ def test_min_of_k_ade_fde() -> None:
     samples[1, :3, :, 0] = 0.02  # ADE (3*2 + 30)/4 = 9, FDE 30
     samples[1, 3, :, 0] = 0.30
     samples[2, :, 0, 1] = 0.04  # joint 0 off by 4 cm at every step,
-    samples[2, 3, 1, 1] = 0.08  # joint 1 off by 8 cm at the last step: ADE (4*4 + 8)/8 = 3, FDE (4 + 8)/2 = 6
+    samples[2, 3, 1, 1] = (
+        0.08  # joint 1 off by 8 cm at the last step: ADE (4*4 + 8)/8 = 3, FDE (4 + 8)/2 = 6
+    )
     ade, fde = metrics.min_of_k_ade_fde(samples, truth)
     assert ade == pytest.approx(3.0) and fde == pytest.approx(6.0)
     ade, fde = metrics.min_of_k_ade_fde(samples[:2], truth)
@@ -153,7 +174,8 @@ def test_min_of_k_ade_fde() -> None:
 
 
 def gaussian_predictions(seed: int, frames: int) -> tuple[np.ndarray, ...]:
-    """Predictions (T, V, 3) with Gaussian errors of a known σ (T, V) per joint, truth, and a mask."""
+    """Predictions (T, V, 3) with Gaussian errors of a known σ (T, V) per joint, truth, and a
+    mask."""
     rng = np.random.default_rng(seed)
     sigma = rng.uniform(0.01, 0.1, size=(frames, 21))
     truth = rng.normal(size=(frames, 21, 3))
@@ -174,8 +196,13 @@ def test_calibration_of_a_calibrated_gaussian() -> None:
 
 def test_calibration_scale_undoes_a_wrong_spread() -> None:
     pred, sigma, truth, mask = gaussian_predictions(1, 3000)
-    assert metrics.calibration_scale(pred, sigma, truth, mask)["factor"] == pytest.approx(1.0, abs=0.05)
+    assert metrics.calibration_scale(pred, sigma, truth, mask)["factor"] == pytest.approx(
+        1.0, abs=0.05
+    )
     fitted = metrics.calibration_scale(pred, sigma / 2, truth, mask)  # overconfident by 2x
     assert fitted["factor"] == pytest.approx(2.0, abs=0.1)
-    assert fitted["within_1sigma"] == pytest.approx(0.683, abs=0.02) and fitted["within_2sigma"] > 0.93
+    assert (
+        fitted["within_1sigma"] == pytest.approx(0.683, abs=0.02)
+        and fitted["within_2sigma"] > 0.93
+    )
     assert math.isnan(metrics.calibration_scale(pred, sigma, truth, np.ones_like(mask))["factor"])

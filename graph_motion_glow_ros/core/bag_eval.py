@@ -1,15 +1,22 @@
-"""Offline evaluation of a recorded completion: a rosbag2 of ``~/completed_pose`` and ``~/completed_cloud``.
+"""Offline evaluation of a recorded completion: a rosbag2 of ``~/completed_pose`` and
+``~/completed_cloud``.
 
-The bag (mcap or sqlite3, written by ``record`` or ``ros2 bag record``) is read with ``rosbags`` and
-its Jazzy typestore, so no ROS installation is needed. Poses (``geometry_msgs/PoseArray``, one pose per
+The bag (mcap or sqlite3, written by ``record`` or ``ros2 bag record``) is read with ``rosbags``
+and
+its Jazzy typestore, so no ROS installation is needed. Poses (``geometry_msgs/PoseArray``, one pose
+per
 model joint) and clouds (``sensor_msgs/PointCloud2`` with fields x y z float32, observed uint8,
-uncertainty float32) are joined on their header stamps: every output of one tick carries the stamp of
+uncertainty float32) are joined on their header stamps: every output of one tick carries the stamp
+of
 the input frame it completes.
 
 A ground-truth file written by ``replay --ground-truth`` (keys ``joints`` world metres, ``masks``,
-``stamps_ns``, optionally ``passes``; or the generic ``world``, ``mask``, ``stamps`` in seconds) is joined
-on the same stamps: a tick's true pose is the ground truth interpolated linearly in time between the
-model frames around its stamp (as ``replay`` interpolates what it publishes), within one replay pass.
+``stamps_ns``, optionally ``passes``; or the generic ``world``, ``mask``, ``stamps`` in seconds) is
+joined
+on the same stamps: a tick's true pose is the ground truth interpolated linearly in time between
+the
+model frames around its stamp (as ``replay`` interpolates what it publishes), within one replay
+pass.
 """
 
 from __future__ import annotations
@@ -39,7 +46,12 @@ from graph_motion_glow_ros.core.metrics import (
 from graph_motion_glow_ros.core.representation import estimate_root, world_to_local
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.dataset import PreparedData
-from graph_motion_glow_ros.core.stream_eval import HoldLastFiller, LinearFiller, fit_ridge, stream_clip
+from graph_motion_glow_ros.core.stream_eval import (
+    HoldLastFiller,
+    LinearFiller,
+    fit_ridge,
+    stream_clip,
+)
 from graph_motion_glow_ros.core.stream_report import cell
 
 POSE_TOPIC = "/completer/completed_pose"
@@ -49,8 +61,16 @@ POSE_TYPE = "geometry_msgs/msg/PoseArray"
 CLOUD_TYPE = "sensor_msgs/msg/PointCloud2"
 GAP_FACTOR = 1.5  # an interval longer than 1.5 nominal periods is a gap
 # PointField datatype -> numpy type (sensor_msgs/PointField constants 1..8)
-POINT_FIELD_TYPES = {1: np.int8, 2: np.uint8, 3: np.int16, 4: np.uint16, 5: np.int32, 6: np.uint32,
-                     7: np.float32, 8: np.float64}
+POINT_FIELD_TYPES = {
+    1: np.int8,
+    2: np.uint8,
+    3: np.int16,
+    4: np.uint16,
+    5: np.int32,
+    6: np.uint32,
+    7: np.float32,
+    8: np.float64,
+}
 
 
 # --------------------------------------------------------------------------- reading bags
@@ -72,12 +92,16 @@ class CompletedTrack:
 def cloud_fields(msg: Any) -> dict[str, np.ndarray]:
     """Every scalar field of a deserialised PointCloud2 -> flat array (height * width,)."""
     order = ">" if msg.is_bigendian else "<"
-    dtype = np.dtype({
-        "names": [f.name for f in msg.fields],
-        "formats": [np.dtype(POINT_FIELD_TYPES[f.datatype]).newbyteorder(order) for f in msg.fields],
-        "offsets": [f.offset for f in msg.fields],
-        "itemsize": msg.point_step,
-    })
+    dtype = np.dtype(
+        {
+            "names": [f.name for f in msg.fields],
+            "formats": [
+                np.dtype(POINT_FIELD_TYPES[f.datatype]).newbyteorder(order) for f in msg.fields
+            ],
+            "offsets": [f.offset for f in msg.fields],
+            "itemsize": msg.point_step,
+        }
+    )
     rows = np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(msg.height, msg.row_step)
     points = np.frombuffer(rows[:, : msg.width * msg.point_step].tobytes(), dtype=dtype)
     return {name: points[name] for name in dtype.names}
@@ -87,25 +111,33 @@ def _stamp_ns(header: Any) -> int:
     return int(header.stamp.sec) * 1_000_000_000 + int(header.stamp.nanosec)
 
 
-def _resolve_topic(requested: str, available: dict[str, str], msgtype: str, path: Path, required: bool) -> str | None:
-    """The bag topic for ``requested``: exact, else the one topic of ``msgtype`` ending in its last name."""
+def _resolve_topic(
+    requested: str, available: dict[str, str], msgtype: str, path: Path, required: bool
+) -> str | None:
+    """The bag topic for ``requested``: exact, else the one topic of ``msgtype`` ending in its last
+    name."""
     if requested in available:
         if available[requested] != msgtype:
-            raise ValueError(f"{path}: topic {requested} has type {available[requested]}, expected {msgtype}")
+            raise ValueError(
+                f"{path}: topic {requested} has type {available[requested]}, expected {msgtype}"
+            )
         return requested
     suffix = "/" + requested.rstrip("/").rsplit("/", 1)[-1]
     candidates = [t for t, kind in available.items() if t.endswith(suffix) and kind == msgtype]
     if len(candidates) == 1:
         return candidates[0]
     if required:
-        raise ValueError(f"{path}: no topic {requested} ({msgtype}); the bag has {sorted(available)}")
+        raise ValueError(
+            f"{path}: no topic {requested} ({msgtype}); the bag has {sorted(available)}"
+        )
     return None
 
 
 def read_completion_bag(
     path: str | Path, num_joints: int, pose_topic: str = POSE_TOPIC, cloud_topic: str = CLOUD_TOPIC
 ) -> CompletedTrack:
-    """Read completed poses and clouds of a rosbag2 folder (or file); raises ValueError naming the bag.
+    """Read completed poses and clouds of a rosbag2 folder (or file); raises ValueError naming the
+    bag.
 
     Poses with another number of joints than ``num_joints``, non-finite positions or a stamp seen
     before are skipped and counted. Clouds are matched to poses by header stamp; a pose without a
@@ -132,7 +164,10 @@ def read_completion_bag(
             stamp = _stamp_ns(msg.header)
             if connection.topic == pose_name:
                 counts["poses"] += 1
-                joints = np.array([[p.position.x, p.position.y, p.position.z] for p in msg.poses], dtype=np.float64)
+                joints = np.array(
+                    [[p.position.x, p.position.y, p.position.z] for p in msg.poses],
+                    dtype=np.float64,
+                )
                 if joints.shape != (num_joints, 3) or not np.isfinite(joints).all():
                     counts["malformed"] += 1
                 elif stamp in poses:
@@ -148,7 +183,10 @@ def read_completion_bag(
                 if len(fields.get("observed", ())) != num_joints or "uncertainty" not in fields:
                     counts["malformed"] += 1
                     continue
-                clouds[stamp] = (fields["observed"].astype(bool), fields["uncertainty"].astype(np.float64))
+                clouds[stamp] = (
+                    fields["observed"].astype(bool),
+                    fields["uncertainty"].astype(np.float64),
+                )
     finally:
         reader.close()
     if cloud_name is not None:
@@ -179,7 +217,8 @@ class FutureTrack:
 
 
 def _future_samples(msg: Any, num_joints: int) -> np.ndarray | None:
-    """A ``~/future/samples`` cloud (fields x y z sample step joint) -> (K, H, V, 3), None if malformed."""
+    """A ``~/future/samples`` cloud (fields x y z sample step joint) -> (K, H, V, 3), None if
+    malformed."""
     fields = cloud_fields(msg)
     if not {"x", "y", "z", "sample", "step", "joint"} <= set(fields) or not len(fields["x"]):
         return None
@@ -188,11 +227,15 @@ def _future_samples(msg: Any, num_joints: int) -> np.ndarray | None:
     if len(sample) != count * horizon * num_joints or joint.max() >= num_joints:
         return None
     samples = np.full((count, horizon, num_joints, 3), np.nan)
-    samples[sample, step, joint] = np.stack([fields[k].astype(np.float64) for k in ("x", "y", "z")], axis=-1)
+    samples[sample, step, joint] = np.stack(
+        [fields[k].astype(np.float64) for k in ("x", "y", "z")], axis=-1
+    )
     return samples if np.isfinite(samples).all() else None
 
 
-def read_future_bag(path: str | Path, num_joints: int, topic: str = FUTURE_TOPIC) -> FutureTrack | None:
+def read_future_bag(
+    path: str | Path, num_joints: int, topic: str = FUTURE_TOPIC
+) -> FutureTrack | None:
     """The sampled futures of a rosbag2 (None when it has no such topic or no usable cloud)."""
     from rosbags.typesys import Stores, get_typestore
 
@@ -221,7 +264,9 @@ def read_future_bag(path: str | Path, num_joints: int, topic: str = FUTURE_TOPIC
     common = max(set(shapes), key=shapes.count)
     stamps = sorted(s for s, f in futures.items() if f.shape == common)
     skipped += len(futures) - len(stamps)
-    return FutureTrack(np.array(stamps, dtype=np.int64), np.stack([futures[s] for s in stamps]), skipped)
+    return FutureTrack(
+        np.array(stamps, dtype=np.int64), np.stack([futures[s] for s in stamps]), skipped
+    )
 
 
 # --------------------------------------------------------------------------- ground truth
@@ -239,7 +284,8 @@ class GroundTruth:
 
 
 def load_ground_truth(path: str | Path) -> GroundTruth:
-    """A ``replay --ground-truth`` npz (``joints``, ``masks``, ``stamps_ns``[, ``passes``, ``fps``]) or a
+    """A ``replay --ground-truth`` npz (``joints``, ``masks``, ``stamps_ns``[, ``passes``,
+    ``fps``]) or a
     generic one (``world``, ``mask``, ``stamps`` in seconds); raises ValueError naming the file."""
     path = Path(path)
     try:
@@ -247,15 +293,31 @@ def load_ground_truth(path: str | Path) -> GroundTruth:
             keys = set(data.files)
             world = data["world"] if "world" in keys else data["joints"]
             mask = data["mask"] if "mask" in keys else data["masks"]
-            stamps = (data["stamps_ns"].astype(np.int64) if "stamps_ns" in keys
-                      else np.round(data["stamps"].astype(np.float64) * 1e9).astype(np.int64))
-            passes = data["passes"].astype(np.int64) if "passes" in keys else np.zeros(len(stamps), dtype=np.int64)
+            stamps = (
+                data["stamps_ns"].astype(np.int64)
+                if "stamps_ns" in keys
+                else np.round(data["stamps"].astype(np.float64) * 1e9).astype(np.int64)
+            )
+            passes = (
+                data["passes"].astype(np.int64)
+                if "passes" in keys
+                else np.zeros(len(stamps), dtype=np.int64)
+            )
             fps = float(data["fps"]) if "fps" in keys else math.nan
     except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise ValueError(f"{path}: not a ground-truth npz with world joints, mask and stamps ({exc})") from exc
+        raise ValueError(
+            f"{path}: not a ground-truth npz with world joints, mask and stamps ({exc})"
+        ) from exc
     world, mask = np.asarray(world, dtype=np.float64), np.asarray(mask, dtype=bool)
-    if world.ndim != 3 or world.shape[-1] != 3 or mask.shape != world.shape[:2] or stamps.shape != world.shape[:1]:
-        raise ValueError(f"{path}: inconsistent shapes world {world.shape}, mask {mask.shape}, stamps {stamps.shape}")
+    if (
+        world.ndim != 3
+        or world.shape[-1] != 3
+        or mask.shape != world.shape[:2]
+        or stamps.shape != world.shape[:1]
+    ):
+        raise ValueError(
+            f"{path}: inconsistent shapes world {world.shape}, mask {mask.shape}, stamps {stamps.shape}"
+        )
     if len(stamps) < 2 or np.any(np.diff(stamps) <= 0):
         raise ValueError(f"{path}: need at least two frames with increasing stamps")
     if not math.isfinite(fps):
@@ -263,11 +325,16 @@ def load_ground_truth(path: str | Path) -> GroundTruth:
     return GroundTruth(stamps, world, mask, passes, fps)
 
 
-def join_ground_truth(truth: GroundTruth, stamps_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Ground truth at tick stamps: (indices of the ticks inside the ground truth's time range, world
+def join_ground_truth(
+    truth: GroundTruth, stamps_ns: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Ground truth at tick stamps: (indices of the ticks inside the ground truth's time range,
+    world
     (N, V, 3) interpolated in time within a pass, mask (N, V) of the nearest frame)."""
     half_frame = 0.5e9 / truth.fps
-    inside = (stamps_ns >= truth.stamps_ns[0] - half_frame) & (stamps_ns <= truth.stamps_ns[-1] + half_frame)
+    inside = (stamps_ns >= truth.stamps_ns[0] - half_frame) & (
+        stamps_ns <= truth.stamps_ns[-1] + half_frame
+    )
     ticks = np.nonzero(inside)[0]
     origin = truth.stamps_ns[0]  # offsets keep nanosecond precision in float64
     stamps = (stamps_ns[ticks] - origin).astype(np.float64)
@@ -277,7 +344,10 @@ def join_ground_truth(truth: GroundTruth, stamps_ns: np.ndarray) -> tuple[np.nda
     weight = np.clip((stamps - frames[lower]) / (frames[upper] - frames[lower]), 0.0, 1.0)
     across_passes = truth.passes[lower] != truth.passes[upper]
     weight = np.where(across_passes, np.round(weight), weight)  # no interpolation across a loop
-    world = truth.world[lower] * (1.0 - weight)[:, None, None] + truth.world[upper] * weight[:, None, None]
+    world = (
+        truth.world[lower] * (1.0 - weight)[:, None, None]
+        + truth.world[upper] * weight[:, None, None]
+    )
     nearest = np.where(weight < 0.5, lower, upper)
     return ticks, world, truth.mask[nearest]
 
@@ -294,15 +364,21 @@ def segments(stamps_ns: np.ndarray, gap_s: float) -> list[slice]:
 
 
 def heel_speeds(world: np.ndarray, stamps_ns: np.ndarray, heels: Sequence[int]) -> np.ndarray:
-    """Horizontal heel speeds ``(T-1, J)`` in cm/s from world joints ``(T, V, 3)`` at their stamps."""
+    """Horizontal heel speeds ``(T-1, J)`` in cm/s from world joints ``(T, V, 3)`` at their
+    stamps."""
     steps = np.linalg.norm(np.diff(world[:, list(heels), :2], axis=0), axis=-1)
     return 100.0 * steps / (np.diff(stamps_ns) / 1e9)[:, None]
 
 
-def footsteps_at_stamps(world: np.ndarray, stamps_ns: np.ndarray, heels: Sequence[int], gap_s: float,
-                        fps: float) -> dict[str, Any] | None:
+def footsteps_at_stamps(
+    world: np.ndarray, stamps_ns: np.ndarray, heels: Sequence[int], gap_s: float, fps: float
+) -> dict[str, Any] | None:
     """Footstep statistics over the gap-free segments (None when no heel ever stands still)."""
-    speeds = [heel_speeds(world[s], stamps_ns[s], heels) for s in segments(stamps_ns, gap_s) if s.stop - s.start > 1]
+    speeds = [
+        heel_speeds(world[s], stamps_ns[s], heels)
+        for s in segments(stamps_ns, gap_s)
+        if s.stop - s.start > 1
+    ]
     if not speeds:
         return None
     try:
@@ -314,7 +390,8 @@ def footsteps_at_stamps(world: np.ndarray, stamps_ns: np.ndarray, heels: Sequenc
 
 
 def tick_timing(stamps_ns: np.ndarray, nominal_fps: float) -> dict[str, Any]:
-    """Tick count, rate and gaps (intervals longer than ``GAP_FACTOR`` nominal periods) of header stamps."""
+    """Tick count, rate and gaps (intervals longer than ``GAP_FACTOR`` nominal periods) of header
+    stamps."""
     intervals = np.diff(stamps_ns) / 1e9
     limit = GAP_FACTOR / nominal_fps
     gaps = np.nonzero(intervals > limit)[0]
@@ -324,8 +401,10 @@ def tick_timing(stamps_ns: np.ndarray, nominal_fps: float) -> dict[str, Any]:
         "gap_limit_s": limit,
         "gaps": int(len(gaps)),
         "stamps_going_back": int((intervals <= 0).sum()),
-        "first_gaps": [{"at_s": float((stamps_ns[i] - stamps_ns[0]) / 1e9), "interval_s": float(intervals[i])}
-                       for i in gaps[:10]],
+        "first_gaps": [
+            {"at_s": float((stamps_ns[i] - stamps_ns[0]) / 1e9), "interval_s": float(intervals[i])}
+            for i in gaps[:10]
+        ],
     }
     if len(intervals):
         positive = intervals[intervals > 0]
@@ -338,25 +417,42 @@ def tick_timing(stamps_ns: np.ndarray, nominal_fps: float) -> dict[str, Any]:
 
 
 def latency_summary(track: CompletedTrack) -> dict[str, float] | None:
-    """Receive time minus header stamp of the completed poses, ms: with a live recorder and stamps from the
-    marker source's clock (same machine), the end-to-end latency from marker frame to recorded completion."""
+    """Receive time minus header stamp of the completed poses, ms: with a live recorder and stamps
+    from the
+    marker source's clock (same machine), the end-to-end latency from marker frame to recorded
+    completion."""
     if track.received_ns is None or not len(track.received_ns):
         return None
     latency = (track.received_ns - track.stamps_ns) / 1e6
-    return {"p50": float(np.percentile(latency, 50)), "p99": float(np.percentile(latency, 99)),
-            "max": float(latency.max())}
+    return {
+        "p50": float(np.percentile(latency, 50)),
+        "p99": float(np.percentile(latency, 99)),
+        "max": float(latency.max()),
+    }
 
 
-def _bones(world: np.ndarray, stamps_ns: np.ndarray, skeleton: Skeleton, reference: np.ndarray,
-           gap_s: float) -> dict[str, float]:
-    return bone_length_errors([world[s] for s in segments(stamps_ns, gap_s)], skeleton.bones, reference)
+def _bones(
+    world: np.ndarray,
+    stamps_ns: np.ndarray,
+    skeleton: Skeleton,
+    reference: np.ndarray,
+    gap_s: float,
+) -> dict[str, float]:
+    return bone_length_errors(
+        [world[s] for s in segments(stamps_ns, gap_s)], skeleton.bones, reference
+    )
 
 
 def baseline_errors(
-    world: np.ndarray, mask: np.ndarray, skeleton: Skeleton, fps: float, mean_pose: np.ndarray,
+    world: np.ndarray,
+    mask: np.ndarray,
+    skeleton: Skeleton,
+    fps: float,
+    mean_pose: np.ndarray,
     ridge: RidgeCompletion | None,
 ) -> dict[str, dict[str, float]]:
-    """Hold-last and (with ``ridge``) linear completion of the joined ground truth under the mask the
+    """Hold-last and (with ``ridge``) linear completion of the joined ground truth under the mask
+    the
     completer reported, through the same streaming completer; filled-joint error summaries (cm)."""
     fillers = {"hold_last": HoldLastFiller(mean_pose)}
     if ridge is not None:
@@ -366,15 +462,23 @@ def baseline_errors(
     for name, filler in fillers.items():
         run = stream_clip(StreamingCompleter(skeleton, fps, filler, config), world, mask)
         summary = error_summary(filled_joint_errors(run.completed, world, mask))
-        out[name] = {"filled_error_cm_mean": summary["mean_cm"], "filled_error_cm_p95": summary["p95_cm"],
-                     "filled_joints": int(summary["count"])}
+        out[name] = {
+            "filled_error_cm_mean": summary["mean_cm"],
+            "filled_error_cm_p95": summary["p95_cm"],
+            "filled_joints": int(summary["count"]),
+        }
     return out
 
 
-def future_scores(futures: FutureTrack, truth: GroundTruth, skeleton: Skeleton) -> dict[str, Any] | None:
-    """:class:`~graph_motion_glow_ros.core.future_eval.FutureScores` of recorded futures against the
-    ground truth interpolated at each tick's stamp, the one before (one model period) and the H future
-    offsets ``(h + 1) / fps``; ticks whose window leaves the ground truth or crosses a replay loop are
+def future_scores(
+    futures: FutureTrack, truth: GroundTruth, skeleton: Skeleton
+) -> dict[str, Any] | None:
+    """:class:`~graph_motion_glow_ros.core.future_eval.FutureScores` of recorded futures against
+    the
+    ground truth interpolated at each tick's stamp, the one before (one model period) and the H
+    future
+    offsets ``(h + 1) / fps``; ticks whose window leaves the ground truth or crosses a replay loop
+    are
     skipped. None when no tick can be scored."""
     period_ns = 1e9 / truth.fps
     horizon = futures.samples.shape[2]
@@ -383,7 +487,9 @@ def future_scores(futures: FutureTrack, truth: GroundTruth, skeleton: Skeleton) 
     contact = contact_height(truth.world, skeleton.heels)
     for stamp, samples in zip(futures.stamps_ns, futures.samples):
         ticks, world, _ = join_ground_truth(truth, stamp + offsets)
-        nearest = np.clip(np.searchsorted(truth.stamps_ns, stamp + offsets), 0, len(truth.stamps_ns) - 1)
+        nearest = np.clip(
+            np.searchsorted(truth.stamps_ns, stamp + offsets), 0, len(truth.stamps_ns) - 1
+        )
         if len(ticks) == len(offsets) and len(set(truth.passes[nearest].tolist())) == 1:
             scores.add(samples, world[2:], world[1], world[0], contact)
     return scores.summary() if scores.ticks else None
@@ -417,18 +523,24 @@ def evaluate_track(
         reference = reference_bone_lengths(truth.world, skeleton.bones)
         result["bone_length_reference"] = "median bone lengths of the ground truth"
     result["bone_lengths"] = _bones(track.joints, track.stamps_ns, skeleton, reference, gap_s)
-    result["footsteps"] = footsteps_at_stamps(track.joints, track.stamps_ns, skeleton.heels, gap_s, fps)
+    result["footsteps"] = footsteps_at_stamps(
+        track.joints, track.stamps_ns, skeleton.heels, gap_s, fps
+    )
     if truth is None:
         return result
     ticks, world, truth_mask = join_ground_truth(truth, track.stamps_ns)
     if not len(ticks):
-        raise ValueError("no tick stamp lies within the ground truth's time range: wrong file or clock?")
+        raise ValueError(
+            "no tick stamp lies within the ground truth's time range: wrong file or clock?"
+        )
     completed, stamps = track.joints[ticks], track.stamps_ns[ticks]
     observed = truth_mask if track.observed is None else track.observed[ticks]
     errors = error_summary(filled_joint_errors(completed, world, observed))
     comparison: dict[str, Any] = {
         "joined_ticks": int(len(ticks)),
-        "filled_set": "ground-truth mask" if track.observed is None else "joints the cloud flags as not observed",
+        "filled_set": "ground-truth mask"
+        if track.observed is None
+        else "joints the cloud flags as not observed",
         "mask_agreement": float((observed == truth_mask).mean()),
         "model": {
             "filled_error_cm_mean": errors["mean_cm"],
@@ -440,9 +552,13 @@ def evaluate_track(
         "ground_truth_footsteps": footsteps_at_stamps(world, stamps, skeleton.heels, gap_s, fps),
     }
     if track.uncertainty is not None:
-        comparison["calibration"] = calibration(completed, track.uncertainty[ticks], world, observed)
+        comparison["calibration"] = calibration(
+            completed, track.uncertainty[ticks], world, observed
+        )
     if mean_pose is not None:
-        comparison.update(baseline_errors(world, observed, skeleton, nominal_fps, mean_pose, ridge))
+        comparison.update(
+            baseline_errors(world, observed, skeleton, nominal_fps, mean_pose, ridge)
+        )
     if futures is not None:
         comparison["futures"] = future_scores(futures, truth, skeleton)
         comparison["futures_skipped_clouds"] = futures.skipped
@@ -451,14 +567,23 @@ def evaluate_track(
 
 
 def bag_baselines(
-    skeleton: Skeleton, baseline_data: PreparedData | None, data_label: Any, loaded: LoadedModel | None
+    skeleton: Skeleton,
+    baseline_data: PreparedData | None,
+    data_label: Any,
+    loaded: LoadedModel | None,
 ) -> tuple[np.ndarray | None, RidgeCompletion | None, str]:
-    """Mean pose, ridge and their source for the bag's baselines: ``baseline_data`` (ridge fitted on its
-    train split, alphas on its val split) wins over a ridge stored in the checkpoint ``loaded`` (payload
+    """Mean pose, ridge and their source for the bag's baselines: ``baseline_data`` (ridge fitted
+    on its
+    train split, alphas on its val split) wins over a ridge stored in the checkpoint ``loaded``
+    (payload
     key ``ridge``, RidgeCompletion.to_dict())."""
     if baseline_data is not None:
         ridge = fit_ridge(baseline_data)
-        return ridge.mean.reshape(skeleton.num_joints, 3), ridge, f"fitted on the train split of {data_label}"
+        return (
+            ridge.mean.reshape(skeleton.num_joints, 3),
+            ridge,
+            f"fitted on the train split of {data_label}",
+        )
     if loaded is not None:
         if "ridge" in loaded.payload:
             ridge = RidgeCompletion.from_dict(loaded.payload["ridge"])
@@ -471,9 +596,11 @@ def summary(result: dict[str, Any]) -> str:
     """A few lines of text: timing, bones, errors against the ground truth, futures."""
     timing, bones = result["timing"], result["bone_lengths"]
     lines = [
-        f"ticks {timing['ticks']} over {timing['duration_s']:.1f} s, rate {cell(timing.get('rate_hz'))} Hz, "
+        f"ticks {timing['ticks']} over {timing['duration_s']:.1f} s, "
+        f"rate {cell(timing.get('rate_hz'))} Hz, "
         f"gaps {timing['gaps']} (> {1e3 * timing['gap_limit_s']:.0f} ms)",
-        f"observed fraction {cell(result['observed_fraction'], 3)}; bone RMSE {bones['rmse_cm']:.2f} cm, "
+        f"observed fraction {cell(result['observed_fraction'], 3)}; "
+        f"bone RMSE {bones['rmse_cm']:.2f} cm, "
         f"σ {bones['sigma_cm']:.2f} cm",
     ]
     comparison = result.get("ground_truth")
@@ -481,16 +608,22 @@ def summary(result: dict[str, Any]) -> str:
         for name in ("model", "hold_last", "linear"):
             if name in comparison:
                 entry = comparison[name]
-                lines.append(f"{name}: filled-joint error {cell(entry['filled_error_cm_mean'])} cm mean, "
-                             f"{cell(entry['filled_error_cm_p95'])} cm p95 ({entry['filled_joints']} joints)")
+                lines.append(
+                    f"{name}: filled-joint error {cell(entry['filled_error_cm_mean'])} cm mean, "
+                    f"{cell(entry['filled_error_cm_p95'])} cm p95 "
+                    f"({entry['filled_joints']} joints)"
+                )
         futures = comparison.get("futures")
         if futures:
             world = futures["world"]
             lines.append(
                 f"futures ({futures['ticks']} ticks, world): min-of-K ADE/FDE 1 s "
-                f"{cell(world['samples']['ade_min_1s'])} / {cell(world['samples']['fde_min_1s'])} cm, zero velocity "
-                f"{cell(world['zero_velocity']['ade_1s'])} / {cell(world['zero_velocity']['fde_1s'])} cm, "
-                f"APD {cell(world['apd_cm'])} cm")
+                f"{cell(world['samples']['ade_min_1s'])} / "
+                f"{cell(world['samples']['fde_min_1s'])} cm, zero velocity "
+                f"{cell(world['zero_velocity']['ade_1s'])} / "
+                f"{cell(world['zero_velocity']['fde_1s'])} cm, "
+                f"APD {cell(world['apd_cm'])} cm"
+            )
     return "\n".join(lines)
 
 
@@ -498,10 +631,16 @@ def summary(result: dict[str, Any]) -> str:
 
 
 def plot_strip(
-    track: CompletedTrack, skeleton: Skeleton, path: str | Path, truth: GroundTruth | None = None, frames: int = 8
+    track: CompletedTrack,
+    skeleton: Skeleton,
+    path: str | Path,
+    truth: GroundTruth | None = None,
+    frames: int = 8,
 ) -> Path:
-    """Side view (forward vs up, each frame in its own facing frame) of ``frames`` ticks spread over the
-    bag, preferring ticks with filled joints: observed joints blue, filled orange, ground truth faint."""
+    """Side view (forward vs up, each frame in its own facing frame) of ``frames`` ticks spread
+    over the
+    bag, preferring ticks with filled joints: observed joints blue, filled orange, ground truth
+    faint."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -511,7 +650,9 @@ def plot_strip(
     candidates = np.arange(count)
     if track.observed is not None and (~track.observed).any(axis=1).any():
         candidates = np.nonzero((~track.observed).any(axis=1))[0]
-    chosen = candidates[np.round(np.linspace(0, len(candidates) - 1, min(frames, len(candidates)))).astype(int)]
+    chosen = candidates[
+        np.round(np.linspace(0, len(candidates) - 1, min(frames, len(candidates)))).astype(int)
+    ]
     root = estimate_root(track.joints, skeleton, 20.0, heading_time_constant_s=0.0)
     local = world_to_local(track.joints, root)
     truth_local = None
@@ -520,18 +661,46 @@ def plot_strip(
         truth_local = np.full_like(local, np.nan)
         truth_local[ticks] = world_to_local(world, root[ticks])
     top = float(np.nanmax(local[chosen][..., 2])) + 0.1
-    figure, axes = plt.subplots(1, len(chosen), figsize=(1.5 * len(chosen), 3.2), sharey=True, squeeze=False)
+    figure, axes = plt.subplots(
+        1, len(chosen), figsize=(1.5 * len(chosen), 3.2), sharey=True, squeeze=False
+    )
     for axis, tick in zip(axes[0], chosen):
-        observed = np.ones(skeleton.num_joints, bool) if track.observed is None else track.observed[tick]
+        observed = (
+            np.ones(skeleton.num_joints, bool) if track.observed is None else track.observed[tick]
+        )
         if truth_local is not None and np.isfinite(truth_local[tick]).all():
             for child, parent in skeleton.bones:
-                axis.plot(truth_local[tick, [child, parent], 0], truth_local[tick, [child, parent], 2],
-                          color="0.6", alpha=0.4, linewidth=3)
+                axis.plot(
+                    truth_local[tick, [child, parent], 0],
+                    truth_local[tick, [child, parent], 2],
+                    color="0.6",
+                    alpha=0.4,
+                    linewidth=3,
+                )
         for child, parent in skeleton.bones:
-            axis.plot(local[tick, [child, parent], 0], local[tick, [child, parent], 2], color="0.25", linewidth=1)
-        axis.scatter(local[tick, observed, 0], local[tick, observed, 2], s=12, color="tab:blue", label="observed")
-        axis.scatter(local[tick, ~observed, 0], local[tick, ~observed, 2], s=16, color="tab:orange", label="filled")
-        axis.set_title(f"t = {(track.stamps_ns[tick] - track.stamps_ns[0]) / 1e9:.2f} s", fontsize=8)
+            axis.plot(
+                local[tick, [child, parent], 0],
+                local[tick, [child, parent], 2],
+                color="0.25",
+                linewidth=1,
+            )
+        axis.scatter(
+            local[tick, observed, 0],
+            local[tick, observed, 2],
+            s=12,
+            color="tab:blue",
+            label="observed",
+        )
+        axis.scatter(
+            local[tick, ~observed, 0],
+            local[tick, ~observed, 2],
+            s=16,
+            color="tab:orange",
+            label="filled",
+        )
+        axis.set_title(
+            f"t = {(track.stamps_ns[tick] - track.stamps_ns[0]) / 1e9:.2f} s", fontsize=8
+        )
         axis.set_aspect("equal")
         axis.set_xlim(-0.6, 0.6)
         axis.set_ylim(-0.05, top)
@@ -539,7 +708,9 @@ def plot_strip(
         axis.tick_params(labelsize=6)
     axes[0][0].set_ylabel("up (m)", fontsize=7)
     axes[0][0].legend(fontsize=6, loc="lower left")
-    figure.suptitle("completed poses (side view): observed blue, filled orange, ground truth grey", fontsize=9)
+    figure.suptitle(
+        "completed poses (side view): observed blue, filled orange, ground truth grey", fontsize=9
+    )
     figure.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,6 +1,8 @@
-"""Completion baselines on root-local sequences ``(T, V, 3)`` with masks ``(T, V)`` (True = observed).
+"""Completion baselines on root-local sequences ``(T, V, 3)`` with masks ``(T, V)`` (True =
+observed).
 
-- :func:`hold_last_observed`: each missing joint keeps its last observed position (in the root frame);
+- :func:`hold_last_observed`: each missing joint keeps its last observed position (in the root
+frame);
 - :func:`constant_velocity`: each missing joint moves on with the velocity of its last two
   observations; :func:`constant_velocity_future` extrapolates a history the same way;
 - :class:`RidgeCompletion`: per-frame ridge regression of the missing joints from the observed
@@ -17,7 +19,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 DEFAULT_ALPHAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
-# Ridge strengths swept on validation streams (core.stream_eval.sweep_ridge_alphas): wide enough that
+# Ridge strengths swept on validation streams (core.stream_eval.sweep_ridge_alphas): wide enough
+# that
 # the optimum of every joint set, random ones included, lies inside.
 ALPHA_GRID = tuple(10.0**k for k in range(-6, 3))
 
@@ -34,7 +37,8 @@ def _coordinates(joints: np.ndarray) -> np.ndarray:
 
 
 def _gather(joints: np.ndarray, frames: np.ndarray) -> np.ndarray:
-    """``joints[frames[t, v], v]`` for every ``(t, v)`` (index -1 reads frame 0, to be masked out)."""
+    """``joints[frames[t, v], v]`` for every ``(t, v)`` (index -1 reads frame 0, to be masked
+    out)."""
     return np.take_along_axis(joints, np.maximum(frames, 0)[..., None], axis=0)
 
 
@@ -42,7 +46,9 @@ def _fill_unseen(out: np.ndarray, unseen: np.ndarray, mean_pose: np.ndarray | No
     if unseen.any():
         if mean_pose is None:
             joints = sorted(set(np.nonzero(unseen)[1].tolist()))
-            raise ValueError(f"joints {joints} are missing before their first observation: pass mean_pose (V, 3)")
+            raise ValueError(
+                f"joints {joints} are missing before their first observation: pass mean_pose (V, 3)"
+            )
         out = np.where(unseen[..., None], np.asarray(mean_pose, dtype=out.dtype)[None], out)
     return out
 
@@ -50,11 +56,15 @@ def _fill_unseen(out: np.ndarray, unseen: np.ndarray, mean_pose: np.ndarray | No
 def _check(joints: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     joints, mask = np.asarray(joints, dtype=np.float64), np.asarray(mask, dtype=bool)
     if joints.ndim != 3 or joints.shape[-1] != 3 or mask.shape != joints.shape[:2]:
-        raise ValueError(f"expected joints (T, V, 3) and mask (T, V), got {joints.shape} and {mask.shape}")
+        raise ValueError(
+            f"expected joints (T, V, 3) and mask (T, V), got {joints.shape} and {mask.shape}"
+        )
     return joints, mask
 
 
-def hold_last_observed(joints: np.ndarray, mask: np.ndarray, mean_pose: np.ndarray | None = None) -> np.ndarray:
+def hold_last_observed(
+    joints: np.ndarray, mask: np.ndarray, mean_pose: np.ndarray | None = None
+) -> np.ndarray:
     """Fill each missing joint with its last observed position; ``(T, V, 3)``."""
     joints, mask = _check(joints, mask)
     last = _last_observed_frame(mask)
@@ -62,17 +72,24 @@ def hold_last_observed(joints: np.ndarray, mask: np.ndarray, mean_pose: np.ndarr
     return _fill_unseen(out, last < 0, mean_pose)
 
 
-def constant_velocity(joints: np.ndarray, mask: np.ndarray, mean_pose: np.ndarray | None = None) -> np.ndarray:
+def constant_velocity(
+    joints: np.ndarray, mask: np.ndarray, mean_pose: np.ndarray | None = None
+) -> np.ndarray:
     """Fill each missing joint by extrapolating its last two observations (frames ``b < a``):
-    ``x(t) = x_a + (x_a - x_b) (t - a) / (a - b)``; a joint seen only once is held. ``(T, V, 3)``."""
+    ``x(t) = x_a + (x_a - x_b) (t - a) / (a - b)``; a joint seen only once is held. ``(T, V,
+    3)``."""
     joints, mask = _check(joints, mask)
     last = _last_observed_frame(mask)
-    before = np.vstack([np.full((1, mask.shape[1]), -1), last[:-1]])  # last observation strictly before t
+    before = np.vstack(
+        [np.full((1, mask.shape[1]), -1), last[:-1]]
+    )  # last observation strictly before t
     previous = np.where(last > 0, np.take_along_axis(before, np.maximum(last, 0), axis=0), -1)
     x_last, x_previous = _gather(joints, last), _gather(joints, previous)
     frames = np.arange(mask.shape[0])[:, None]
     steps = np.where(previous >= 0, (frames - last) / np.maximum(last - previous, 1), 0.0)
-    moved = x_last + np.where((previous >= 0)[..., None], x_last - x_previous, 0.0) * steps[..., None]
+    moved = (
+        x_last + np.where((previous >= 0)[..., None], x_last - x_previous, 0.0) * steps[..., None]
+    )
     out = np.where(mask[..., None], joints, moved)
     return _fill_unseen(out, last < 0, mean_pose)
 
@@ -89,7 +106,8 @@ def constant_velocity_future(history: np.ndarray, horizon: int) -> np.ndarray:
 
 
 class RidgeCompletion:
-    """Per-frame ridge regression of missing coordinates from the observed coordinates of the frame.
+    """Per-frame ridge regression of missing coordinates from the observed coordinates of the
+    frame.
 
     The model is the mean, scale and correlation matrix of the training coordinates (V·3 of them):
     for observed coordinates O and missing ones M, in standardised coordinates,
@@ -118,11 +136,15 @@ class RidgeCompletion:
                 f"RidgeCompletion: inconsistent statistics: mean {self.mean.shape}, scale {self.scale.shape}, "
                 f"correlation {self.correlation.shape}"
             )
-        self.missing_sets = {name: tuple(int(j) for j in joints) for name, joints in missing_sets.items()}
+        self.missing_sets = {
+            name: tuple(int(j) for j in joints) for name, joints in missing_sets.items()
+        }
         self.alphas = {name: float(a) for name, a in alphas.items()}
         self.default_alpha = float(default_alpha)
         self.sweep = dict(sweep) if sweep is not None else None  # how the alphas were chosen
-        self._alpha_by_set = {frozenset(self.missing_sets[name]): a for name, a in self.alphas.items()}
+        self._alpha_by_set = {
+            frozenset(self.missing_sets[name]): a for name, a in self.alphas.items()
+        }
         self._weights: dict[frozenset[int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     @property
@@ -147,21 +169,32 @@ class RidgeCompletion:
         validation_every: int = 5,
         block_frames: int = 50,
     ) -> "RidgeCompletion":
-        """Fit on training frames ``(N, V, 3)`` (root-local). A single ``alpha`` is used as given; a
+        """Fit on training frames ``(N, V, 3)`` (root-local). A single ``alpha`` is used as given;
+        a
         sequence of alphas is swept: the frames are cut into blocks of ``block_frames`` and every
         ``validation_every``-th block is held out (blocks, not single frames, so that neighbouring
         frames do not leak; interleaved, so that clips sorted by content are sampled evenly); each
-        named set takes the alpha with the lowest mean filled-joint error on the held-out blocks and
+        named set takes the alpha with the lowest mean filled-joint error on the held-out blocks
+        and
         ``default_alpha`` is the one with the lowest error averaged over the sets. The final model
         uses the statistics of all frames."""
         train_joints = np.asarray(train_joints, dtype=np.float64)
         if train_joints.ndim != 3 or train_joints.shape[-1] != 3:
-            raise ValueError(f"RidgeCompletion.fit: expected training frames (N, V, 3), got {train_joints.shape}")
+            raise ValueError(
+                f"RidgeCompletion.fit: expected training frames (N, V, 3), got {train_joints.shape}"
+            )
         frames = train_joints.reshape(len(train_joints), -1)
         grid = [float(alpha)] if np.isscalar(alpha) else [float(a) for a in alpha]  # type: ignore[arg-type, union-attr]
         if len(grid) == 1:
-            return cls(*cls._statistics(frames), missing_sets, {name: grid[0] for name in missing_sets}, grid[0])
-        held_out = (np.arange(len(frames)) // block_frames) % validation_every == validation_every - 1
+            return cls(
+                *cls._statistics(frames),
+                missing_sets,
+                {name: grid[0] for name in missing_sets},
+                grid[0],
+            )
+        held_out = (
+            np.arange(len(frames)) // block_frames
+        ) % validation_every == validation_every - 1
         if held_out.sum() < 1 or (~held_out).sum() < 2:
             raise ValueError(
                 f"RidgeCompletion.fit: {len(frames)} frames are too few for an alpha sweep "
@@ -181,12 +214,19 @@ class RidgeCompletion:
         default_alpha = grid[int(np.argmin(errors.mean(axis=0)))]
         return cls(*cls._statistics(frames), missing_sets, alphas, default_alpha)
 
-    def with_alphas(self, alphas: Mapping[str, float], default_alpha: float,
-                    missing_sets: Mapping[str, Sequence[int]] | None = None,
-                    sweep: Mapping[str, Any] | None = None) -> "RidgeCompletion":
-        """The same statistics with other ridge strengths (per named set, and for every other set)."""
+    def with_alphas(
+        self,
+        alphas: Mapping[str, float],
+        default_alpha: float,
+        missing_sets: Mapping[str, Sequence[int]] | None = None,
+        sweep: Mapping[str, Any] | None = None,
+    ) -> "RidgeCompletion":
+        """The same statistics with other ridge strengths (per named set, and for every other
+        set)."""
         sets = self.missing_sets if missing_sets is None else missing_sets
-        return RidgeCompletion(self.mean, self.scale, self.correlation, sets, alphas, default_alpha, sweep)
+        return RidgeCompletion(
+            self.mean, self.scale, self.correlation, sets, alphas, default_alpha, sweep
+        )
 
     def _weights_for(self, missing: frozenset[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Observed coordinate indices, missing coordinate indices and the weights between them."""
@@ -201,10 +241,13 @@ class RidgeCompletion:
         return self._weights[missing]
 
     def predict(self, joints: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Complete ``joints (T, V, 3)`` where ``mask (T, V)`` is False; observed joints pass through."""
+        """Complete ``joints (T, V, 3)`` where ``mask (T, V)`` is False; observed joints pass
+        through."""
         joints, mask = _check(joints, mask)
         if joints.shape[1] != self.num_joints:
-            raise ValueError(f"RidgeCompletion: fitted on {self.num_joints} joints, got {joints.shape[1]}")
+            raise ValueError(
+                f"RidgeCompletion: fitted on {self.num_joints} joints, got {joints.shape[1]}"
+            )
         out = np.where(mask[..., None], joints, 0.0).reshape(len(joints), -1)
         patterns, inverse = np.unique(mask, axis=0, return_inverse=True)
         for row, observed in enumerate(patterns):
@@ -232,8 +275,13 @@ class RidgeCompletion:
     def from_dict(cls, data: Mapping[str, Any]) -> "RidgeCompletion":
         try:
             return cls(
-                data["mean"], data["scale"], data["correlation"], data["missing_sets"], data["alphas"],
-                data["default_alpha"], data.get("sweep"),
+                data["mean"],
+                data["scale"],
+                data["correlation"],
+                data["missing_sets"],
+                data["alphas"],
+                data["default_alpha"],
+                data.get("sweep"),
             )
         except KeyError as exc:
             raise ValueError(f"RidgeCompletion.from_dict: missing key {exc}") from exc

@@ -8,8 +8,10 @@ axes: the pose without the path). Per horizon (0.5 s and 1 s):
 - ``ade_min`` / ``fde_min``: best of the K samples (each minimised independently), averaged over
   ticks; ``ade_mean`` / ``fde_mean``: the average sample; ``ade_traj`` / ``fde_traj``: the mean
   trajectory (the node's ``~/future/mean``);
-- ``zero_velocity`` (the true current pose held) and ``constant_velocity`` (every joint continues its
-  true last step) baselines at the same ticks; ``apd_cm``: average pairwise distance of the samples.
+- ``zero_velocity`` (the true current pose held) and ``constant_velocity`` (every joint continues
+its
+  true last step) baselines at the same ticks; ``apd_cm``: average pairwise distance of the
+  samples.
 
 Feet: the heels' horizontal speed (cm/s) while in contact (heel below the clip's contact height) —
 foot skating — and the paper's footstep statistics of every sampled future, beside the ground
@@ -26,27 +28,34 @@ import numpy as np
 from graph_motion_glow_ros.core.metrics import CM_PER_METRE, footstep_statistics, horizontal_speeds
 
 HORIZONS_S = (0.5, 1.0)
-CONTACT_MARGIN_M = 0.025  # a heel within this of its clip's low height (5th percentile) is in contact
+CONTACT_MARGIN_M = (
+    0.025  # a heel within this of its clip's low height (5th percentile) is in contact
+)
 COORDINATES = ("world", "root_relative")
 
 
 def contact_height(world: np.ndarray, heels: Sequence[int]) -> float:
-    """Contact height (m) of a clip's heels: their 5th-percentile height plus ``CONTACT_MARGIN_M``."""
+    """Contact height (m) of a clip's heels: their 5th-percentile height plus
+    ``CONTACT_MARGIN_M``."""
     return float(np.percentile(world[:, list(heels), 2], 5) + CONTACT_MARGIN_M)
 
 
 def _root_relative(joints: np.ndarray, hips: int) -> np.ndarray:
-    return joints - joints[..., hips: hips + 1, :]
+    return joints - joints[..., hips : hips + 1, :]
 
 
-def _displacement_errors(prediction: np.ndarray, truth: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """ADE and FDE (cm) over the first ``steps`` frames of predictions (..., H, V, 3) against (H, V, 3)."""
+def _displacement_errors(
+    prediction: np.ndarray, truth: np.ndarray, steps: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """ADE and FDE (cm) over the first ``steps`` frames of predictions (..., H, V, 3) against (H,
+    V, 3)."""
     errors = CM_PER_METRE * np.linalg.norm(prediction[..., :steps, :, :] - truth[:steps], axis=-1)
     return errors.mean(axis=(-1, -2)), errors[..., steps - 1, :].mean(axis=-1)
 
 
 def average_pairwise_distance(samples: np.ndarray) -> float:
-    """APD (cm): mean per-joint distance between two different samples of (K, H, V, 3), over pairs."""
+    """APD (cm): mean per-joint distance between two different samples of (K, H, V, 3), over
+    pairs."""
     count = len(samples)
     if count < 2:
         return math.nan
@@ -54,17 +63,25 @@ def average_pairwise_distance(samples: np.ndarray) -> float:
     return float(CM_PER_METRE * np.linalg.norm(samples[first] - samples[second], axis=-1).mean())
 
 
-def baseline_futures(current: np.ndarray, previous: np.ndarray, horizon: int) -> dict[str, np.ndarray]:
-    """Zero-velocity and constant-velocity futures (H, V, 3) from the true current and previous pose."""
+def baseline_futures(
+    current: np.ndarray, previous: np.ndarray, horizon: int
+) -> dict[str, np.ndarray]:
+    """Zero-velocity and constant-velocity futures (H, V, 3) from the true current and previous
+    pose."""
     steps = np.arange(1, horizon + 1, dtype=np.float64)[:, None, None]
-    return {"zero_velocity": np.broadcast_to(current, (horizon, *current.shape)),
-            "constant_velocity": current + steps * (current - previous)}
+    return {
+        "zero_velocity": np.broadcast_to(current, (horizon, *current.shape)),
+        "constant_velocity": current + steps * (current - previous),
+    }
 
 
 class FutureScores:
-    """Accumulates the future scores of many ticks; :meth:`summary` pools them (means over ticks)."""
+    """Accumulates the future scores of many ticks; :meth:`summary` pools them (means over
+    ticks)."""
 
-    def __init__(self, fps: float, hips: int, heels: Sequence[int], horizons_s: Sequence[float] = HORIZONS_S) -> None:
+    def __init__(
+        self, fps: float, hips: int, heels: Sequence[int], horizons_s: Sequence[float] = HORIZONS_S
+    ) -> None:
         self.fps = fps
         self.hips = hips
         self.heels = list(heels)
@@ -77,14 +94,26 @@ class FutureScores:
     def _add(self, key: str, value: float) -> None:
         self._values.setdefault(key, []).append(float(value))
 
-    def add(self, samples: np.ndarray, truth: np.ndarray, current: np.ndarray, previous: np.ndarray,
-            contact_m: float) -> None:
-        """samples (K, H, V, 3), truth (H, V, 3) of the next H frames, current / previous (V, 3) true
-        poses of this tick and the one before, ``contact_m`` the clip's contact height; world metres."""
+    def add(
+        self,
+        samples: np.ndarray,
+        truth: np.ndarray,
+        current: np.ndarray,
+        previous: np.ndarray,
+        contact_m: float,
+    ) -> None:
+        """samples (K, H, V, 3), truth (H, V, 3) of the next H frames, current / previous (V, 3)
+        true
+        poses of this tick and the one before, ``contact_m`` the clip's contact height; world
+        metres."""
         horizon = truth.shape[0]
         baselines = baseline_futures(current, previous, horizon)
         for coordinates in COORDINATES:
-            convert = (lambda x: x) if coordinates == "world" else (lambda x: _root_relative(x, self.hips))
+            convert = (
+                (lambda x: x)
+                if coordinates == "world"
+                else (lambda x: _root_relative(x, self.hips))
+            )
             sampled, target = convert(samples), convert(truth)
             self._add(f"{coordinates}/apd_cm", average_pairwise_distance(sampled))
             for seconds in self.horizons_s:
@@ -105,15 +134,21 @@ class FutureScores:
             for future in futures:
                 heels = future[:, self.heels]
                 self._feet[who].append(horizontal_speeds(heels, self.fps))
-                self._contact[who].append((heels[1:, :, 2] < contact_m) & (heels[:-1, :, 2] < contact_m))
+                self._contact[who].append(
+                    (heels[1:, :, 2] < contact_m) & (heels[:-1, :, 2] < contact_m)
+                )
         self.ticks += 1
 
     def _feet_summary(self, who: str) -> dict[str, Any]:
         speeds, contact = self._feet[who], self._contact[who]
-        in_contact = np.concatenate([s[c] for s, c in zip(speeds, contact)]) if speeds else np.zeros(0)
+        in_contact = (
+            np.concatenate([s[c] for s, c in zip(speeds, contact)]) if speeds else np.zeros(0)
+        )
         result: dict[str, Any] = {
             "skating_cm_s": float(in_contact.mean()) if in_contact.size else math.nan,
-            "contact_fraction": float(np.mean([c.mean() for c in contact])) if contact else math.nan,
+            "contact_fraction": float(np.mean([c.mean() for c in contact]))
+            if contact
+            else math.nan,
         }
         try:
             stats = footstep_statistics(speeds, self.fps)
@@ -124,7 +159,8 @@ class FutureScores:
         return result
 
     def summary(self) -> dict[str, Any]:
-        """Nested means: ``{coordinates: {"samples" | "zero_velocity" | "constant_velocity": {stat: cm},
+        """Nested means: ``{coordinates: {"samples" | "zero_velocity" | "constant_velocity": {stat:
+        cm},
         "apd_cm": cm}, "feet": {"samples" | "ground_truth": {...}}, "ticks": n}``."""
         result: dict[str, Any] = {"ticks": self.ticks}
         for key, values in self._values.items():

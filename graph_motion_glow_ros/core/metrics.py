@@ -39,8 +39,11 @@ def bone_lengths(joints: np.ndarray, bones: Sequence[tuple[int, int]]) -> np.nda
     return np.linalg.norm(joints[..., child, :] - joints[..., parent, :], axis=-1)
 
 
-def reference_bone_lengths(sequences: ArrayOrSequences, bones: Sequence[tuple[int, int]]) -> np.ndarray:
-    """Reference length ``(n_bones,)`` of each bone: the median over all frames of all sequences."""
+def reference_bone_lengths(
+    sequences: ArrayOrSequences, bones: Sequence[tuple[int, int]]
+) -> np.ndarray:
+    """Reference length ``(n_bones,)`` of each bone: the median over all frames of all
+    sequences."""
     lengths = np.concatenate([bone_lengths(s, bones) for s in _sequences(sequences, 3)])
     return np.median(lengths, axis=0)
 
@@ -59,8 +62,9 @@ def bone_length_errors(
     ``sigma_cm`` = std over time of each bone's length, averaged over bones and sequences.
     """
     lengths = [bone_lengths(s, bones) * scale_to_cm for s in _sequences(joints, 3)]
-    references_cm = np.broadcast_to(np.asarray(reference, dtype=np.float64) * scale_to_cm,
-                                    (len(lengths), len(bones)))
+    references_cm = np.broadcast_to(
+        np.asarray(reference, dtype=np.float64) * scale_to_cm, (len(lengths), len(bones))
+    )
     squared = np.concatenate([((l - r) ** 2).ravel() for l, r in zip(lengths, references_cm)])
     sigma = np.mean([l.std(axis=0).mean() for l in lengths])
     return {"rmse_cm": float(np.sqrt(squared.mean())), "sigma_cm": float(sigma)}
@@ -70,7 +74,9 @@ def bone_length_errors(
 # Footsteps
 
 
-def horizontal_speeds(positions: np.ndarray, fps: float, scale_to_cm: float = CM_PER_METRE) -> np.ndarray:
+def horizontal_speeds(
+    positions: np.ndarray, fps: float, scale_to_cm: float = CM_PER_METRE
+) -> np.ndarray:
     """Horizontal speeds ``(T-1, J)`` in cm/s of world points ``(T, J, 3)`` (z up):
     ``v(t) = fps * |(x, y)(t+1) - (x, y)(t)|``."""
     step = np.diff(np.asarray(positions, dtype=np.float64)[..., :2], axis=0)
@@ -89,8 +95,11 @@ def contact_run_lengths(speeds: np.ndarray, tolerance: float) -> np.ndarray:
     return stops[1] - starts[1]
 
 
-def footstep_curve(speeds: ArrayOrSequences, tolerances: np.ndarray = DEFAULT_TOLERANCES_CM_S) -> np.ndarray:
-    """Footstep count ``(K,)`` at each tolerance: runs of ``speed < v_tol`` summed over the heels of a
+def footstep_curve(
+    speeds: ArrayOrSequences, tolerances: np.ndarray = DEFAULT_TOLERANCES_CM_S
+) -> np.ndarray:
+    """Footstep count ``(K,)`` at each tolerance: runs of ``speed < v_tol`` summed over the heels
+    of a
     sequence, averaged over sequences. ``speeds``: ``(N, J)`` cm/s per sequence."""
     tolerances = np.asarray(tolerances, dtype=np.float64)
     counts = np.zeros(len(tolerances))
@@ -120,7 +129,9 @@ def footstep_statistics(
         raise ValueError("footstep_statistics: no heel is below any tolerance of the grid")
     index95 = int(np.argmax(counts >= 0.95 * counts.max()))
     v_tol95 = float(tolerances[index95])
-    durations = np.concatenate([contact_run_lengths(s, v_tol95) for s in _sequences(speeds, 2)]) / fps
+    durations = (
+        np.concatenate([contact_run_lengths(s, v_tol95) for s in _sequences(speeds, 2)]) / fps
+    )
     return {
         "f_est": float(counts.max()),
         "v_tol95": v_tol95,
@@ -135,22 +146,34 @@ def footstep_statistics(
 
 
 def filled_joint_errors(
-    pred: np.ndarray, truth: np.ndarray, observed_mask: np.ndarray, scale_to_cm: float = CM_PER_METRE
+    pred: np.ndarray,
+    truth: np.ndarray,
+    observed_mask: np.ndarray,
+    scale_to_cm: float = CM_PER_METRE,
 ) -> np.ndarray:
     """Euclidean errors (cm) of the filled joints, i.e. where ``observed_mask (..., V)`` is False,
-    of ``pred`` against ``truth`` (both ``(..., V, 3)``); a flat array, one value per filled joint."""
+    of ``pred`` against ``truth`` (both ``(..., V, 3)``); a flat array, one value per filled
+    joint."""
     missing = ~np.asarray(observed_mask, dtype=bool)
-    return scale_to_cm * np.linalg.norm(np.asarray(pred)[missing] - np.asarray(truth)[missing], axis=-1)
+    return scale_to_cm * np.linalg.norm(
+        np.asarray(pred)[missing] - np.asarray(truth)[missing], axis=-1
+    )
 
 
 def observed_passthrough_error(
-    pred: np.ndarray, truth: np.ndarray, observed_mask: np.ndarray, scale_to_cm: float = CM_PER_METRE
+    pred: np.ndarray,
+    truth: np.ndarray,
+    observed_mask: np.ndarray,
+    scale_to_cm: float = CM_PER_METRE,
 ) -> float:
     """Largest error (cm) at observed joints: 0 when observations are passed through unchanged."""
     observed = np.asarray(observed_mask, dtype=bool)
     if not observed.any():
         return 0.0
-    return float(scale_to_cm * np.linalg.norm(np.asarray(pred)[observed] - np.asarray(truth)[observed], axis=-1).max())
+    return float(
+        scale_to_cm
+        * np.linalg.norm(np.asarray(pred)[observed] - np.asarray(truth)[observed], axis=-1).max()
+    )
 
 
 def error_summary(errors_cm: np.ndarray) -> dict[str, float]:
@@ -158,7 +181,11 @@ def error_summary(errors_cm: np.ndarray) -> dict[str, float]:
     errors_cm = np.asarray(errors_cm, dtype=np.float64).ravel()
     if errors_cm.size == 0:
         return {"mean_cm": math.nan, "p95_cm": math.nan, "count": 0}
-    return {"mean_cm": float(errors_cm.mean()), "p95_cm": float(np.percentile(errors_cm, 95)), "count": errors_cm.size}
+    return {
+        "mean_cm": float(errors_cm.mean()),
+        "p95_cm": float(np.percentile(errors_cm, 95)),
+        "count": errors_cm.size,
+    }
 
 
 def min_of_k_ade_fde(
@@ -167,14 +194,17 @@ def min_of_k_ade_fde(
     """Best-of-K average and final displacement errors (cm) of future samples ``(K, H, V, 3)``
     against ``truth (H, V, 3)``: ADE_k = mean per-joint error over all H steps, FDE_k = mean
     per-joint error at the last step; each minimised over the K samples independently."""
-    errors = scale_to_cm * np.linalg.norm(np.asarray(samples) - np.asarray(truth)[None], axis=-1)  # (K, H, V)
+    errors = scale_to_cm * np.linalg.norm(
+        np.asarray(samples) - np.asarray(truth)[None], axis=-1
+    )  # (K, H, V)
     return float(errors.mean(axis=(1, 2)).min()), float(errors[:, -1].mean(axis=1).min())
 
 
 def calibration(
     pred_mean: np.ndarray, pred_std: np.ndarray, truth: np.ndarray, observed_mask: np.ndarray
 ) -> dict[str, float]:
-    """Coverage of a per-joint isotropic uncertainty at the filled joints (``observed_mask`` False).
+    """Coverage of a per-joint isotropic uncertainty at the filled joints (``observed_mask``
+    False).
 
     ``pred_mean``, ``truth``: ``(T, V, 3)``; ``pred_std``: ``(T, V)``, one σ per joint and axis.
     ``within_ks`` = fraction of the filled joints' axis errors with ``|error| <= k σ``; for a
@@ -191,12 +221,16 @@ def calibration(
 
 
 def calibration_scale(
-    pred_mean: np.ndarray, pred_std: np.ndarray, truth: np.ndarray, observed_mask: np.ndarray,
+    pred_mean: np.ndarray,
+    pred_std: np.ndarray,
+    truth: np.ndarray,
+    observed_mask: np.ndarray,
     grid: np.ndarray = np.round(np.arange(0.5, 3.0001, 0.05), 2),
 ) -> dict[str, float]:
     """The factor c of ``grid`` for which ``c * pred_std`` is best calibrated at the filled joints.
 
-    Shapes as in :func:`calibration`. Best = the smallest largest deviation of the 1σ and 2σ coverage
+    Shapes as in :func:`calibration`. Best = the smallest largest deviation of the 1σ and 2σ
+    coverage
     from the nominal 0.683 / 0.954, each relative to its half tolerance band (0.08 and 0.04: the
     target bands 60-76 % and 90-98 %). Returns the factor and the coverages at it.
     """
@@ -207,7 +241,12 @@ def calibration_scale(
         return {"factor": math.nan, "within_1sigma": math.nan, "within_2sigma": math.nan}
     nominal = [math.erf(k / math.sqrt(2.0)) for k in (1, 2)]
     coverage = np.array([[(error <= k * c * sigma).mean() for k in (1, 2)] for c in grid])
-    deviation = np.maximum(np.abs(coverage[:, 0] - nominal[0]) / 0.08, np.abs(coverage[:, 1] - nominal[1]) / 0.04)
+    deviation = np.maximum(
+        np.abs(coverage[:, 0] - nominal[0]) / 0.08, np.abs(coverage[:, 1] - nominal[1]) / 0.04
+    )
     best = int(np.argmin(deviation))
-    return {"factor": float(grid[best]), "within_1sigma": float(coverage[best, 0]),
-            "within_2sigma": float(coverage[best, 1])}
+    return {
+        "factor": float(grid[best]),
+        "within_1sigma": float(coverage[best, 0]),
+        "within_2sigma": float(coverage[best, 1]),
+    }

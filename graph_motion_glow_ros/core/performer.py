@@ -3,7 +3,8 @@
 The training data has one skeleton. To score what a user with another body gets, ``evaluate
 stream`` replays each clip as a *performer*: every position of the clip (root-local joints and the
 root path) scaled by ``scale``, and optionally every segment's length multiplied by its own factor
-in ``1 ± jitter`` (:func:`~graph_motion_glow_ros.core.body.random_body_factors`, the same factor for
+in ``1 ± jitter`` (:func:`~graph_motion_glow_ros.core.body.random_body_factors`, the same factor
+for
 a left segment and its mirror image, drawn per clip from a seed). The controls' linear velocities
 scale with the root path; yaw rates do not change. The root path follows the uniform scale only
 (a jittered leg does not change the stride). Bone lengths are scored against the performer's own
@@ -45,7 +46,9 @@ class Performer:
             return np.full(skeleton.num_joints, self.scale)
         state = np.random.SeedSequence([seed, clip_index]).generate_state(1)[0]
         generator = torch.Generator().manual_seed(int(state))
-        _, factors = random_body_factors((), skeleton, (self.scale, self.scale), self.jitter, generator)
+        _, factors = random_body_factors(
+            (), skeleton, (self.scale, self.scale), self.jitter, generator
+        )
         return factors.double().numpy()
 
 
@@ -58,7 +61,8 @@ def performers(scales: Sequence[float], jitter: float = 0.0) -> list[Performer]:
 
 
 def perform(clip: Clip, performer: Performer, factors: np.ndarray, skeleton: Skeleton) -> Clip:
-    """``clip`` played by ``performer`` with bone ``factors`` (V,) from :meth:`Performer.bone_factors`.
+    """``clip`` played by ``performer`` with bone ``factors`` (V,) from
+    :meth:`Performer.bone_factors`.
 
     The canonical performer returns the clip itself (bit-identical figures).
     """
@@ -73,10 +77,17 @@ def perform(clip: Clip, performer: Performer, factors: np.ndarray, skeleton: Ske
     root[:, :2] *= performer.scale
     controls = clip.controls.astype(np.float64).copy()
     controls[:, :2] *= performer.scale
-    return replace(clip, joints=joints.astype(np.float32), controls=controls.astype(np.float32), root=root)
+    return replace(
+        clip, joints=joints.astype(np.float32), controls=controls.astype(np.float32), root=root
+    )
 
 
-def performer_bone_reference(reference: np.ndarray, factors: np.ndarray, skeleton: Skeleton) -> np.ndarray:
-    """(n_bones,) the performer's bone lengths: ``reference`` (n_bones, in ``skeleton.bones`` order)
+def performer_bone_reference(
+    reference: np.ndarray, factors: np.ndarray, skeleton: Skeleton
+) -> np.ndarray:
+    """(n_bones,) the performer's bone lengths: ``reference`` (n_bones, in ``skeleton.bones``
+    order)
     times the factor of each bone's child joint."""
-    return np.asarray(reference, dtype=np.float64) * factors[[child for child, _ in skeleton.bones]]
+    return (
+        np.asarray(reference, dtype=np.float64) * factors[[child for child, _ in skeleton.bones]]
+    )

@@ -54,7 +54,9 @@ class HoldLastFiller:
         return np.where(mask[:, None], observed, self._previous(history)), np.zeros(len(mask))
 
     def futures(self, history, control, count, horizon):  # noqa: ANN001
-        return np.broadcast_to(self._previous(history), (count, horizon, *self.mean_pose.shape)).copy()
+        return np.broadcast_to(
+            self._previous(history), (count, horizon, *self.mean_pose.shape)
+        ).copy()
 
 
 class ConstantVelocityFiller(HoldLastFiller):
@@ -76,7 +78,8 @@ class ConstantVelocityFiller(HoldLastFiller):
 
 
 class LinearFiller(HoldLastFiller):
-    """Per-frame ridge regression of the missing joints from the observed joints of the same frame."""
+    """Per-frame ridge regression of the missing joints from the observed joints of the same
+    frame."""
 
     def __init__(self, ridge: RidgeCompletion, mean_pose: np.ndarray) -> None:
         super().__init__(mean_pose)
@@ -108,7 +111,8 @@ def stream_clip(
     controls: np.ndarray | None = None,
     futures_every: int = 0,
 ) -> StreamRun:
-    """Tick through a clip. world (T, V, 3) ground truth, mask (T, V) observed; futures every n-th tick (0 = never)."""
+    """Tick through a clip. world (T, V, 3) ground truth, mask (T, V) observed; futures every n-th
+    tick (0 = never)."""
     completer.reset()
     count, horizon = completer.config.num_futures, completer.config.horizon
     frames, num_joints = world.shape[:2]
@@ -119,50 +123,84 @@ def stream_clip(
     for t in range(frames):
         observation = np.where(mask[t][:, None], world[t], np.nan)
         want = futures_every > 0 and t % futures_every == 0
-        result = completer.tick(observation, mask[t], None if controls is None else controls[t],
-                                num_futures=count if want else 0)
-        completed[t], uncertainty[t], timing[t] = result.completed, result.uncertainty, result.inference_ms
+        result = completer.tick(
+            observation,
+            mask[t],
+            None if controls is None else controls[t],
+            num_futures=count if want else 0,
+        )
+        completed[t], uncertainty[t], timing[t] = (
+            result.completed,
+            result.uncertainty,
+            result.inference_ms,
+        )
         if want:
             futures[t] = result.futures
     return StreamRun(completed, uncertainty, futures, timing)
 
 
 def first_frames(clip: Clip, frames: int) -> Clip:
-    """The first ``frames`` frames of a clip (all of it when ``frames`` is 0 or more than it has)."""
+    """The first ``frames`` frames of a clip (all of it when ``frames`` is 0 or more than it
+    has)."""
     if not frames or frames >= clip.num_frames:
         return clip
-    return replace(clip, joints=clip.joints[:frames], controls=clip.controls[:frames], root=clip.root[:frames])
+    return replace(
+        clip, joints=clip.joints[:frames], controls=clip.controls[:frames], root=clip.root[:frames]
+    )
 
 
-def scenario_masks(scenario: str, index: int, clips: Sequence[Clip], skeleton: Skeleton, seed: int) -> list[np.ndarray]:
+def scenario_masks(
+    scenario: str, index: int, clips: Sequence[Clip], skeleton: Skeleton, seed: int
+) -> list[np.ndarray]:
     """The (T, V) mask of every clip under scenario number ``index``, drawn from
     ``numpy.random.default_rng([seed, index, clip index])``."""
-    return [scenario_mask(scenario, c.num_frames, c.fps, skeleton, np.random.default_rng([seed, index, i]))
-            for i, c in enumerate(clips)]
+    return [
+        scenario_mask(
+            scenario, c.num_frames, c.fps, skeleton, np.random.default_rng([seed, index, i])
+        )
+        for i, c in enumerate(clips)
+    ]
 
 
 def pooled_metrics(
-    runs: Sequence[StreamRun], worlds: Sequence[np.ndarray], masks: Sequence[np.ndarray],
-    bones: list[tuple[int, int]], reference: np.ndarray, warmup: int = 10,
+    runs: Sequence[StreamRun],
+    worlds: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    bones: list[tuple[int, int]],
+    reference: np.ndarray,
+    warmup: int = 10,
 ) -> dict[str, float]:
-    """Several clips' scores, pooled: filled-joint errors (cm) and bone-length RMSE of the completed
+    """Several clips' scores, pooled: filled-joint errors (cm) and bone-length RMSE of the
+    completed
     poses against ``reference`` ((n_bones,) or one row per clip) over all frames after ``warmup``,
-    min-of-K ADE/FDE at the full horizon (world, cm) over all future ticks, and the largest error at
+    min-of-K ADE/FDE at the full horizon (world, cm) over all future ticks, and the largest error
+    at
     observed joints (0 when observations pass through unchanged)."""
     keep = slice(warmup, None)
-    errors = np.concatenate([filled_joint_errors(r.completed[keep], w[keep], m[keep])
-                             for r, w, m in zip(runs, worlds, masks)])
+    errors = np.concatenate(
+        [
+            filled_joint_errors(r.completed[keep], w[keep], m[keep])
+            for r, w, m in zip(runs, worlds, masks)
+        ]
+    )
     summary = error_summary(errors)
     result: dict[str, float] = {
         "filled_error_cm_mean": summary["mean_cm"],
         "filled_error_cm_p95": summary["p95_cm"],
         "filled_joints": int(summary["count"]),
-        "bone_rmse_cm": bone_length_errors([r.completed[keep] for r in runs], bones, reference)["rmse_cm"],
-        "passthrough_cm_max": max(observed_passthrough_error(r.completed[keep], w[keep], m[keep])
-                                  for r, w, m in zip(runs, worlds, masks)),
+        "bone_rmse_cm": bone_length_errors([r.completed[keep] for r in runs], bones, reference)[
+            "rmse_cm"
+        ],
+        "passthrough_cm_max": max(
+            observed_passthrough_error(r.completed[keep], w[keep], m[keep])
+            for r, w, m in zip(runs, worlds, masks)
+        ),
     }
-    pairs = [min_of_k_ade_fde(run.futures[t], world[t + 1: t + 1 + run.futures.shape[2]])
-             for run, world in zip(runs, worlds) for t in future_ticks(run, len(world), warmup)]
+    pairs = [
+        min_of_k_ade_fde(run.futures[t], world[t + 1 : t + 1 + run.futures.shape[2]])
+        for run, world in zip(runs, worlds)
+        for t in future_ticks(run, len(world), warmup)
+    ]
     if pairs:
         result["ade_cm"] = float(np.mean([p[0] for p in pairs]))
         result["fde_cm"] = float(np.mean([p[1] for p in pairs]))
@@ -175,11 +213,16 @@ def future_ticks(run: StreamRun, frames: int, warmup: int) -> list[int]:
     if run.futures.ndim != 5 or not run.futures.shape[1]:
         return []
     horizon = run.futures.shape[2]
-    return [t for t in range(max(warmup, 1), frames - horizon) if np.isfinite(run.futures[t]).all()]
+    return [
+        t for t in range(max(warmup, 1), frames - horizon) if np.isfinite(run.futures[t]).all()
+    ]
 
 
 def add_future_ticks(
-    scores: Sequence[FutureScores], runs: Sequence[StreamRun], worlds: Sequence[np.ndarray], skeleton: Skeleton,
+    scores: Sequence[FutureScores],
+    runs: Sequence[StreamRun],
+    worlds: Sequence[np.ndarray],
+    skeleton: Skeleton,
     warmup: int = 10,
 ) -> None:
     """Add every future tick of several clips to each of ``scores``
@@ -189,19 +232,30 @@ def add_future_ticks(
         for t in future_ticks(run, len(world), warmup):
             horizon = run.futures.shape[2]
             for accumulator in scores:
-                accumulator.add(run.futures[t], world[t + 1: t + 1 + horizon], world[t], world[t - 1], contact)
+                accumulator.add(
+                    run.futures[t], world[t + 1 : t + 1 + horizon], world[t], world[t - 1], contact
+                )
 
 
 def pooled_calibration(
-    runs: Sequence[StreamRun], worlds: Sequence[np.ndarray], masks: Sequence[np.ndarray], warmup: int = 10,
+    runs: Sequence[StreamRun],
+    worlds: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    warmup: int = 10,
     fit_scale: bool = False,
 ) -> dict[str, Any]:
     """:func:`~graph_motion_glow_ros.core.metrics.calibration` of the published uncertainty at the
-    filled joints of several clips (frames after ``warmup``); with ``fit_scale`` also the factor on the
-    uncertainty that calibrates it best (:func:`~graph_motion_glow_ros.core.metrics.calibration_scale`)."""
+    filled joints of several clips (frames after ``warmup``); with ``fit_scale`` also the factor on
+    the
+    uncertainty that calibrates it best
+    (:func:`~graph_motion_glow_ros.core.metrics.calibration_scale`)."""
     keep = slice(warmup, None)
-    arrays = (np.concatenate([r.completed[keep] for r in runs]), np.concatenate([r.uncertainty[keep] for r in runs]),
-              np.concatenate([w[keep] for w in worlds]), np.concatenate([m[keep] for m in masks]))
+    arrays = (
+        np.concatenate([r.completed[keep] for r in runs]),
+        np.concatenate([r.uncertainty[keep] for r in runs]),
+        np.concatenate([w[keep] for w in worlds]),
+        np.concatenate([m[keep] for m in masks]),
+    )
     result: dict[str, Any] = calibration(*arrays)
     if fit_scale:
         result["best_scale"] = calibration_scale(*arrays)
@@ -224,12 +278,15 @@ def evaluate_streams(
 ) -> dict[str, Any]:
     """The live protocol offline: every clip under every occlusion scenario through every method.
 
-    Masks come from :func:`scenario_masks` and are shared by all methods. Clip controls are passed as
-    the ``cmd_vel`` of every tick when ``use_controls``; the methods named in ``futures_without_cmd_vel``
+    Masks come from :func:`scenario_masks` and are shared by all methods. Clip controls are passed
+    as
+    the ``cmd_vel`` of every tick when ``use_controls``; the methods named in
+    ``futures_without_cmd_vel``
     are streamed once more without it, for their futures' scores (``"<name>/no_cmd_vel"``). Bone
     lengths are scored against ``references`` ((n_bones,) or one row per clip; default: the median
     bone lengths of the clips' ground truth). Returns ``{"scenarios": {scenario: {method:
-    pooled_metrics}}, "futures": {scenario | "all": {method: FutureScores.summary}}, "calibration": {method:
+    pooled_metrics}}, "futures": {scenario | "all": {method: FutureScores.summary}}, "calibration":
+    {method:
     {scenario: ..., "all": ...}}}`` with calibration for the methods named in ``calibrate``.
     """
     worlds = [to_world(c) for c in clips]
@@ -239,8 +296,14 @@ def evaluate_streams(
     names = [*methods, *(f"{name}/no_cmd_vel" for name in bare)]
     scores = lambda: FutureScores(clips[0].fps, skeleton.hips, skeleton.heels)  # noqa: E731
     all_futures = {name: scores() for name in names}
-    result: dict[str, Any] = {"scenarios": {}, "futures": {}, "calibration": {name: {} for name in calibrate}}
-    collected: dict[str, list[tuple[StreamRun, np.ndarray, np.ndarray]]] = {name: [] for name in calibrate}
+    result: dict[str, Any] = {
+        "scenarios": {},
+        "futures": {},
+        "calibration": {name: {} for name in calibrate},
+    }
+    collected: dict[str, list[tuple[StreamRun, np.ndarray, np.ndarray]]] = {
+        name: [] for name in calibrate
+    }
     for s, scenario in enumerate(scenarios):
         masks = scenario_masks(scenario, s, clips, skeleton, seed)
         runs: dict[str, list[StreamRun]] = {name: [] for name in names}
@@ -249,22 +312,31 @@ def evaluate_streams(
             for name, completer in methods.items():
                 runs[name].append(stream_clip(completer, world, mask, controls, futures_every))
                 if name in bare:
-                    runs[f"{name}/no_cmd_vel"].append(stream_clip(completer, world, mask, None, futures_every))
+                    runs[f"{name}/no_cmd_vel"].append(
+                        stream_clip(completer, world, mask, None, futures_every)
+                    )
             if progress is not None:
                 progress()
         result["scenarios"][scenario] = {
-            name: pooled_metrics(runs[name], worlds, masks, skeleton.bones, references, warmup) for name in methods
+            name: pooled_metrics(runs[name], worlds, masks, skeleton.bones, references, warmup)
+            for name in methods
         }
         futures = {name: scores() for name in names}
         for name in names:
-            add_future_ticks([futures[name], all_futures[name]], runs[name], worlds, skeleton, warmup)
+            add_future_ticks(
+                [futures[name], all_futures[name]], runs[name], worlds, skeleton, warmup
+            )
         result["futures"][scenario] = {name: f.summary() for name, f in futures.items() if f.ticks}
         for name in calibrate:
-            result["calibration"][name][scenario] = pooled_calibration(runs[name], worlds, masks, warmup)
+            result["calibration"][name][scenario] = pooled_calibration(
+                runs[name], worlds, masks, warmup
+            )
             collected[name] += list(zip(runs[name], worlds, masks))
     for name, items in collected.items():
         if items:
-            result["calibration"][name]["all"] = pooled_calibration(*zip(*items), warmup=warmup, fit_scale=True)
+            result["calibration"][name]["all"] = pooled_calibration(
+                *zip(*items), warmup=warmup, fit_scale=True
+            )
     result["futures"]["all"] = {name: f.summary() for name, f in all_futures.items() if f.ticks}
     return result
 
@@ -280,7 +352,8 @@ def evaluate_performers(
 ) -> dict[str, Any]:
     """:func:`evaluate_streams` once per performer (core.performer), every other setting equal.
 
-    Bone lengths are scored against each performer's own bones (the clips' median bone lengths times
+    Bone lengths are scored against each performer's own bones (the clips' median bone lengths
+    times
     its bone factors). Returns ``{"performers": {name: {"scale", "jitter", **evaluate_streams}}}``.
     """
     reference = reference_bone_lengths([c.joints for c in clips], skeleton.bones)
@@ -289,8 +362,9 @@ def evaluate_performers(
         factors = [body.bone_factors(skeleton, seed, i) for i in range(len(clips))]
         performed = [perform(c, body, f, skeleton) for c, f in zip(clips, factors)]
         references = np.stack([performer_bone_reference(reference, f, skeleton) for f in factors])
-        scores = evaluate_streams(methods, performed, scenarios, skeleton, seed=seed, references=references,
-                                  **options)
+        scores = evaluate_streams(
+            methods, performed, scenarios, skeleton, seed=seed, references=references, **options
+        )
         result["performers"][body.name] = {"scale": body.scale, "jitter": body.jitter, **scores}
     return result
 
@@ -305,13 +379,17 @@ def sweep_ridge_alphas(
     body_reference: BodyReference | None = None,
     warmup: int = 10,
 ) -> RidgeCompletion:
-    """Ridge strengths chosen on validation streams: for every joint set (a skeleton set, a union, or
-    ``R<k>M``: k random joints per clip) the alpha of ``grid`` with the lowest mean filled-joint error
+    """Ridge strengths chosen on validation streams: for every joint set (a skeleton set, a union,
+    or
+    ``R<k>M``: k random joints per clip) the alpha of ``grid`` with the lowest mean filled-joint
+    error
     of the linear filler streamed through the completer (estimated root frame and body, as in the
-    evaluation) over ``clips``, which must not be the scored ones. Fixed sets keep their alpha; every
+    evaluation) over ``clips``, which must not be the scored ones. Fixed sets keep their alpha;
+    every
     other set (random ones) takes the alpha of the random sets (or the best on average).
 
-    Returns the ridge with these alphas and its ``sweep``: grid, errors (cm) per set, the choice, and
+    Returns the ridge with these alphas and its ``sweep``: grid, errors (cm) per set, the choice,
+    and
     the sets whose optimum lies at an edge of the grid (the grid then needs widening).
     """
     worlds = [to_world(c) for c in clips]
@@ -322,9 +400,15 @@ def sweep_ridge_alphas(
         masks = scenario_masks(joint_set, 1000 + row, clips, skeleton, seed)
         for col, alpha in enumerate(grid):
             filler = LinearFiller(ridge.with_alphas({}, alpha), mean_pose)
-            completer = StreamingCompleter(skeleton, clips[0].fps, filler, config, body_reference=body_reference)
-            filled = [filled_joint_errors(stream_clip(completer, w, m).completed[warmup:], w[warmup:], m[warmup:])
-                      for w, m in zip(worlds, masks)]
+            completer = StreamingCompleter(
+                skeleton, clips[0].fps, filler, config, body_reference=body_reference
+            )
+            filled = [
+                filled_joint_errors(
+                    stream_clip(completer, w, m).completed[warmup:], w[warmup:], m[warmup:]
+                )
+                for w, m in zip(worlds, masks)
+            ]
             errors[row, col] = np.concatenate(filled).mean()
     best = errors.argmin(axis=1)
     chosen = {joint_set: float(grid[b]) for joint_set, b in zip(joint_sets, best)}
@@ -335,14 +419,25 @@ def sweep_ridge_alphas(
         except ValueError:  # random joints
             continue
     random_sets = [j for j in joint_sets if j not in fixed]
-    default = (float(np.median([chosen[j] for j in random_sets])) if random_sets
-               else float(grid[int(errors.mean(axis=0).argmin())]))
+    default = (
+        float(np.median([chosen[j] for j in random_sets]))
+        if random_sets
+        else float(grid[int(errors.mean(axis=0).argmin())])
+    )
     at_edge = [j for j, b in zip(joint_sets, best) if b in (0, len(grid) - 1)]
     if at_edge:
         LOG.warning("ridge alpha sweep: the optimum of %s lies at an edge of the grid", at_edge)
-    sweep = {"grid": [float(a) for a in grid], "errors_cm": {j: errors[r].tolist() for r, j in enumerate(joint_sets)},
-             "chosen": chosen, "default_alpha": default, "at_edge": at_edge, "clips": len(clips)}
-    return ridge.with_alphas({j: chosen[j] for j in fixed}, default, missing_sets=fixed, sweep=sweep)
+    sweep = {
+        "grid": [float(a) for a in grid],
+        "errors_cm": {j: errors[r].tolist() for r, j in enumerate(joint_sets)},
+        "chosen": chosen,
+        "default_alpha": default,
+        "at_edge": at_edge,
+        "clips": len(clips),
+    }
+    return ridge.with_alphas(
+        {j: chosen[j] for j in fixed}, default, missing_sets=fixed, sweep=sweep
+    )
 
 
 def scenario_joint_sets(scenarios: Sequence[str], skeleton: Skeleton) -> list[str]:
@@ -351,17 +446,28 @@ def scenario_joint_sets(scenarios: Sequence[str], skeleton: Skeleton) -> list[st
     if scenarios:
         sets = [parse_scenario(s).joint_set for s in scenarios]
     else:
-        sets = [name for name, joints in skeleton.missing_sets.items() if 0 < len(joints) < skeleton.num_joints]
-    return [j for i, j in enumerate([*sets, "R4M"]) if j not in ("all", "none") and j not in sets[:i]]
+        sets = [
+            name
+            for name, joints in skeleton.missing_sets.items()
+            if 0 < len(joints) < skeleton.num_joints
+        ]
+    return [
+        j for i, j in enumerate([*sets, "R4M"]) if j not in ("all", "none") and j not in sets[:i]
+    ]
 
 
 def fit_ridge(
-    data: PreparedData, scenarios: Sequence[str] = (), body_reference: BodyReference | None = None,
-    sweep_clips: int = 12, seed: int = 0,
+    data: PreparedData,
+    scenarios: Sequence[str] = (),
+    body_reference: BodyReference | None = None,
+    sweep_clips: int = 12,
+    seed: int = 0,
 ) -> RidgeCompletion:
-    """The linear baseline: ridge statistics of the train split (root-local joints), alphas swept on
+    """The linear baseline: ridge statistics of the train split (root-local joints), alphas swept
+    on
     ``sweep_clips`` clips of the val split (:func:`sweep_ridge_alphas` for the joint sets of
-    :func:`scenario_joint_sets`, random ones included) at the data's own body, where the online body
+    :func:`scenario_joint_sets`, random ones included) at the data's own body, where the online
+    body
     estimate is the identity (``body_reference`` None skips it; the sweep is then 3x faster).
     Without a val split the alphas are swept on held-out blocks of the train split
     (:meth:`RidgeCompletion.fit`). Raises ValueError without a train split."""
@@ -372,11 +478,18 @@ def fit_ridge(
     joint_sets = scenario_joint_sets(scenarios, data.skeleton)
     val = data.clips_of("val")
     if not val:
-        LOG.warning("no val split: the ridge's alphas are swept on held-out blocks of the train split")
-        fixed = {name: tuple(data.skeleton.missing_sets[name]) for name in joint_sets
-                 if name in data.skeleton.missing_sets}
+        LOG.warning(
+            "no val split: the ridge's alphas are swept on held-out blocks of the train split"
+        )
+        fixed = {
+            name: tuple(data.skeleton.missing_sets[name])
+            for name in joint_sets
+            if name in data.skeleton.missing_sets
+        }
         return RidgeCompletion.fit(frames, fixed)
     order = np.random.default_rng(seed).permutation(len(val))
     chosen = [val[i] for i in sorted(order[:sweep_clips])] if sweep_clips else val
     statistics = RidgeCompletion.fit(frames, {}, alpha=1.0)
-    return sweep_ridge_alphas(statistics, chosen, joint_sets, data.skeleton, seed=seed, body_reference=body_reference)
+    return sweep_ridge_alphas(
+        statistics, chosen, joint_sets, data.skeleton, seed=seed, body_reference=body_reference
+    )

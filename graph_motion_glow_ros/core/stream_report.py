@@ -27,14 +27,26 @@ def scenario_table(scores: dict[str, Any]) -> str:
     """Filled-joint error mean / p95 per scenario and method, and the model / linear ratio."""
     methods = list(next(iter(scores.values())))
     ratio = "model" in methods and "linear" in methods
-    lines = ["| scenario | " + " | ".join(methods) + (" | model / linear |" if ratio else " |"),
-             "|" + "---|" * (len(methods) + 1 + ratio)]
+    lines = [
+        "| scenario | " + " | ".join(methods) + (" | model / linear |" if ratio else " |"),
+        "|" + "---|" * (len(methods) + 1 + ratio),
+    ]
     for scenario, by_method in scores.items():
-        cells = [f"{cell(by_method[m]['filled_error_cm_mean'])} / {cell(by_method[m]['filled_error_cm_p95'])}"
-                 for m in methods]
+        cells = [
+            f"{cell(by_method[m]['filled_error_cm_mean'])} / "
+            f"{cell(by_method[m]['filled_error_cm_p95'])}"
+            for m in methods
+        ]
         if ratio:
-            cells.append(cell(_ratio(by_method["model"]["filled_error_cm_mean"],
-                                     by_method["linear"]["filled_error_cm_mean"]), 2))
+            cells.append(
+                cell(
+                    _ratio(
+                        by_method["model"]["filled_error_cm_mean"],
+                        by_method["linear"]["filled_error_cm_mean"],
+                    ),
+                    2,
+                )
+            )
         lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -44,52 +56,91 @@ def body_table(performers: dict[str, Any], reference: str = "x1") -> str:
     relative to its error on the ``reference`` performer."""
     names = list(performers)
     scenarios = list(next(iter(performers.values()))["scenarios"])
-    lines = ["| scenario | " + " | ".join(f"{n}: model / linear (ratio; vs {reference})" for n in names) + " |",
-             "|" + "---|" * (len(names) + 1)]
+    lines = [
+        "| scenario | "
+        + " | ".join(f"{n}: model / linear (ratio; vs {reference})" for n in names)
+        + " |",
+        "|" + "---|" * (len(names) + 1),
+    ]
     for scenario in scenarios:
         cells = []
         for name in names:
             scores = performers[name]["scenarios"][scenario]
-            model, linear = scores["model"]["filled_error_cm_mean"], scores["linear"]["filled_error_cm_mean"]
-            base = performers.get(reference, {}).get("scenarios", {}).get(scenario, {}).get("model", {})
-            cells.append(f"{cell(model)} / {cell(linear)} ({cell(_ratio(model, linear), 2)}; "
-                         f"{cell(_ratio(model, base.get('filled_error_cm_mean')), 2)})")
+            model, linear = (
+                scores["model"]["filled_error_cm_mean"],
+                scores["linear"]["filled_error_cm_mean"],
+            )
+            base = (
+                performers.get(reference, {})
+                .get("scenarios", {})
+                .get(scenario, {})
+                .get("model", {})
+            )
+            cells.append(
+                f"{cell(model)} / {cell(linear)} ({cell(_ratio(model, linear), 2)}; "
+                f"{cell(_ratio(model, base.get('filled_error_cm_mean')), 2)})"
+            )
         lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
 def bones_and_calibration_table(performers: dict[str, Any]) -> str:
-    """Per performer: bone-length RMSE of completed poses (mean over scenarios) of the model and the
+    """Per performer: bone-length RMSE of completed poses (mean over scenarios) of the model and
+    the
     linear baseline, and the model's 1σ / 2σ coverage with the best uncertainty factor."""
-    lines = ["| performer | model bone RMSE | linear bone RMSE | 1σ coverage | 2σ coverage | best factor "
-             "(1σ / 2σ at it) |", "|---|---|---|---|---|---|"]
+    lines = [
+        "| performer | model bone RMSE | linear bone RMSE | 1σ coverage | 2σ coverage "
+        "| best factor "
+        "(1σ / 2σ at it) |",
+        "|---|---|---|---|---|---|",
+    ]
     for name, entry in performers.items():
-        bones = {m: [s[m]["bone_rmse_cm"] for s in entry["scenarios"].values() if m in s] for m in ("model", "linear")}
+        bones = {
+            m: [s[m]["bone_rmse_cm"] for s in entry["scenarios"].values() if m in s]
+            for m in ("model", "linear")
+        }
         mean = {m: sum(v) / len(v) if v else None for m, v in bones.items()}
         calibration = entry.get("calibration", {}).get("model", {}).get("all", {})
         best = calibration.get("best_scale", {})
         lines.append(
             f"| {name} | {cell(mean['model'], 2)} | {cell(mean['linear'], 2)} | "
-            f"{cell(calibration.get('within_1sigma'), 3)} | {cell(calibration.get('within_2sigma'), 3)} | "
+            f"{cell(calibration.get('within_1sigma'), 3)} | "
+            f"{cell(calibration.get('within_2sigma'), 3)} | "
             f"{cell(best.get('factor'), 2)} ({cell(best.get('within_1sigma'), 3)} / "
-            f"{cell(best.get('within_2sigma'), 3)}) |")
+            f"{cell(best.get('within_2sigma'), 3)}) |"
+        )
     return "\n".join(lines)
 
 
 def futures_table(performers: dict[str, Any], coordinates: str = "world") -> str:
-    """Futures over all scenarios per performer and method (min-of-K / mean-of-K / mean trajectory ADE
-    and FDE at 0.5 s and 1 s, APD), with the zero- and constant-velocity baselines of the same ticks."""
-    header = ["performer", "method"] + [f"{kind} {h}" for h in HORIZON_TAGS for kind in
-                                        ("ADE min/mean/traj", "FDE min/mean/traj")] + ["APD"]
+    """Futures over all scenarios per performer and method (min-of-K / mean-of-K / mean trajectory
+    ADE
+    and FDE at 0.5 s and 1 s, APD), with the zero- and constant-velocity baselines of the same
+    ticks."""
+    header = (
+        ["performer", "method"]
+        + [
+            f"{kind} {h}"
+            for h in HORIZON_TAGS
+            for kind in ("ADE min/mean/traj", "FDE min/mean/traj")
+        ]
+        + ["APD"]
+    )
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for name, entry in performers.items():
         futures = entry.get("futures", {}).get("all", {})
         for method, scores in futures.items():
             block = scores.get(coordinates, {})
             samples = block.get("samples", {})
-            cells = [f"{cell(samples.get(f'{e}_min_{h}'))}/{cell(samples.get(f'{e}_mean_{h}'))}/"
-                     f"{cell(samples.get(f'{e}_traj_{h}'))}" for h in HORIZON_TAGS for e in ("ade", "fde")]
-            lines.append(f"| {name} | {method} | " + " | ".join(cells) + f" | {cell(block.get('apd_cm'))} |")
+            cells = [
+                f"{cell(samples.get(f'{e}_min_{h}'))}/{cell(samples.get(f'{e}_mean_{h}'))}/"
+                f"{cell(samples.get(f'{e}_traj_{h}'))}"
+                for h in HORIZON_TAGS
+                for e in ("ade", "fde")
+            ]
+            lines.append(
+                f"| {name} | {method} | " + " | ".join(cells) + f" | {cell(block.get('apd_cm'))} |"
+            )
         any_scores = next(iter(futures.values()), {}).get(coordinates, {})
         for baseline in ("zero_velocity", "constant_velocity"):
             values = any_scores.get(baseline, {})
@@ -99,19 +150,31 @@ def futures_table(performers: dict[str, Any], coordinates: str = "world") -> str
 
 
 def feet_table(performers: dict[str, Any]) -> str:
-    """Foot skating (heel speed in contact, cm/s) and footstep statistics of the sampled futures."""
-    lines = ["| performer | method | skating cm/s | contact fraction | f_est | v_tol95 cm/s | step s (μ/σ) |",
-             "|---|---|---|---|---|---|---|"]
+    """Foot skating (heel speed in contact, cm/s) and footstep statistics of the sampled
+    futures."""
+    lines = [
+        "| performer | method | skating cm/s | contact fraction | f_est | v_tol95 cm/s "
+        "| step s (μ/σ) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for name, entry in performers.items():
         futures = entry.get("futures", {}).get("all", {})
         rows = [(m, s.get("feet", {}).get("samples", {})) for m, s in futures.items()]
         if futures:
-            rows.append(("ground truth", next(iter(futures.values())).get("feet", {}).get("ground_truth", {})))
+            rows.append(
+                (
+                    "ground truth",
+                    next(iter(futures.values())).get("feet", {}).get("ground_truth", {}),
+                )
+            )
         for method, feet in rows:
             lines.append(
-                f"| {name} | {method} | {cell(feet.get('skating_cm_s'))} | {cell(feet.get('contact_fraction'), 2)} "
+                f"| {name} | {method} | {cell(feet.get('skating_cm_s'))} | "
+                f"{cell(feet.get('contact_fraction'), 2)} "
                 f"| {cell(feet.get('f_est'), 2)} | {cell(feet.get('v_tol95'))} | "
-                f"{cell(feet.get('step_duration_mean_s'), 2)}/{cell(feet.get('step_duration_std_s'), 2)} |")
+                f"{cell(feet.get('step_duration_mean_s'), 2)}/"
+                f"{cell(feet.get('step_duration_std_s'), 2)} |"
+            )
     return "\n".join(lines)
 
 
@@ -120,14 +183,21 @@ def stream_report(result: dict[str, Any]) -> str:
     performers = result["performers"]
     parts = []
     for name, entry in performers.items():
-        parts.append(f"### performer {name}: filled-joint error, mean / p95 (cm)\n\n"
-                     + scenario_table(entry["scenarios"]))
-    if "model" in next(iter(next(iter(performers.values()))["scenarios"].values())):
+        parts.append(
+            f"### performer {name}: filled-joint error, mean / p95 (cm)\n\n"
+            + scenario_table(entry["scenarios"])
+        )
+    methods = next(iter(next(iter(performers.values()))["scenarios"].values()))
+    if "model" in methods and "linear" in methods:
         parts.append("### model vs linear per performer (cm)\n\n" + body_table(performers))
-        parts.append("### bone-length RMSE (cm) and calibration of filled joints\n\n"
-                     + bones_and_calibration_table(performers))
+        parts.append(
+            "### bone-length RMSE (cm) and calibration of filled joints\n\n"
+            + bones_and_calibration_table(performers)
+        )
     if any(entry.get("futures", {}).get("all") for entry in performers.values()):
         for coordinates in ("world", "root_relative"):
-            parts.append(f"### futures, {coordinates} (cm)\n\n" + futures_table(performers, coordinates))
+            parts.append(
+                f"### futures, {coordinates} (cm)\n\n" + futures_table(performers, coordinates)
+            )
         parts.append("### feet of the sampled futures\n\n" + feet_table(performers))
     return "\n\n".join(parts)
