@@ -5,7 +5,10 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "graph_motion_glow_ros"
-TOOLS = ["completer", "train", "prepare_data", "evaluate", "replay", "record", "bench"]
+TOOLS = [
+    "completer", "completer_managed", "train", "prepare_data", "evaluate", "replay", "record",
+    "complete_bag", "bench",
+]
 
 setup(
     name=PACKAGE,
@@ -15,6 +18,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/skeletons", glob("config/skeletons/*.yaml")),
         (f"share/{PACKAGE}/config/models", glob("config/models/*.yaml")),

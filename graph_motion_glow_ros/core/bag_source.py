@@ -4,15 +4,20 @@ A bag of what a motion-capture driver published (``record --topics /markers /cmd
 ``ros2 bag record``), mcap or sqlite3, is read without a ROS installation: each message stays
 serialized (CDR, byte-compatible with rclpy), with the bag's receive time. ``replay --bag``
 publishes these bytes as they are; ``complete_bag`` deserialises them with the node's own
-message classes. Markers are ``geometry_msgs/PoseArray`` or ``visualization_msgs/MarkerArray``,
+message classes (PoseArray through :func:`decode_pose_array`, a numpy view of the CDR bytes, since
+building 21 rclpy ``Pose`` objects per frame costs more than the completion). Markers are
+``geometry_msgs/PoseArray`` or ``visualization_msgs/MarkerArray``,
 commands ``geometry_msgs/Twist`` or ``TwistStamped``; the topic names are chosen by the caller.
 """
 
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 MARKERS = "markers"
 CMD_VEL = "cmd_vel"
@@ -67,12 +72,14 @@ def open_bag(path: Path) -> Any:
     try:
         reader = Reader(path)
         reader.open()
-    except Exception as exc:  # noqa: BLE001 - rosbags raises its own error types for unreadable bags
+    except Exception as exc:  # noqa: BLE001 - rosbags raises its own error types
         raise ValueError(f"{path}: not a readable rosbag2 ({type(exc).__name__}: {exc})") from exc
     return reader
 
 
-def find_topic(requested: str, available: dict[str, str], role: str, path: Path) -> BagTopic | None:
+def find_topic(
+    requested: str, available: dict[str, str], role: str, path: Path
+) -> BagTopic | None:
     """The bag topic named ``requested`` (with or without the leading slash) of an accepted type.
 
     None when the bag has no such topic; ValueError when it has one of another type.
@@ -80,15 +87,20 @@ def find_topic(requested: str, available: dict[str, str], role: str, path: Path)
     for name in (requested, "/" + requested.lstrip("/"), requested.lstrip("/")):
         if name in available:
             if available[name] not in ACCEPTED_TYPES[role]:
-                raise ValueError(f"{path}: topic {name} has type {available[name]}; {role} must be one of "
-                                 f"{ACCEPTED_TYPES[role]}")
+                raise ValueError(
+                    f"{path}: topic {name} has type {available[name]}; {role} must be one of "
+                    f"{ACCEPTED_TYPES[role]}"
+                )
             return BagTopic(name, available[name])
     return None
 
 
-def read_input_bag(path: str | Path, markers_topic: str = DEFAULT_TOPICS[MARKERS],
-                   cmd_vel_topic: str | None = DEFAULT_TOPICS[CMD_VEL]) -> InputBag:
-    """Read the markers (required) and commands (optional; None = ignore) of a rosbag2 folder or file.
+def read_input_bag(
+    path: str | Path,
+    markers_topic: str = DEFAULT_TOPICS[MARKERS],
+    cmd_vel_topic: str | None = DEFAULT_TOPICS[CMD_VEL],
+) -> InputBag:
+    """The markers (required) and commands (optional; None = ignore) of a rosbag2 folder or file.
 
     Raises ValueError naming the bag when it is unreadable, lacks the marker topic or holds no
     marker message.
@@ -99,15 +111,19 @@ def read_input_bag(path: str | Path, markers_topic: str = DEFAULT_TOPICS[MARKERS
         available = {c.topic: c.msgtype for c in reader.connections}
         topics = {MARKERS: find_topic(markers_topic, available, MARKERS, path)}
         if topics[MARKERS] is None:
-            raise ValueError(f"{path}: no marker topic {markers_topic!r}; the bag has "
-                             f"{ {name: kind for name, kind in sorted(available.items())} }")
+            raise ValueError(
+                f"{path}: no marker topic {markers_topic!r}; the bag has "
+                f"{ {name: kind for name, kind in sorted(available.items())} }"
+            )
         if cmd_vel_topic is not None:
             topics[CMD_VEL] = find_topic(cmd_vel_topic, available, CMD_VEL, path)
         topics = {role: topic for role, topic in topics.items() if topic is not None}
         roles = {topic.name: role for role, topic in topics.items()}
         wanted = [c for c in reader.connections if c.topic in roles]
-        messages = [BagMessage(roles[connection.topic], int(log_ns), bytes(data))
-                    for connection, log_ns, data in reader.messages(connections=wanted)]
+        messages = [
+            BagMessage(roles[connection.topic], int(log_ns), bytes(data))
+            for connection, log_ns, data in reader.messages(connections=wanted)
+        ]
     finally:
         reader.close()
     messages.sort(key=lambda message: message.log_ns)  # stable: equal times keep the bag's order
@@ -115,3 +131,27 @@ def read_input_bag(path: str | Path, markers_topic: str = DEFAULT_TOPICS[MARKERS
     if not bag.count(MARKERS):
         raise ValueError(f"{path}: topic {topics[MARKERS].name} holds no message")
     return bag
+
+
+def decode_pose_array(data: bytes) -> tuple[int, str, np.ndarray]:
+    """(header stamp ns, frame_id, positions (N, 3) float64) of a serialized PoseArray.
+
+    Layout after the 4-byte encapsulation header (alignment relative to its end): stamp int32 sec,
+    uint32 nanosec; frame_id uint32 length (with the NUL) and bytes; uint32 pose count, aligned to
+    4; then per pose 7 float64 (position x y z, orientation x y z w), aligned to 8.
+    """
+    order = "<" if data[1] == 1 else ">"  # encapsulation 0x0001 = CDR little endian, 0x0000 = big
+    body = memoryview(data)[4:]
+    sec, nanosec, length = struct.unpack_from(order + "iII", body, 0)
+    frame_id = bytes(body[12 : 12 + max(length - 1, 0)]).decode("utf-8", errors="replace")
+    offset = (12 + length + 3) & ~3
+    (count,) = struct.unpack_from(order + "I", body, offset)
+    offset = (offset + 4 + 7) & ~7
+    poses = np.frombuffer(
+        body, dtype=np.dtype(order + "f8"), count=7 * count, offset=offset if count else 0
+    )
+    return (
+        sec * 1_000_000_000 + nanosec,
+        frame_id,
+        poses.reshape(count, 7)[:, :3].astype(np.float64),
+    )

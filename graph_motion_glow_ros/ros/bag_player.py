@@ -3,10 +3,10 @@
 Messages are read with ``core.bag_source`` and published as the serialized bytes the bag holds
 (header stamps unchanged), on ``markers`` and ``cmd_vel`` with the bag's message types, each at its
 receive time relative to the first message divided by ``--speed``. With ``--clock`` the tool also
-publishes ``/clock`` (bag receive time, right before each message and at ``--clock-rate`` Hz between
-them), so a completer with ``use_sim_time:=true`` runs on the bag's time. ``--loop`` starts over at
-the end: the clock (with ``--clock``) or the input stamps (without) jump back, which the completer
-detects and resynchronises on (docs/ros.md).
+publishes ``/clock`` (bag receive time, right before each message and at ``--clock-rate`` Hz
+between them), so a completer with ``use_sim_time:=true`` runs on the bag's time. ``--loop`` starts
+over at the end: the clock (with ``--clock``) or the input stamps (without) jump back, which the
+completer detects and resynchronises on (docs/ros.md).
 """
 
 from __future__ import annotations
@@ -26,24 +26,45 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
-from graph_motion_glow_ros.core.bag_source import CMD_VEL, DEFAULT_TOPICS, MARKERS, InputBag, read_input_bag
+from graph_motion_glow_ros.core.bag_source import (
+    CMD_VEL,
+    DEFAULT_TOPICS,
+    MARKERS,
+    InputBag,
+    read_input_bag,
+)
 from graph_motion_glow_ros.ros.recorder import message_class
 
 CLOCK_TOPIC = "/clock"
-FLUSH_TIMEOUT_S = 5.0  # at the end, reliable subscribers get this long to acknowledge the last messages
+FLUSH_TIMEOUT_S = (
+    5.0  # at the end, reliable subscribers get this long to acknowledge the last messages
+)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``replay`` that only a bag uses."""
     group = parser.add_argument_group("bag replay (--bag)")
-    group.add_argument("--markers-topic", default=DEFAULT_TOPICS[MARKERS],
-                       help="bag topic of the markers, PoseArray or MarkerArray (default /markers)")
-    group.add_argument("--cmd-vel-topic", default=DEFAULT_TOPICS[CMD_VEL],
-                       help="bag topic of the commands, Twist or TwistStamped; '' = none (default /cmd_vel)")
-    group.add_argument("--clock", action="store_true",
-                       help="publish /clock with the bag's time (run the completer with use_sim_time:=true)")
-    group.add_argument("--clock-rate", type=float, default=100.0,
-                       help="/clock messages per second of wall time between bag messages (default 100)")
+    group.add_argument(
+        "--markers-topic",
+        default=DEFAULT_TOPICS[MARKERS],
+        help="bag topic of the markers, PoseArray or MarkerArray (default /markers)",
+    )
+    group.add_argument(
+        "--cmd-vel-topic",
+        default=DEFAULT_TOPICS[CMD_VEL],
+        help="bag topic of the commands, Twist or TwistStamped; '' = none (default /cmd_vel)",
+    )
+    group.add_argument(
+        "--clock",
+        action="store_true",
+        help="publish /clock with the bag's time (run the completer with use_sim_time:=true)",
+    )
+    group.add_argument(
+        "--clock-rate",
+        type=float,
+        default=100.0,
+        help="/clock messages per second of wall time between bag messages (default 100)",
+    )
 
 
 class BagPlayer(Node):
@@ -62,7 +83,9 @@ class BagPlayer(Node):
 
     def wait_for_subscribers(self, count: int, timeout_s: float, stop: threading.Event) -> bool:
         deadline = time.monotonic() + timeout_s
-        while not all(p.get_subscription_count() >= count for p in self.publishers_by_role.values()):
+        while not all(
+            p.get_subscription_count() >= count for p in self.publishers_by_role.values()
+        ):
             if stop.wait(0.05) or time.monotonic() > deadline:
                 return False
         return True
@@ -77,7 +100,7 @@ class BagPlayer(Node):
             self.clock_pub.publish(Clock(clock=Time(nanoseconds=bag_ns).to_msg()))
 
     def _wait_until(self, due: float, pass_started: float, stop: threading.Event) -> bool:
-        """Sleep until the monotonic time ``due``, publishing /clock meanwhile; False when stopped."""
+        """Sleep until monotonic ``due``, publishing /clock meanwhile; False when stopped."""
         step = 1.0 / self.args.clock_rate if self.clock_pub is not None else float("inf")
         while True:
             remaining = due - time.monotonic()
@@ -90,7 +113,7 @@ class BagPlayer(Node):
                 self._publish_clock(self.bag.start_ns + elapsed_ns)
 
     def run(self, stop: threading.Event) -> int:
-        """Publish until the bag ends (or forever with --loop), ``--duration`` or ``stop``; messages sent."""
+        """Publish until the bag ends (never with --loop), ``--duration`` or ``stop``; markers."""
         args, bag = self.args, self.bag
         end = time.monotonic() + args.duration if args.duration > 0 else float("inf")
         sent = 0
@@ -110,8 +133,11 @@ class BagPlayer(Node):
 
 def describe(bag: InputBag) -> str:
     """One line: what the bag holds."""
-    topics = ", ".join(f"{bag.topics[role].name} [{bag.topics[role].msgtype}] x{bag.count(role)}"
-                       for role in (MARKERS, CMD_VEL) if role in bag.topics)
+    topics = ", ".join(
+        f"{bag.topics[role].name} [{bag.topics[role].msgtype}] x{bag.count(role)}"
+        for role in (MARKERS, CMD_VEL)
+        if role in bag.topics
+    )
     return f"{bag.path}: {topics}, {bag.duration_s:.2f} s"
 
 
@@ -132,13 +158,17 @@ def main(args: argparse.Namespace, argv: list[str]) -> int:
     node = BagPlayer(bag, args)
     node.get_logger().info(describe(bag))
     try:
-        if args.wait_for_subscribers and not node.wait_for_subscribers(args.wait_for_subscribers, 30.0, stop):
+        if args.wait_for_subscribers and not node.wait_for_subscribers(
+            args.wait_for_subscribers, 30.0, stop
+        ):
             print("replay: error: no subscribers appeared", file=sys.stderr)
             return 1
         sent = node.run(stop)
         node.get_logger().info(f"published {sent} marker messages in {node.passes} pass(es)")
         if not node.flush(FLUSH_TIMEOUT_S):
-            node.get_logger().warn(f"some messages were not acknowledged within {FLUSH_TIMEOUT_S} s")
+            node.get_logger().warn(
+                f"some messages were not acknowledged within {FLUSH_TIMEOUT_S} s"
+            )
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

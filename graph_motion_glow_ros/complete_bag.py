@@ -1,0 +1,167 @@
+"""``complete_bag``: complete a recorded bag of markers and cmd_vel offline, into a new bag.
+
+    complete_bag --bag IN --out OUT [--params-file FILE] [--model MODEL.pt] [--seed N] [--two-pass]
+
+Runs the completer node's own code (``ros.bag_completion``) over the bag's messages in receive-time
+order, with the node's tick schedule on the bag's clock, as fast as the CPU allows, and writes the
+node's output topics (``/completer/completed_pose``, ``/completer/completed_cloud``; with
+``--futures`` also ``future/samples`` and ``future/mean``) to OUT, which ``evaluate bag`` reads
+like a live recording. The same bag, parameters and seed give the same output. ``--two-pass``
+blends a second, time-reversed completion into the filled joints (docs/ros.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import torch
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_typestore
+from tqdm import tqdm
+
+from graph_motion_glow_ros.core.bag_source import CMD_VEL, DEFAULT_TOPICS, MARKERS, read_input_bag
+from graph_motion_glow_ros.core.completer_parameters import (
+    COMPLETER_FILE,
+    NODE_NAME,
+    completion_config,
+    parameter_defaults,
+    read_completer_file,
+)
+from graph_motion_glow_ros.core.completion import ModelLoadError, StreamingCompleter
+from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
+from graph_motion_glow_ros.ros.bag_completion import OUTPUT_TOPICS, BagCompletion, reverse_pass
+from graph_motion_glow_ros.ros.recorder import BAG_VERSION
+
+STORAGE = ("mcap", "sqlite3")
+GAP_PERIODS = 1.5  # the second pass restarts after a gap longer than this many model periods
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="complete_bag",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="\n\n".join(__doc__.split("\n\n")[1:]),
+    )
+    parser.add_argument("--bag", required=True, type=Path, help="input rosbag2 (mcap or sqlite3)")
+    parser.add_argument(
+        "--out", required=True, type=Path, help="output bag folder to create (must not exist)"
+    )
+    parser.add_argument(
+        "--params-file",
+        default=COMPLETER_FILE,
+        help="completer parameter file (default: config/completer.yaml)",
+    )
+    parser.add_argument(
+        "--model", help="checkpoint (overrides model_path; default: the bundled model)"
+    )
+    parser.add_argument("--seed", type=int, help="random seed of the completer (overrides seed)")
+    parser.add_argument(
+        "--markers-topic", default=DEFAULT_TOPICS[MARKERS], help="bag topic of the markers"
+    )
+    parser.add_argument(
+        "--cmd-vel-topic", default=DEFAULT_TOPICS[CMD_VEL], help="bag topic of cmd_vel; '' = none"
+    )
+    parser.add_argument(
+        "--namespace", default="", help="namespace of the output topics (like the node's)"
+    )
+    parser.add_argument(
+        "--futures", action="store_true", help="also sample and write the futures (slower)"
+    )
+    parser.add_argument(
+        "--two-pass",
+        action="store_true",
+        help="blend a time-reversed second completion into the filled joints",
+    )
+    parser.add_argument(
+        "--storage", choices=STORAGE, default="mcap", help="output storage (default mcap)"
+    )
+    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
+    parser.add_argument(
+        "--json", type=Path, help="write the summary (counts, speed, load) to this file"
+    )
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    return parser
+
+
+def output_topic(namespace: str, name: str) -> str:
+    """``/<namespace>/completer/<name>``, as the node's private topics resolve."""
+    return "/" + "/".join(part for part in (namespace.strip("/"), NODE_NAME, name) if part)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.out.exists():
+        print(f"complete_bag: error: {args.out} already exists", file=sys.stderr)
+        return 1
+    torch.set_num_threads(max(1, args.threads))
+    try:
+        parameters = {**parameter_defaults(), **read_completer_file(args.params_file)}
+        if args.model is not None:
+            parameters["model_path"] = args.model
+        if args.seed is not None:
+            parameters["seed"] = args.seed
+        completer = StreamingCompleter.from_checkpoint(
+            parameters["model_path"] or None, completion_config(parameters), "cpu"
+        )
+        mapping = MarkerMapping.load(str(parameters["marker_mapping"]), completer.skeleton)
+        bag = read_input_bag(args.bag, args.markers_topic, args.cmd_vel_topic or None)
+    except (ModelLoadError, OSError, ValueError) as exc:
+        print(f"complete_bag: error: {exc}", file=sys.stderr)
+        return 1
+    engine = BagCompletion(completer, mapping, parameters, futures=args.futures)
+    started, cpu_started = time.perf_counter(), time.process_time()
+    summary = engine.run(
+        bag, lambda items: tqdm(items, desc="complete_bag", unit="msg", disable=args.quiet)
+    )
+    if args.two_pass:
+        reverse_pass(completer, engine.ticks, int(GAP_PERIODS * engine.period_ns))
+    elapsed, cpu = time.perf_counter() - started, time.process_time() - cpu_started
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    storage = StoragePlugin.MCAP if args.storage == "mcap" else StoragePlugin.SQLITE3
+    with Writer(args.out, version=BAG_VERSION, storage_plugin=storage) as writer:
+        connections = {
+            name: writer.add_connection(
+                output_topic(args.namespace, topic), msgtype, typestore=typestore
+            )
+            for name, (topic, msgtype) in OUTPUT_TOPICS.items()
+            if args.futures or name in ("pose", "cloud")
+        }
+        engine.write(lambda name, log_ns, data: writer.write(connections[name], log_ns, data))
+    result = {
+        "bag": str(args.bag),
+        "out": str(args.out),
+        "markers": summary.markers,
+        "commands": summary.commands,
+        "ticks": summary.ticks,
+        "counters": summary.counters,
+        "recording_s": bag.duration_s,
+        "wall_s": elapsed,
+        "cpu_s": cpu,
+        "real_time_factor": bag.duration_s / max(elapsed, 1e-9),
+        "load_average_1min": os.getloadavg()[0],
+        "two_pass": args.two_pass,
+        "futures": args.futures,
+        "seed": int(parameters["seed"]),
+        "model_id": completer.model_id,
+    }
+    print(
+        f"complete_bag: {summary.markers} marker frames, {summary.ticks} ticks of "
+        f"{bag.duration_s:.1f} s in "
+        f"{elapsed:.2f} s ({result['real_time_factor']:.1f}x real time, CPU {cpu:.2f} s, load "
+        f"{result['load_average_1min']:.2f}) -> {args.out}",
+        file=sys.stderr,
+    )
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
