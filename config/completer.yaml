@@ -25,6 +25,9 @@ completer:
     tick_budget: 0.8            # fraction of the period after which futures are reduced
     min_futures: 0              # fewest futures of a degraded tick
     tick_queue: 1               # (read-only) ticks that may wait for a running one before ticks are skipped
+    completion_rate: input      # (read-only) input: every frame completed on arrival; tick: 20 Hz only
+    max_completion_rate_hz: 0.0 # above this input rate every n-th frame is completed (0: no limit)
+    completion_budget_ms: 10.0  # a later completion halves the futures (once per tick)
     # completion (read-only; core.completion.CompletionConfig)
     num_candidates: 16
     num_futures: 8              # K
@@ -35,3 +38,9 @@ completer:
     lost_after_s: 0.5
     seed: 0
     traced: true                # the flow step as one TorchScript call (false: eager, same numbers)
+    uncertainty_scale: 1.0      # published uncertainty = candidate spread x this (chosen on val)
+    # the performer's body (read-only; docs/model.md): bone lengths estimated online, mapped to the model's
+    body_estimation: true
+    body_window: 200            # samples per bone in the running median (10 s at 20 Hz)
+    body_min_samples: 5
+    body_outlier_ratio: 0.25

@@ -3,9 +3,8 @@
     python -m graph_motion_glow_ros.bench [--only sampling] [--json OUT.json] [--repeats 20]
 
 Each part is a function ``(args) -> list of result rows`` registered in :data:`PARTS`; ``main``
-runs
-the selected parts with ``--threads`` torch threads (default 2, the target machine), prints one
-table per part and writes ``{part: rows}`` as JSON.
+runs the selected parts with ``--threads`` torch threads (default 2, the target machine), prints
+one table per part and writes ``{part: rows}`` as JSON.
 
 - ``sampling``: per-frame cost of autoregressive sampling (``MotionFlow.sample_step`` plus the
   history update, as in ``generate``) for every variant x preset at batch 1 and 8: the fast
@@ -13,14 +12,13 @@ table per part and writes ``{part: rows}`` as JSON.
   frames after warm-up, and the parameter count (``core.benchmarks``).
 - ``training``: frames per second of forward + backward + Adam (``core.benchmarks``).
 - ``tick``: the installed ``completer`` node as a separate process (``--threads`` torch threads)
-with
-  ``--checkpoint`` (default: the bundled model, else an untrained realtime STMG), fed a real clip
-  as
-  200 Hz markers by this process for ``--duration`` s after ``--warmup``: latency from a marker
-  frame's publication (its stamp) to the receipt of its completed pose (p50/p99/max), ticks,
-  skipped
-  and degraded ticks and inference times from the node's diagnostics, CPU % and RSS of the node
-  (``/proc``) (``ros.tick_bench``). ``bench --only tick --json OUT.json [--duration 60]``.
+  with ``--checkpoint`` (default: the bundled model, else an untrained realtime STMG), fed a real
+  clip by this process as ``--marker-type`` markers (PoseArray or MarkerArray of
+  ``--marker-mapping``) at ``--marker-rate`` for ``--duration`` s after ``--warmup``, with
+  ``--load`` busy-loop processes beside it: per-frame completion latency (a frame's publication,
+  its stamp, to the receipt of its completed pose: p50/p99/max) and the fraction of the frames
+  completed, futures latency and interval, skipped ticks and frames, degraded ticks and inference
+  times from the node's diagnostics, CPU % and RSS of the node (``/proc``) (``ros.tick_bench``).
 """
 
 from __future__ import annotations
@@ -76,17 +74,23 @@ PARTS: dict[str, Part] = {
         tick_bench.bench_tick,
         (
             "model_source",
-            "ticks",
-            "skipped",
-            "degraded",
+            "marker_type",
+            "marker_rate_hz",
+            "load_processes",
+            "completed_fraction",
             "p50_ms",
             "p99_ms",
             "max_ms",
-            "inference_p99_ms",
+            "futures_p99_ms",
+            "ticks",
+            "skipped",
+            "skipped_frames",
+            "degraded",
+            "min_num_futures",
             "cpu_percent",
             "rss_mb",
         ),
-        "completer node end to end: marker publication -> completed pose, "
+        "completer node end to end: every marker frame's publication -> its completed pose, "
         "K=8 x H=20 futures at 20 Hz",
         single=True,
     ),

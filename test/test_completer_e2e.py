@@ -43,6 +43,7 @@ COMPLETER_ENV = {"OMP_NUM_THREADS": "1"}
 OUTPUTS = {name: spec for name, spec in COMPLETER_OUTPUTS.items() if name != "vis"}  # no RViz subscriber
 DIAGNOSTIC_KEYS = {
     "input_rate_hz", "tick_rate_hz", "inference_ms_mean", "inference_ms_max", "observed_fraction", "num_futures",
+    "completion_rate_hz", "completion_ms_mean", "completion_ms_max",
     "cmd_vel_age_s", "predicted_only", "model_id", *(str(problem) for problem in COUNTED),
 }
 # An untrained flow (ActNorm-initialised, zero-initialised couplings) samples roughly the training
@@ -110,7 +111,8 @@ def replayed(tmp_path_factory: pytest.TempPathFactory, tiny_checkpoint: Path) ->
     replay_args = ["--clip", str(CLIP), "--rate", "200", "--occlusion", "RA", "--duration", str(REPLAY_S),
                    "--ground-truth", str(truth_file), "--wait-for-subscribers", "1"]
     record_args = ["--output", str(bag_dir), "--topics", OUTPUTS["pose"][1]]
-    completer = RosTool("completer", completer_args(tiny_checkpoint), {**env, **COMPLETER_ENV}, installed=True)
+    completer = RosTool("completer", completer_args(tiny_checkpoint, completion_rate="tick"),
+                        {**env, **COMPLETER_ENV}, installed=True)
     with pytest.MonkeyPatch.context() as monkeypatch, in_process_ros(env, monkeypatch) as node, \
             completer as node_tool, RosTool("record", record_args, env, installed=True) as record_tool:
         collectors = {name: Collector(node, *spec) for name, spec in OUTPUTS.items()}
@@ -264,6 +266,55 @@ class GatedCompleter(FakeCompleter):
         self.started += 1
         assert self.gate.wait(30.0), "the test never opened the gate"
         return super().tick(positions, mask, control, num_futures)
+
+
+def test_every_replayed_frame_is_completed_on_arrival_with_its_own_stamp(
+    tmp_path: Path, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, tiny_checkpoint: Path,
+    record_property,
+) -> None:
+    """``completion_rate: input`` (the default): ``replay`` at 200 Hz with the right arm occluded ->
+    one completed pose per marker frame, stamped with that frame's stamp, its observed joints passed
+    through, its filled ones on the body; the futures keep coming at the model rate."""
+    if not CLIP.is_file():
+        pytest.skip(f"shared mocap clip {CLIP} not found")
+    truth_file = tmp_path / "truth.npz"
+    replay_args = ["--clip", str(CLIP), "--rate", "200", "--occlusion", "RA", "--duration", "3",
+                   "--ground-truth", str(truth_file), "--wait-for-subscribers", "1"]
+    args = completer_args(tiny_checkpoint)
+    with in_process_ros(ros_env, monkeypatch) as node, \
+            RosTool("completer", args, {**ros_env, **COMPLETER_ENV}, installed=True) as tool:
+        collectors = {name: Collector(node, *spec) for name, spec in OUTPUTS.items()}
+        wait_for(lambda: node.count_publishers(OUTPUTS["pose"][1]) > 0, 30.0, "the completer")
+        with RosTool("replay", replay_args, ros_env, installed=True) as replay_tool:
+            assert replay_tool.wait(90.0) == 0, replay_tool.stderr()
+        time.sleep(0.5)
+        assert tool.process.poll() is None, tool.stderr()
+        outputs = {name: collector.snapshot() for name, collector in collectors.items()}
+    truth = dict(np.load(truth_file))
+    sent = truth["sample_stamps_ns"].tolist()
+    poses = {stamp_ns(p.header): p for p in outputs["pose"] if stamp_ns(p.header) <= sent[-1]}
+    completed = [s for s in sent if s in poses]
+    record_property("completed_fraction", len(completed) / len(sent))
+    # One completion per tick would be 10 % of a 200 Hz stream; the timing targets (99 %) are
+    # benchmarks on a quiet machine (bench --only tick), so a busy test machine only has to show
+    # frames completed between ticks, and every frame not completed counted as skipped.
+    assert len(completed) >= 0.25 * len(sent), tool.stderr()
+    skipped = int(status_values(outputs["diagnostics"][-1])["skipped_frames"])
+    assert len(completed) + skipped <= len(sent)  # (best-effort input may also lose a frame)
+    assert set(poses) <= set(sent)  # while frames came: only completions of frames, no predictions
+    occluded = list(Skeleton.load().missing_sets["RA"])
+    for index, stamp in enumerate(sent):
+        if stamp not in poses or np.ceil(truth["sample_frames"][index]) >= len(truth["frames"]):
+            continue
+        published = interpolate(truth["joints"], truth["sample_frames"][index : index + 1])[0]
+        completed_pose = positions(poses[stamp])
+        observed = np.ones(21, dtype=bool)
+        observed[occluded] = False
+        assert np.abs(completed_pose[observed] - published[observed]).max() < 1e-3
+        assert np.linalg.norm(completed_pose[occluded] - published[0], axis=1).max() < 1.5
+    futures = [stamp_ns(m.header) for m in outputs["samples"] if stamp_ns(m.header) <= sent[-1]]
+    assert len(futures) >= 0.5 * 3.0 * 20  # the tick lane: futures at the model rate
+    assert_finite_outputs(outputs)
 
 
 @pytest.mark.parametrize("tick_queue", [1, 0])

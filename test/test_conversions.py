@@ -6,9 +6,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import Pose, PoseArray, Twist, TwistStamped
+from geometry_msgs.msg import Point, Pose, PoseArray, Twist, TwistStamped
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from rclpy.time import Time
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
@@ -283,3 +284,42 @@ def test_diagnostics_message() -> None:
     status = msg.status[0]
     assert status.level == b"\x01" and status.name == "completer" and status.message == "markers lost"
     assert {kv.key: kv.value for kv in status.values} == {"inference_ms": "12.35", "resets": "2"}
+
+
+# ------------------------------------------------------------ serialized PoseArray (no objects)
+
+
+def test_serialized_pose_array_is_byte_identical_to_rclpy_serialization() -> None:
+    joints = np.random.default_rng(3).normal(size=(21, 3))
+    joints[4] = np.nan  # written as 0, as joints_to_pose_array does
+    header = Header(frame_id="mocap")
+    header.stamp = Time(nanoseconds=1_234_567_890_123).to_msg()
+    expected = serialize_message(conversions.joints_to_pose_array(header, joints))
+    assert conversions.serialized_pose_array(1_234_567_890_123, "mocap", joints) == expected
+
+
+@pytest.mark.parametrize("count", [21, 15, 30, 0])
+def test_serialized_input_parses_like_the_message(count: int) -> None:
+    rng = np.random.default_rng(count)
+    slots = rng.uniform(-2, 2, (count, 3))
+    slots[rng.random(count) < 0.3] = np.nan
+    header = Header(frame_id="lab")
+    header.stamp = Time(nanoseconds=42_000_000_007).to_msg()
+    message = PoseArray(header=header, poses=[Pose(position=Point(x=x, y=y, z=z)) for x, y, z in slots])
+    data = serialize_message(message)
+    stamp, frame_id, fast = conversions.serialized_pose_array_to_joints(data, JOINTS21, False, 100.0)
+    slow = conversions.pose_array_to_joints(message, JOINTS21)
+    assert (stamp, frame_id) == (42_000_000_007, "lab")
+    assert np.array_equal(fast.mask, slow.mask) and fast.problems == slow.problems
+    assert np.allclose(fast.positions[fast.mask], slow.positions[slow.mask])
+    ours = deserialize_message(conversions.serialized_poses(42_000_000_007, "lab", slots), PoseArray)
+    assert ours.header == message.header and len(ours.poses) == count  # (padding bytes may differ)
+    points = np.array([(p.position.x, p.position.y, p.position.z) for p in ours.poses]).reshape(-1, 3)
+    assert np.array_equal(points, slots, equal_nan=True)  # NaN kept: the source side's convention
+    assert all(p.orientation.w == 1.0 for p in ours.poses)
+
+
+def test_a_truncated_serialized_message_is_malformed_not_an_exception() -> None:
+    data = conversions.serialized_pose_array(1, "x", np.zeros((21, 3)))
+    stamp, _, observation = conversions.serialized_pose_array_to_joints(data[:40], JOINTS21, False, 1.0)
+    assert observation.problems == {"malformed": 1} and not observation.mask.any() and stamp == 0

@@ -1,11 +1,9 @@
-"""Dependencies run one way: core <- ros <- tools (docs/architecture.md), read from the modules'
-imports.
+"""Dependencies run one way, core <- ros <- tools (docs/architecture.md), read from the imports.
 
 Every ``import`` statement of every module (module level and inside functions) is parsed with
-``ast``:
-``core`` imports neither rclpy, ROS messages nor the ``ros`` layer or a tool; ``ros`` imports no
-tool;
-what the tests take from a tool module is defined by that tool, not re-exported from ``core``.
+``ast``: ``core`` imports neither rclpy, ROS messages nor the ``ros`` layer or a tool; ``ros``
+imports no tool; what the tests take from a tool module is defined by that tool, not re-exported
+from ``core``.
 """
 
 from __future__ import annotations

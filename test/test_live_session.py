@@ -1,5 +1,4 @@
-"""The live completer's ROS-free bookkeeping (core/live_session.py) with synthetic stamps: no DDS,
-no sleeps."""
+"""The live completer's ROS-free bookkeeping (core/live_session.py): synthetic stamps, no DDS."""
 
 from __future__ import annotations
 

@@ -33,6 +33,7 @@ from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.ros import conversions
 from graph_motion_glow_ros.ros.completer_node import CompleterNode, StartupError
 
+JOINTS21 = MarkerMapping.load()
 CLIP = REPO.parent / "shared" / "data" / "bandai-namco-locomotion" / "dataset-2" / "dataset-2_run_active_031.bvh"
 
 
@@ -150,7 +151,9 @@ class FakeCompleter:
 @contextlib.contextmanager
 def completer_setup(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, fake: FakeCompleter,
                     **parameters: object) -> Iterator[tuple[Node, CompleterNode]]:
-    """A CompleterNode around ``fake`` and the harness node, spun together."""
+    """A CompleterNode around ``fake`` and the harness node, spun together; one completion per tick
+    unless ``completion_rate="input"`` is passed."""
+    parameters = {"completion_rate": "tick", **parameters}
     with in_process_ros(ros_env, monkeypatch) as harness_node:
         overrides = [Parameter(name, value=value) for name, value in parameters.items()]
         completer = CompleterNode(fake, context=harness_node.context, parameter_overrides=overrides)
@@ -162,7 +165,7 @@ def frame(node: Node, positions: np.ndarray, stamp: int) -> PoseArray:
     header = Header(frame_id="mocap")
     header.stamp = Time(nanoseconds=stamp).to_msg()
     return conversions.observation_to_pose_array(header, positions, np.isfinite(positions).all(axis=1),
-                                                 MarkerMapping.load())
+                                                 JOINTS21)
 
 
 def walking_pose(t: float) -> np.ndarray:
@@ -173,6 +176,41 @@ def walking_pose(t: float) -> np.ndarray:
 
 def diagnostic(msg: DiagnosticArray, key: str) -> str:
     return {kv.key: kv.value for kv in msg.status[0].values}[key]
+
+
+def test_node_completes_every_input_frame_on_arrival_with_its_own_stamp(
+    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    fake = FakeCompleter()
+    with completer_setup(ros_env, monkeypatch, fake, completion_rate="input") as (node, completer):
+        outputs = {name: Collector(node, *spec) for name, spec in COMPLETER_OUTPUTS.items()}
+        markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
+        wait_for(lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription")
+        published, started = [], time.monotonic()
+        for i in range(100):  # 1 s at 100 Hz, right arm missing
+            positions = walking_pose(i / 100)
+            positions[list(fake.skeleton.missing_sets["RA"])] = np.nan
+            stamp = node.get_clock().now().nanoseconds
+            markers.publish(frame(node, positions, stamp))
+            published.append(stamp)
+            time.sleep(0.01)
+        wait_for(lambda: len(outputs["diagnostics"].snapshot()) > 1, 3.0, "diagnostics")
+        time.sleep(0.2)
+        ticks, elapsed = len(fake.calls), time.monotonic() - started
+    poses = outputs["pose"].snapshot()
+    stamps = [stamp_ns(p.header) for p in poses]
+    skipped = int(diagnostic(outputs["diagnostics"].snapshot()[-1], "skipped_frames"))
+    assert set(stamps) <= set(published) and stamps == sorted(stamps)  # the frames' own stamps only
+    assert len(stamps) + skipped == len(published) and len(stamps) >= 0.9 * len(published)
+    assert len(outputs["cloud"].snapshot()) == len(poses)
+    assert 0.5 * 20 * elapsed <= ticks <= 1.2 * 20 * elapsed + 2  # the completer: model rate
+    tick_stamps = [stamp_ns(m.header) for m in outputs["samples"].snapshot()]  # futures per tick
+    assert 0.5 * ticks <= len(tick_stamps) <= ticks
+    for pose in poses:
+        assert np.isfinite([(q.position.x, q.position.y, q.position.z) for q in pose.poses]).all()
+    windows = outputs["diagnostics"].snapshot()
+    completed = max(float(diagnostic(m, "completion_rate_hz")) for m in windows)
+    assert completed >= 0.8 * max(float(diagnostic(m, "input_rate_hz")) for m in windows) > 0
 
 
 def test_node_outputs_every_tick_with_the_input_stamp_and_never_nan(

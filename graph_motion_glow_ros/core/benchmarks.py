@@ -1,5 +1,4 @@
-"""Model benchmarks, ROS-free: per-frame sampling cost (fast plan vs eager) and training
-throughput.
+"""Model benchmarks, ROS-free: per-frame sampling cost (fast vs eager), training throughput.
 
 ``bench --only sampling`` and ``bench --only training`` print these rows (docs/model.md, speed).
 """
@@ -105,9 +104,8 @@ def training_rows(
     repeats: int,
 ) -> list[Row]:
     """Training throughput: median optimisation-step time (forward, backward, Adam) on random
-    standardised
-    windows of ``batch`` x ``window`` frames with mask-aware random occlusion, as frames predicted
-    per second.
+    standardised windows of ``batch`` x ``window`` frames with mask-aware random occlusion, as
+    frames predicted per second.
     """
     skeleton = Skeleton.load(skeleton_name)
     rows: list[Row] = []

@@ -1,11 +1,9 @@
 """Clip files and their playback: a BVH file or a prepared npz -> a world-frame clip at the model
-rate,
-resampled to any marker rate.
+rate, resampled to any marker rate.
 
 ``convert_bvh_file`` is the one BVH -> canonical ``Clip`` conversion (``prepare_data`` converts
-whole
-folders with it); ``load_clip`` gives a :class:`ReplayClip` (world joints ``(T, V, 3)`` metres,
-REP 103, controls ``(T, 3)``) that ``replay``, ``bench`` and the tests publish;
+whole folders with it); ``load_clip`` gives a :class:`ReplayClip` (world joints ``(T, V, 3)``
+metres, REP 103, controls ``(T, 3)``) that ``replay``, ``bench`` and the tests publish;
 ``sample_frames``/``interpolate``/``nearest_frame`` resample it to a marker rate.
 """
 

@@ -78,6 +78,22 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, bool]] = {
         "ticks that may wait for a running one (then run late) before further ticks are skipped",
         True,
     ),
+    "completion_rate": (
+        "input",
+        "input: every marker frame completed on arrival with its own stamp; "
+        "tick: one completion per model frame (20 Hz)",
+        True,
+    ),
+    "max_completion_rate_hz": (
+        0.0,
+        "above this input rate every n-th frame is completed, the others counted (0: no limit)",
+        False,
+    ),
+    "completion_budget_ms": (
+        10.0,
+        "a frame completed later than this after its arrival halves the futures (once per tick)",
+        False,
+    ),
 }
 # CompletionConfig fields exposed as parameters (defaults come from the dataclass).
 COMPLETION_PARAMETERS: dict[str, str] = {
@@ -94,11 +110,19 @@ COMPLETION_PARAMETERS: dict[str, str] = {
     "traced": (
         "run the flow's sampling step as one TorchScript call (false: eager PyTorch, same numbers)"
     ),
+    "uncertainty_scale": "published uncertainty = candidate spread x this (calibrated on val)",
+    "body_estimation": (
+        "estimate the performer's bone lengths online and map them into the model's proportions"
+    ),
+    "body_window": "bone-length samples per bone in the running median",
+    "body_min_samples": "samples before a bone is calibrated and outliers are rejected",
+    "body_outlier_ratio": "relative distance from a calibrated bone length that rejects a sample",
 }
 CHOICES = {
     "marker_type": ("posearray", "markerarray"),
     "cmd_vel_type": ("twist", "twist_stamped"),
     "input_qos": ("sensor_data", "reliable"),
+    "completion_rate": ("input", "tick"),
 }
 
 

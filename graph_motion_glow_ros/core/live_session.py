@@ -1,5 +1,4 @@
-"""The live completer's bookkeeping, ROS-free: what the ``completer`` node decides between
-messages.
+"""The live completer's bookkeeping, ROS-free: what the ``completer`` node decides.
 
 A :class:`LiveSession` is fed integer-nanosecond stamps and numpy arrays and hands back jobs:
 
@@ -56,12 +55,19 @@ class SessionConfig:
     tick_budget: float = 0.8
     min_futures: int = 0
     tick_queue: int = 1
+    completion_rate: str = "input"  # input: every frame on arrival; tick: one per model frame
+    max_completion_rate_hz: float = 0.0  # above it every n-th frame is completed (0: no limit)
+    completion_budget_ms: float = 10.0  # a later completion reduces the futures
+
+    @property
+    def per_frame(self) -> bool:
+        return self.completion_rate == "input"
 
     @classmethod
     def from_parameters(cls, values: Mapping[str, Any]) -> "SessionConfig":
         """The fields of ``values`` that are session settings (the node passes all its
         parameters)."""
-        casts = {"int": int, "float": float}
+        casts = {"int": int, "float": float, "str": str}
         return cls(
             **{f.name: casts[f.type](values[f.name]) for f in fields(cls) if f.name in values}
         )
@@ -78,6 +84,22 @@ class TickJob:
     control: np.ndarray | None  # (3,) fresh cmd_vel, or None = estimate
     num_futures: int
     reset: bool  # resynchronise the completer before this tick
+    generation: int = 0  # resynchronisations before it
+    extrapolated: bool = False  # no new frame since the previous tick: its stamp extrapolated
+
+
+@dataclass
+class FrameJob:
+    """One input frame to complete on arrival (the frame lane)."""
+
+    stamp_ns: int  # the frame's own stamp
+    frame_id: str
+    positions: np.ndarray  # (V, 3) world metres, NaN = missing: this frame's markers only
+    mask: np.ndarray  # (V,) bool, True = observed
+    control: np.ndarray | None  # (3,) fresh cmd_vel, or None = estimate
+    receipt_ns: int  # node clock at its arrival
+    generation: int  # resynchronisations before it: a completer of another generation is stale
+    arrival_s: float = 0.0  # monotonic seconds at its arrival (the latency's start)
 
 
 @dataclass
@@ -135,6 +157,71 @@ class _Window:
         self.counts: Counter = Counter()
         self.inference_ms: list[float] = []
         self.observed: list[float] = []
+        self.completion_ms: list[float] = []
+
+    def values(self, now_s: float) -> dict[str, object]:
+        """Rates (Hz) and times (ms) of the window, ending at monotonic ``now_s``."""
+        elapsed = max(now_s - self.started_s, 1e-9)
+        mean = lambda values: float(np.mean(values)) if values else 0.0  # noqa: E731
+        return {
+            "input_rate_hz": self.counts["frames"] / elapsed,
+            "tick_rate_hz": self.counts["ticks"] / elapsed,
+            "completion_rate_hz": self.counts["completions"] / elapsed,
+            "inference_ms_mean": mean(self.inference_ms),
+            "inference_ms_max": max(self.inference_ms, default=0.0),
+            "completion_ms_mean": mean(self.completion_ms),
+            "completion_ms_max": max(self.completion_ms, default=0.0),
+            "observed_fraction": mean(self.observed),
+        }
+
+
+@dataclass(frozen=True)
+class HeldCommand:
+    """The latest valid velocity command (3,) and its receipt time (node clock, ns)."""
+
+    control: np.ndarray | None = None
+    receipt_ns: int | None = None
+
+    def fresh(self, now_ns: int, timeout_s: float) -> np.ndarray | None:
+        """The command while younger than ``timeout_s``, else None (the estimate is used)."""
+        if self.receipt_ns is None or now_ns - self.receipt_ns > timeout_s * 1e9:
+            return None
+        return self.control
+
+    def age_s(self, now_ns: int) -> float:
+        return float("inf") if self.receipt_ns is None else (now_ns - self.receipt_ns) / 1e9
+
+
+class FuturesBudget:
+    """K, the futures of a tick: halved after an overrun or a late completion (not below the
+    minimum, counted as a degraded tick), grown back one by one while ticks leave slack."""
+
+    def __init__(
+        self, maximum: int, count: Callable[[Mapping[str, int]], None], warn: Warn
+    ) -> None:
+        self.maximum = self.current = maximum
+        self._count, self._warn = count, warn
+        self._last_reduced_s = -float("inf")
+
+    def after_tick(self, elapsed_s: float, budget_s: float, minimum: int) -> None:
+        if elapsed_s > budget_s:
+            self.reduce(f"tick took {1000 * elapsed_s:.1f} ms", minimum)
+        elif elapsed_s < 0.5 * budget_s and self.current < self.maximum:
+            self.current += 1
+
+    def reduce(
+        self, reason: str, minimum: int, now_s: float | None = None, interval_s: float = 0.0
+    ) -> None:
+        """Halve K; with ``now_s``, at most once per ``interval_s``."""
+        if self.current <= minimum:
+            return
+        if now_s is not None:
+            if now_s - self._last_reduced_s < interval_s:
+                return
+            self._last_reduced_s = now_s
+        self.current = max(minimum, self.current // 2)
+        self._count({WorkProblem.DEGRADED_TICKS: 1})
+        self._warn(WorkProblem.DEGRADED_TICKS, f"{reason}: now {self.current} futures")
 
 
 class LiveSession:
@@ -155,17 +242,23 @@ class LiveSession:
         self.config = config or SessionConfig()
         self.model_id = model_id
         self.warn: Warn = warn or (lambda kind, message: None)
-        self.max_futures = self.num_futures = max_futures
+        self.futures = FuturesBudget(max_futures, self.count, self.warn)
         self.counters: Counter = Counter()
         self._lock = threading.Lock()  # counters and window, shared with the worker thread
         self._window = _Window(now_s)
         self._predicted_only = False
         self._reported_errors = 0  # tick_errors at the previous diagnostics
         self._reset_pending = False
-        self._control: np.ndarray | None = None
-        self._control_receipt_ns: int | None = None
+        self.generation = 0  # resynchronisations so far
+        self._last_admitted_ns: int | None = None  # stamp of the last frame sent to the frame lane
+        self.cmd_vel = HeldCommand()
         self._last_completed = np.zeros((num_joints, 3))
         self._forget()
+
+    @property
+    def num_futures(self) -> int:
+        """The current K (:class:`FuturesBudget`)."""
+        return self.futures.current
 
     # ------------------------------------------------------------ executor side
 
@@ -187,6 +280,8 @@ class LiveSession:
     def _resynchronise(self, reason: str) -> None:
         self._forget()
         self._reset_pending = True
+        self.generation += 1
+        self._last_admitted_ns = None
         self.count({WorkProblem.RESETS: 1})
         self.warn(WorkProblem.RESETS, f"resynchronising: {reason}")
 
@@ -199,12 +294,8 @@ class LiveSession:
         frame_id: str = "",
         problems: Mapping[str, int] | None = None,
     ) -> bool:
-        """One marker frame: positions (V, 3) metres, mask (V,) True = observed; False when
-        dropped.
-
-        ``stamp_ns`` 0 = unstamped (its receipt time is used); ``problems`` are the parser's
-        counts.
-        """
+        """One marker frame (positions (V, 3) metres, mask (V,)); False when dropped. A zero
+        ``stamp_ns`` is replaced by the receipt time; ``problems`` are the parser's counts."""
         if problems:
             self.count(problems)
             self.warn("bad_input", f"bad marker input (made missing): {dict(problems)}")
@@ -246,14 +337,13 @@ class LiveSession:
             self.count({InputProblem.CMD_VEL_INVALID: 1})
             self.warn(InputProblem.CMD_VEL_INVALID, "ignored a non-finite or absurd cmd_vel")
             return
-        self._control, self._control_receipt_ns = control, receipt_ns
+        self.cmd_vel = HeldCommand(control, receipt_ns)
 
     def tick(
         self, now_ns: int, in_flight: int, futures_wanted: bool, default_frame_id: str = "world"
     ) -> TickJob | None:
         """The job of a tick at node time ``now_ns`` with ``in_flight`` earlier ticks unfinished;
-        None
-        before the first frame and when the tick is skipped."""
+        None before the first frame and when the tick is skipped."""
         if self._last_tick_ns is not None and now_ns < self._last_tick_ns:
             self._resynchronise("node clock jumped back")
         self._last_tick_ns = now_ns
@@ -266,8 +356,8 @@ class LiveSession:
                 f"tick skipped: {in_flight} earlier ones still running or waiting",
             )
             return None
-        stamp = self.frame_stamp_ns
-        if self._frame_completed:  # no new frame since the last tick: extrapolate on the node clock
+        stamp, extrapolated = self.frame_stamp_ns, self._frame_completed
+        if extrapolated:  # no new frame since the last tick: extrapolate on the node clock
             stamp += max(0, now_ns - self._frame_receipt_ns)
         stamp = max(stamp, self._output_stamp_ns + 1)  # output stamps strictly increase
         self._frame_completed, self._output_stamp_ns = True, stamp
@@ -279,16 +369,47 @@ class LiveSession:
             self._frame_id or default_frame_id,
             positions,
             mask,
-            self._fresh_control(now_ns),
+            self.cmd_vel.fresh(now_ns, self.config.cmd_vel_timeout_s),
             self.num_futures if futures_wanted else 0,
             reset,
+            self.generation,
+            extrapolated,
         )
 
-    def _fresh_control(self, now_ns: int) -> np.ndarray | None:
-        if self._control_receipt_ns is None:
+    def frame_job(
+        self, receipt_ns: int, positions: np.ndarray, mask: np.ndarray, arrival_s: float = 0.0
+    ) -> FrameJob | None:
+        """The frame lane's job for the frame just accepted by :meth:`observe` (its ``positions``
+        (V, 3) and ``mask`` (V,)), or None: completions per tick only, or skipped by the rate limit
+        (counted)."""
+        if not self.config.per_frame or self.frame_stamp_ns is None:
             return None
-        fresh = now_ns - self._control_receipt_ns <= self.config.cmd_vel_timeout_s * 1e9
-        return self._control if fresh else None
+        stamp, limit = self.frame_stamp_ns, self.config.max_completion_rate_hz
+        if limit > 0 and self._last_admitted_ns is not None:
+            if stamp - self._last_admitted_ns < 0.9e9 / limit:  # 10 % slack for jitter
+                self.count({WorkProblem.SKIPPED_FRAMES: 1})
+                return None
+        self._last_admitted_ns = stamp
+        control = self.cmd_vel.fresh(receipt_ns, self.config.cmd_vel_timeout_s)
+        frame_id = self._frame_id
+        return FrameJob(
+            stamp, frame_id, positions, mask, control, receipt_ns, self.generation, arrival_s
+        )
+
+    def frame_skipped(self) -> None:
+        """A frame replaced while it waited for the frame lane."""
+        self.count({WorkProblem.SKIPPED_FRAMES: 1})
+        self.warn(WorkProblem.SKIPPED_FRAMES, "a frame was replaced before its completion ran")
+
+    def frame_done(self, job: FrameJob, latency_s: float, now_s: float) -> None:
+        """A frame completed and published ``latency_s`` after its arrival (monotonic ``now_s``);
+        later than ``completion_budget_ms`` halves the futures, at most once per tick period."""
+        if latency_s > self.config.completion_budget_ms / 1000.0:
+            reason = f"a completion took {1000 * latency_s:.1f} ms"
+            self.futures.reduce(reason, self.config.min_futures, now_s, self.period_s)
+        with self._lock:
+            self._window.counts["completions"] += 1
+            self._window.completion_ms.append(1000.0 * latency_s)
 
     # -------------------------------------------------------------- worker side
 
@@ -296,7 +417,9 @@ class LiveSession:
         """The publishable outputs of ``result``; records the tick and adapts the futures
         budget."""
         outputs = self.sanitise(job.positions, result)
-        self._adapt_futures(elapsed_s)
+        self.futures.after_tick(
+            elapsed_s, self.config.tick_budget * self.period_s, self.config.min_futures
+        )
         with self._lock:
             self._window.counts["ticks"] += 1
             self._window.inference_ms.append(float(result.inference_ms))
@@ -319,19 +442,6 @@ class LiveSession:
         self._last_completed = outputs.completed
         return outputs
 
-    def _adapt_futures(self, elapsed_s: float) -> None:
-        """Halve the futures after an overrun, grow them back one by one when there is slack."""
-        budget = self.config.tick_budget * self.period_s
-        if elapsed_s > budget and self.num_futures > self.config.min_futures:
-            self.num_futures = max(self.config.min_futures, self.num_futures // 2)
-            self.count({WorkProblem.DEGRADED_TICKS: 1})
-            self.warn(
-                WorkProblem.DEGRADED_TICKS,
-                f"tick took {1000 * elapsed_s:.1f} ms: now {self.num_futures} futures",
-            )
-        elif elapsed_s < 0.5 * budget and self.num_futures < self.max_futures:
-            self.num_futures += 1
-
     # ------------------------------------------------------------- diagnostics
 
     def diagnostics(self, now_s: float, now_ns: int) -> Report:
@@ -343,19 +453,9 @@ class LiveSession:
             predicted_only = self._predicted_only
             failed = counters.get(WorkProblem.TICK_ERRORS, 0) - self._reported_errors
             self._reported_errors = counters.get(WorkProblem.TICK_ERRORS, 0)
-        elapsed = max(now_s - window.started_s, 1e-9)
-        inference, observed = window.inference_ms, window.observed
-        cmd_age = (
-            (now_ns - self._control_receipt_ns) / 1e9
-            if self._control_receipt_ns is not None
-            else float("inf")
-        )
-        values: dict[str, object] = {
-            "input_rate_hz": window.counts["frames"] / elapsed,
-            "tick_rate_hz": window.counts["ticks"] / elapsed,
-            "inference_ms_mean": float(np.mean(inference)) if inference else 0.0,
-            "inference_ms_max": float(np.max(inference)) if inference else 0.0,
-            "observed_fraction": float(np.mean(observed)) if observed else 0.0,
+        cmd_age = self.cmd_vel.age_s(now_ns)
+        values = window.values(now_s)
+        values |= {
             "num_futures": self.num_futures,
             "cmd_vel_age_s": cmd_age,
             "predicted_only": predicted_only,

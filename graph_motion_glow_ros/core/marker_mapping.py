@@ -1,5 +1,4 @@
-"""Marker mappings: marker slots of a mocap source -> the model's joints
-(``config/markers/*.yaml``).
+"""Marker mappings (``config/markers/*.yaml``): marker slots of a mocap source -> model joints.
 
 A mapping assigns every marker slot of the source (PoseArray index, MarkerArray id) to one
 model joint, with the source's units (``position_scale``) and up axis; several slots of one

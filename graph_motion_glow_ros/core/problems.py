@@ -13,6 +13,7 @@ class InputProblem(StrEnum):
     WRONG_LENGTH = "wrong_length"  # a PoseArray whose length is not the mapping's slot count
     UNKNOWN_ID = "unknown_id"  # a MarkerArray id the mapping does not know
     DUPLICATE_ID = "duplicate_id"  # a MarkerArray id seen twice in one message
+    MALFORMED = "malformed"  # a serialized message that cannot be decoded (dropped)
     UNSTAMPED = "unstamped"  # a marker frame with a zero stamp (its receipt time is used)
     OUT_OF_ORDER = "out_of_order"  # a marker frame older than the newest (dropped)
     CMD_VEL_INVALID = "cmd_vel_invalid"  # a non-finite or absurd velocity command (ignored)

@@ -52,9 +52,16 @@ from graph_motion_glow_ros.core.completer_parameters import (
 )
 from graph_motion_glow_ros.core.completion import ModelLoadError, StreamingCompleter
 from graph_motion_glow_ros.core.config_files import resolve_device
-from graph_motion_glow_ros.core.live_session import LiveSession, Outputs, SessionConfig, TickJob
-from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
-from graph_motion_glow_ros.core.problems import WorkProblem
+from graph_motion_glow_ros.core.live_lanes import FrameLane
+from graph_motion_glow_ros.core.live_session import (
+    FrameJob,
+    LiveSession,
+    Outputs,
+    SessionConfig,
+    TickJob,
+)
+from graph_motion_glow_ros.core.marker_mapping import JointObservation, MarkerMapping
+from graph_motion_glow_ros.core.problems import InputProblem, WorkProblem
 from graph_motion_glow_ros.ros import conversions
 
 LOG_THROTTLE_S = 5.0  # each kind of problem is logged at most this often (and always counted)
@@ -101,7 +108,80 @@ class ThrottledLog:
             (self.logger.error if error else self.logger.warning)(message)
 
 
-class CompleterNode(Node):
+class CompleterPublishers:
+    """The completer's outputs: its publishers and what one completion, one tick and the
+    diagnostics publish (a part of :class:`CompleterNode`, which provides ``create_publisher``,
+    ``session`` and ``skeleton``)."""
+
+    def create_publishers(self) -> None:
+        qos = QoSProfile(
+            depth=int(self.parameter("output_depth")), reliability=ReliabilityPolicy.RELIABLE
+        )
+        self._pose_pub = self.create_publisher(PoseArray, "~/completed_pose", qos)
+        self._cloud_pub = self.create_publisher(PointCloud2, "~/completed_cloud", qos)
+        self._samples_pub = self.create_publisher(PointCloud2, "~/future/samples", qos)
+        self._mean_pub = self.create_publisher(MultiDOFJointTrajectory, "~/future/mean", qos)
+        self._vis_pub = self.create_publisher(MarkerArray, "~/visualization", qos)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
+
+    def _futures_wanted(self) -> bool:
+        """Whether anyone subscribes to an output that shows the futures."""
+        return any(
+            p.get_subscription_count() > 0
+            for p in (self._samples_pub, self._mean_pub, self._vis_pub)
+        )
+
+    def _publish_completion(self, job: TickJob | FrameJob, outputs: Outputs) -> None:
+        """~/completed_pose (serialized directly) and ~/completed_cloud of one completed frame."""
+        pose = conversions.serialized_pose_array(job.stamp_ns, job.frame_id, outputs.completed)
+        self._pose_pub.publish(pose)
+        header = Header(frame_id=job.frame_id, stamp=Time(nanoseconds=job.stamp_ns).to_msg())
+        cloud = conversions.completed_cloud(
+            header, outputs.completed, outputs.observed, outputs.uncertainty
+        )
+        self._cloud_pub.publish(cloud)
+
+    def _publish(self, job: TickJob, outputs: Outputs) -> None:
+        """A tick's outputs: its completion (with the frame lane only when no frame came since the
+        previous tick: a prediction), futures and RViz markers."""
+        if self._frames is None or job.extrapolated:  # the frame lane had no frame to complete
+            self._publish_completion(job, outputs)
+        header = Header(frame_id=job.frame_id, stamp=Time(nanoseconds=job.stamp_ns).to_msg())
+        completed = outputs.completed
+        # Futures and RViz markers are built only for subscribers: the mean trajectory alone is 420
+        # message objects (a few ms of the tick).
+        if self._samples_pub.get_subscription_count() > 0:
+            self._samples_pub.publish(conversions.future_samples_cloud(header, outputs.futures))
+        if self._mean_pub.get_subscription_count() > 0:
+            self._mean_pub.publish(
+                conversions.future_mean_trajectory(
+                    header, outputs.future_mean, 1.0 / self.session.period_s, self.skeleton.joints
+                )
+            )
+        if self._vis_pub.get_subscription_count() > 0:
+            self._vis_pub.publish(
+                conversions.visualization_markers(
+                    header, completed, outputs.observed, self.skeleton.bones, outputs.future_mean
+                )
+            )
+
+    def _on_diagnostics(self) -> None:
+        report = self.session.diagnostics(time.monotonic(), self._now_ns())
+        header = Header(stamp=self.get_clock().now().to_msg())
+        name = f"{self.get_namespace().rstrip('/')}/{self.get_name()}".lstrip("/")
+        self._diag_pub.publish(
+            conversions.diagnostics(
+                header,
+                name,
+                int(report.level),
+                report.message,
+                report.values | self.completer.body_diagnostics(),
+                self.session.model_id,
+            )
+        )
+
+
+class CompleterNode(CompleterPublishers, Node):
     """Streams completed poses and sampled futures of one tracked person."""
 
     def __init__(self, completer: StreamingCompleter | None = None, **node_kwargs: Any) -> None:
@@ -201,31 +281,26 @@ class CompleterNode(Node):
         self._default_frame_id = str(self.parameter("default_frame_id"))
         self._read_tunables()
 
-    def create_publishers(self) -> None:
-        qos = QoSProfile(
-            depth=int(self.parameter("output_depth")), reliability=ReliabilityPolicy.RELIABLE
-        )
-        self._pose_pub = self.create_publisher(PoseArray, "~/completed_pose", qos)
-        self._cloud_pub = self.create_publisher(PointCloud2, "~/completed_cloud", qos)
-        self._samples_pub = self.create_publisher(PointCloud2, "~/future/samples", qos)
-        self._mean_pub = self.create_publisher(MultiDOFJointTrajectory, "~/future/mean", qos)
-        self._vis_pub = self.create_publisher(MarkerArray, "~/visualization", qos)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
-
     def create_subscriptions(self) -> None:
         qos = input_qos(str(self.parameter("input_qos")), int(self.parameter("input_depth")))
-        if self.parameter("marker_type") == "posearray":
-            marker_msg, self._parse_markers = PoseArray, conversions.pose_array_to_joints
-        else:
-            marker_msg, self._parse_markers = MarkerArray, conversions.marker_array_to_joints
         twist_msg = Twist if self.parameter("cmd_vel_type") == "twist" else TwistStamped
+        if self.parameter("marker_type") == "posearray":  # serialized: numpy views of the poses
+            markers = self.create_subscription(
+                PoseArray, "markers", self._on_serialized_poses, qos, raw=True
+            )
+        else:
+            markers = self.create_subscription(MarkerArray, "markers", self._on_markers, qos)
         self._input_subscriptions = [
-            self.create_subscription(marker_msg, "markers", self._on_markers, qos),
+            markers,
             self.create_subscription(twist_msg, "cmd_vel", self._on_cmd_vel, qos),
         ]
 
     def start(self) -> None:
-        """The worker thread and the tick and diagnostics timers."""
+        """The lanes (the tick worker; the frame lane with ``completion_rate: input``) and the
+        tick and diagnostics timers."""
+        self._frames = None
+        if self.session.config.per_frame:
+            self._frames = FrameLane(self.session, self.completer, self._publish_completion)
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="completer-tick")
         self._queued: list[Future] = []  # submitted ticks not finished yet (running or waiting)
         self._tick_timer = self.create_timer(self.session.period_s, self._on_tick)
@@ -238,31 +313,50 @@ class CompleterNode(Node):
         self.destroy_timer(self._tick_timer)
         self.destroy_timer(self._diagnostics_timer)
         self._pool.shutdown(wait=True)
+        if self._frames is not None:
+            self._frames.close()
 
     # --------------------------------------------------------------- callbacks
 
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _on_markers(self, msg: PoseArray | MarkerArray) -> None:
-        receipt = self._now_ns()
-        header = (
-            msg.header
-            if isinstance(msg, PoseArray)
-            else (msg.markers[0].header if msg.markers else None)
+    def _on_serialized_poses(self, data: bytes) -> None:
+        receipt, arrival = self._now_ns(), time.perf_counter()
+        stamp, frame_id, observation = conversions.serialized_pose_array_to_joints(
+            data, self.mapping, self._zero_is_missing, self._max_abs_m
         )
+        if InputProblem.MALFORMED in observation.problems:
+            self.session.count(observation.problems)
+            return
+        self._accept(stamp, frame_id, observation, receipt, arrival)
+
+    def _on_markers(self, msg: MarkerArray) -> None:
+        receipt, arrival = self._now_ns(), time.perf_counter()
+        header = msg.markers[0].header if msg.markers else None
         stamp = Time.from_msg(header.stamp).nanoseconds if header is not None else 0
-        observation = self._parse_markers(
+        observation = conversions.marker_array_to_joints(
             msg, self.mapping, self._zero_is_missing, self._max_abs_m
         )
-        self.session.observe(
-            stamp,
-            receipt,
-            observation.positions,
-            observation.mask,
-            header.frame_id if header is not None else "",
-            observation.problems,
+        self._accept(stamp, header.frame_id if header else "", observation, receipt, arrival)
+
+    def _accept(
+        self,
+        stamp: int,
+        frame_id: str,
+        observation: JointObservation,
+        receipt: int,
+        arrival: float,
+    ) -> None:
+        """A parsed marker frame into the session; with the frame lane, its completion queued."""
+        positions, mask = observation.positions, observation.mask
+        accepted = self.session.observe(
+            stamp, receipt, positions, mask, frame_id, observation.problems
         )
+        if accepted and self._frames is not None:
+            job = self.session.frame_job(receipt, positions, mask, arrival)
+            if job is not None:
+                self._frames.submit(job)
 
     def _on_cmd_vel(self, msg: Twist | TwistStamped) -> None:
         self.session.command(conversions.twist_to_control(msg), self._now_ns())
@@ -275,13 +369,6 @@ class CompleterNode(Node):
         if job is not None:
             self._queued.append(self._pool.submit(self._run_tick, job))
 
-    def _futures_wanted(self) -> bool:
-        """Whether anyone subscribes to an output that shows the futures."""
-        return any(
-            p.get_subscription_count() > 0
-            for p in (self._samples_pub, self._mean_pub, self._vis_pub)
-        )
-
     # ----------------------------------------------------------- worker thread
 
     def _run_tick(self, job: TickJob) -> None:
@@ -290,52 +377,12 @@ class CompleterNode(Node):
             if job.reset:
                 self.completer.reset()
             result = self.completer.tick(job.positions, job.mask, job.control, job.num_futures)
+            if self._frames is not None:
+                self._frames.refresh(self.completer, job.generation)
             outputs = self.session.finish(job, result, time.perf_counter() - started)
             self._publish(job, outputs)
         except Exception as exc:  # noqa: BLE001 - a failing tick must not take the node down
             self.session.failed(exc)
-
-    def _publish(self, job: TickJob, outputs: Outputs) -> None:
-        header = Header(frame_id=job.frame_id)
-        header.stamp = Time(nanoseconds=job.stamp_ns).to_msg()
-        completed = outputs.completed
-        self._pose_pub.publish(conversions.joints_to_pose_array(header, completed))
-        self._cloud_pub.publish(
-            conversions.completed_cloud(header, completed, outputs.observed, outputs.uncertainty)
-        )
-        # Futures and RViz markers are built only for subscribers: the mean trajectory alone is 420
-        # message objects (a few ms of the tick).
-        if self._samples_pub.get_subscription_count() > 0:
-            self._samples_pub.publish(conversions.future_samples_cloud(header, outputs.futures))
-        if self._mean_pub.get_subscription_count() > 0:
-            self._mean_pub.publish(
-                conversions.future_mean_trajectory(
-                    header, outputs.future_mean, 1.0 / self.session.period_s, self.skeleton.joints
-                )
-            )
-        if self._vis_pub.get_subscription_count() > 0:
-            self._vis_pub.publish(
-                conversions.visualization_markers(
-                    header, completed, outputs.observed, self.skeleton.bones, outputs.future_mean
-                )
-            )
-
-    # ------------------------------------------------------------- diagnostics
-
-    def _on_diagnostics(self) -> None:
-        report = self.session.diagnostics(time.monotonic(), self._now_ns())
-        header = Header(stamp=self.get_clock().now().to_msg())
-        name = f"{self.get_namespace().rstrip('/')}/{self.get_name()}".lstrip("/")
-        self._diag_pub.publish(
-            conversions.diagnostics(
-                header,
-                name,
-                int(report.level),
-                report.message,
-                report.values,
-                self.session.model_id,
-            )
-        )
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -12,6 +12,7 @@ z up); masks ``(V,)`` bool, True = observed.  Marker slots become joints through
 
 from __future__ import annotations
 
+import struct
 from collections import Counter
 from collections.abc import Mapping, Sequence
 
@@ -24,8 +25,13 @@ from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from graph_motion_glow_ros.core.bag_source import decode_pose_array
 from graph_motion_glow_ros.core.live_session import finite
-from graph_motion_glow_ros.core.marker_mapping import MAX_ABS_POSITION_M, JointObservation, MarkerMapping
+from graph_motion_glow_ros.core.marker_mapping import (
+    MAX_ABS_POSITION_M,
+    JointObservation,
+    MarkerMapping,
+)
 from graph_motion_glow_ros.core.problems import InputProblem
 
 MAX_ABS_CONTROL = 50.0  # m/s or rad/s beyond which a velocity command is corrupt
@@ -46,14 +52,37 @@ def pose_array_to_joints(
     wrong array length is counted and the common prefix is used (surplus poses
     ignored, absent slots missing).
     """
+    points = np.array([(p.position.x, p.position.y, p.position.z) for p in msg.poses], dtype=float)
+    return points_to_joints(points.reshape(-1, 3), mapping, zero_is_missing, max_abs_m)
+
+
+def points_to_joints(
+    points: np.ndarray, mapping: MarkerMapping, zero_is_missing: bool, max_abs_m: float
+) -> JointObservation:
+    """points (N, 3), one per slot in source units -> joints; a wrong N is counted and the common
+    prefix used (surplus points ignored, absent slots missing)."""
     problems: Counter = Counter()
-    count = min(len(msg.poses), mapping.num_slots)
-    if len(msg.poses) != mapping.num_slots:
+    count = min(len(points), mapping.num_slots)
+    if len(points) != mapping.num_slots:
         problems[InputProblem.WRONG_LENGTH] += 1
     raw = np.full((mapping.num_slots, 3), np.nan)
-    if count:
-        raw[:count] = [(p.position.x, p.position.y, p.position.z) for p in msg.poses[:count]]
+    raw[:count] = points[:count]
     return mapping.observe(raw, zero_is_missing, max_abs_m, problems)
+
+
+def serialized_pose_array_to_joints(
+    data: bytes, mapping: MarkerMapping, zero_is_missing: bool, max_abs_m: float
+) -> tuple[int, str, JointObservation]:
+    """(stamp ns, frame_id, joints) of a CDR-serialized PoseArray, read as numpy views (no Python
+    object per pose); a message that cannot be decoded is one ``malformed`` problem, all missing.
+    """
+    try:
+        stamp_ns, frame_id, points = decode_pose_array(data)
+    except (ValueError, IndexError, struct.error):
+        observation = points_to_joints(np.zeros((0, 3)), mapping, zero_is_missing, max_abs_m)
+        observation.problems = Counter({InputProblem.MALFORMED: 1})
+        return 0, "", observation
+    return stamp_ns, frame_id, points_to_joints(points, mapping, zero_is_missing, max_abs_m)
 
 
 def marker_array_to_joints(
@@ -91,7 +120,9 @@ def marker_array_to_joints(
     return mapping.observe(raw, zero_is_missing, max_abs_m, problems)
 
 
-def twist_to_control(msg: Twist | TwistStamped, max_abs: float = MAX_ABS_CONTROL) -> np.ndarray | None:
+def twist_to_control(
+    msg: Twist | TwistStamped, max_abs: float = MAX_ABS_CONTROL
+) -> np.ndarray | None:
     """(forward m/s, left m/s, yaw rate rad/s) = (linear.x, linear.y, angular.z), or
     None when any of them is non-finite or beyond ``max_abs``."""
     twist = msg.twist if isinstance(msg, TwistStamped) else msg
@@ -140,7 +171,10 @@ def observation_to_marker_array(
 
 def _points(positions: np.ndarray) -> list[Point]:
     """(N, 3) -> N Points."""
-    return [Point(x=x, y=y, z=z) for x, y, z in np.asarray(positions, dtype=np.float64).reshape(-1, 3).tolist()]
+    return [
+        Point(x=x, y=y, z=z)
+        for x, y, z in np.asarray(positions, dtype=np.float64).reshape(-1, 3).tolist()
+    ]
 
 
 def _poses(positions: np.ndarray) -> list[Pose]:
@@ -151,6 +185,29 @@ def _poses(positions: np.ndarray) -> list[Pose]:
 def joints_to_pose_array(header: Header, joints: np.ndarray) -> PoseArray:
     """joints (V, 3) -> PoseArray of V poses, identity orientation; non-finite -> 0."""
     return PoseArray(header=header, poses=_poses(finite(joints)))
+
+
+_IDENTITY_POSE = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0])
+
+
+def serialized_pose_array(stamp_ns: int, frame_id: str, joints: np.ndarray) -> bytes:
+    """joints (V, 3) -> a CDR-serialized PoseArray of V poses, identity orientation, non-finite ->
+    0: what ``joints_to_pose_array`` gives, without a Python object per pose."""
+    return serialized_poses(stamp_ns, frame_id, finite(joints))
+
+
+def serialized_poses(stamp_ns: int, frame_id: str, points: np.ndarray) -> bytes:
+    """points (N, 3) as they are (NaN too) -> a CDR-serialized PoseArray (little endian), identity
+    orientation. Layout as in ``core.bag_source.decode_pose_array``."""
+    name = frame_id.encode("utf-8") + b"\0"
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    header = struct.pack("<iII", sec, nanosec, len(name)) + name
+    header += b"\0" * (-len(header) % 4)
+    header += struct.pack("<I", len(points))
+    header += b"\0" * (-len(header) % 8)
+    poses = np.tile(_IDENTITY_POSE, (len(points), 1))
+    poses[:, :3] = points
+    return b"\x00\x01\x00\x00" + header + poses.astype("<f8").tobytes()
 
 
 _POINT_FIELD_TYPES = {
@@ -202,21 +259,37 @@ def cloud_to_numpy(msg: PointCloud2) -> np.ndarray:
         }
     )
     rows = np.frombuffer(bytes(msg.data), dtype=np.uint8).reshape(msg.height, msg.row_step)
-    return np.ndarray((msg.height, msg.width), dtype=dtype, buffer=rows[:, : msg.width * msg.point_step].copy())
+    return np.ndarray(
+        (msg.height, msg.width), dtype=dtype, buffer=rows[:, : msg.width * msg.point_step].copy()
+    )
 
 
 _COMPLETED_DTYPE = np.dtype(
-    [("x", np.float32), ("y", np.float32), ("z", np.float32), ("observed", np.uint8), ("uncertainty", np.float32)],
+    [
+        ("x", np.float32),
+        ("y", np.float32),
+        ("z", np.float32),
+        ("observed", np.uint8),
+        ("uncertainty", np.float32),
+    ],
     align=True,
 )
 _SAMPLES_DTYPE = np.dtype(
-    [("x", np.float32), ("y", np.float32), ("z", np.float32), ("sample", np.uint16), ("step", np.uint16),
-     ("joint", np.uint16)],
+    [
+        ("x", np.float32),
+        ("y", np.float32),
+        ("z", np.float32),
+        ("sample", np.uint16),
+        ("step", np.uint16),
+        ("joint", np.uint16),
+    ],
     align=True,
 )
 
 
-def completed_cloud(header: Header, joints: np.ndarray, observed: np.ndarray, uncertainty: np.ndarray) -> PointCloud2:
+def completed_cloud(
+    header: Header, joints: np.ndarray, observed: np.ndarray, uncertainty: np.ndarray
+) -> PointCloud2:
     """joints (V, 3), observed (V,) bool, uncertainty (V,) m -> 1 x V cloud
     with fields x y z observed uncertainty."""
     joints = finite(joints)
@@ -254,12 +327,20 @@ def future_mean_trajectory(
     points = []
     for h, frame in enumerate(finite(mean).tolist()):
         transforms = []
-        for x, y, z in frame:  # filling the default members: a third of the cost of constructing new ones
+        for (
+            x,
+            y,
+            z,
+        ) in frame:  # filling the default members: a third of the cost of constructing new ones
             transform = Transform()  # identity rotation
             translation = transform.translation
             translation.x, translation.y, translation.z = x, y, z
             transforms.append(transform)
-        points.append(MultiDOFJointTrajectoryPoint(transforms=transforms, time_from_start=_duration((h + 1) / fps)))
+        points.append(
+            MultiDOFJointTrajectoryPoint(
+                transforms=transforms, time_from_start=_duration((h + 1) / fps)
+            )
+        )
     return MultiDOFJointTrajectory(header=header, joint_names=list(joint_names), points=points)
 
 
@@ -285,7 +366,14 @@ def visualization_markers(
     lifetime = _duration(lifetime_s)
 
     def marker(marker_id: int, kind: int, width: float, colour: ColorRGBA) -> Marker:
-        m = Marker(header=header, ns=namespace, id=marker_id, type=kind, action=Marker.ADD, lifetime=lifetime)
+        m = Marker(
+            header=header,
+            ns=namespace,
+            id=marker_id,
+            type=kind,
+            action=Marker.ADD,
+            lifetime=lifetime,
+        )
         m.pose.orientation.w = 1.0
         m.scale.x = m.scale.y = m.scale.z = width
         m.color = colour
@@ -293,7 +381,9 @@ def visualization_markers(
 
     spheres = marker(0, Marker.SPHERE_LIST, 0.05, OBSERVED_COLOUR)
     spheres.points = _points(joints)
-    spheres.colors = [OBSERVED_COLOUR if o else FILLED_COLOUR for o in np.asarray(observed, dtype=bool)]
+    spheres.colors = [
+        OBSERVED_COLOUR if o else FILLED_COLOUR for o in np.asarray(observed, dtype=bool)
+    ]
     skeleton = marker(1, Marker.LINE_LIST, 0.015, BONE_COLOUR)
     skeleton.points = _points(joints[[j for bone in bones for j in bone]])
     markers = [spheres, skeleton]
@@ -317,7 +407,8 @@ def diagnostics(
     """One DiagnosticStatus (level DiagnosticStatus.OK/WARN/ERROR/STALE as int) with
     ``values`` as key/value strings (floats with 4 significant digits)."""
     entries = [
-        KeyValue(key=str(k), value=f"{v:.4g}" if isinstance(v, float) else str(v)) for k, v in values.items()
+        KeyValue(key=str(k), value=f"{v:.4g}" if isinstance(v, float) else str(v))
+        for k, v in values.items()
     ]
     status = DiagnosticStatus(
         level=bytes([level]), name=name, message=message, hardware_id=hardware_id, values=entries

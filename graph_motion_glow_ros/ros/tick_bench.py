@@ -1,7 +1,6 @@
 """``bench --only tick``: the installed ``completer`` node as a separate process, fed a real clip
-as
-markers by a probe node of this process, timed from each marker frame's publication (its stamp) to
-the receipt of its completed pose; the node's diagnostics, CPU and RSS over the measurement.
+as markers by a probe node of this process, timed from each marker frame's publication (its stamp)
+to the receipt of its completed pose; the node's diagnostics, CPU and RSS over the measurement.
 """
 
 from __future__ import annotations
@@ -10,12 +9,14 @@ import argparse
 import contextlib
 import gc
 import os
+import struct
 import subprocess
 import sys
 import tempfile
 import threading
 import time
 from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +31,7 @@ from rclpy.time import Time
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
+from visualization_msgs.msg import MarkerArray
 
 from graph_motion_glow_ros.core.benchmarks import Row
 from graph_motion_glow_ros.core.checkpoint import untrained_checkpoint
@@ -46,7 +48,7 @@ from graph_motion_glow_ros.core.dataset import load_prepared
 from graph_motion_glow_ros.core.marker_mapping import DEFAULT_MAPPING, MarkerMapping
 from graph_motion_glow_ros.core.masking import scenario_mask
 from graph_motion_glow_ros.core.model import ModelConfig
-from graph_motion_glow_ros.core.processes import ProcessStats, environment, running
+from graph_motion_glow_ros.core.processes import ProcessStats, busy_processes, environment, running
 from graph_motion_glow_ros.core.representation import clip_from_world, content_label
 from graph_motion_glow_ros.ros import conversions
 
@@ -80,8 +82,7 @@ def tick_model(
     checkpoint: Path | None, clip: ReplayClip, directory: Path
 ) -> tuple[Path, str, str]:
     """(checkpoint path, source, description): ``--checkpoint``, else the bundled model, else an
-    untrained
-    realtime STMG completion model (standardiser fitted on the bench clip) written to
+    untrained realtime STMG completion model (standardiser fitted on the bench clip) written to
     ``directory``.
     """
     if checkpoint is not None:
@@ -109,8 +110,7 @@ def tick_model(
 
 def completer_command() -> tuple[list[str], dict[str, str]]:
     """The installed ``completer`` executable (what ``ros2 run`` starts), else this package's
-    module;
-    with the environment it needs."""
+    module; with the environment it needs."""
     try:
         from ament_index_python.packages import get_package_prefix
 
@@ -131,132 +131,179 @@ def completer_command() -> tuple[list[str], dict[str, str]]:
     }
 
 
-class TickProbe(Node):
-    """Publishes a clip as markers (+ cmd_vel per model frame) and times the completer's
-    answers."""
+def stamp_of(data: bytes) -> int:
+    """The header stamp (ns) of a CDR-serialized message that starts with a std_msgs/Header."""
+    order = "<" if data[1] == 1 else ">"
+    sec, nanosec = struct.unpack_from(order + "iI", data, 4)
+    return sec * 1_000_000_000 + nanosec
 
-    def __init__(self, clip: ReplayClip, occlusion: str, **node_kwargs: Any) -> None:
+
+@dataclass
+class Timings:
+    """What the probe saw: frames sent and answered, futures, diagnostics."""
+
+    sent: set[int] = field(default_factory=set)  # stamps of the frames published while measuring
+    completed: set[int] = field(default_factory=set)  # of those, the ones a completion came for
+    completion_ms: list[float] = field(default_factory=list)  # frame publication -> its pose
+    unmatched: int = 0  # completions stamped by extrapolation (no new frame since the tick)
+    futures_ms: list[float] = field(default_factory=list)  # stamp -> futures receipt
+    futures_at: list[float] = field(default_factory=list)  # monotonic receipts of futures
+    diagnostics: list[tuple[float, dict[str, str]]] = field(default_factory=list)
+
+
+class TickProbe(Node):
+    """Publishes a clip as markers (+ cmd_vel per model frame) and times the completer's answers
+    (serialized subscriptions: the probe spends as little of the shared CPU as it can)."""
+
+    def __init__(
+        self, clip: ReplayClip, occlusion: str, marker_type: str, mapping: str, **node_kwargs: Any
+    ) -> None:
         super().__init__("bench_tick", **node_kwargs)
         self.clip = clip
-        self.mapping = MarkerMapping.load(DEFAULT_MAPPING, clip.skeleton)
+        self.mapping = MarkerMapping.load(mapping, clip.skeleton)
+        self.marker_type = marker_type
         self.mask = scenario_mask(
             occlusion, clip.num_frames, clip.fps, clip.skeleton, np.random.default_rng(0)
         )
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        self.markers = self.create_publisher(PoseArray, "markers", reliable)
+        marker_msg = PoseArray if marker_type == "posearray" else MarkerArray
+        self.markers = self.create_publisher(marker_msg, "markers", reliable)
         self.commands = self.create_publisher(Twist, "cmd_vel", reliable)
+        topic = f"/{NODE_NAME}/"
         self.create_subscription(
-            PoseArray, f"/{NODE_NAME}/completed_pose", self._on_pose, reliable
+            PoseArray, topic + "completed_pose", self._on_pose, reliable, raw=True
         )
-        for (
-            message_type,
-            topic,
-        ) in LOADED_OUTPUTS:  # a user recording everything: the node builds every output
+        self.create_subscription(
+            PointCloud2, topic + "future/samples", self._on_futures, reliable, raw=True
+        )
+        for message_type, name in LOADED_OUTPUTS:  # a user recording everything
             self.create_subscription(
-                message_type, f"/{NODE_NAME}/{topic}", lambda _: None, reliable
+                message_type, topic + name, lambda _: None, reliable, raw=True
             )
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, reliable)
         self._lock = threading.Lock()
-        self._sent: set[int] = set()  # stamps of the published marker frames
         self.measuring = False
-        self.latencies_ms: list[float] = []  # completions of a published frame, while measuring
-        self.unmatched = (
-            0  # completions stamped by extrapolation (no new frame since the tick before)
-        )
-        self.diagnostics: list[tuple[float, dict[str, str]]] = []  # (monotonic receipt, values)
+        self.seen = Timings()
 
-    def _on_pose(self, msg: PoseArray) -> None:
-        receipt = self.get_clock().now().nanoseconds
-        stamp = Time.from_msg(msg.header.stamp).nanoseconds
+    def _on_pose(self, data: bytes) -> None:
+        receipt, stamp = self.get_clock().now().nanoseconds, stamp_of(data)
         with self._lock:
-            if not self.measuring:
-                return
-            if stamp in self._sent:
-                self.latencies_ms.append((receipt - stamp) / 1e6)
-            else:
-                self.unmatched += 1
+            if stamp in self.seen.sent:
+                self.seen.completed.add(stamp)
+                self.seen.completion_ms.append((receipt - stamp) / 1e6)
+            elif self.measuring:
+                self.seen.unmatched += 1
+
+    def _on_futures(self, data: bytes) -> None:
+        receipt, stamp = self.get_clock().now().nanoseconds, stamp_of(data)
+        with self._lock:
+            if self.measuring:
+                self.seen.futures_ms.append((receipt - stamp) / 1e6)
+                self.seen.futures_at.append(time.monotonic())
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
             if status.name.endswith(NODE_NAME):
+                values = {kv.key: kv.value for kv in status.values}
                 with self._lock:
-                    self.diagnostics.append(
-                        (time.monotonic(), {kv.key: kv.value for kv in status.values})
-                    )
+                    self.seen.diagnostics.append((time.monotonic(), values))
 
     def set_measuring(self, on: bool) -> None:
         with self._lock:
             self.measuring = on
 
+    def _frame(self, stamp: int, joints: np.ndarray, mask: np.ndarray) -> bytes | MarkerArray:
+        if self.marker_type == "posearray":
+            slots = self.mapping.joints_to_slots(joints)
+            slots[~mask[np.asarray(self.mapping.slot_joints)]] = np.nan
+            return conversions.serialized_poses(stamp, "world", slots)
+        header = Header(frame_id="world", stamp=Time(nanoseconds=stamp).to_msg())
+        return conversions.observation_to_marker_array(header, joints, mask, self.mapping)
+
+    def _command(self, control: np.ndarray) -> None:
+        twist = Twist()
+        twist.linear.x, twist.linear.y, twist.angular.z = (float(v) for v in control)
+        self.commands.publish(twist)
+
     def publish_until(self, stop: threading.Event, rate_hz: float) -> int:
         """Publish the clip in a loop at ``rate_hz`` (stamp = publication time) until ``stop``;
         frames sent."""
-        clip, sent = self.clip, 0
+        clip, sent, previous = self.clip, 0, -1
         frames = sample_frames(clip.num_frames, clip.fps, rate_hz, 1.0)
         positions, nearest = interpolate(clip.world, frames), nearest_frame(frames)
-        header, previous = Header(frame_id="world"), -1
         started = time.monotonic()
         while not stop.wait(max(0.0, started + sent / rate_hz - time.monotonic())):
             i = sent % len(frames)
             if nearest[i] != previous:
-                forward, left, yaw = clip.controls[nearest[i]]
-                twist = Twist()
-                twist.linear.x, twist.linear.y, twist.angular.z = (
-                    float(forward),
-                    float(left),
-                    float(yaw),
-                )
-                self.commands.publish(twist)
+                self._command(clip.controls[nearest[i]])
                 previous = nearest[i]
             stamp = self.get_clock().now().nanoseconds
-            header.stamp = Time(nanoseconds=stamp).to_msg()
+            message = self._frame(stamp, positions[i], self.mask[nearest[i]])
             with self._lock:
-                self._sent.add(stamp)
-            self.markers.publish(
-                conversions.observation_to_pose_array(
-                    header, positions[i], self.mask[nearest[i]], self.mapping
-                )
-            )
+                if self.measuring:
+                    self.seen.sent.add(stamp)
+            self.markers.publish(message)
             sent += 1
         return sent
 
 
-def tick_summary(probe: TickProbe, started: float, ended: float) -> Row:
-    """Latency percentiles of the measurement and the node's diagnostics over it."""
-    latencies = np.asarray(probe.latencies_ms)
-    before = [v for t, v in probe.diagnostics if t <= started]
-    during = [
-        v for t, v in probe.diagnostics if started + 1.0 < t <= ended + 1.0
-    ]  # windows inside the run
+def percentiles(values: list[float], prefix: str) -> Row:
+    """``{prefix}p50_ms``, ``p99_ms`` and ``max_ms`` of ``values`` (NaN when empty)."""
+    data = np.asarray(values, dtype=float)
+    if not data.size:
+        return {f"{prefix}{k}_ms": float("nan") for k in ("p50", "p99", "max")}
+    p50, p99 = np.percentile(data, [50, 99])
+    return {
+        f"{prefix}p50_ms": float(p50),
+        f"{prefix}p99_ms": float(p99),
+        f"{prefix}max_ms": float(data.max()),
+    }
+
+
+def tick_summary(seen: Timings, started: float, ended: float) -> Row:
+    """Completion and futures latency percentiles of the measurement, the fraction of the frames
+    sent that were completed, and the node's diagnostics over it."""
+    before = [v for t, v in seen.diagnostics if t <= started]
+    during = [v for t, v in seen.diagnostics if started + 1.0 < t <= ended + 1.0]  # inside
     if not during:
         raise RuntimeError("bench tick: no diagnostics from the completer during the measurement")
-    counter = lambda values, key: int(values[-1][key]) if values else 0  # noqa: E731
+    total = lambda key: (
+        int(during[-1][key]) - (int(before[-1][key]) if before else 0)
+    )  # noqa: E731
+    mean = lambda key: float(np.mean([float(v[key]) for v in during]))  # noqa: E731
     maxima = np.array([float(v["inference_ms_max"]) for v in during])
+    intervals = np.diff(seen.futures_at) * 1e3
     return {
-        "p50_ms": float(np.percentile(latencies, 50)) if latencies.size else float("nan"),
-        "p99_ms": float(np.percentile(latencies, 99)) if latencies.size else float("nan"),
-        "max_ms": float(latencies.max()) if latencies.size else float("nan"),
-        "ticks": int(latencies.size + probe.unmatched),
-        "extrapolated": probe.unmatched,
-        "skipped": counter(during, "skipped_ticks") - counter(before, "skipped_ticks"),
-        "degraded": counter(during, "degraded_ticks") - counter(before, "degraded_ticks"),
+        **percentiles(seen.completion_ms, ""),
+        "frames_sent": len(seen.sent),
+        "completed_fraction": len(seen.completed & seen.sent) / max(1, len(seen.sent)),
+        **percentiles(seen.futures_ms, "futures_"),
+        "futures_interval_p99_ms": float(np.percentile(intervals, 99)) if intervals.size else 0.0,
+        "ticks": len(seen.futures_ms) if seen.futures_ms else len(seen.completion_ms),
+        "extrapolated": seen.unmatched,
+        "skipped": total("skipped_ticks"),
+        "skipped_frames": total("skipped_frames"),
+        "degraded": total("degraded_ticks"),
         "min_num_futures": min(int(v["num_futures"]) for v in during),
-        "inference_mean_ms": float(np.mean([float(v["inference_ms_mean"]) for v in during])),
+        "inference_mean_ms": mean("inference_ms_mean"),
         # each 1 s window's maximum bounds its ticks, so this bounds the per-tick p99 from above
         "inference_p99_ms": float(np.percentile(maxima, 99)),
         "inference_max_ms": float(maxima.max()),
-        "input_rate_hz": float(np.mean([float(v["input_rate_hz"]) for v in during])),
+        "input_rate_hz": mean("input_rate_hz"),
+        "completion_rate_hz": mean("completion_rate_hz"),
         "model_id": during[-1]["model_id"],
     }
 
 
 @contextlib.contextmanager
-def spinning(clip: ReplayClip, occlusion: str, ros_env: dict[str, str]) -> Iterator[TickProbe]:
+def spinning(
+    clip: ReplayClip, args: argparse.Namespace, ros_env: dict[str, str]
+) -> Iterator[TickProbe]:
     """A :class:`TickProbe` in its own rclpy context of ``ros_env``'s domain, spun in a thread."""
     context = rclpy.Context()
     with environment(**ros_env):
         rclpy.init(context=context)
-    probe = TickProbe(clip, occlusion, context=context)
+    probe = TickProbe(clip, args.occlusion, args.marker_type, args.marker_mapping, context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(probe)
     spinner = threading.Thread(target=executor.spin, daemon=True)
@@ -306,9 +353,9 @@ def measure_tick(
         stop.set()
         publisher.join()
     deadline = time.monotonic() + 2.0  # the diagnostics window that holds the last measured ticks
-    while not any(t > ended for t, _ in probe.diagnostics) and time.monotonic() < deadline:
+    while not any(t > ended for t, _ in probe.seen.diagnostics) and time.monotonic() < deadline:
         time.sleep(0.05)
-    row = tick_summary(probe, started, ended)
+    row = tick_summary(probe.seen, started, ended)
     row.update(
         rss_mb=max(rss),
         cpu_percent=100.0 * (cpu_ended - cpu_started) / (ended - started),
@@ -319,8 +366,8 @@ def measure_tick(
 
 def bench_tick(args: argparse.Namespace) -> list[Row]:
     """The installed completer as a separate process at 20 Hz, fed markers at ``--marker-rate`` by
-    this
-    process; latency from a frame's publication (its stamp) to the receipt of its completed pose.
+    this process; latency from a frame's publication (its stamp) to the receipt of its completed
+    pose.
     """
     clip_path = args.clip or default_tick_clip()
     if clip_path is None:
@@ -337,17 +384,21 @@ def bench_tick(args: argparse.Namespace) -> list[Row]:
         model_path, source, description = tick_model(args.checkpoint, clip, Path(tmp))
         command, node_env = completer_command()
         command += ["--ros-args", "-p", f"model_path:={model_path}"]
+        command += ["-p", f"marker_type:={args.marker_type}"]
+        command += ["-p", f"marker_mapping:={args.marker_mapping}"]
         for assignment in args.node_param:
             command += ["-p", assignment]
         node_env.update(ros_env, OMP_NUM_THREADS=str(args.threads))
         log_path = Path(tmp) / "completer.log"
-        with spinning(clip, args.occlusion, ros_env) as probe, running(
-            command, node_env, log_path
-        ) as node:
-            row = measure_tick(probe, node, log_path, args)
+        with spinning(clip, args, ros_env) as probe, running(command, node_env, log_path) as node:
+            with busy_processes(args.load):
+                row = measure_tick(probe, node, log_path, args)
     row.update(
         {
             "marker_rate_hz": args.marker_rate,
+            "marker_type": args.marker_type,
+            "marker_mapping": args.marker_mapping,
+            "load_processes": args.load,
             "occlusion": args.occlusion,
             "node_threads": args.threads,
             "node_parameters": list(args.node_param),
@@ -387,6 +438,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     tick.add_argument(
         "--marker-rate", type=float, default=200.0, help="marker frames per second (default 200)"
+    )
+    tick.add_argument(
+        "--marker-type",
+        choices=("posearray", "markerarray"),
+        default="posearray",
+        help="message type of the markers (default posearray)",
+    )
+    tick.add_argument(
+        "--marker-mapping",
+        default=DEFAULT_MAPPING,
+        help="config/markers/<name>.yaml or a YAML path, e.g. markers39_mm_yup for 39 markers in "
+        f"mm, Y up (default {DEFAULT_MAPPING})",
+    )
+    tick.add_argument(
+        "--load",
+        type=int,
+        default=0,
+        metavar="N",
+        help="N busy-loop processes beside the node for the whole measurement (default 0)",
     )
     tick.add_argument(
         "--node-param",

@@ -1,0 +1,182 @@
+"""The two lanes of the live completer without ROS (core/live_lanes.py, core/live_session.py): a
+fork completes a frame without advancing the completer; the frame lane, its worker and frame jobs.
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from model_fixtures import fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
+from test_live_session import result_of
+
+from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
+from graph_motion_glow_ros.core.live_lanes import FrameLane, LatestJobWorker, fork, lane_generator
+from graph_motion_glow_ros.core.live_session import LiveSession, SessionConfig
+from graph_motion_glow_ros.core.problems import WorkProblem
+from graph_motion_glow_ros.core.representation import Clip, to_world
+
+MS = 1_000_000
+
+
+@pytest.fixture(scope="module")
+def walk(fixture_clips: list[Clip]) -> np.ndarray:  # noqa: F811 - fixture
+    return to_world(fixture_clips[0])
+
+
+def completer_after(
+    tiny_checkpoint: Path, walk: np.ndarray, frames: int
+) -> StreamingCompleter:  # noqa: F811
+    config = CompletionConfig(num_candidates=4, num_futures=2, horizon=3)
+    completer = StreamingCompleter.from_checkpoint(tiny_checkpoint, config, device="cpu")
+    mask = np.ones(21, dtype=bool)
+    mask[[18, 19, 20]] = False
+    for t in range(frames):
+        completer.tick(walk[t], mask, None, 0)
+    return completer
+
+
+def test_a_fork_completes_a_frame_and_leaves_the_completer_as_it_was(
+    tiny_checkpoint: Path, walk: np.ndarray  # noqa: F811
+) -> None:
+    torch.set_num_threads(1)
+    completer = completer_after(tiny_checkpoint, walk, 12)
+    history = [p.copy() for p in completer.history.poses]
+    state, root = completer.filler.state, completer.root.copy()
+    generator_state = completer.filler.generator.get_state()
+    trial = fork(completer, lane_generator(completer))
+    result = trial.tick(walk[12], np.ones(21, dtype=bool), None, 0)
+    assert np.allclose(result.completed, walk[12])  # everything observed: passed through
+    assert len(trial.history.poses) == len(history) and trial.filler.state is not state
+    assert all(np.array_equal(a, b) for a, b in zip(completer.history.poses, history))
+    assert completer.filler.state is state and np.array_equal(completer.root, root)
+    assert torch.equal(completer.filler.generator.get_state(), generator_state)  # its own draws
+    assert trial.filler.model is completer.filler.model  # the model is shared, not copied
+    # the completer goes on exactly as if the fork had never run
+    twin = completer_after(tiny_checkpoint, walk, 12)
+    assert np.allclose(
+        completer.tick(walk[12], np.ones(21, dtype=bool)).completed,
+        twin.tick(walk[12], np.ones(21, dtype=bool)).completed,
+    )
+
+
+def test_a_fork_fills_what_the_frame_lacks_from_the_latest_tick(
+    tiny_checkpoint: Path, walk: np.ndarray  # noqa: F811
+) -> None:
+    completer = completer_after(tiny_checkpoint, walk, 12)
+    mask = np.ones(21, dtype=bool)
+    mask[[18, 19, 20]] = False
+    frame = np.where(mask[:, None], walk[12], np.nan)
+    result = fork(completer, lane_generator(completer)).tick(frame, mask, None, 0)
+    assert np.isfinite(result.completed).all() and np.allclose(
+        result.completed[mask], walk[12][mask]
+    )
+    hips = result.completed[0]
+    assert (np.linalg.norm(result.completed[~mask] - hips, axis=1) < 1.5).all()  # on the body
+    assert (result.uncertainty[~mask] > 0).all() and (result.uncertainty[mask] == 0).all()
+
+
+def test_the_worker_runs_one_job_keeps_one_waiting_and_replaces_a_third() -> None:
+    gate, ran = threading.Event(), []
+    started = threading.Event()
+
+    def run(job: int) -> None:
+        started.set()
+        gate.wait(5.0)
+        ran.append(job)
+
+    worker: LatestJobWorker[int] = LatestJobWorker(run, "test-lane")
+    assert worker.submit(1)
+    assert started.wait(5.0)
+    assert worker.submit(2)  # waits behind the running one
+    assert not worker.submit(3)  # replaces 2
+    assert not worker.idle()
+    gate.set()
+    worker.close()
+    assert ran == [1, 3] and worker.idle()
+
+
+class EchoCompleter:
+    """Echoes the observation and counts its resets (forkable like the real completer)."""
+
+    def __init__(self) -> None:
+        self.fps, self.resets, self.ticks = 20.0, 0, 0
+
+    def reset(self) -> None:
+        self.resets += 1
+
+    def tick(self, positions, mask, control, num_futures):  # noqa: ANN001, ANN201 - test double
+        self.ticks += 1
+        return result_of(np.where(mask[:, None], positions, 0.0), mask, num_futures)
+
+
+def test_the_frame_lane_publishes_every_frame_from_forks_of_the_latest_tick() -> None:
+    session = LiveSession(21, 20.0, 8, SessionConfig(completion_budget_ms=1000.0))
+    completer, published = EchoCompleter(), []
+    lane = FrameLane(session, completer, lambda job, outputs: published.append((job, outputs)))
+    for i in range(5):
+        positions = np.full((21, 3), float(i))
+        assert session.observe(
+            1_000 * MS + i * 5 * MS, 1_000 * MS + i * 5 * MS, positions, np.ones(21, dtype=bool)
+        )
+        job = session.frame_job(1_000 * MS + i * 5 * MS, positions, np.ones(21, dtype=bool))
+        lane.submit(job)
+        while not lane.worker.idle():  # one frame at a time: none replaced
+            threading.Event().wait(0.001)
+    lane.close()
+    assert [job.stamp_ns for job, _ in published] == [1_000 * MS + i * 5 * MS for i in range(5)]
+    assert [float(outputs.completed[0, 0]) for _, outputs in published] == [
+        0.0,
+        1.0,
+        2.0,
+        3.0,
+        4.0,
+    ]
+    assert completer.ticks == 0  # the completer itself never advanced: only its forks did
+    report = session.diagnostics(1.0, 0)
+    assert report.values["completion_rate_hz"] == 5.0 and report.values["completion_ms_max"] > 0
+
+
+def test_a_frame_after_a_resynchronisation_is_completed_by_a_reset_fork() -> None:
+    session = LiveSession(21, 20.0, 8)
+    completer, published = EchoCompleter(), []
+    lane = FrameLane(session, completer, lambda job, outputs: published.append(job))
+    ones = np.ones(21, dtype=bool)
+    session.observe(1_000 * MS, 1_000 * MS, np.zeros((21, 3)), ones)
+    session.observe(-5_000 * MS, 1_010 * MS, np.zeros((21, 3)), ones)  # stamps jumped back: resync
+    job = session.frame_job(1_010 * MS, np.zeros((21, 3)), ones)
+    assert job.generation == 1
+    lane.submit(job)
+    lane.close()
+    assert published and completer.resets == 0  # the fork was reset, not the completer
+
+
+def test_frame_jobs_only_in_input_mode_and_at_most_at_the_rate_limit() -> None:
+    ones, zeros = np.ones(21, dtype=bool), np.zeros((21, 3))
+    tick_mode = LiveSession(21, 20.0, 8, SessionConfig(completion_rate="tick"))
+    tick_mode.observe(MS, MS, zeros, ones)
+    assert tick_mode.frame_job(MS, zeros, ones) is None
+    limited = LiveSession(21, 20.0, 8, SessionConfig(max_completion_rate_hz=100.0))
+    admitted = 0
+    for i in range(40):  # 200 Hz for 0.2 s
+        stamp = 1_000 * MS + i * 5 * MS
+        limited.observe(stamp, stamp, zeros, ones)
+        admitted += limited.frame_job(stamp, zeros, ones) is not None
+    assert admitted == 20 and limited.counters[WorkProblem.SKIPPED_FRAMES] == 20  # every 2nd frame
+
+
+def test_late_completions_halve_the_futures_once_per_tick_period() -> None:
+    session = LiveSession(21, 20.0, 8, SessionConfig(completion_budget_ms=10.0, min_futures=1))
+    ones, zeros = np.ones(21, dtype=bool), np.zeros((21, 3))
+    session.observe(MS, MS, zeros, ones)
+    job = session.frame_job(MS, zeros, ones)
+    session.frame_done(job, 0.005, now_s=1.0)
+    assert session.num_futures == 8
+    session.frame_done(job, 0.030, now_s=1.0)
+    session.frame_done(job, 0.030, now_s=1.01)  # the same tick period: no second halving
+    assert session.num_futures == 4 and session.counters[WorkProblem.DEGRADED_TICKS] == 1
+    session.frame_done(job, 0.030, now_s=1.06)
+    assert session.num_futures == 2
