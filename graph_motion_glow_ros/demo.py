@@ -5,7 +5,8 @@
    ground truth;
 3. stop the recorder and the node, run ``evaluate bag`` on the recording against the ground truth;
 4. print a short table (filled-joint error beside the hold-last and linear baselines, bone-length
-   RMSE, end-to-end tick latency) and write a picture of observed vs filled joints.
+   RMSE, end-to-end latency of every marker frame's completion: the node completes each frame on
+   arrival, docs/ros.md) and write a picture of observed vs filled joints.
 
 Every process runs in its own process group on a private ROS domain and is stopped at the end,
 whatever happens.
@@ -175,9 +176,10 @@ def print_summary(result: dict, occlusion: str) -> None:
         ("  linear (ridge) baseline (cm)", truth.get("linear", {}).get("filled_error_cm_mean")),
         ("observed joints passed through, max error (cm)", truth.get("model", {}).get("passthrough_cm_max")),
         ("bone-length RMSE of completed poses (cm)", result.get("bone_lengths", {}).get("rmse_cm")),
-        ("tick latency p99, marker frame -> recorded completion (ms)", (result.get("latency_ms") or {}).get("p99")),
-        ("ticks recorded", result.get("timing", {}).get("ticks")),
-        ("tick gaps (> 1.5 periods)", result.get("timing", {}).get("gaps")),
+        ("latency p99, marker frame -> its recorded completion (ms)",
+         (result.get("latency_ms") or {}).get("p99")),
+        ("completed poses recorded (one per marker frame)", result.get("timing", {}).get("ticks")),
+        ("gaps between completions (> 1.5 model periods)", result.get("timing", {}).get("gaps")),
     ]
     width = max(len(name) for name, _ in rows)
     print()

@@ -1,0 +1,66 @@
+"""``bench --only tick`` pieces without a node: the summary of what the probe saw, the busy-loop load,
+the stamp of a serialized message."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+import pytest
+
+from graph_motion_glow_ros.core.processes import ProcessStats, busy_processes
+from graph_motion_glow_ros.ros import conversions
+from graph_motion_glow_ros.ros.tick_bench import Timings, stamp_of, tick_summary
+
+MS = 1_000_000
+
+
+def diagnostics(skipped_ticks: int, skipped_frames: int, degraded: int) -> dict[str, str]:
+    return {
+        "skipped_ticks": str(skipped_ticks), "skipped_frames": str(skipped_frames),
+        "degraded_ticks": str(degraded), "num_futures": "8", "inference_ms_mean": "20.0",
+        "inference_ms_max": "30.0", "input_rate_hz": "200.0", "completion_rate_hz": "198.0",
+        "model_id": "m",
+    }
+
+
+def test_the_summary_counts_frames_completed_and_work_skipped_during_the_run() -> None:
+    seen = Timings()
+    seen.sent = {i * 5 * MS for i in range(200)}
+    seen.completed = {i * 5 * MS for i in range(198)} | {10**12}  # one completion of an earlier frame
+    seen.completion_ms = list(np.linspace(1.0, 9.0, 199))
+    seen.futures_ms = [20.0 + i % 5 for i in range(20)]
+    seen.futures_at = [i * 0.05 for i in range(20)]
+    seen.diagnostics = [(0.5, diagnostics(3, 10, 1)), (2.5, diagnostics(3, 12, 2)),
+                        (3.5, diagnostics(4, 12, 2))]
+    row = tick_summary(seen, started=1.0, ended=3.0)
+    assert row["completed_fraction"] == pytest.approx(198 / 200) and row["frames_sent"] == 200
+    assert row["p50_ms"] == pytest.approx(5.0) and row["max_ms"] == pytest.approx(9.0)
+    assert row["futures_p50_ms"] == pytest.approx(22.0) and row["futures_max_ms"] == 24.0
+    assert row["futures_interval_p99_ms"] == pytest.approx(50.0) and row["ticks"] == 20
+    assert (row["skipped"], row["skipped_frames"], row["degraded"]) == (1, 2, 1)  # during, not before
+    assert row["completion_rate_hz"] == 198.0 and row["min_num_futures"] == 8
+
+
+def test_no_diagnostics_during_the_run_is_an_error() -> None:
+    with pytest.raises(RuntimeError, match="no diagnostics"):
+        tick_summary(Timings(), started=1.0, ended=3.0)
+
+
+def test_busy_processes_burn_cpu_for_the_block_only() -> None:
+    with busy_processes(1) as processes:
+        stats = ProcessStats(processes[0].pid)
+        deadline = time.monotonic() + 10.0
+        while stats.cpu_s() < 0.1 and time.monotonic() < deadline:  # a share of a busy machine
+            time.sleep(0.05)
+        assert stats.cpu_s() >= 0.1 and processes[0].poll() is None
+        pid = processes[0].pid
+    assert processes[0].poll() is not None
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+
+
+def test_the_stamp_of_a_serialized_message_is_read_from_its_header() -> None:
+    data = conversions.serialized_pose_array(1_700_000_000_123_456_789, "world", np.zeros((21, 3)))
+    assert stamp_of(data) == 1_700_000_000_123_456_789
