@@ -425,6 +425,13 @@ class MarkerSource:
         self.commands.publish(twist)
 
 
+def assert_bad_input_counted(last: dict[str, str]) -> None:
+    """The counters after the bad input the test sends: each problem counted, nothing failed."""
+    assert int(last["non_finite"]) == 2 and int(last["out_of_range"]) == 1 and int(last["wrong_length"]) == 2
+    assert int(last["cmd_vel_invalid"]) == 2 and int(last["out_of_order"]) == 1 and int(last["resets"]) == 1
+    assert int(last["tick_errors"]) == 0 and int(last["non_finite_output"]) == 0
+
+
 def test_bad_input_never_crashes_or_publishes_nan_and_markers_lost_then_back(
     ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, tiny_checkpoint: Path, fixture_clips: list[Clip]
 ) -> None:
@@ -463,10 +470,7 @@ def test_bad_input_never_crashes_or_publishes_nan_and_markers_lost_then_back(
         assert tool.stop() == 0, tool.stderr()
 
     assert_finite_outputs(outputs)
-    last = status_values(outputs["diagnostics"][-1])
-    assert int(last["non_finite"]) == 2 and int(last["out_of_range"]) == 1 and int(last["wrong_length"]) == 2
-    assert int(last["cmd_vel_invalid"]) == 2 and int(last["out_of_order"]) == 1 and int(last["resets"]) == 1
-    assert int(last["tick_errors"]) == 0 and int(last["non_finite_output"]) == 0
+    assert_bad_input_counted(status_values(outputs["diagnostics"][-1]))
     during = {phase: [status_values(m) for m in outputs["diagnostics"] if start < stamp_ns(m.header) < end]
               for phase, (start, end) in {"lost": (lost_at, back_at), "back": (back_at + 200_000_000, end_at)}.items()}
     assert any(v["predicted_only"] == "True" for v in during["lost"])
