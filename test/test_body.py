@@ -204,5 +204,9 @@ def test_the_completer_maps_a_taller_performer_into_the_training_body(
     assert error(without_body, 1.0) == pytest.approx(canonical, rel=0.05)
     taller_with, taller_without = error(with_body, 1.15), error(without_body, 1.15)
     assert with_body.body is not None and with_body.body.scale == pytest.approx(1.15, rel=0.01)
+    diagnostics = with_body.body_diagnostics()
+    assert diagnostics["body_scale"] == pytest.approx(1.15, rel=0.01)
+    assert diagnostics["body_uncalibrated"] == "UpperArm_R LowerArm_R Hand_R"  # occluded: mirrored
+    assert without_body.body_diagnostics()["body_estimation"].startswith("off")
     assert taller_with < 1.3 * 1.15 * canonical  # errors grow with the body, little more
     assert taller_without > 2.0 * taller_with

@@ -374,6 +374,20 @@ class StreamingCompleter:
             body_scale=self.body.scale if self.body is not None else 1.0,
         )
 
+    def body_diagnostics(self) -> dict[str, object]:
+        """The body estimate for diagnostics: scale, calibrated and uncalibrated bones, rejected samples."""
+        if self.body is None:
+            reason = "the model has no body reference" if self.config.body_estimation else "disabled"
+            return {"body_estimation": f"off ({reason})", "body_scale": 1.0}
+        summary = self.body.summary()
+        return {
+            "body_estimation": "on",
+            "body_scale": summary["scale"],
+            "body_calibrated_bones": len(summary["calibrated_bones"]),
+            "body_uncalibrated": " ".join(summary["uncalibrated_bones"]),
+            "body_rejected_samples": summary["rejected_samples"],
+        }
+
     def _body_map(self, observed_local: np.ndarray, mask: np.ndarray) -> BodyMap | IdentityBodyMap:
         """The performer ↔ canonical map after adding this frame's bones to the body estimate."""
         if self.body is None or self.body_map is None:
