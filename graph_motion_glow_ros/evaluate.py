@@ -22,36 +22,37 @@ import math
 import sys
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 import torch
+import yaml
 from tqdm import tqdm
 
-from graph_motion_glow_ros.core import bag_eval, completer_parameters, paper_eval
-from graph_motion_glow_ros.core.body import BodyReference
-from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
+from graph_motion_glow_ros.core import (
+    bag_eval,
+    bag_reading,
+    completer_parameters,
+    paper_eval,
+)
+from graph_motion_glow_ros.core.checkpoint import (
+    CheckpointError,
+    LoadedModel,
+    load_model,
+)
 from graph_motion_glow_ros.core.completion import (
     CompletionConfig,
-    FlowFiller,
     StreamingCompleter,
-    body_reference_of,
 )
 from graph_motion_glow_ros.core.config_files import resolve_device
 from graph_motion_glow_ros.core.dataset import PreparedData, load_prepared
 from graph_motion_glow_ros.core.masking import SCENARIOS, parse_scenario
 from graph_motion_glow_ros.core.performer import performers
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.stream_eval import (
-    ConstantVelocityFiller,
-    HoldLastFiller,
-    LinearFiller,
-    evaluate_performers,
-    first_frames,
-    fit_ridge,
-)
+from graph_motion_glow_ros.core.stream_eval import evaluate_performers, first_frames
 from graph_motion_glow_ros.core.stream_report import cell as _cell
 from graph_motion_glow_ros.core.stream_report import stream_report
+from graph_motion_glow_ros.core.stream_setup import build_stream_methods
 from graph_motion_glow_ros.core.training import compare_runs
 
 LOG = logging.getLogger("evaluate")
@@ -196,65 +197,42 @@ def run_paper(args: argparse.Namespace) -> int:
 def stream_methods(
     args: argparse.Namespace, data: PreparedData, config: CompletionConfig
 ) -> tuple[dict[str, StreamingCompleter], dict[str, Any]]:
-    """The flow completer(s) and the baselines, each in its own StreamingCompleter, all with one
-    body
-    reference (the checkpoint's, else the train split's) for the online body estimate."""
+    """The models of ``--checkpoint`` / ``--mg-checkpoint`` and the baselines as completers."""
     device = _device(args.device)
-    loaded_models = {}
+    models = {}
     for name, path in (("model", args.checkpoint), ("mg", args.mg_checkpoint)):
         if path is not None:
-            loaded_models[name] = _load_model(path, device)
-            _check_compatible(loaded_models[name], data)
-    stored = [body_reference_of(loaded) for loaded in loaded_models.values()]
-    train = data.clips_of("train")
-    body = next((b for b in stored if b is not None), None)
-    if body is None and train:
-        body = BodyReference.from_poses(np.concatenate([c.joints for c in train]), data.skeleton)
-    methods: dict[str, StreamingCompleter] = {}
-    described: dict[str, Any] = {}
-    for name, loaded in loaded_models.items():
-        methods[name] = StreamingCompleter(
-            data.skeleton,
-            data.fps,
-            FlowFiller(loaded, config),
-            config,
-            history_length=loaded.model.config.history_len,
-            model_id=loaded.model_id,
-            body_reference=body,
+            models[name] = _load_model(path, device)
+            _check_compatible(models[name], data)
+    if args.no_baselines and not models:
+        raise EvaluationError("--no-baselines needs --checkpoint or --mg-checkpoint")
+    if not args.no_baselines:
+        LOG.info(
+            "fitting the linear baseline on the train split of %s, alphas on its val split",
+            args.data,
         )
-        described[name] = {
-            "checkpoint": str(loaded.path),
-            "model_id": loaded.model_id,
-            "mask_aware": loaded.model.config.mask_aware,
-            "condition_on_current": loaded.model.config.condition_on_current,
+    return build_stream_methods(
+        data, config, models, baselines=not args.no_baselines, scenarios=args.scenarios,
+        sweep_clips=args.sweep_clips, seed=args.seed,
+        stored_alphas=stored_alphas(args.ridge_alphas),
+    )  # fmt: skip
+
+
+def stored_alphas(path: Path | None) -> dict[str, Any] | None:
+    """``--ridge-alphas``: a YAML/JSON with ``alphas`` and ``default_alpha``
+    (config/ridge_alphas.yaml), or an ``evaluate stream`` result (its ``settings.methods.linear``)."""
+    if path is None:
+        return None
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        data = data.get("settings", {}).get("methods", {}).get("linear", data)
+        return {
+            "alphas": data["alphas"],
+            "default_alpha": data["default_alpha"],
+            "sweep": {**(data.get("sweep") or {}), "from": str(path)},
         }
-    described["body_reference"] = (
-        "checkpoint" if any(b is not None for b in stored) else "train split"
-    )
-    if args.no_baselines:
-        if not methods:
-            raise EvaluationError("--no-baselines needs --checkpoint or --mg-checkpoint")
-        return methods, described
-    LOG.info(
-        "fitting the linear baseline on the train split of %s, alphas on its val split", args.data
-    )
-    ridge = fit_ridge(data, args.scenarios, sweep_clips=args.sweep_clips, seed=args.seed)
-    mean_pose = ridge.mean.reshape(data.skeleton.num_joints, 3)
-    baseline_fillers = {
-        "hold_last": HoldLastFiller(mean_pose),
-        "const_velocity": ConstantVelocityFiller(mean_pose),
-        "linear": LinearFiller(ridge, mean_pose),
-    }
-    for name, filler in baseline_fillers.items():
-        methods[name] = StreamingCompleter(
-            data.skeleton, data.fps, filler, config, body_reference=body
-        )
-    described["linear"] = {
-        "alphas": ridge.alphas,
-        "default_alpha": ridge.default_alpha,
-        "sweep": ridge.sweep,
-    }
-    return methods, described
+    except (OSError, yaml.YAMLError, AttributeError, KeyError, TypeError) as exc:
+        raise EvaluationError(f"{path}: not a file of ridge alphas ({exc})") from exc
 
 
 def stream_settings(args: argparse.Namespace) -> None:
@@ -346,11 +324,11 @@ def run_stream(args: argparse.Namespace) -> int:
 def run_bag(args: argparse.Namespace) -> int:
     loaded = _load_model(args.checkpoint, "cpu") if args.checkpoint is not None else None
     skeleton = loaded.skeleton if loaded is not None else Skeleton.load(args.skeleton)
-    track = bag_eval.read_completion_bag(
+    track = bag_reading.read_completion_bag(
         args.bag, skeleton.num_joints, args.pose_topic, args.cloud_topic
     )
     truth = (
-        bag_eval.load_ground_truth(args.ground_truth) if args.ground_truth is not None else None
+        bag_reading.load_ground_truth(args.ground_truth) if args.ground_truth is not None else None
     )
     mean_pose, ridge, source = None, None, ""
     if truth is not None:
@@ -359,7 +337,7 @@ def run_bag(args: argparse.Namespace) -> int:
             skeleton, baseline_data, args.baseline_data, loaded
         )
     futures = (
-        bag_eval.read_future_bag(args.bag, skeleton.num_joints, args.future_topic)
+        bag_reading.read_future_bag(args.bag, skeleton.num_joints, args.future_topic)
         if truth is not None
         else None
     )
@@ -415,13 +393,15 @@ def run_training(args: argparse.Namespace) -> int:
 def training_table(result: dict[str, Any]) -> str:
     step, minutes = result["common_step"], result["common_minutes"]
     lines = [
-        f"| run | params | steps | minutes | best val NLL | val NLL at step {step} | val NLL at {minutes:.1f} min |",
+        f"| run | params | steps | minutes | best val NLL | val NLL at step {step} "
+        f"| val NLL at {minutes:.1f} min |",
         "|---|---|---|---|---|---|---|",
     ]
     for label, run in result["runs"].items():
         lines.append(
-            f"| {label} | {run['params']:,} | {run['steps']} | {run['minutes']:.1f} | {run['best_val_nll']:.2f} | "
-            f"{_cell(run['val_nll_at_common_step'], 2)} | {_cell(run['val_nll_at_common_minutes'], 2)} |"
+            f"| {label} | {run['params']:,} | {run['steps']} | {run['minutes']:.1f} | "
+            f"{run['best_val_nll']:.2f} | {_cell(run['val_nll_at_common_step'], 2)} | "
+            f"{_cell(run['val_nll_at_common_minutes'], 2)} |"
         )
     return "\n".join(lines)
 
@@ -540,6 +520,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-frames", type=int, help="score only the first n frames of each clip (0 = all)"
     )
     stream.add_argument(
+        "--ridge-alphas",
+        type=Path,
+        help="the linear baseline's alphas from this file (e.g. config/ridge_alphas.yaml or an "
+        "earlier result) instead of a sweep on the val split",
+    )
+    stream.add_argument(
         "--quick",
         action="store_true",
         help="a small smoke-test setting: 2 clips of at most 100 frames, RA and R4M/bursts, 3 "
@@ -567,11 +553,11 @@ def build_parser() -> argparse.ArgumentParser:
     bag.add_argument("--bag", required=True, type=Path, help="rosbag2 folder (mcap or sqlite3)")
     bag.add_argument("--ground-truth", type=Path, help="npz written by replay --ground-truth")
     bag.add_argument("--plot", type=Path, help="PNG strip of observed vs filled skeletons")
-    bag.add_argument("--pose-topic", default=bag_eval.POSE_TOPIC)
-    bag.add_argument("--cloud-topic", default=bag_eval.CLOUD_TOPIC)
+    bag.add_argument("--pose-topic", default=bag_reading.POSE_TOPIC)
+    bag.add_argument("--cloud-topic", default=bag_reading.CLOUD_TOPIC)
     bag.add_argument(
         "--future-topic",
-        default=bag_eval.FUTURE_TOPIC,
+        default=bag_reading.FUTURE_TOPIC,
         help="sampled futures scored against the ground truth (skipped when the bag has none)",
     )
     bag.add_argument(

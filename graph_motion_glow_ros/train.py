@@ -74,7 +74,7 @@ def export(source: str | None, target: str | None, data_path: str) -> int:
     """Inference-only copy of a checkpoint with the ridge baseline of the training split."""
     from graph_motion_glow_ros.core.checkpoint import export_inference_checkpoint, read_payload
     from graph_motion_glow_ros.core.dataset import load_prepared
-    from graph_motion_glow_ros.core.stream_eval import fit_ridge
+    from graph_motion_glow_ros.core.stream_setup import fit_ridge
 
     if not source or not target:
         print("train: error: --export-from and --export-to go together", file=sys.stderr)

@@ -17,7 +17,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 
 from graph_motion_glow_ros import evaluate
-from graph_motion_glow_ros.core import bag_eval
+from graph_motion_glow_ros.core import bag_reading
 from graph_motion_glow_ros.core.clips import convert_bvh_file
 from graph_motion_glow_ros.core.dataset import save_prepared
 from graph_motion_glow_ros.core.masking import joint_set_indices
@@ -163,33 +163,35 @@ def write_bag(
     joints: np.ndarray,
     observed: np.ndarray,
     uncertainty: np.ndarray,
-    pose_topic: str = bag_eval.POSE_TOPIC,
+    pose_topic: str = bag_reading.POSE_TOPIC,
     futures: dict | None = None,
 ) -> None:
     """A completion bag; ``futures``: {stamp: samples (K, H, V, 3)} on the future-samples topic."""
     with Writer(path, version=9, storage_plugin=storage) as writer:
-        poses = writer.add_connection(pose_topic, bag_eval.POSE_TYPE, typestore=TYPESTORE)
+        poses = writer.add_connection(pose_topic, bag_reading.POSE_TYPE, typestore=TYPESTORE)
         clouds = writer.add_connection(
-            bag_eval.CLOUD_TOPIC, bag_eval.CLOUD_TYPE, typestore=TYPESTORE
+            bag_reading.CLOUD_TOPIC, bag_reading.CLOUD_TYPE, typestore=TYPESTORE
         )
         future = writer.add_connection(
-            bag_eval.FUTURE_TOPIC, bag_eval.CLOUD_TYPE, typestore=TYPESTORE
+            bag_reading.FUTURE_TOPIC, bag_reading.CLOUD_TYPE, typestore=TYPESTORE
         )
         for stamp, pose, seen, sigma in zip(stamps.tolist(), joints, observed, uncertainty):
             receive = stamp + 3_000_000
             writer.write(
                 poses,
                 receive,
-                TYPESTORE.serialize_cdr(pose_array(stamp, pose), bag_eval.POSE_TYPE),
+                TYPESTORE.serialize_cdr(pose_array(stamp, pose), bag_reading.POSE_TYPE),
             )
             message = completed_cloud(stamp, pose, seen, sigma)
             writer.write(
-                clouds, receive + 1000, TYPESTORE.serialize_cdr(message, bag_eval.CLOUD_TYPE)
+                clouds, receive + 1000, TYPESTORE.serialize_cdr(message, bag_reading.CLOUD_TYPE)
             )
             if futures is not None and stamp in futures:
                 message = future_cloud(stamp, futures[stamp])
                 writer.write(
-                    future, receive + 2000, TYPESTORE.serialize_cdr(message, bag_eval.CLOUD_TYPE)
+                    future,
+                    receive + 2000,
+                    TYPESTORE.serialize_cdr(message, bag_reading.CLOUD_TYPE),
                 )
 
 
@@ -237,7 +239,7 @@ def recording(tmp_path_factory: pytest.TempPathFactory, clip, skeleton: Skeleton
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_read_completion_bag(recording: dict, storage: str) -> None:
-    track = bag_eval.read_completion_bag(recording["bags"][storage], 21)
+    track = bag_reading.read_completion_bag(recording["bags"][storage], 21)
     np.testing.assert_array_equal(track.stamps_ns, recording["stamps"])
     np.testing.assert_allclose(track.joints, recording["completed"])
     np.testing.assert_array_equal(track.observed, recording["observed"])
@@ -332,7 +334,9 @@ def test_bag_missing_topic_is_a_clear_error(
     )
     assert code == 2
     message = capsys.readouterr().err
-    assert str(bag) in message and "/elsewhere/poses" in message and bag_eval.POSE_TOPIC in message
+    assert (
+        str(bag) in message and "/elsewhere/poses" in message and bag_reading.POSE_TOPIC in message
+    )
 
 
 def test_namespaced_topic_is_found_by_its_name(tmp_path: Path, recording: dict) -> None:
@@ -345,20 +349,20 @@ def test_namespaced_topic_is_found_by_its_name(tmp_path: Path, recording: dict) 
         np.zeros((5, 21)),
         pose_topic="/robot1/completer/completed_pose",
     )
-    assert bag_eval.read_completion_bag(bag, 21).counts["ticks"] == 5
+    assert bag_reading.read_completion_bag(bag, 21).counts["ticks"] == 5
 
 
 def test_join_does_not_interpolate_across_replay_passes() -> None:
     world = np.zeros((4, 1, 3))
     world[:, 0, 0] = [0.0, 1.0, 10.0, 11.0]
-    truth = bag_eval.GroundTruth(
+    truth = bag_reading.GroundTruth(
         np.array([0, 50, 100, 150]) * 1_000_000,
         world,
         np.ones((4, 1), bool),
         np.array([0, 0, 1, 1]),
         20.0,
     )
-    ticks, joined, _ = bag_eval.join_ground_truth(
+    ticks, joined, _ = bag_reading.join_ground_truth(
         truth, np.array([25, 60, 90, 125, 400]) * 1_000_000
     )
     np.testing.assert_array_equal(ticks, [0, 1, 2, 3])  # 400 ms lies outside the recording
@@ -381,7 +385,7 @@ def test_reads_the_replay_tools_ground_truth(tmp_path: Path, clip, skeleton: Ske
         )
     path = tmp_path / "truth.npz"
     recorded.save(path, replay_clip, {"scenario": "test"})
-    truth = bag_eval.load_ground_truth(path)
+    truth = bag_reading.load_ground_truth(path)
     assert truth.world.shape == (2 * clip.num_frames, 21, 3) and truth.fps == 20.0
     np.testing.assert_array_equal(truth.passes[clip.num_frames - 1 : clip.num_frames + 1], [0, 1])
     np.testing.assert_array_equal(truth.mask[clip.num_frames + 5, 3], False)

@@ -21,11 +21,8 @@ from rosbags.rosbag2 import Reader
 from test_bag_replay import write_input_bag
 
 from graph_motion_glow_ros import complete_bag
-from graph_motion_glow_ros.core.bag_eval import (
-    evaluate_track,
-    load_ground_truth,
-    read_completion_bag,
-)
+from graph_motion_glow_ros.core.bag_eval import evaluate_track
+from graph_motion_glow_ros.core.bag_reading import load_ground_truth, read_completion_bag
 from graph_motion_glow_ros.core.bag_source import decode_pose_array
 from graph_motion_glow_ros.core.representation import Clip
 from graph_motion_glow_ros.core.skeleton import Skeleton

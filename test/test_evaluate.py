@@ -20,7 +20,12 @@ from graph_motion_glow_ros.core.baselines import ALPHA_GRID, RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import LoadedModel, make_payload, save_atomic
 from graph_motion_glow_ros.core.clips import convert_bvh_file
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
-from graph_motion_glow_ros.core.dataset import Standardiser, augment, load_prepared, save_prepared
+from graph_motion_glow_ros.core.dataset import (
+    Standardiser,
+    augment,
+    load_prepared,
+    save_prepared,
+)
 from graph_motion_glow_ros.core.masking import joint_set_indices
 from graph_motion_glow_ros.core.metrics import (
     bone_length_errors,
@@ -38,8 +43,8 @@ from graph_motion_glow_ros.core.stream_eval import (
     LinearFiller,
     evaluate_performers,
     evaluate_streams,
-    fit_ridge,
 )
+from graph_motion_glow_ros.core.stream_setup import fit_ridge
 
 BANDAI = Path(__file__).resolve().parents[2] / "shared" / "data" / "bandai-namco-locomotion"
 # (file, split): long clips so that the paper's 110-frame crops fit; walking, running, waving.
@@ -521,3 +526,27 @@ def test_ridge_alphas_are_swept_on_val_streams_inside_the_grid(prepared: Path) -
     r4m = sweep["errors_cm"]["R4M"]
     assert min(r4m) < 6.0 and min(r4m) < r4m[0], r4m  # cm; the grid floor is worse
     assert RidgeCompletion.from_dict(json.loads(json.dumps(ridge.to_dict()))).sweep == sweep
+
+
+def test_stored_ridge_alphas_replace_the_sweep(tmp_path: Path, prepared: Path) -> None:
+    stored = tmp_path / "alphas.yaml"
+    stored.write_text("alphas: {RA: 0.1, LL: 0.001}\ndefault_alpha: 0.01\n")
+    loaded = evaluate.stored_alphas(stored)
+    ridge = fit_ridge(load_prepared(prepared), ["RA"], stored=loaded)
+    assert ridge.alphas == {"RA": 0.1, "LL": 0.001} and ridge.default_alpha == 0.01
+    assert ridge.missing_sets["LL"] == (2, 3, 4) and ridge.sweep == {"from": str(stored)}
+    result = tmp_path / "stream.json"  # an earlier result: its settings.methods.linear
+    result.write_text(json.dumps({"settings": {"methods": {"linear": ridge.to_dict()}}}))
+    assert evaluate.stored_alphas(result)["alphas"] == {"RA": 0.1, "LL": 0.001}
+    (tmp_path / "bad.yaml").write_text("alphas: 3\n")
+    with pytest.raises(evaluate.EvaluationError, match="bad.yaml"):
+        evaluate.stored_alphas(tmp_path / "bad.yaml")
+    shipped = evaluate.stored_alphas(
+        Path(__file__).resolve().parents[1] / "config" / "ridge_alphas.yaml"
+    )
+    assert not shipped["sweep"]["at_edge"] and set(shipped["sweep"]["chosen"]) == {
+        "RA",
+        "LL",
+        "RA+LL",
+        "R4M",
+    }

@@ -15,12 +15,13 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from graph_motion_glow_ros.core.baselines import ALPHA_GRID, RidgeCompletion
-from graph_motion_glow_ros.core.body import BodyReference
-from graph_motion_glow_ros.core.completion import CompletionConfig, History, StreamingCompleter
-from graph_motion_glow_ros.core.dataset import PreparedData
+from graph_motion_glow_ros.core.baselines import RidgeCompletion
+from graph_motion_glow_ros.core.completion import (
+    History,
+    StreamingCompleter,
+)
 from graph_motion_glow_ros.core.future_eval import FutureScores, contact_height
-from graph_motion_glow_ros.core.masking import joint_set_indices, parse_scenario, scenario_mask
+from graph_motion_glow_ros.core.masking import scenario_mask
 from graph_motion_glow_ros.core.metrics import (
     bone_length_errors,
     calibration,
@@ -31,7 +32,11 @@ from graph_motion_glow_ros.core.metrics import (
     observed_passthrough_error,
     reference_bone_lengths,
 )
-from graph_motion_glow_ros.core.performer import Performer, perform, performer_bone_reference
+from graph_motion_glow_ros.core.performer import (
+    Performer,
+    perform,
+    performer_bone_reference,
+)
 from graph_motion_glow_ros.core.representation import Clip, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 
@@ -367,129 +372,3 @@ def evaluate_performers(
         )
         result["performers"][body.name] = {"scale": body.scale, "jitter": body.jitter, **scores}
     return result
-
-
-def sweep_ridge_alphas(
-    ridge: RidgeCompletion,
-    clips: Sequence[Clip],
-    joint_sets: Sequence[str],
-    skeleton: Skeleton,
-    grid: Sequence[float] = ALPHA_GRID,
-    seed: int = 0,
-    body_reference: BodyReference | None = None,
-    warmup: int = 10,
-) -> RidgeCompletion:
-    """Ridge strengths chosen on validation streams: for every joint set (a skeleton set, a union,
-    or
-    ``R<k>M``: k random joints per clip) the alpha of ``grid`` with the lowest mean filled-joint
-    error
-    of the linear filler streamed through the completer (estimated root frame and body, as in the
-    evaluation) over ``clips``, which must not be the scored ones. Fixed sets keep their alpha;
-    every
-    other set (random ones) takes the alpha of the random sets (or the best on average).
-
-    Returns the ridge with these alphas and its ``sweep``: grid, errors (cm) per set, the choice,
-    and
-    the sets whose optimum lies at an edge of the grid (the grid then needs widening).
-    """
-    worlds = [to_world(c) for c in clips]
-    mean_pose = ridge.mean.reshape(skeleton.num_joints, 3)
-    config = CompletionConfig(num_futures=0)
-    errors = np.zeros((len(joint_sets), len(grid)))
-    for row, joint_set in enumerate(joint_sets):
-        masks = scenario_masks(joint_set, 1000 + row, clips, skeleton, seed)
-        for col, alpha in enumerate(grid):
-            filler = LinearFiller(ridge.with_alphas({}, alpha), mean_pose)
-            completer = StreamingCompleter(
-                skeleton, clips[0].fps, filler, config, body_reference=body_reference
-            )
-            filled = [
-                filled_joint_errors(
-                    stream_clip(completer, w, m).completed[warmup:], w[warmup:], m[warmup:]
-                )
-                for w, m in zip(worlds, masks)
-            ]
-            errors[row, col] = np.concatenate(filled).mean()
-    best = errors.argmin(axis=1)
-    chosen = {joint_set: float(grid[b]) for joint_set, b in zip(joint_sets, best)}
-    fixed = {}
-    for joint_set in joint_sets:
-        try:
-            fixed[joint_set] = tuple(joint_set_indices(joint_set, skeleton).tolist())
-        except ValueError:  # random joints
-            continue
-    random_sets = [j for j in joint_sets if j not in fixed]
-    default = (
-        float(np.median([chosen[j] for j in random_sets]))
-        if random_sets
-        else float(grid[int(errors.mean(axis=0).argmin())])
-    )
-    at_edge = [j for j, b in zip(joint_sets, best) if b in (0, len(grid) - 1)]
-    if at_edge:
-        LOG.warning("ridge alpha sweep: the optimum of %s lies at an edge of the grid", at_edge)
-    sweep = {
-        "grid": [float(a) for a in grid],
-        "errors_cm": {j: errors[r].tolist() for r, j in enumerate(joint_sets)},
-        "chosen": chosen,
-        "default_alpha": default,
-        "at_edge": at_edge,
-        "clips": len(clips),
-    }
-    return ridge.with_alphas(
-        {j: chosen[j] for j in fixed}, default, missing_sets=fixed, sweep=sweep
-    )
-
-
-def scenario_joint_sets(scenarios: Sequence[str], skeleton: Skeleton) -> list[str]:
-    """The joint sets of ``scenarios`` (default: the skeleton's named missing sets), then ``R4M``,
-    which sets the alpha of every set that is not named."""
-    if scenarios:
-        sets = [parse_scenario(s).joint_set for s in scenarios]
-    else:
-        sets = [
-            name
-            for name, joints in skeleton.missing_sets.items()
-            if 0 < len(joints) < skeleton.num_joints
-        ]
-    return [
-        j for i, j in enumerate([*sets, "R4M"]) if j not in ("all", "none") and j not in sets[:i]
-    ]
-
-
-def fit_ridge(
-    data: PreparedData,
-    scenarios: Sequence[str] = (),
-    body_reference: BodyReference | None = None,
-    sweep_clips: int = 12,
-    seed: int = 0,
-) -> RidgeCompletion:
-    """The linear baseline: ridge statistics of the train split (root-local joints), alphas swept
-    on
-    ``sweep_clips`` clips of the val split (:func:`sweep_ridge_alphas` for the joint sets of
-    :func:`scenario_joint_sets`, random ones included) at the data's own body, where the online
-    body
-    estimate is the identity (``body_reference`` None skips it; the sweep is then 3x faster).
-    Without a val split the alphas are swept on held-out blocks of the train split
-    (:meth:`RidgeCompletion.fit`). Raises ValueError without a train split."""
-    train = data.clips_of("train")
-    if not train:
-        raise ValueError("the data file has no train split to fit the linear baseline on")
-    frames = np.concatenate([c.joints for c in train]).astype(np.float64)
-    joint_sets = scenario_joint_sets(scenarios, data.skeleton)
-    val = data.clips_of("val")
-    if not val:
-        LOG.warning(
-            "no val split: the ridge's alphas are swept on held-out blocks of the train split"
-        )
-        fixed = {
-            name: tuple(data.skeleton.missing_sets[name])
-            for name in joint_sets
-            if name in data.skeleton.missing_sets
-        }
-        return RidgeCompletion.fit(frames, fixed)
-    order = np.random.default_rng(seed).permutation(len(val))
-    chosen = [val[i] for i in sorted(order[:sweep_clips])] if sweep_clips else val
-    statistics = RidgeCompletion.fit(frames, {}, alpha=1.0)
-    return sweep_ridge_alphas(
-        statistics, chosen, joint_sets, data.skeleton, seed=seed, body_reference=body_reference
-    )
