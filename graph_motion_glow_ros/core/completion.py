@@ -64,12 +64,17 @@ class CompletionConfig:
     agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
     lost_after_s: float = 0.5  # all markers missing longer than this: pure prediction, then resync
     seed: int = 0
-    traced: bool = True  # run the flow's sampling step as one TorchScript call (core.traced); False: eager
-    uncertainty_scale: float = 1.0  # published spread = candidate spread x this (calibrated on val)
-    body_estimation: bool = True  # estimate the performer's bones online and map them to the model's
+    # run the flow's sampling step as one TorchScript call (core.traced); False: eager
+    traced: bool = True
+    # published spread = candidate spread x this (calibrated on val)
+    uncertainty_scale: float = 1.0
+    # estimate the performer's bones online and map them to the model's
+    body_estimation: bool = True
     body_window: int = 200  # length samples per bone in the running median (10 s at 20 fps)
-    body_min_samples: int = 5  # samples before a bone counts as calibrated and outliers are rejected
-    body_outlier_ratio: float = 0.25  # a sample this far (relative) from a calibrated estimate is rejected
+    # samples before a bone counts as calibrated and outliers are rejected
+    body_min_samples: int = 5
+    # a sample this far (relative) from a calibrated estimate is rejected
+    body_outlier_ratio: float = 0.25
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any]) -> "CompletionConfig":
@@ -115,7 +120,8 @@ class History:
         self.controls.clear()
 
     def arrays(self, num_joints: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Padded (length, V, 3) poses, (length, V) masks (False where padded), (length, 3) controls."""
+        """Padded (length, V, 3) poses, (length, V) masks (False where padded), (length, 3)
+        controls."""
         pad = self.length - len(self.poses)
         poses = np.zeros((self.length, num_joints, 3))
         masks = np.zeros((self.length, num_joints), dtype=bool)
@@ -136,7 +142,9 @@ class Filler(Protocol):
     ) -> tuple[np.ndarray, np.ndarray]:
         """observed (V, 3) local (ignored where ~mask) → completed (V, 3), uncertainty (V,)."""
 
-    def futures(self, history: History, control: np.ndarray, count: int, horizon: int) -> np.ndarray:
+    def futures(
+        self, history: History, control: np.ndarray, count: int, horizon: int
+    ) -> np.ndarray:
         """(count, horizon, V, 3) local poses, frame h in its own root frame."""
 
     def reset(self) -> None:
@@ -159,11 +167,15 @@ class FlowFiller:
     def reset(self) -> None:
         self.state = self.model.initial_state(1, self.device)
 
-    def _tensors(self, history: History, control: np.ndarray, batch: int) -> tuple[torch.Tensor, ...]:
+    def _tensors(
+        self, history: History, control: np.ndarray, batch: int
+    ) -> tuple[torch.Tensor, ...]:
         num_joints = self.model.config.num_joints
         poses, masks, controls = history.arrays(num_joints)
         poses = self.standardiser.normalise_poses(poses) * masks[..., None]
-        controls = self.standardiser.normalise_controls(np.concatenate([controls, control[None]], axis=0))
+        controls = self.standardiser.normalise_controls(
+            np.concatenate([controls, control[None]], axis=0)
+        )
         as_tensor = lambda a, dtype=torch.float32: (  # noqa: E731
             torch.as_tensor(np.ascontiguousarray(a), dtype=dtype, device=self.device)[None].expand(
                 batch, *a.shape
@@ -172,19 +184,33 @@ class FlowFiller:
         return as_tensor(poses), as_tensor(masks, torch.bool), as_tensor(controls)
 
     def _sample(
-        self, hist: torch.Tensor, hist_mask: torch.Tensor, controls: torch.Tensor, state: FlowState,
-        temperature: float, current: torch.Tensor | None = None, current_mask: torch.Tensor | None = None,
+        self,
+        hist: torch.Tensor,
+        hist_mask: torch.Tensor,
+        controls: torch.Tensor,
+        state: FlowState,
+        temperature: float,
+        current: torch.Tensor | None = None,
+        current_mask: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, FlowState]:
         """One flow draw per batch entry at ``temperature`` (traced or eager: the same latents)."""
         shape = (hist.shape[0], self.model.config.num_joints, 3)
         z = torch.randn(shape, generator=self.generator, device=self.device) * temperature
         if self.traced is not None:
             return self.traced(hist, hist_mask, controls, state, z, current, current_mask)
-        return self.model.sample_step(hist, hist_mask, controls, state, current=current, current_mask=current_mask, z=z)
+        return self.model.sample_step(
+            hist, hist_mask, controls, state, current=current, current_mask=current_mask, z=z
+        )
 
-    def _current(self, observed: np.ndarray, mask: np.ndarray, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
-        standard = np.where(mask[:, None], self.standardiser.normalise_poses(np.nan_to_num(observed)), 0.0)
-        current = torch.as_tensor(standard, dtype=torch.float32, device=self.device)[None].expand(batch, -1, -1)
+    def _current(
+        self, observed: np.ndarray, mask: np.ndarray, batch: int
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        standard = np.where(
+            mask[:, None], self.standardiser.normalise_poses(np.nan_to_num(observed)), 0.0
+        )
+        current = torch.as_tensor(standard, dtype=torch.float32, device=self.device)[None].expand(
+            batch, -1, -1
+        )
         current_mask = torch.as_tensor(mask, device=self.device)[None].expand(batch, -1)
         return current, current_mask
 
@@ -198,29 +224,39 @@ class FlowFiller:
         if not self.conditioned:
             current, current_mask = None, None
         samples, states = self._sample(
-            hist, hist_mask, controls, self.state.repeat_interleave(count), self.config.candidate_temperature,
-            current, current_mask,
+            hist,
+            hist_mask,
+            controls,
+            self.state.repeat_interleave(count),
+            self.config.candidate_temperature,
+            current,
+            current_mask,
         )
-        candidates = self.standardiser.denormalise_poses(samples.double().cpu().numpy())  # (N, V, 3)
+        # (N, V, 3)
+        candidates = self.standardiser.denormalise_poses(samples.double().cpu().numpy())
         weights = self._agreement_weights(candidates, observed, mask)
         mean = np.einsum("n,nvc->vc", weights, candidates)
-        # Draws at temperature T < 1 concentrate around the posterior's centre, which lowers the Monte Carlo
-        # error of the mean; their spread scaled by 1/T estimates the spread at T = 1 (exact for a linear flow).
+        # Draws at temperature T < 1 concentrate around the posterior's centre, which lowers the
+        # Monte Carlo error of the mean; their spread scaled by 1/T estimates the spread at T = 1
+        # (exact for a linear flow).
         spread = np.sqrt(np.einsum("n,nv->v", weights, ((candidates - mean) ** 2).mean(axis=-1)))
         spread = spread / max(self.config.candidate_temperature, 1e-6)
         completed = np.where(mask[:, None], observed, mean)
         uncertainty = np.where(mask, 0.0, spread)
-        # The recurrent state goes on from the candidate nearest the estimate: sampling a frame leaves the
-        # same state as encoding it, so this saves a second pass through the flow on every tick.
+        # The recurrent state goes on from the candidate nearest the estimate: sampling a frame
+        # leaves the same state as encoding it, so this saves a second pass through the flow on
+        # every tick.
         nearest = int(((candidates - completed) ** 2).sum(axis=(1, 2)).argmin())
         self.state = states.select(nearest)
         return completed, uncertainty
 
-    def _agreement_weights(self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    def _agreement_weights(
+        self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray
+    ) -> np.ndarray:
         """Importance weights ∝ exp(-|candidate - observation|² / 2σ²) over the observed joints.
 
-        A model conditioned on the current frame already samples p(missing | observed): its candidates
-        are weighted equally. The weighting serves history-only (paper-faithful) models.
+        A model conditioned on the current frame already samples p(missing | observed): its
+        candidates are weighted equally. The weighting serves history-only (paper-faithful) models.
         """
         if self.conditioned or not mask.any():
             return np.full(len(candidates), 1.0 / len(candidates))
@@ -230,13 +266,19 @@ class FlowFiller:
         return weights / weights.sum()
 
     @torch.inference_mode()
-    def futures(self, history: History, control: np.ndarray, count: int, horizon: int) -> np.ndarray:
+    def futures(
+        self, history: History, control: np.ndarray, count: int, horizon: int
+    ) -> np.ndarray:
         num_joints = self.model.config.num_joints
         if count <= 0 or horizon <= 0:
             return np.zeros((max(count, 0), max(horizon, 0), num_joints, 3))
-        hist, hist_mask, controls = (t.contiguous() for t in self._tensors(history, control, count))
+        hist, hist_mask, controls = (
+            t.contiguous() for t in self._tensors(history, control, count)
+        )
         state = self.state.repeat_interleave(count)
-        z = torch.randn((horizon, count, num_joints, 3), generator=self.generator, device=self.device)
+        z = torch.randn(
+            (horizon, count, num_joints, 3), generator=self.generator, device=self.device
+        )
         z = z * self.config.temperature
         if self.traced is not None:  # one TorchScript call for the whole rollout
             samples, _ = self.traced.rollout(hist, hist_mask, controls, state, z)
@@ -269,7 +311,10 @@ class StreamingCompleter:
         self.body_map: BodyMap | None = None
         if body_reference is not None and self.config.body_estimation:
             self.body = BodyEstimator(
-                body_reference, skeleton, self.config.body_window, self.config.body_min_samples,
+                body_reference,
+                skeleton,
+                self.config.body_window,
+                self.config.body_min_samples,
                 self.config.body_outlier_ratio,
             )
             self.body_map = BodyMap(body_reference, skeleton)
@@ -290,8 +335,12 @@ class StreamingCompleter:
             raise ModelLoadError(f"{path}: cannot load model on {device} ({exc})") from exc
         config = config or CompletionConfig()
         return cls(
-            loaded.skeleton, float(loaded.payload.get("fps", 20.0)), FlowFiller(loaded, config), config,
-            history_length=loaded.model.config.history_len, model_id=loaded.model_id,
+            loaded.skeleton,
+            float(loaded.payload.get("fps", 20.0)),
+            FlowFiller(loaded, config),
+            config,
+            history_length=loaded.model.config.history_len,
+            model_id=loaded.model_id,
             body_reference=body_reference_of(loaded),
         )
 
@@ -314,7 +363,9 @@ class StreamingCompleter:
         self.lost_frames = 0
         self._was_lost = False
 
-    def _root_frame(self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray) -> np.ndarray | None:
+    def _root_frame(
+        self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray
+    ) -> np.ndarray | None:
         estimate = self.estimator.update(positions, mask)
         if estimate is not None:
             return np.asarray(estimate)
@@ -326,46 +377,67 @@ class StreamingCompleter:
         return predicted
 
     def tick(
-        self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None = None,
+        self,
+        positions: np.ndarray,
+        mask: np.ndarray,
+        control: np.ndarray | None = None,
         num_futures: int | None = None,
     ) -> TickResult:
-        """positions (V, 3) world metres (NaN = missing), mask (V,) True = observed, control (3,) or None."""
+        """positions (V, 3) world metres (NaN = missing), mask (V,) True = observed, control (3,)
+        or None."""
         started = time.perf_counter()
         positions = np.asarray(positions, dtype=np.float64)
         mask = np.asarray(mask, dtype=bool) & np.isfinite(positions).all(axis=1)
-        held = self.control if control is None or not np.all(np.isfinite(control)) else np.asarray(control, float)
+        held = (
+            self.control
+            if control is None or not np.all(np.isfinite(control))
+            else np.asarray(control, float)
+        )
         self.lost_frames = 0 if mask.any() else self.lost_frames + 1
         lost = self.lost_frames > self.config.lost_after_s * self.fps
         if mask.any() and self.root is not None and self.lost_frames == 0 and self._was_lost:
             self.resynchronise()  # markers came back after a total loss: resynchronise on them
         self._was_lost = lost
         root = self._root_frame(positions, mask, held)
-        if root is None:  # no facing seen since start: a provisional frame (yaw 0) under the observed joints
+        # no facing seen since start: a provisional frame (yaw 0) under the observed joints
+        if root is None:
             centre = positions[mask, :2].mean(axis=0) if mask.any() else np.zeros(2)
             root = np.array([centre[0], centre[1], 0.0])
         observed_local = world_to_local(np.where(mask[:, None], positions, 0.0), root)
         estimated = self._estimated_control(root)
         body = self._body_map(observed_local, mask)
         canonical, uncertainty = self.filler.complete(
-            self.history, body.to_canonical(observed_local), mask, body.control_to_canonical(estimated)
+            self.history,
+            body.to_canonical(observed_local),
+            mask,
+            body.control_to_canonical(estimated),
         )
         completed = np.where(mask[:, None], observed_local, body.to_performer(canonical))
         uncertainty = uncertainty * body.joint_factors * self.config.uncertainty_scale
         self.history.push(canonical, mask, body.control_to_canonical(estimated))
-        self.root, self.last_local, self.control = root, completed, estimated if control is None else held
+        self.root, self.last_local, self.control = (
+            root,
+            completed,
+            estimated if control is None else held,
+        )
         count = self.config.num_futures if num_futures is None else num_futures
-        future_control = held if control is not None and np.all(np.isfinite(control)) else estimated
-        local_futures = body.to_performer(self.filler.futures(
-            self.history, body.control_to_canonical(future_control), count, self.config.horizon
-        ))
+        future_control = (
+            held if control is not None and np.all(np.isfinite(control)) else estimated
+        )
+        local_futures = body.to_performer(
+            self.filler.futures(
+                self.history, body.control_to_canonical(future_control), count, self.config.horizon
+            )
+        )
         futures = self._futures_to_world(local_futures, root, future_control)
         return TickResult(
             completed=local_to_world(completed, root),
             observed=mask,
             uncertainty=uncertainty,
             futures=futures,
-            future_mean=futures.mean(axis=0) if len(futures) else np.repeat(
-                local_to_world(completed, root)[None], self.config.horizon, axis=0),
+            future_mean=futures.mean(axis=0)
+            if len(futures)
+            else np.repeat(local_to_world(completed, root)[None], self.config.horizon, axis=0),
             predicted_only=bool(lost or not mask.any()),
             inference_ms=1000.0 * (time.perf_counter() - started),
             estimated_control=estimated,
@@ -375,9 +447,12 @@ class StreamingCompleter:
         )
 
     def body_diagnostics(self) -> dict[str, object]:
-        """The body estimate for diagnostics: scale, calibrated and uncalibrated bones, rejected samples."""
+        """The body estimate for diagnostics: scale, calibrated and uncalibrated bones, rejected
+        samples."""
         if self.body is None:
-            reason = "the model has no body reference" if self.config.body_estimation else "disabled"
+            reason = (
+                "the model has no body reference" if self.config.body_estimation else "disabled"
+            )
             return {"body_estimation": f"off ({reason})", "body_scale": 1.0}
         summary = self.body.summary()
         return {
@@ -400,14 +475,19 @@ class StreamingCompleter:
             return self.control
         return controls_from_root(np.stack([self.root, root]), self.fps)[1]
 
-    def _futures_to_world(self, local: np.ndarray, root: np.ndarray, control: np.ndarray) -> np.ndarray:
+    def _futures_to_world(
+        self, local: np.ndarray, root: np.ndarray, control: np.ndarray
+    ) -> np.ndarray:
         horizon = local.shape[1] if local.ndim == 4 else 0
-        roots = integrate_controls(np.repeat(control[None], horizon + 1, axis=0), self.fps, root)[1:]
+        roots = integrate_controls(np.repeat(control[None], horizon + 1, axis=0), self.fps, root)[
+            1:
+        ]
         return local_to_world(local, np.broadcast_to(roots, (*local.shape[:2], 3)))
 
 
 class IdentityBodyMap:
-    """The map of a model without a body reference: the performer is taken as the canonical body."""
+    """The map of a model without a body reference: the performer is taken as the canonical
+    body."""
 
     joint_factors = 1.0
 
@@ -424,15 +504,20 @@ IDENTITY_BODY = IdentityBodyMap()
 
 
 def body_reference_of(loaded: LoadedModel) -> BodyReference | None:
-    """The training body stored in a checkpoint (None for checkpoints written before it was stored)."""
+    """The training body stored in a checkpoint (None for checkpoints written before it was
+    stored)."""
     data = loaded.payload.get("body_reference")
     return BodyReference.from_dict(data) if data is not None else None
 
 
-def align_ground_plane(template: np.ndarray, target: np.ndarray, fallback: np.ndarray) -> np.ndarray:
-    """Root (x, y, yaw) whose frame maps the root-local ``template`` (N, 3) best onto world ``target`` (N, 3).
+def align_ground_plane(
+    template: np.ndarray, target: np.ndarray, fallback: np.ndarray
+) -> np.ndarray:
+    """Root (x, y, yaw) whose frame maps the root-local ``template`` (N, 3) best onto world
+    ``target`` (N, 3).
 
-    Least squares over yaw and horizontal translation (2-D Procrustes); ``fallback`` when degenerate.
+    Least squares over yaw and horizontal translation (2-D Procrustes); ``fallback`` when
+    degenerate.
     """
     a, b = template[:, :2], target[:, :2]
     ca, cb = a.mean(axis=0), b.mean(axis=0)

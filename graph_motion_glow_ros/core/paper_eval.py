@@ -1,18 +1,18 @@
-"""The paper's offline protocol (Yin et al. 2021, §IV): footsteps (Table I) and bone lengths (Table II).
+"""The paper's offline protocol (Yin et al. 2021, §IV): Table I footsteps, Table II bone lengths.
 
-Sequences are crops of ``SEED_FRAMES + GENERATED_FRAMES`` = 110 frames of the test clips: the first 10
-frames seed the model, which then generates 100 frames driven by the clip's own controls. The missing
-settings (none, RA, LL, RA+LL, R4M) hide markers of the seed only; hidden markers are zeroed in
-standardised space (the training mean, the paper's "set to zero") and the mask is passed as well, so
-mask-aware checkpoints also see it as an input channel. With missing markers the seed is also
-reconstructed by the paper's time-reversal procedure (``generation.reconstruct_history``), whose
-forward pass is the generated sequence.
+Sequences are crops of ``SEED_FRAMES + GENERATED_FRAMES`` = 110 frames of the test clips: the first
+10 frames seed the model, which then generates 100 frames driven by the clip's own controls. The
+missing settings (none, RA, LL, RA+LL, R4M) hide markers of the seed only; hidden markers are
+zeroed in standardised space (the training mean, the paper's "set to zero") and the mask is passed
+as well, so mask-aware checkpoints also see it as an input channel. With missing markers the seed
+is also reconstructed by the paper's time-reversal procedure (``generation.reconstruct_history``),
+whose forward pass is the generated sequence.
 
-- Table I, footsteps: heels in world coordinates — the generated root-local frames placed on the root
-  path integrated from the clip's controls (the ground truth uses the same path), then
+- Table I, footsteps: heels in world coordinates — the generated root-local frames placed on the
+  root path integrated from the clip's controls (the ground truth uses the same path), then
   ``metrics.footstep_statistics`` over all sequences of a condition.
-- Table II, bone lengths: RMSE and σ (cm) of the 100 generated frames and of the reconstructed seed,
-  against the median bone lengths of the ground-truth crops.
+- Table II, bone lengths: RMSE and σ (cm) of the 100 generated frames and of the reconstructed
+  seed, against the median bone lengths of the ground-truth crops.
 
 Definitions and what cannot be compared with the paper's numbers: docs/evaluation.md.
 """
@@ -67,24 +67,32 @@ class CropPlan:
     note: str
 
 
-def plan_crops(lengths: Sequence[int], count: int, length: int, rng: np.random.Generator) -> CropPlan:
+def plan_crops(
+    lengths: Sequence[int], count: int, length: int, rng: np.random.Generator
+) -> CropPlan:
     """``count`` crops of ``length`` frames from clips of ``lengths`` frames.
 
     With enough long clips every crop comes from another clip, at a random start. Otherwise each
-    eligible clip gets one crop and the rest go, one at a time, to the clip with the most frames per
-    crop (ties: the random clip order), so that crops are spread over the data about in proportion to
-    clip length; a clip's crops are evenly spaced from its first to its last possible start.
+    eligible clip gets one crop and the rest go, one at a time, to the clip with the most frames
+    per crop (ties: the random clip order), so that crops are spread over the data about in
+    proportion to clip length; a clip's crops are evenly spaced from its first to its last possible
+    start.
     """
     if count < 1 or length < 1:
         raise ValueError(f"need count >= 1 and length >= 1, got {count} and {length}")
     eligible = [i for i, n in enumerate(lengths) if n >= length]
     if not eligible:
-        raise ValueError(f"no clip has the {length} frames one sequence needs (longest: {max(lengths, default=0)})")
+        raise ValueError(
+            f"no clip has the {length} frames one sequence needs (longest: "
+            f"{max(lengths, default=0)})"
+        )
     order = rng.permutation(eligible)
     if len(order) >= count:
         chosen = order[:count]
         starts = np.array([rng.integers(0, lengths[c] - length + 1) for c in chosen])
-        note = f"{count} crops of {length} frames, one per clip, from {len(eligible)} eligible clips"
+        note = (
+            f"{count} crops of {length} frames, one per clip, from {len(eligible)} eligible clips"
+        )
         return CropPlan(chosen.astype(np.int64), starts.astype(np.int64), len(eligible), 1, note)
     crops = {int(c): 1 for c in order}
     for _ in range(count - len(order)):
@@ -97,10 +105,12 @@ def plan_crops(lengths: Sequence[int], count: int, length: int, rng: np.random.G
         starts += np.round(np.linspace(0, lengths[clip] - length, k)).astype(int).tolist()
     overlapping = sum(k * length > lengths[c] for c, k in crops.items())
     note = (
-        f"only {len(eligible)} clips have {length} frames: {count} crops with up to {max(crops.values())} per "
-        f"clip, evenly spaced (overlapping within {overlapping} clips)"
+        f"only {len(eligible)} clips have {length} frames: {count} crops with up to "
+        f"{max(crops.values())} per clip, evenly spaced (overlapping within {overlapping} clips)"
     )
-    return CropPlan(np.array(clip_indices), np.array(starts), len(eligible), max(crops.values()), note)
+    return CropPlan(
+        np.array(clip_indices), np.array(starts), len(eligible), max(crops.values()), note
+    )
 
 
 @dataclass(frozen=True)
@@ -119,21 +129,33 @@ class Sequences:
 
 
 def crop_sequences(clips: Sequence[Clip], plan: CropPlan, length: int) -> Sequences:
+    """The ``length``-frame crops of ``clips`` that ``plan`` places, as float64 sequences."""
+
     def stack(attribute: str) -> np.ndarray:
         return np.stack(
-            [getattr(clips[c], attribute)[s : s + length] for c, s in zip(plan.clip_indices, plan.starts)]
+            [
+                getattr(clips[c], attribute)[s : s + length]
+                for c, s in zip(plan.clip_indices, plan.starts)
+            ]
         ).astype(np.float64)
 
     names = [f"{clips[c].name}@{s}" for c, s in zip(plan.clip_indices, plan.starts)]
     return Sequences(stack("joints"), stack("controls"), stack("root"), names, clips[0].fps)
 
 
-def seed_masks(setting: str, count: int, skeleton: Skeleton, fps: float, rng: np.random.Generator) -> np.ndarray:
-    """Observation masks ``(N, SEED_FRAMES, V)`` of a missing setting (R4M: one draw per sequence)."""
-    return np.stack([scenario_mask(setting, SEED_FRAMES, fps, skeleton, rng) for _ in range(count)])
+def seed_masks(
+    setting: str, count: int, skeleton: Skeleton, fps: float, rng: np.random.Generator
+) -> np.ndarray:
+    """Observation masks ``(N, SEED_FRAMES, V)`` of a missing setting (R4M: one draw per
+    sequence)."""
+    return np.stack(
+        [scenario_mask(setting, SEED_FRAMES, fps, skeleton, rng) for _ in range(count)]
+    )
 
 
-def world_path(joints: np.ndarray, controls: np.ndarray, root0: np.ndarray, fps: float) -> np.ndarray:
+def world_path(
+    joints: np.ndarray, controls: np.ndarray, root0: np.ndarray, fps: float
+) -> np.ndarray:
     """World joints ``(N, T, V, 3)`` of root-local frames placed on the root path integrated from
     ``controls (N, T, 3)`` starting at ``root0 (N, 3)`` (``controls[:, 0]`` is not used)."""
     roots = np.stack([integrate_controls(c, fps, r) for c, r in zip(controls, root0)])
@@ -169,7 +191,10 @@ def run_model(
     device = next(model.parameters()).device
     history_len = model.config.history_len
     if history_len != SEED_FRAMES:
-        raise ValueError(f"{loaded.path}: the paper protocol seeds {SEED_FRAMES} frames, the model has {history_len}")
+        raise ValueError(
+            f"{loaded.path}: the paper protocol seeds {SEED_FRAMES} frames, the model has "
+            f"{history_len}"
+        )
     generator = torch.Generator(device=device).manual_seed(seed)
 
     def tensor(values: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
@@ -180,15 +205,26 @@ def run_model(
     reversed_controls = standardiser.normalise_controls(
         np.stack([controls_from_root(r[::-1], sequences.fps) for r in sequences.root])
     )
-    seeds = poses[:, :SEED_FRAMES] * masks[..., None]  # missing markers zeroed in standardised space
+    # missing markers zeroed in standardised space
+    seeds = poses[:, :SEED_FRAMES] * masks[..., None]
     generated, reconstructed = [], []
     with torch.inference_mode():
         for start in range(0, sequences.count, batch_size):
             part = slice(start, start + batch_size)
-            seed_t, mask_t, controls_t = tensor(seeds[part]), tensor(masks[part], torch.bool), tensor(controls[part])
+            seed_t, mask_t, controls_t = (
+                tensor(seeds[part]),
+                tensor(masks[part], torch.bool),
+                tensor(controls[part]),
+            )
             if reconstruct:
                 history, future = reconstruct_history(
-                    model, seed_t, mask_t, controls_t, tensor(reversed_controls[part]), temperature, generator
+                    model,
+                    seed_t,
+                    mask_t,
+                    controls_t,
+                    tensor(reversed_controls[part]),
+                    temperature,
+                    generator,
                 )
                 reconstructed.append(history.double().cpu().numpy())
             else:
@@ -203,15 +239,23 @@ def run_model(
 # --------------------------------------------------------------------------- metrics
 
 
-def footsteps(world: np.ndarray, heels: Sequence[int], fps: float, tolerances: np.ndarray) -> dict[str, Any]:
-    """Table I statistics of world sequences ``(N, T, V, 3)``; NaN when no heel ever stands still."""
+def footsteps(
+    world: np.ndarray, heels: Sequence[int], fps: float, tolerances: np.ndarray
+) -> dict[str, Any]:
+    """Table I statistics of world sequences ``(N, T, V, 3)``; NaN when no heel ever stands
+    still."""
     speeds = [horizontal_speeds(sequence[:, list(heels)], fps) for sequence in world]
     try:
         stats = footstep_statistics(speeds, fps, tolerances)
     except ValueError:
         nan = math.nan
-        return {"f_est": nan, "v_tol95": nan, "step_duration_mean_s": nan, "step_duration_std_s": nan,
-                "curve": np.zeros(len(tolerances))}
+        return {
+            "f_est": nan,
+            "v_tol95": nan,
+            "step_duration_mean_s": nan,
+            "step_duration_std_s": nan,
+            "curve": np.zeros(len(tolerances)),
+        }
     stats["curve"] = stats["curve"][1]
     return stats
 
@@ -253,8 +297,12 @@ def paper_evaluation(
     rng = np.random.default_rng(seed)
     plan = plan_crops([c.num_frames for c in clips], sequences, length, rng)
     data = crop_sequences(clips, plan, length)
-    masks = {setting: seed_masks(setting, data.count, skeleton, fps, np.random.default_rng([seed, index]))
-             for index, setting in enumerate(settings)}
+    masks = {
+        setting: seed_masks(
+            setting, data.count, skeleton, fps, np.random.default_rng([seed, index])
+        )
+        for index, setting in enumerate(settings)
+    }
     bones, heels = skeleton.bones, skeleton.heels
     reference = reference_bone_lengths(data.joints, bones)
     future_controls, future_root0 = data.controls[:, SEED_FRAMES:], data.root[:, SEED_FRAMES]
@@ -270,19 +318,29 @@ def paper_evaluation(
             "seed": seed,
             "temperature": temperature,
             "fps": fps,
-            "masking": "missing markers of the seed zeroed in standardised space; the mask is passed too",
+            "masking": (
+                "missing markers of the seed zeroed in standardised space; the mask is passed too"
+            ),
             "r4m": "4 joints drawn per sequence, missing in all 10 seed frames",
-            "world_heels": "root-local frames on the root path integrated from the clip's controls",
+            "world_heels": "root-local frames on the root path integrated from the clip's "
+            "controls",
         },
-        "crops": {"eligible_clips": plan.eligible_clips, "max_crops_per_clip": plan.max_crops_per_clip,
-                  "note": plan.note, "names": data.names},
+        "crops": {
+            "eligible_clips": plan.eligible_clips,
+            "max_crops_per_clip": plan.max_crops_per_clip,
+            "note": plan.note,
+            "names": data.names,
+        },
         "reference_bone_lengths_cm": (100.0 * reference).tolist(),
         "ground_truth": {
             "footsteps": {k: v for k, v in truth_steps.items() if k != "curve"},
             "bone_lengths": bone_length_errors(truth_future, bones, reference),
         },
         "models": {},
-        "footstep_curves": {"tolerances_cm_s": np.asarray(tolerances), "ground_truth": truth_steps["curve"]},
+        "footstep_curves": {
+            "tolerances_cm_s": np.asarray(tolerances),
+            "ground_truth": truth_steps["curve"],
+        },
     }
     for label, loaded in models.items():
         entry = {**_model_description(loaded), "conditions": {}}
@@ -290,9 +348,21 @@ def paper_evaluation(
         for index, setting in enumerate(settings):
             mask = masks[setting]
             missing = not mask.all()
-            output = run_model(loaded, data, mask, missing, seed=seed * 1000 + index, temperature=temperature,
-                               batch_size=batch_size)
-            steps = footsteps(world_path(output.generated, future_controls, future_root0, fps), heels, fps, tolerances)
+            output = run_model(
+                loaded,
+                data,
+                mask,
+                missing,
+                seed=seed * 1000 + index,
+                temperature=temperature,
+                batch_size=batch_size,
+            )
+            steps = footsteps(
+                world_path(output.generated, future_controls, future_root0, fps),
+                heels,
+                fps,
+                tolerances,
+            )
             curves[setting] = steps.pop("curve")
             condition: dict[str, Any] = {
                 "footsteps": steps,
@@ -301,8 +371,12 @@ def paper_evaluation(
                 "reconstruction_filled_error_cm": None,
             }
             if output.reconstructed is not None:
-                condition["reconstruction_bone_lengths"] = bone_length_errors(output.reconstructed, bones, reference)
-                errors = filled_joint_errors(output.reconstructed, data.joints[:, :SEED_FRAMES], mask)
+                condition["reconstruction_bone_lengths"] = bone_length_errors(
+                    output.reconstructed, bones, reference
+                )
+                errors = filled_joint_errors(
+                    output.reconstructed, data.joints[:, :SEED_FRAMES], mask
+                )
                 condition["reconstruction_filled_error_cm"] = error_summary(errors)
             entry["conditions"][setting] = condition
             if progress is not None:
@@ -328,10 +402,11 @@ def markdown_report(result: Mapping[str, Any]) -> str:
     lines = [
         "# Paper protocol: footsteps and bone lengths",
         "",
-        f"{protocol['sequences']} sequences of {protocol['seed_frames']} seed + {protocol['generated_frames']} "
-        f"generated frames at {protocol['fps']:g} fps, temperature {protocol['temperature']:g}, seed "
-        f"{protocol['seed']}. Crops: {result['crops']['note']}. Missing markers hide seed joints only "
-        f"({protocol['masking']}). Units: cm, cm/s, s. Definitions: docs/evaluation.md.",
+        f"{protocol['sequences']} sequences of {protocol['seed_frames']} seed + "
+        f"{protocol['generated_frames']} generated frames at {protocol['fps']:g} fps, temperature "
+        f"{protocol['temperature']:g}, seed {protocol['seed']}. Crops: {result['crops']['note']}. "
+        f"Missing markers hide seed joints only ({protocol['masking']}). Units: cm, cm/s, s. "
+        "Definitions: docs/evaluation.md.",
         "",
         "## Table I — footsteps",
         "",
@@ -340,8 +415,11 @@ def markdown_report(result: Mapping[str, Any]) -> str:
     ]
 
     def footstep_row(label: str, setting: str, stats: Mapping[str, Any]) -> str:
-        return (f"| {label} | {setting} | {_number(stats['f_est'], 1)} | {_number(stats['v_tol95'], 1)} | "
-                f"{_number(stats['step_duration_mean_s'], 3)} | {_number(stats['step_duration_std_s'], 3)} |")
+        return (
+            f"| {label} | {setting} | {_number(stats['f_est'], 1)} | "
+            f"{_number(stats['v_tol95'], 1)} | {_number(stats['step_duration_mean_s'], 3)} | "
+            f"{_number(stats['step_duration_std_s'], 3)} |"
+        )
 
     lines.append(footstep_row("GT", "—", truth["footsteps"]))
     for label, entry in result["models"].items():
@@ -351,13 +429,14 @@ def markdown_report(result: Mapping[str, Any]) -> str:
         "",
         "## Table II — bone lengths (cm)",
         "",
-        "Generation: the 100 generated frames. Reconstruction: the seed with its missing markers filled by "
-        "the time-reversal pass (none: nothing to fill).",
+        "Generation: the 100 generated frames. Reconstruction: the seed with its missing markers "
+        "filled by the time-reversal pass (none: nothing to fill).",
         "",
-        "| model | missing | generation RMSE | generation σ | reconstruction RMSE | reconstruction σ | "
-        "reconstruction filled error |",
+        "| model | missing | generation RMSE | generation σ | reconstruction RMSE | "
+        "reconstruction σ | reconstruction filled error |",
         "|---|---|---|---|---|---|---|",
-        f"| GT | — | {_number(truth_bones['rmse_cm'], 3)} | {_number(truth_bones['sigma_cm'], 3)} | — | — | — |",
+        f"| GT | — | {_number(truth_bones['rmse_cm'], 3)} | {_number(truth_bones['sigma_cm'], 3)} "
+        "| — | — | — |",
     ]
     for label, entry in result["models"].items():
         for setting, condition in entry["conditions"].items():
@@ -365,18 +444,22 @@ def markdown_report(result: Mapping[str, Any]) -> str:
             rec = condition["reconstruction_bone_lengths"] or {}
             filled = condition["reconstruction_filled_error_cm"] or {}
             lines.append(
-                f"| {label} | {setting} | {_number(gen['rmse_cm'])} | {_number(gen['sigma_cm'])} | "
-                f"{_number(rec.get('rmse_cm'))} | {_number(rec.get('sigma_cm'))} | {_number(filled.get('mean_cm'))} |"
+                f"| {label} | {setting} | {_number(gen['rmse_cm'])} | {_number(gen['sigma_cm'])} "
+                f"| {_number(rec.get('rmse_cm'))} | {_number(rec.get('sigma_cm'))} | "
+                f"{_number(filled.get('mean_cm'))} |"
             )
     lines += ["", "## Models", ""]
     for label, entry in result["models"].items():
-        lines.append(f"- {label}: `{entry['checkpoint']}` ({entry['variant']}, preset {entry['preset']}, "
-                     f"{entry['parameters']} parameters, seed input: {entry['mask_input']})")
+        lines.append(
+            f"- {label}: `{entry['checkpoint']}` ({entry['variant']}, preset {entry['preset']}, "
+            f"{entry['parameters']} parameters, seed input: {entry['mask_input']})"
+        )
     return "\n".join(lines) + "\n"
 
 
 def plot_footstep_curves(result: Mapping[str, Any], directory: str | Path) -> list[Path]:
-    """One PNG per missing setting: footstep count vs tolerance for GT and every model, v_tol^95 marked."""
+    """One PNG per missing setting: footstep count vs tolerance for GT and every model, v_tol^95
+    marked."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -389,13 +472,17 @@ def plot_footstep_curves(result: Mapping[str, Any], directory: str | Path) -> li
     written = []
     for setting in result["protocol"]["settings"]:
         figure, axes = plt.subplots(figsize=(7, 4.2))
-        series = [("GT", curves["ground_truth"], result["ground_truth"]["footsteps"]["v_tol95"], "black")]
+        series = [
+            ("GT", curves["ground_truth"], result["ground_truth"]["footsteps"]["v_tol95"], "black")
+        ]
         colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
         for index, (label, entry) in enumerate(result["models"].items()):
             v95 = entry["conditions"][setting]["footsteps"]["v_tol95"]
             series.append((label, curves[label][setting], v95, colours[index % len(colours)]))
         for label, counts, v95, colour in series:
-            axes.plot(tolerances, counts, color=colour, label=f"{label} (v_tol^95 {_number(v95, 1)})")
+            axes.plot(
+                tolerances, counts, color=colour, label=f"{label} (v_tol^95 {_number(v95, 1)})"
+            )
             if v95 is not None and math.isfinite(v95):
                 axes.axvline(v95, color=colour, linestyle="--", linewidth=0.8)
         axes.set_xlabel("tolerance v_tol (cm/s)")
@@ -409,4 +496,3 @@ def plot_footstep_curves(result: Mapping[str, Any], directory: str | Path) -> li
         plt.close(figure)
         written.append(path)
     return written
-

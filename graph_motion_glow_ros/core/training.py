@@ -30,7 +30,11 @@ from graph_motion_glow_ros.core.checkpoint import (
     read_payload,
     save_atomic,
 )
-from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_config, resolve_device
+from graph_motion_glow_ros.core.config_files import (
+    reject_unknown_keys,
+    resolve_config,
+    resolve_device,
+)
 from graph_motion_glow_ros.core.dataset import Standardiser, WindowDataset, augment, load_prepared
 from graph_motion_glow_ros.core.masking import MaskConfig, random_training_mask
 from graph_motion_glow_ros.core.model import ModelConfig, MotionFlow
@@ -58,9 +62,12 @@ class TrainConfig:
     reverse_time: bool = True
     mask_aware: bool = False
     condition_on_current: bool = False
-    prediction_fraction: float = 0.25  # samples whose current frame is wholly unseen (the futures' case)
-    body_fraction: float = 0.0  # training windows given a random body (bone lengths), the rest canonical
-    body_scale_range: tuple[float, float] = (0.8, 1.25)  # uniform body scale, log-uniform in this range
+    # samples whose current frame is wholly unseen (the futures' case)
+    prediction_fraction: float = 0.25
+    # training windows given a random body (bone lengths), the rest canonical
+    body_fraction: float = 0.0
+    # uniform body scale, log-uniform in this range
+    body_scale_range: tuple[float, float] = (0.8, 1.25)
     bone_length_jitter: float = 0.1  # per-segment length factor 1 ± this (left and right alike)
     mask: dict[str, Any] = field(default_factory=dict)
 
@@ -76,7 +83,8 @@ class TrainConfig:
 
 
 def learning_rate(config: TrainConfig, step: int, total_steps: int | None) -> float:
-    """Linear warm-up to the base rate, then constant, or cosine decay to the minimum when the length is known."""
+    """Linear warm-up to the base rate, then constant, or cosine decay to the minimum when the
+    length is known."""
     warm = min(1.0, (step + 1) / max(1, config.warmup_steps))
     if total_steps is None or step < config.warmup_steps:
         return config.learning_rate * warm
@@ -100,15 +108,21 @@ class NegativeLogLikelihood(nn.Module):
         current_mask: torch.Tensor | None,
         clean_poses: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Mean negative log-likelihood in nats per frame. poses (B, T, V, 3), controls (B, T, 3)."""
-        logp, _ = self.flow.log_prob(poses, controls, mask, current_mask=current_mask, current_poses=clean_poses)
+        """Mean negative log-likelihood in nats per frame. poses (B, T, V, 3), controls (B, T,
+        3)."""
+        logp, _ = self.flow.log_prob(
+            poses, controls, mask, current_mask=current_mask, current_poses=clean_poses
+        )
         return -logp.mean()
 
 
 @dataclass
 class Batch:
+    """One training batch of windows, standardised."""
+
     poses: torch.Tensor  # (B, T, V, 3) standardised targets (with dequantisation noise)
-    clean_poses: torch.Tensor  # (B, T, V, 3) the same without noise: what the current-frame condition sees
+    # (B, T, V, 3) the same without noise: what the current-frame condition sees
+    clean_poses: torch.Tensor
     controls: torch.Tensor  # (B, T, 3) standardised
     mask: torch.Tensor | None  # (B, T, V) history validity, True = observed
     current_mask: torch.Tensor | None  # (B, T, V) what the condition sees of each target frame
@@ -150,21 +164,38 @@ class Trainer:
         val_clips = [c for c, s in zip(prepared.clips, prepared.splits) if s == "val"]
         if not train_clips or not val_clips:
             raise ValueError(f"{self.data_path}: needs clips in both the train and val splits")
-        train_clips = augment(train_clips, self.skeleton, mirror=config.mirror, reverse=config.reverse_time)
+        train_clips = augment(
+            train_clips, self.skeleton, mirror=config.mirror, reverse=config.reverse_time
+        )
         self.standardiser = Standardiser.fit(train_clips)
-        self.body_reference = BodyReference.from_poses(np.concatenate([c.joints for c in train_clips]), self.skeleton)
-        self.train_set = WindowDataset(train_clips, self.standardiser, config.window_frames, config.window_stride)
-        self.val_set = WindowDataset(val_clips, self.standardiser, config.window_frames, config.window_frames)
+        self.body_reference = BodyReference.from_poses(
+            np.concatenate([c.joints for c in train_clips]), self.skeleton
+        )
+        self.train_set = WindowDataset(
+            train_clips, self.standardiser, config.window_frames, config.window_stride
+        )
+        self.val_set = WindowDataset(
+            val_clips, self.standardiser, config.window_frames, config.window_frames
+        )
         if config.batch_size % self.world_size:
-            # DDP averages the ranks' mean losses: the global mean only when every rank has as many samples.
-            raise ValueError(f"batch size {config.batch_size} is not a multiple of the {self.world_size} ranks")
+            # DDP averages the ranks' mean losses: the global mean only when every rank has as many
+            # samples.
+            raise ValueError(
+                f"batch size {config.batch_size} is not a multiple of the {self.world_size} ranks"
+            )
         if len(self.train_set) < config.batch_size:
-            raise ValueError(f"{self.data_path}: {len(self.train_set)} training windows < batch size")
+            raise ValueError(
+                f"{self.data_path}: {len(self.train_set)} training windows < batch size"
+            )
         self.mask_config = MaskConfig.from_dict(config.mask)
 
         overrides = dict(model_overrides or {})
-        overrides.update(mask_aware=config.mask_aware, condition_on_current=config.condition_on_current)
-        model_config = ModelConfig.from_preset(preset, variant, num_joints=self.skeleton.num_joints, **overrides)
+        overrides.update(
+            mask_aware=config.mask_aware, condition_on_current=config.condition_on_current
+        )
+        model_config = ModelConfig.from_preset(
+            preset, variant, num_joints=self.skeleton.num_joints, **overrides
+        )
         self.step = 0
         self.best_val = math.inf
         self.history: list[dict[str, float]] = []
@@ -175,9 +206,12 @@ class Trainer:
             self._check_resumable(payload, checkpoint, variant, preset)
             model_config = ModelConfig.from_dict(payload["model_config"])
             self.standardiser = Standardiser.from_dict(payload["standardiser"])
-        with torch.random.fork_rng(devices=[]):  # the initial weights are a function of the seed alone
+        # the initial weights are a function of the seed alone
+        with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
-            self.flow = MotionFlow(model_config, self.skeleton.parents, self.skeleton.centre).to(self.device)
+            self.flow = MotionFlow(model_config, self.skeleton.parents, self.skeleton.centre).to(
+                self.device
+            )
         self.optimiser = torch.optim.Adam(self.flow.parameters(), lr=config.learning_rate)
         if payload is not None:
             self.flow.load_state_dict(payload["model_state"])
@@ -194,7 +228,9 @@ class Trainer:
         if self.world_size > 1:
             # DDP broadcasts rank 0's parameters (ActNorm already initialised) to every rank here.
             device_ids = [self.device.index] if self.device.type == "cuda" else None
-            self.objective = nn.parallel.DistributedDataParallel(self.objective, device_ids=device_ids)
+            self.objective = nn.parallel.DistributedDataParallel(
+                self.objective, device_ids=device_ids
+            )
 
     @property
     def is_main(self) -> bool:
@@ -204,32 +240,45 @@ class Trainer:
     def frames_per_window(self) -> int:
         return self.config.window_frames - self.flow.config.history_len
 
-    def _check_resumable(self, payload: dict[str, Any], path: Path, variant: str, preset: str) -> None:
+    def _check_resumable(
+        self, payload: dict[str, Any], path: Path, variant: str, preset: str
+    ) -> None:
         if "optimiser" not in payload or "step" not in payload:
             raise CheckpointError(f"{path}: has no trainer state, cannot resume")
         if payload.get("variant") != variant or payload.get("preset") != preset:
             raise CheckpointError(
-                f"{path}: is {payload.get('variant')}/{payload.get('preset')}, asked to resume {variant}/{preset}"
+                f"{path}: is {payload.get('variant')}/{payload.get('preset')}, asked to resume "
+                f"{variant}/{preset}"
             )
         if payload.get("data_hash") != self.data_hash:
-            raise CheckpointError(f"{path}: was trained on other data than {self.data_path} (hash mismatch)")
+            raise CheckpointError(
+                f"{path}: was trained on other data than {self.data_path} (hash mismatch)"
+            )
 
     def batch(self, step: int, split: str = "train", shard: bool = True) -> Batch:
-        """The global batch of ``step`` (windows, noise and masks deterministic in ``(seed, step)``), restricted to
-        this rank's share unless ``shard`` is False. The whole batch is drawn on every rank and then split, so a
-        distributed run trains on exactly the samples of a single-process run."""
+        """The global batch of ``step`` (windows, noise and masks deterministic in
+        ``(seed, step)``), restricted to this rank's share unless ``shard`` is False. The whole
+        batch is drawn on every rank and then split, so a distributed run trains on exactly the
+        samples of a single-process run."""
         dataset = self.train_set if split == "train" else self.val_set
         size = self.config.batch_size
         epoch, offset = divmod(step * size, len(dataset))
         order = np.random.default_rng([self.seed, epoch]).permutation(len(dataset))
-        indices = np.concatenate([order, np.random.default_rng([self.seed, epoch + 1]).permutation(len(dataset))])
-        chosen = indices[offset: offset + size]
+        indices = np.concatenate(
+            [order, np.random.default_rng([self.seed, epoch + 1]).permutation(len(dataset))]
+        )
+        chosen = indices[offset : offset + size]
         generator = torch.Generator().manual_seed(self.seed * 1_000_003 + step)
-        batch = self._make_batch([dataset[int(i)] for i in chosen], generator, random_bodies=split == "train")
+        batch = self._make_batch(
+            [dataset[int(i)] for i in chosen], generator, random_bodies=split == "train"
+        )
         return batch.share(self.rank, self.world_size) if shard else batch
 
     def _make_batch(
-        self, items: list[tuple[torch.Tensor, torch.Tensor]], generator: torch.Generator, random_bodies: bool = False
+        self,
+        items: list[tuple[torch.Tensor, torch.Tensor]],
+        generator: torch.Generator,
+        random_bodies: bool = False,
     ) -> Batch:
         clean = poses = torch.stack([p for p, _ in items])
         controls = torch.stack([c for _, c in items])
@@ -237,9 +286,12 @@ class Trainer:
             clean, controls = self._random_bodies(clean, controls, generator)
             poses = clean
         if self.config.target_noise_m > 0:
-            # Dequantisation noise in metres: bounds the density of the two constant hip coordinates
-            # (the root-frame origin is the hips' floor projection) and of mocap's ~1 mm precision.
-            scale = self.config.target_noise_m / torch.as_tensor(self.standardiser.pose_std, dtype=poses.dtype)
+            # Dequantisation noise in metres: bounds the density of the two constant hip
+            # coordinates (the root-frame origin is the hips' floor projection) and of mocap's ~1
+            # mm precision.
+            scale = self.config.target_noise_m / torch.as_tensor(
+                self.standardiser.pose_std, dtype=poses.dtype
+            )
             poses = poses + scale * torch.randn(poses.shape, generator=generator)
         mask = current = None
         if self.config.mask_aware or self.config.condition_on_current:
@@ -247,7 +299,10 @@ class Trainer:
                 poses.shape[0], poses.shape[1], self.skeleton, generator, self.mask_config
             )
             if self.config.condition_on_current:
-                unseen = torch.rand(poses.shape[0], 1, 1, generator=generator) < self.config.prediction_fraction
+                unseen = (
+                    torch.rand(poses.shape[0], 1, 1, generator=generator)
+                    < self.config.prediction_fraction
+                )
                 current = mask & ~unseen
         move = lambda t: None if t is None else t.to(self.device)  # noqa: E731
         return Batch(move(poses), move(clean), move(controls), move(mask), move(current))
@@ -255,30 +310,44 @@ class Trainer:
     def _random_bodies(
         self, poses: torch.Tensor, controls: torch.Tensor, generator: torch.Generator
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Give ``body_fraction`` of the windows another body: bone lengths scaled (uniform scale and
-        per-segment jitter), linear velocities scaled with the body. poses (B, T, V, 3) and controls
-        (B, T, 3) standardised in and out."""
+        """Give ``body_fraction`` of the windows another body: bone lengths scaled (uniform scale
+        and per-segment jitter), linear velocities scaled with the body. poses (B, T, V, 3) and
+        controls (B, T, 3) standardised in and out."""
         count = poses.shape[0]
         scale, factors = random_body_factors(
-            (count,), self.skeleton, self.config.body_scale_range, self.config.bone_length_jitter, generator
+            (count,),
+            self.skeleton,
+            self.config.body_scale_range,
+            self.config.bone_length_jitter,
+            generator,
         )
         keep = torch.rand(count, generator=generator) >= self.config.body_fraction
         scale = torch.where(keep, torch.ones_like(scale), scale)
         factors = torch.where(keep[:, None], torch.ones_like(factors), factors)
         metres = self.standardiser.denormalise_poses(poses)
-        metres = rescale_bones(metres, factors[:, None, :].expand(-1, poses.shape[1], -1), self.skeleton)
+        metres = rescale_bones(
+            metres, factors[:, None, :].expand(-1, poses.shape[1], -1), self.skeleton
+        )
         velocity = self.standardiser.denormalise_controls(controls)
         velocity = torch.cat([velocity[..., :2] * scale[:, None, None], velocity[..., 2:]], dim=-1)
-        return self.standardiser.normalise_poses(metres), self.standardiser.normalise_controls(velocity)
+        return self.standardiser.normalise_poses(metres), self.standardiser.normalise_controls(
+            velocity
+        )
 
     def _warm_start(self, path: Path) -> None:
-        """Start from the weights of another checkpoint wherever a tensor has the same name and shape
-        (e.g. a model with one history-encoder layer fewer); the rest keeps its fresh initialisation."""
+        """Start from the weights of another checkpoint wherever a tensor has the same name and
+        shape (e.g. a model with one history-encoder layer fewer); the rest keeps its fresh
+        initialisation."""
         payload = read_payload(path)
         source = payload["model_state"]
         own = self.flow.state_dict()
-        taken = {name: value for name, value in source.items() if name in own and own[name].shape == value.shape}
-        # An ActNorm counts as initialised only if its own parameters came along (else: data-dependent init).
+        taken = {
+            name: value
+            for name, value in source.items()
+            if name in own and own[name].shape == value.shape
+        }
+        # An ActNorm counts as initialised only if its own parameters came along (else:
+        # data-dependent init).
         for flag in [name for name in taken if name.endswith(".initialised")]:
             prefix = flag[: -len("initialised")]
             if not {prefix + "bias", prefix + "log_scale"} <= taken.keys():
@@ -287,17 +356,33 @@ class Trainer:
             raise CheckpointError(f"{path}: no tensor of it fits this model")
         self.flow.load_state_dict(taken, strict=False)
         if payload.get("standardiser") != self.standardiser.to_dict():
-            LOG.warning("%s was trained with another standardiser (other data?): its weights may fit poorly", path)
-        LOG.info("warm start from %s: %d of %d tensors (%d of %d values)", path, len(taken), len(own),
-                 sum(v.numel() for v in taken.values()), sum(v.numel() for v in own.values()))
+            LOG.warning(
+                "%s was trained with another standardiser (other data?): its weights may fit "
+                "poorly",
+                path,
+            )
+        LOG.info(
+            "warm start from %s: %d of %d tensors (%d of %d values)",
+            path,
+            len(taken),
+            len(own),
+            sum(v.numel() for v in taken.values()),
+            sum(v.numel() for v in own.values()),
+        )
 
     def _initialise_actnorm(self) -> None:
-        """Data-dependent ActNorm initialisation from the whole first global batch, once, before any DDP wrapping."""
+        """Data-dependent ActNorm initialisation from the whole first global batch, once, before
+        any DDP wrapping."""
         batch = self.batch(0, shard=False)
         self.flow.train()
         with torch.no_grad():
-            self.flow.log_prob(batch.poses, batch.controls, batch.mask, current_mask=batch.current_mask,
-                               current_poses=batch.clean_poses)
+            self.flow.log_prob(
+                batch.poses,
+                batch.controls,
+                batch.mask,
+                current_mask=batch.current_mask,
+                current_poses=batch.clean_poses,
+            )
 
     def validate(self) -> float:
         """Mean validation NLL in nats per frame over a fixed, seeded set of windows and masks."""
@@ -308,10 +393,19 @@ class Trainer:
             for start in range(0, count, self.config.batch_size):
                 generator = torch.Generator().manual_seed(self.seed + 7919 + start)
                 batch = self._make_batch(
-                    [self.val_set[i] for i in range(start, min(count, start + self.config.batch_size))], generator
+                    [
+                        self.val_set[i]
+                        for i in range(start, min(count, start + self.config.batch_size))
+                    ],
+                    generator,
                 )
-                logp, _ = self.flow.log_prob(batch.poses, batch.controls, batch.mask, current_mask=batch.current_mask,
-                               current_poses=batch.clean_poses)
+                logp, _ = self.flow.log_prob(
+                    batch.poses,
+                    batch.controls,
+                    batch.mask,
+                    current_mask=batch.current_mask,
+                    current_poses=batch.clean_poses,
+                )
                 total -= float(logp.sum())
                 frames += logp.numel()
         self.flow.train()
@@ -329,19 +423,32 @@ class Trainer:
             "body_reference": self.body_reference.to_dict(),
         }
         payload = make_payload(
-            self.flow, self.skeleton, self.standardiser, preset=self.preset, data_hash=self.data_hash, fps=self.fps, extra=extra
+            self.flow,
+            self.skeleton,
+            self.standardiser,
+            preset=self.preset,
+            data_hash=self.data_hash,
+            fps=self.fps,
+            extra=extra,
         )
         path = self.out_dir / name
         save_atomic(payload, path)
         return path
 
-    def train(self, max_steps: int | None = None, max_minutes: float | None = None, progress: bool = True) -> dict:
+    def train(
+        self, max_steps: int | None = None, max_minutes: float | None = None, progress: bool = True
+    ) -> dict:
         """Optimise until ``max_steps`` or ``max_minutes``; returns a summary dict."""
         from tqdm import tqdm
 
         start = time.monotonic()
         start_step = self.step
-        bar = tqdm(total=max_steps, initial=self.step, disable=not (progress and self.is_main), unit="step")
+        bar = tqdm(
+            total=max_steps,
+            initial=self.step,
+            disable=not (progress and self.is_main),
+            unit="step",
+        )
         loss_value = float("nan")
         self.flow.train()
         while max_steps is None or self.step < max_steps:
@@ -351,7 +458,9 @@ class Trainer:
             for group in self.optimiser.param_groups:
                 group["lr"] = lr
             batch = self.batch(self.step)
-            loss = self.objective(batch.poses, batch.controls, batch.mask, batch.current_mask, batch.clean_poses)
+            loss = self.objective(
+                batch.poses, batch.controls, batch.mask, batch.current_mask, batch.clean_poses
+            )
             self.optimiser.zero_grad(set_to_none=True)
             loss.backward()
             if self.config.grad_clip_value > 0:
@@ -362,10 +471,19 @@ class Trainer:
             self.step += 1
             loss_value = _global_mean(loss.detach(), self.world_size)
             elapsed = time.monotonic() - start
-            fps = (self.step - start_step) * self.config.batch_size * self.frames_per_window / max(elapsed, 1e-9)
+            fps = (
+                (self.step - start_step)
+                * self.config.batch_size
+                * self.frames_per_window
+                / max(elapsed, 1e-9)
+            )
             bar.update(1)
-            bar.set_postfix(nll=f"{loss_value:.2f}", bpd=f"{self._bits_per_dim(loss_value):.3f}",
-                            fps=f"{fps:.0f}", lr=f"{lr:.1e}")
+            bar.set_postfix(
+                nll=f"{loss_value:.2f}",
+                bpd=f"{self._bits_per_dim(loss_value):.3f}",
+                fps=f"{fps:.0f}",
+                lr=f"{lr:.1e}",
+            )
             if self.step % self.config.validate_every == 0:
                 self._record_validation(loss_value, elapsed)
             if self.is_main and self.step % self.config.checkpoint_every == 0:
@@ -392,11 +510,21 @@ class Trainer:
 
     def _record_validation(self, train_nll: float, elapsed: float) -> None:
         val = self.validate()
-        entry = {"step": self.step, "train_nll": train_nll, "val_nll": val, "minutes": elapsed / 60.0}
+        entry = {
+            "step": self.step,
+            "train_nll": train_nll,
+            "val_nll": val,
+            "minutes": elapsed / 60.0,
+        }
         self.history.append(entry)
         if self.is_main:
-            LOG.info("step %d  train NLL %.3f  val NLL %.3f nats/frame (%.4f bits/dim)",
-                     self.step, train_nll, val, self._bits_per_dim(val))
+            LOG.info(
+                "step %d  train NLL %.3f  val NLL %.3f nats/frame (%.4f bits/dim)",
+                self.step,
+                train_nll,
+                val,
+                self._bits_per_dim(val),
+            )
             if val < self.best_val:
                 self.best_val = val
                 self.save("best.pt")
@@ -428,13 +556,16 @@ def _global_mean(value: torch.Tensor, world_size: int) -> float:
 def compare_runs(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """Validation NLL of training runs side by side, at equal steps and at equal wall time.
 
-    ``runs``: label -> {"history": the trainer's validation entries (step, val_nll, minutes), "params": ...,
-    any other keys copied}. Per run: steps, minutes, best and final validation NLL, the NLL at the largest
-    step every run validated at, and the last NLL each run had reached by the shortest run's wall time.
+    ``runs``: label -> {"history": the trainer's validation entries (step, val_nll, minutes),
+    "params": ..., any other keys copied}. Per run: steps, minutes, best and final validation NLL,
+    the NLL at the largest step every run validated at, and the last NLL each run had reached by
+    the shortest run's wall time.
     """
     if not runs or any(not run["history"] for run in runs.values()):
         raise ValueError("every run needs at least one validation entry")
-    common_steps = set.intersection(*({entry["step"] for entry in run["history"]} for run in runs.values()))
+    common_steps = set.intersection(
+        *({entry["step"] for entry in run["history"]} for run in runs.values())
+    )
     common_step = max(common_steps) if common_steps else None
     common_minutes = min(run["history"][-1]["minutes"] for run in runs.values())
     table = {}
@@ -448,7 +579,8 @@ def compare_runs(runs: dict[str, dict[str, Any]]) -> dict[str, Any]:
             "best_val_nll": min(entry["val_nll"] for entry in history),
             "final_val_nll": history[-1]["val_nll"],
             "val_nll_at_common_step": next(
-                (entry["val_nll"] for entry in history if entry["step"] == common_step), None),
+                (entry["val_nll"] for entry in history if entry["step"] == common_step), None
+            ),
             "val_nll_at_common_minutes": by_minutes[-1]["val_nll"] if by_minutes else None,
         }
     return {"common_step": common_step, "common_minutes": common_minutes, "runs": table}
