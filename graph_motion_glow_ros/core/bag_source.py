@@ -72,7 +72,7 @@ def open_bag(path: Path) -> Any:
     try:
         reader = Reader(path)
         reader.open()
-    except Exception as exc:  # noqa: BLE001 - rosbags raises its own error types
+    except Exception as exc:  # rosbags raises its own error types
         raise ValueError(f"{path}: not a readable rosbag2 ({type(exc).__name__}: {exc})") from exc
     return reader
 

@@ -47,7 +47,8 @@ def _fill_unseen(out: np.ndarray, unseen: np.ndarray, mean_pose: np.ndarray | No
         if mean_pose is None:
             joints = sorted(set(np.nonzero(unseen)[1].tolist()))
             raise ValueError(
-                f"joints {joints} are missing before their first observation: pass mean_pose (V, 3)"
+                f"joints {joints} are missing before their first observation: "
+                "pass mean_pose (V, 3)"
             )
         out = np.where(unseen[..., None], np.asarray(mean_pose, dtype=out.dtype)[None], out)
     return out
@@ -133,8 +134,8 @@ class RidgeCompletion:
         dims = self.mean.shape[0]
         if dims % 3 or self.scale.shape != (dims,) or self.correlation.shape != (dims, dims):
             raise ValueError(
-                f"RidgeCompletion: inconsistent statistics: mean {self.mean.shape}, scale {self.scale.shape}, "
-                f"correlation {self.correlation.shape}"
+                f"RidgeCompletion: inconsistent statistics: mean {self.mean.shape}, scale "
+                f"{self.scale.shape}, correlation {self.correlation.shape}"
             )
         self.missing_sets = {
             name: tuple(int(j) for j in joints) for name, joints in missing_sets.items()
@@ -170,21 +171,21 @@ class RidgeCompletion:
         block_frames: int = 50,
     ) -> "RidgeCompletion":
         """Fit on training frames ``(N, V, 3)`` (root-local). A single ``alpha`` is used as given;
-        a
-        sequence of alphas is swept: the frames are cut into blocks of ``block_frames`` and every
+        a sequence of alphas is swept: the frames are cut into blocks of ``block_frames`` and every
         ``validation_every``-th block is held out (blocks, not single frames, so that neighbouring
         frames do not leak; interleaved, so that clips sorted by content are sampled evenly); each
         named set takes the alpha with the lowest mean filled-joint error on the held-out blocks
-        and
-        ``default_alpha`` is the one with the lowest error averaged over the sets. The final model
+        and ``default_alpha`` is the one with the lowest error averaged over the sets. The final
+        model
         uses the statistics of all frames."""
         train_joints = np.asarray(train_joints, dtype=np.float64)
         if train_joints.ndim != 3 or train_joints.shape[-1] != 3:
             raise ValueError(
-                f"RidgeCompletion.fit: expected training frames (N, V, 3), got {train_joints.shape}"
+                "RidgeCompletion.fit: expected training frames (N, V, 3), got "
+                f"{train_joints.shape}"
             )
         frames = train_joints.reshape(len(train_joints), -1)
-        grid = [float(alpha)] if np.isscalar(alpha) else [float(a) for a in alpha]  # type: ignore[arg-type, union-attr]
+        grid = [float(a) for a in np.atleast_1d(np.asarray(alpha, dtype=np.float64))]
         if len(grid) == 1:
             return cls(
                 *cls._statistics(frames),

@@ -8,6 +8,7 @@ from __future__ import annotations
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +20,20 @@ from graph_motion_glow_ros.core.skeleton import Skeleton
 
 WARMUP_FRAMES = 5
 Row = dict[str, Any]
+
+
+def _training_step(
+    model: MotionFlow,
+    optimiser: torch.optim.Optimizer,
+    poses: torch.Tensor,
+    controls: torch.Tensor,
+    mask: torch.Tensor,
+) -> None:
+    """One optimiser step on the negative log-likelihood of a batch."""
+    logp, _ = model.log_prob(poses, controls, mask)
+    optimiser.zero_grad(set_to_none=True)
+    (-logp.mean()).backward()
+    optimiser.step()
 
 
 def median_ms(run_once: Callable[[], None], repeats: int, warmup: int = WARMUP_FRAMES) -> float:
@@ -122,12 +137,7 @@ def training_rows(
             controls = torch.randn((batch, window, 3), generator=generator)
             mask = random_training_mask(batch, window, skeleton, generator, MaskConfig())
 
-            def step() -> None:
-                logp, _ = model.log_prob(poses, controls, mask)
-                optimiser.zero_grad(set_to_none=True)
-                (-logp.mean()).backward()
-                optimiser.step()
-
+            step = partial(_training_step, model, optimiser, poses, controls, mask)
             seconds = median_ms(step, repeats, warmup=1) / 1e3
             frames = batch * (window - config.history_len)
             rows.append(

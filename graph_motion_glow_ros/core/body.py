@@ -14,7 +14,6 @@ Joint arrays are ``(..., V, 3)`` root-local metres (origin on the floor under th
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -35,7 +34,8 @@ def bone_lengths(joints: np.ndarray, skeleton: Skeleton) -> np.ndarray:
 
 
 def path_matrix(skeleton: Skeleton) -> np.ndarray:
-    """(V, V) 0/1 matrix: ``P[j, b] = 1`` when the bone ending at joint b lies on the path hips → j.
+    """(V, V) 0/1 matrix: ``P[j, b] = 1`` when the bone ending at joint b lies on the path
+    hips → j.
 
     The hips' own row holds the bones of the paths to the heels (their mean gives the hips height).
     """
@@ -51,7 +51,9 @@ def path_matrix(skeleton: Skeleton) -> np.ndarray:
     return paths
 
 
-def joint_factors(bone_factors: np.ndarray, reference: np.ndarray, paths: np.ndarray) -> np.ndarray:
+def joint_factors(
+    bone_factors: np.ndarray, reference: np.ndarray, paths: np.ndarray
+) -> np.ndarray:
     """Per-joint length factor: bone factors (..., V) averaged along each joint's path, weighted by
     the reference bone lengths (V,). Returns (..., V)."""
     weights = paths * reference[None, :]
@@ -67,13 +69,19 @@ def rescale_bones(joints: Array, factors: Array, skeleton: Skeleton) -> Array:
     arrays and torch tensors alike.
     """
     out = joints.clone() if isinstance(joints, torch.Tensor) else joints.copy()
-    lengths = bone_lengths(np.asarray(joints.detach().cpu() if isinstance(joints, torch.Tensor) else joints,
-                                      dtype=np.float64), skeleton)
+    lengths = bone_lengths(
+        np.asarray(
+            joints.detach().cpu() if isinstance(joints, torch.Tensor) else joints, dtype=np.float64
+        ),
+        skeleton,
+    )
     reference = lengths.reshape(-1, skeleton.num_joints).mean(axis=0)
     heels = path_matrix(skeleton)[0] * reference
     weights = heels / max(heels.sum(), 1e-9)
     if isinstance(factors, torch.Tensor):
-        hips_factor = factors @ torch.as_tensor(weights, dtype=factors.dtype, device=factors.device)
+        hips_factor = factors @ torch.as_tensor(
+            weights, dtype=factors.dtype, device=factors.device
+        )
     else:
         hips_factor = factors @ weights
     out[..., 0, 2] = joints[..., 0, 2] * hips_factor
@@ -84,7 +92,10 @@ def rescale_bones(joints: Array, factors: Array, skeleton: Skeleton) -> Array:
 
 
 def random_body_factors(
-    shape: tuple[int, ...], skeleton: Skeleton, scale_range: tuple[float, float], jitter: float,
+    shape: tuple[int, ...],
+    skeleton: Skeleton,
+    scale_range: tuple[float, float],
+    jitter: float,
     generator: torch.Generator,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Random bodies: a uniform scale (log-uniform in ``scale_range``) times a per-segment factor
@@ -94,8 +105,12 @@ def random_body_factors(
     """
     low, high = np.log(scale_range[0]), np.log(scale_range[1])
     scale = torch.exp(low + (high - low) * torch.rand(shape, generator=generator))
-    segment = 1.0 + jitter * (2.0 * torch.rand((*shape, skeleton.num_joints), generator=generator) - 1.0)
-    first_of_pair = torch.as_tensor(np.minimum(np.arange(skeleton.num_joints), skeleton.mirror_permutation))
+    segment = 1.0 + jitter * (
+        2.0 * torch.rand((*shape, skeleton.num_joints), generator=generator) - 1.0
+    )
+    first_of_pair = torch.as_tensor(
+        np.minimum(np.arange(skeleton.num_joints), skeleton.mirror_permutation)
+    )
     return scale, scale[..., None] * segment[..., first_of_pair]
 
 
@@ -109,7 +124,9 @@ class BodyReference:
     @classmethod
     def from_poses(cls, joints: np.ndarray, skeleton: Skeleton) -> "BodyReference":
         """Median bone lengths and hips height of root-local poses (N, V, 3)."""
-        lengths = np.median(bone_lengths(joints.reshape(-1, skeleton.num_joints, 3), skeleton), axis=0)
+        lengths = np.median(
+            bone_lengths(joints.reshape(-1, skeleton.num_joints, 3), skeleton), axis=0
+        )
         return cls(lengths, float(np.median(joints[..., skeleton.hips, 2])))
 
     def to_dict(self) -> dict[str, Any]:
@@ -118,7 +135,9 @@ class BodyReference:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "BodyReference":
         try:
-            return cls(np.asarray(data["bone_lengths"], dtype=np.float64), float(data["hips_height"]))
+            return cls(
+                np.asarray(data["bone_lengths"], dtype=np.float64), float(data["hips_height"])
+            )
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"invalid body reference: {exc}") from exc
 
@@ -126,15 +145,20 @@ class BodyReference:
 class BodyEstimator:
     """Online estimate of the performer's bone lengths from observed joints.
 
-    Every frame in which both ends of a bone are observed adds one length sample; a bone's estimate is
-    the median of its last ``window`` samples. Once a bone has ``min_samples`` samples, a sample more
-    than ``outlier_ratio`` away from the current estimate is rejected (a swapped or ghost marker). A bone
-    never seen takes the factor of its mirror image if that one is calibrated, else the median factor
-    of the calibrated bones (one body scale), else 1: the estimate starts from the canonical skeleton.
+    Every frame in which both ends of a bone are observed adds one length sample; a bone's estimate
+    is the median of its last ``window`` samples. Once a bone has ``min_samples`` samples, a sample
+    more than ``outlier_ratio`` away from the current estimate is rejected (a swapped or ghost
+    marker). A bone never seen takes the factor of its mirror image if that one is calibrated, else
+    the median factor of the calibrated bones (one body scale), else 1: the estimate starts from
+    the canonical skeleton.
     """
 
     def __init__(
-        self, reference: BodyReference, skeleton: Skeleton, window: int = 200, min_samples: int = 5,
+        self,
+        reference: BodyReference,
+        skeleton: Skeleton,
+        window: int = 200,
+        min_samples: int = 5,
         outlier_ratio: float = 0.25,
     ) -> None:
         self.reference = reference
@@ -167,7 +191,8 @@ class BodyEstimator:
         return float(np.median(self._factors[calibrated])) if calibrated.any() else 1.0
 
     def update(self, local: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Add the bones of one root-local frame (V, 3) with its mask (V,); returns bone factors (V,)."""
+        """Add the bones of one root-local frame (V, 3) with its mask (V,); returns bone factors
+        (V,)."""
         both = mask[self._children] & mask[self._parents]
         if both.any():
             children = self._children[both]
@@ -210,7 +235,9 @@ class BodyEstimator:
         return {
             "scale": self.scale,
             "calibrated_bones": [self.skeleton.joints[j] for j in self._children if calibrated[j]],
-            "uncalibrated_bones": [self.skeleton.joints[j] for j in self._children if not calibrated[j]],
+            "uncalibrated_bones": [
+                self.skeleton.joints[j] for j in self._children if not calibrated[j]
+            ],
             "rejected_samples": self.rejected,
         }
 
@@ -219,10 +246,11 @@ class BodyMap:
     """Maps root-local poses between the performer's proportions and the canonical ones.
 
     Each joint j has one factor ``k_j``: the performer / canonical length of its path from the hips
-    (the hips' own: of the legs). ``to_canonical`` moves every joint's offset from the hips' reference
-    point by ``1 / k_j`` about that point, and the point itself by the legs' factor; ``to_performer`` is
-    its exact inverse. Exact for a uniformly scaled body, a first-order correction for other
-    proportions, and defined for any set of observed joints. Linear velocities scale with the legs.
+    (the hips' own: of the legs). ``to_canonical`` moves every joint's offset from the hips'
+    reference point by ``1 / k_j`` about that point, and the point itself by the legs' factor;
+    ``to_performer`` is its exact inverse. Exact for a uniformly scaled body, a first-order
+    correction for other proportions, and defined for any set of observed joints. Linear velocities
+    scale with the legs.
     """
 
     def __init__(self, reference: BodyReference, skeleton: Skeleton) -> None:
@@ -232,7 +260,9 @@ class BodyMap:
 
     def set_bone_factors(self, bone_factors: np.ndarray) -> None:
         """Bone factors (V,) from :class:`BodyEstimator`."""
-        self.joint_factors = joint_factors(np.asarray(bone_factors, float), self.reference.bone_lengths, self._paths)
+        self.joint_factors = joint_factors(
+            np.asarray(bone_factors, float), self.reference.bone_lengths, self._paths
+        )
         self.leg_factor = float(self.joint_factors[0])
         self._canonical_hips = np.array([0.0, 0.0, self.reference.hips_height])
         self._performer_hips = self._canonical_hips * self.leg_factor
@@ -243,7 +273,9 @@ class BodyMap:
 
     def to_performer(self, canonical: np.ndarray) -> np.ndarray:
         """(..., V, 3) canonical → performer proportions."""
-        return self._performer_hips + (canonical - self._canonical_hips) * self.joint_factors[:, None]
+        return (
+            self._performer_hips + (canonical - self._canonical_hips) * self.joint_factors[:, None]
+        )
 
     def control_to_canonical(self, control: np.ndarray) -> np.ndarray:
         """(..., 3) forward, left m/s and yaw rad/s of the performer → of the canonical body."""

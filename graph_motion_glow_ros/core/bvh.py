@@ -28,7 +28,8 @@ END_SITE_SUFFIX = "_EndSite"
 # Proper rotations (det +1) from a file's axes to REP 103 (x forward, y left, z up):
 # rep = AXIS_TO_REP[up_axis] @ file.
 AXIS_TO_REP = {
-    "y": np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),  # (x,y,z)_rep = (z,x,y)_bvh
+    # (x,y,z)_rep = (z,x,y)_bvh
+    "y": np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
     "z": np.eye(3),
 }
 
@@ -157,7 +158,10 @@ def _parse_joint_body(tokens: _Tokens, tree: _Hierarchy, index: int) -> None:
                 raise tokens.error(f"negative channel count {count} for {name!r}", line)
             names = tuple(tokens.next(f"CHANNELS of {name!r}")[0] for _ in range(count))
             for channel in names:
-                if channel.lower() not in _POSITION_CHANNELS and channel.lower() not in _ROTATION_CHANNELS:
+                if (
+                    channel.lower() not in _POSITION_CHANNELS
+                    and channel.lower() not in _ROTATION_CHANNELS
+                ):
                     raise tokens.error(f"unknown channel {channel!r} for joint {name!r}", line)
             tree.channels[index] = names
         elif key == "JOINT" and not tree.end_site[index]:
@@ -196,13 +200,19 @@ def _header_value(path: str, line: str, line_no: int, key: str) -> str:
     return line.strip()[len(key) :].strip()
 
 
-def _parse_frames(path: str, lines: list[str], first_line_no: int, count: int, width: int) -> np.ndarray:
-    """Motion lines → (count, width) array; ``first_line_no`` is the 1-based number of ``lines[0]``."""
+def _parse_frames(
+    path: str, lines: list[str], first_line_no: int, count: int, width: int
+) -> np.ndarray:
+    """Motion lines → (count, width) array; ``first_line_no`` is the 1-based number of
+    ``lines[0]``."""
     rows = [(n, line) for n, line in enumerate(lines, start=first_line_no) if line.strip()]
     for n, line in rows:
         found = len(line.split())
         if found != width:
-            raise BvhError(f"{path}:{n}: motion line has {found} values, the hierarchy declares {width} channels")
+            raise BvhError(
+                f"{path}:{n}: motion line has {found} values, the hierarchy declares {width} "
+                "channels"
+            )
     if len(rows) != count:
         where = f"{path}:{rows[-1][0] if rows else first_line_no}"
         if len(rows) < count:
@@ -221,7 +231,9 @@ def _parse_frames(path: str, lines: list[str], first_line_no: int, count: int, w
                 except ValueError:
                     ok = False
                 if not ok:
-                    raise BvhError(f"{path}:{n}: malformed or non-finite number {tok!r} in motion data")
+                    raise BvhError(
+                        f"{path}:{n}: malformed or non-finite number {tok!r} in motion data"
+                    )
     return values
 
 
@@ -240,7 +252,10 @@ def parse_bvh(path: str | Path) -> BvhMotion:
     tree = _parse_hierarchy(path, lines[:motion_at])
     header = [(i, lines[i]) for i in range(motion_at + 1, len(lines)) if lines[i].strip()][:2]
     if len(header) < 2:
-        raise BvhError(f"{path}:{len(lines)}: MOTION section ends before 'Frames:' and 'Frame Time:' (truncated?)")
+        raise BvhError(
+            f"{path}:{len(lines)}: MOTION section ends before 'Frames:' and 'Frame Time:' "
+            "(truncated?)"
+        )
     (frames_at, frames_line), (time_at, time_line) = header
     frames_text = _header_value(path, frames_line, frames_at + 1, "Frames:")
     time_text = _header_value(path, time_line, time_at + 1, "Frame Time:")
@@ -270,7 +285,8 @@ def parse_bvh(path: str | Path) -> BvhMotion:
     )
 
 
-# --------------------------------------------------------------------------- quaternions (w, x, y, z)
+# --------------------------------------------------------------------------- quaternions (w, x, y,
+# z)
 
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -302,7 +318,8 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def quat_slerp(q0: np.ndarray, q1: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """Shortest-path spherical interpolation of (..., 4) unit quaternions; ``weight`` broadcasts to (...)."""
+    """Shortest-path spherical interpolation of (..., 4) unit quaternions; ``weight`` broadcasts to
+    (...)."""
     weight = np.asarray(weight, dtype=np.float64)[..., None]
     dot = np.sum(q0 * q1, axis=-1, keepdims=True)
     q1 = np.where(dot < 0.0, -q1, q1)
@@ -345,7 +362,9 @@ def local_rotations(motion: BvhMotion) -> np.ndarray:
 
 def local_translations(motion: BvhMotion) -> np.ndarray:
     """(F, J, 3) local joint translations: position channels where present, else the OFFSET."""
-    translations = np.broadcast_to(motion.offsets, (motion.num_frames, *motion.offsets.shape)).copy()
+    translations = np.broadcast_to(
+        motion.offsets, (motion.num_frames, *motion.offsets.shape)
+    ).copy()
     for j, (start, names) in enumerate(zip(motion.channel_starts, motion.channels)):
         for k, channel in enumerate(names):
             axis = _POSITION_CHANNELS.get(channel.lower())
@@ -354,8 +373,11 @@ def local_translations(motion: BvhMotion) -> np.ndarray:
     return translations
 
 
-def forward_kinematics(parents: tuple[int, ...], rotations: np.ndarray, translations: np.ndarray) -> np.ndarray:
-    """World joint positions (F, J, 3) from local rotations (F, J, 3, 3) and translations (F, J, 3).
+def forward_kinematics(
+    parents: tuple[int, ...], rotations: np.ndarray, translations: np.ndarray
+) -> np.ndarray:
+    """World joint positions (F, J, 3) from local rotations (F, J, 3, 3) and translations (F, J,
+    3).
 
     ``parents[j] < j`` (or -1 for a root) is required.
     """
@@ -367,7 +389,9 @@ def forward_kinematics(parents: tuple[int, ...], rotations: np.ndarray, translat
             positions[:, j] = translations[:, j]
         else:
             world_rotations[:, j] = world_rotations[:, p] @ rotations[:, j]
-            positions[:, j] = positions[:, p] + np.einsum("fab,fb->fa", world_rotations[:, p], translations[:, j])
+            positions[:, j] = positions[:, p] + np.einsum(
+                "fab,fb->fa", world_rotations[:, p], translations[:, j]
+            )
     return positions
 
 
@@ -377,7 +401,9 @@ def joint_positions(motion: BvhMotion, include_end_sites: bool = False) -> np.nd
     J' = all joints, or only the non-End-Site joints (in file order) when
     ``include_end_sites`` is False.
     """
-    positions = forward_kinematics(motion.parents, local_rotations(motion), local_translations(motion))
+    positions = forward_kinematics(
+        motion.parents, local_rotations(motion), local_translations(motion)
+    )
     if include_end_sites:
         return positions
     return positions[:, [j for j, e in enumerate(motion.end_site) if not e]]
@@ -402,7 +428,9 @@ def resample_local(
     upper = np.minimum(lower + 1, frames - 1)
     weight = position - lower
     quats = quat_slerp(quaternions[lower], quaternions[upper], weight[:, None])
-    trans = translations[lower] + weight[:, None, None] * (translations[upper] - translations[lower])
+    trans = translations[lower] + weight[:, None, None] * (
+        translations[upper] - translations[lower]
+    )
     return quats, trans
 
 
@@ -424,10 +452,12 @@ def bvh_to_world_joints(
     missing = [n for n in skeleton.bvh_names if n not in motion.joint_names]
     if missing:
         raise BvhError(
-            f"{motion.path}: skeleton {skeleton.name!r} needs BVH joint(s) {missing}, "
-            f"not in the file (it has {[n for n, e in zip(motion.joint_names, motion.end_site) if not e]})"
+            f"{motion.path}: skeleton {skeleton.name!r} needs BVH joint(s) {missing}, not in the "
+            f"file (it has {[n for n, e in zip(motion.joint_names, motion.end_site) if not e]})"
         )
-    quats, trans = resample_local(local_quaternions(motion), local_translations(motion), motion.fps, fps)
+    quats, trans = resample_local(
+        local_quaternions(motion), local_translations(motion), motion.fps, fps
+    )
     positions = forward_kinematics(motion.parents, quat_to_matrix(quats), trans)
     selected = positions[:, [motion.joint_names.index(n) for n in skeleton.bvh_names]]
     return (selected @ AXIS_TO_REP[up_axis].T) * scale

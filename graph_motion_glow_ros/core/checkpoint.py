@@ -28,7 +28,14 @@ from graph_motion_glow_ros.core.skeleton import Skeleton
 
 FORMAT = "graph_motion_glow_ros.checkpoint"
 FORMAT_VERSION = 1
-REQUIRED_KEYS = ("format", "format_version", "model_config", "skeleton", "standardiser", "model_state")
+REQUIRED_KEYS = (
+    "format",
+    "format_version",
+    "model_config",
+    "skeleton",
+    "standardiser",
+    "model_state",
+)
 
 
 class CheckpointError(ValueError):
@@ -41,7 +48,10 @@ def code_version() -> str:
     try:
         commit = subprocess.run(
             ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
-            capture_output=True, text=True, timeout=5, check=True,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
         ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         commit = ""
@@ -49,6 +59,7 @@ def code_version() -> str:
 
 
 def file_sha256(path: str | Path) -> str:
+    """SHA-256 of a file's bytes, as hex."""
     digest = hashlib.sha256()
     with open(path, "rb") as handle:
         for block in iter(lambda: handle.read(1 << 20), b""):
@@ -83,7 +94,8 @@ def make_payload(
     fps: float,
     extra: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The dict written by :func:`save_atomic`; ``extra`` holds trainer state (optimiser, step, RNG)."""
+    """The dict written by :func:`save_atomic`; ``extra`` holds trainer state (optimiser, step,
+    RNG)."""
     return {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
@@ -107,8 +119,10 @@ def read_payload(path: str | Path) -> dict[str, Any]:
         raise CheckpointError(f"{path}: model file not found")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # noqa: BLE001 - any unpickling failure means a corrupt file
-        raise CheckpointError(f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc})") from exc
+    except Exception as exc:  # any unpickling failure means a corrupt file
+        raise CheckpointError(
+            f"{path}: not a readable checkpoint ({type(exc).__name__}: {exc})"
+        ) from exc
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path}: not a graph_motion_glow_ros checkpoint")
     if payload.get("format_version") != FORMAT_VERSION:
@@ -134,12 +148,17 @@ class LoadedModel:
 
     @property
     def model_id(self) -> str:
-        """Short identifier for logs and diagnostics: variant, preset and the code version it was trained with."""
-        return f"{self.payload.get('variant')}-{self.payload.get('preset')}@{self.payload.get('code_version', '?')}"
+        """Short identifier for logs and diagnostics: variant, preset and the code version it was
+        trained with."""
+        payload = self.payload
+        return (
+            f"{payload.get('variant')}-{payload.get('preset')}@{payload.get('code_version', '?')}"
+        )
 
 
 def load_model(path: str | Path, device: str | torch.device = "cpu") -> LoadedModel:
-    """Rebuild the model of a checkpoint in eval mode; raises :class:`CheckpointError` naming the file."""
+    """Rebuild the model of a checkpoint in eval mode; raises :class:`CheckpointError` naming the
+    file."""
     payload = read_payload(path)
     try:
         config = ModelConfig.from_dict(payload["model_config"])
@@ -151,19 +170,28 @@ def load_model(path: str | Path, device: str | torch.device = "cpu") -> LoadedMo
         raise CheckpointError(f"{path}: incompatible checkpoint ({exc})") from exc
     if config.num_joints != skeleton.num_joints:
         raise CheckpointError(
-            f"{path}: model has {config.num_joints} joints but its skeleton has {skeleton.num_joints}"
+            f"{path}: model has {config.num_joints} joints but its skeleton has "
+            f"{skeleton.num_joints}"
         )
     model.to(device).eval()
-    return LoadedModel(model=model, skeleton=skeleton, standardiser=standardiser, payload=payload, path=Path(path))
+    return LoadedModel(
+        model=model, skeleton=skeleton, standardiser=standardiser, payload=payload, path=Path(path)
+    )
 
 
 def untrained_checkpoint(
-    path: str | Path, config: ModelConfig, clips: Sequence[Clip], skeleton: Skeleton, preset: str,
-    seed: int = 0, window_frames: int = 20, max_windows: int = 64,
+    path: str | Path,
+    config: ModelConfig,
+    clips: Sequence[Clip],
+    skeleton: Skeleton,
+    preset: str,
+    seed: int = 0,
+    window_frames: int = 20,
+    max_windows: int = 64,
 ) -> Path:
-    """Write an untrained but well-scaled checkpoint: the standardiser fitted on ``clips`` (augmented)
-    and ActNorm initialised by one teacher-forced ``log_prob`` pass in train mode over up to
-    ``max_windows`` of their windows, evenly spread.
+    """Write an untrained but well-scaled checkpoint: the standardiser fitted on ``clips``
+    (augmented) and ActNorm initialised by one teacher-forced ``log_prob`` pass in train mode over
+    up to ``max_windows`` of their windows, evenly spread.
 
     ``bench``'s stand-in when no trained model is at hand and the tests' fixture models.
     ``preset`` is the label stored in the checkpoint.
@@ -171,20 +199,33 @@ def untrained_checkpoint(
     torch.manual_seed(seed)
     augmented = augment(list(clips), skeleton)
     standardiser = Standardiser.fit(augmented)
-    windows = WindowDataset(augmented, standardiser, max(window_frames, config.history_len + 1), stride=5)
+    windows = WindowDataset(
+        augmented, standardiser, max(window_frames, config.history_len + 1), stride=5
+    )
     if len(windows) == 0:
         raise ValueError(f"untrained_checkpoint: no clip has {windows.window} frames")
-    chosen = np.unique(np.linspace(0, len(windows) - 1, min(max_windows, len(windows))).round().astype(int))
+    chosen = np.unique(
+        np.linspace(0, len(windows) - 1, min(max_windows, len(windows))).round().astype(int)
+    )
     poses = torch.stack([windows[i].poses for i in chosen])
     controls = torch.stack([windows[i].controls for i in chosen])
     model = MotionFlow(config, skeleton.parents, skeleton.centre).train()
     with torch.no_grad():
-        current = torch.ones(poses.shape[:3], dtype=torch.bool) if config.condition_on_current else None
+        current = (
+            torch.ones(poses.shape[:3], dtype=torch.bool) if config.condition_on_current else None
+        )
         model.log_prob(poses, controls, current_mask=current)
     model.eval()
     names = ",".join(sorted(c.name for c in clips))
-    payload = make_payload(model, skeleton, standardiser, preset=preset, fps=float(clips[0].fps),
-                           data_hash=f"untrained:{names}", extra={"untrained": True})
+    payload = make_payload(
+        model,
+        skeleton,
+        standardiser,
+        preset=preset,
+        fps=float(clips[0].fps),
+        data_hash=f"untrained:{names}",
+        extra={"untrained": True},
+    )
     save_atomic(payload, path)
     return Path(path)
 
@@ -192,15 +233,20 @@ def untrained_checkpoint(
 TRAINER_KEYS = ("optimiser", "history")
 
 
-def export_inference_checkpoint(source: str | Path, target: str | Path, extra: dict[str, Any]) -> dict[str, Any]:
-    """Copy ``source`` without trainer state (optimiser, history) plus ``extra`` (e.g. a fitted baseline).
+def export_inference_checkpoint(
+    source: str | Path, target: str | Path, extra: dict[str, Any]
+) -> dict[str, Any]:
+    """Copy ``source`` without trainer state (optimiser, history) plus ``extra`` (e.g. a fitted
+    baseline).
 
-    The result is what ships as the node's default model: small, self-contained, atomically written.
+    The result is what ships as the node's default model: small, self-contained, atomically
+    written.
     """
     payload = read_payload(source)
     exported = {k: v for k, v in payload.items() if k not in TRAINER_KEYS}
     exported["val_nll_history"] = [
-        {"step": e["step"], "val_nll": e["val_nll"], "minutes": e["minutes"]} for e in payload.get("history", [])
+        {"step": e["step"], "val_nll": e["val_nll"], "minutes": e["minutes"]}
+        for e in payload.get("history", [])
     ]
     exported.update(extra)
     save_atomic(exported, target)

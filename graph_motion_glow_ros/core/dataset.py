@@ -112,14 +112,18 @@ class Standardiser:
         return out
 
 
-# --------------------------------------------------------------------------- splits and augmentation
+# --------------------------------------------------------------------------- splits and
+# augmentation
 
 
-def split_of(name: str, val_fraction: float = 0.1, test_fraction: float = 0.1, split_by: str = "file") -> str:
+def split_of(
+    name: str, val_fraction: float = 0.1, test_fraction: float = 0.1, split_by: str = "file"
+) -> str:
     """'train', 'val' or 'test' for a clip file name, by a stable hash (sha1) of the name.
 
-    ``split_by="group"`` hashes the clip's performance group (``performance_group``: dataset, content
-    and style without the take number) instead, so that every take of a performance lands on one side.
+    ``split_by="group"`` hashes the clip's performance group (``performance_group``: dataset,
+    content and style without the take number) instead, so that every take of a performance lands
+    on one side.
     """
     if val_fraction < 0 or test_fraction < 0 or val_fraction + test_fraction > 1:
         raise ValueError("split fractions must be >= 0 and sum to at most 1")
@@ -134,7 +138,9 @@ def split_of(name: str, val_fraction: float = 0.1, test_fraction: float = 0.1, s
     return "train"
 
 
-def augment(clips: Sequence[Clip], skeleton: Skeleton, mirror: bool = True, reverse: bool = True) -> list[Clip]:
+def augment(
+    clips: Sequence[Clip], skeleton: Skeleton, mirror: bool = True, reverse: bool = True
+) -> list[Clip]:
     """Originals, then their mirrors, then the time reversals of all of those (up to ×4 clips).
 
     Augmented clips keep their label; their names get ``~mirror`` / ``~reverse`` suffixes.
@@ -231,7 +237,8 @@ def save_prepared(
 
 
 def load_prepared(path: str | Path) -> PreparedData:
-    """Read a file written by ``save_prepared``; a wrong or corrupt file raises ValueError naming it."""
+    """Read a file written by ``save_prepared``; a wrong or corrupt file raises ValueError naming
+    it."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: prepared data file not found")
@@ -240,7 +247,10 @@ def load_prepared(path: str | Path) -> PreparedData:
             version = int(data["format_version"])
             if version != FORMAT_VERSION:
                 raise ValueError(f"format version {version}, this code reads {FORMAT_VERSION}")
-            arrays = {k: data[k] for k in ("joints", "controls", "root", "offsets", "names", "labels", "splits")}
+            arrays = {
+                k: data[k]
+                for k in ("joints", "controls", "root", "offsets", "names", "labels", "splits")
+            }
             fps = float(data["fps"])
             skeleton = Skeleton.from_dict(json.loads(str(data["skeleton_json"])))
             source = json.loads(str(data["source"]))
@@ -265,13 +275,17 @@ def load_prepared(path: str | Path) -> PreparedData:
         )
         for c in range(count)
     ]
-    return PreparedData(clips, [str(s) for s in arrays["splits"]], skeleton, fps, stored_hash, source)
+    return PreparedData(
+        clips, [str(s) for s in arrays["splits"]], skeleton, fps, stored_hash, source
+    )
 
 
 # --------------------------------------------------------------------------- training windows
 
 
 class Window(NamedTuple):
+    """One training window of a clip."""
+
     poses: torch.Tensor  # (W, V, 3) standardised
     controls: torch.Tensor  # (W, 3) standardised
 
@@ -282,7 +296,9 @@ class WindowDataset(torch.utils.data.Dataset):
     Clips shorter than ``window`` are skipped and counted in ``skipped_clips``.
     """
 
-    def __init__(self, clips: Sequence[Clip], standardiser: Standardiser, window: int, stride: int = 1) -> None:
+    def __init__(
+        self, clips: Sequence[Clip], standardiser: Standardiser, window: int, stride: int = 1
+    ) -> None:
         if window < 1 or stride < 1:
             raise ValueError("window and stride must be >= 1")
         self.window = window
@@ -297,8 +313,12 @@ class WindowDataset(torch.utils.data.Dataset):
         for clip in kept:
             starts.append(np.arange(0, clip.num_frames - window + 1, stride) + offset)
             offset += clip.num_frames
-        poses = standardiser.normalise_poses(np.concatenate([c.joints for c in kept]).astype(np.float32))
-        controls = standardiser.normalise_controls(np.concatenate([c.controls for c in kept]).astype(np.float32))
+        poses = standardiser.normalise_poses(
+            np.concatenate([c.joints for c in kept]).astype(np.float32)
+        )
+        controls = standardiser.normalise_controls(
+            np.concatenate([c.controls for c in kept]).astype(np.float32)
+        )
         self.poses = torch.from_numpy(poses)
         self.controls = torch.from_numpy(controls)
         self.starts = torch.from_numpy(np.concatenate(starts))
@@ -308,7 +328,9 @@ class WindowDataset(torch.utils.data.Dataset):
 
     def __getitem__(self, index: int) -> Window:
         start = int(self.starts[index])
-        return Window(self.poses[start : start + self.window], self.controls[start : start + self.window])
+        return Window(
+            self.poses[start : start + self.window], self.controls[start : start + self.window]
+        )
 
 
 # --------------------------------------------------------------------------- MoGlow npz
@@ -338,16 +360,27 @@ def load_moglow_npz(
     except (OSError, KeyError, ValueError, zipfile.BadZipFile, EOFError) as exc:
         raise ValueError(f"{path}: not a MoGlow locomotion npz with key 'clips' ({exc})") from exc
     if raw.ndim != 3 or raw.shape[2] != 3 * skeleton.num_joints + 3:
-        raise ValueError(f"{path}: expected clips of shape (N, T, {3 * skeleton.num_joints + 3}), got {raw.shape}")
+        raise ValueError(
+            f"{path}: expected clips of shape (N, T, {3 * skeleton.num_joints + 3}), got "
+            f"{raw.shape}"
+        )
     if not np.isfinite(raw).all():
         raise ValueError(f"{path}: non-finite values in 'clips'")
     if tuple(skeleton.parents) != MOGLOW_PARENTS:
-        LOG.info("%s: skeleton %r parents differ from MoGlow's tree; joints map by index", path, skeleton.name)
+        LOG.info(
+            "%s: skeleton %r parents differ from MoGlow's tree; joints map by index",
+            path,
+            skeleton.name,
+        )
     local = raw[:, :, :-3].reshape(raw.shape[0], raw.shape[1], skeleton.num_joints, 3)
     joints = local[..., [2, 0, 1]] / units_per_metre  # (x fwd, y left, z up) = (z, x, y)_moglow
     clips = []
     for n in range(raw.shape[0]):
-        sideways, forward, turn = raw[n, :, -3] / units_per_metre, raw[n, :, -2] / units_per_metre, raw[n, :, -1]
+        sideways, forward, turn = (
+            raw[n, :, -3] / units_per_metre,
+            raw[n, :, -2] / units_per_metre,
+            raw[n, :, -1],
+        )
         root = np.zeros((raw.shape[1], 3))
         root[1:, 2] = -np.cumsum(turn[:-1])
         steps = np.stack([forward[:-1], sideways[:-1]], axis=-1)
@@ -363,4 +396,3 @@ def load_moglow_npz(
             )
         )
     return clips
-

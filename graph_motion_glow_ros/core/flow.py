@@ -135,7 +135,7 @@ class InvertibleConv1x1(nn.Module):
 
 
 def coupling_shift_scale(raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """A coupling network's output ``[shift, raw scale]`` -> (shift, ``sigmoid(raw + 2) + eps``)"""
+    """Coupling network output ``[shift, raw scale]`` -> (shift, ``sigmoid(raw + 2) + eps``)."""
     shift, raw_scale = raw.chunk(2, dim=-1)
     return shift, torch.sigmoid(raw_scale + SCALE_OFFSET) + SCALE_EPS
 

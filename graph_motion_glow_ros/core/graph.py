@@ -1,18 +1,20 @@
-"""Spatial-configuration partition graphs over the skeleton and the graph convolution that uses them.
+"""Spatial-configuration partition graphs over the skeleton and the graph convolution that uses
+them.
 
-ST-GCN's spatial-configuration partition around a centre joint with kernel scale ``D``: for a target
-joint ``i`` the sources ``j`` within ``D`` hops form ``1 + 2D`` subsets,
+ST-GCN's spatial-configuration partition around a centre joint with kernel scale ``D``: for a
+target joint ``i`` the sources ``j`` within ``D`` hops form ``1 + 2D`` subsets,
 
 - subset 0: ``j = i`` (hop 0, the root);
-- for every hop ``h = 1..D``: subset ``2h - 1`` holds the sources at least as far from the centre as
-  ``i`` ("same or farther"), subset ``2h`` the sources nearer to the centre than ``i``.
+- for every hop ``h = 1..D``: subset ``2h - 1`` holds the sources at least as far from the centre
+  as ``i`` ("same or farther"), subset ``2h`` the sources nearer to the centre than ``i``.
 
 Adjacency tensors are ``(K, V, V)`` indexed ``[subset, target, source]``, so a convolution computes
 ``out[i] = sum_k sum_j A[k, i, j] * W_k x[j]``. Two normalisations:
 
-- ``"subset"``: every non-empty subset of a target is averaged (weight ``1 / |subset|``), as the paper writes;
-- ``"neighbourhood"``: every source within ``D`` hops gets ``1 / deg_D(i)`` (ST-GCN's reference code),
-  where ``deg_D(i)`` counts the joints within ``D`` hops of ``i`` including ``i``.
+- ``"subset"``: every non-empty subset of a target is averaged (weight ``1 / |subset|``), as the
+  paper writes;
+- ``"neighbourhood"``: every source within ``D`` hops gets ``1 / deg_D(i)`` (ST-GCN's reference
+  code), where ``deg_D(i)`` counts the joints within ``D`` hops of ``i`` including ``i``.
 """
 
 from __future__ import annotations
@@ -28,7 +30,8 @@ NORMALISATIONS = ("subset", "neighbourhood")
 
 
 def hop_distances(parents: Sequence[int]) -> np.ndarray:
-    """Shortest-path hop counts ``(V, V)`` over the tree given by ``parents`` (-1 marks the root)."""
+    """Shortest-path hop counts ``(V, V)`` over the tree given by ``parents`` (-1 marks the
+    root)."""
     num_joints = len(parents)
     neighbours: list[list[int]] = [[] for _ in range(num_joints)]
     for child, parent in enumerate(parents):
@@ -70,26 +73,35 @@ def partition_subsets(parents: Sequence[int], centre: int, scale: int) -> np.nda
 def partition_adjacency(
     parents: Sequence[int], centre: int, scale: int, normalisation: str = "subset"
 ) -> np.ndarray:
-    """Normalised adjacency ``(1 + 2 * scale, V, V)`` float32, indexed ``[subset, target, source]``."""
+    """Normalised adjacency ``(1 + 2 * scale, V, V)`` float32, indexed
+    ``[subset, target, source]``."""
     members = partition_subsets(parents, centre, scale).astype(np.float32)
     if normalisation == "subset":
         sizes = members.sum(axis=2, keepdims=True)
         return np.divide(members, sizes, out=np.zeros_like(members), where=sizes > 0)
     if normalisation == "neighbourhood":
-        degree = members.sum(axis=(0, 2))  # joints within `scale` hops of each target, itself included
+        # joints within `scale` hops of each target, itself included
+        degree = members.sum(axis=(0, 2))
         return members / degree[None, :, None]
-    raise ValueError(f"unknown graph normalisation {normalisation!r}; expected one of {NORMALISATIONS}")
+    raise ValueError(
+        f"unknown graph normalisation {normalisation!r}; expected one of {NORMALISATIONS}"
+    )
 
 
 class GraphConv(nn.Module):
-    """Spatial graph convolution ``(N, V, C_in) -> (N, V, C_out)`` with one weight matrix per subset."""
+    """Spatial graph convolution ``(N, V, C_in) -> (N, V, C_out)`` with one weight matrix per
+    subset."""
 
     def __init__(self, adjacency: np.ndarray, in_channels: int, out_channels: int) -> None:
         super().__init__()
         num_subsets = adjacency.shape[0]
-        self.register_buffer("adjacency", torch.as_tensor(adjacency, dtype=torch.float32), persistent=False)
+        self.register_buffer(
+            "adjacency", torch.as_tensor(adjacency, dtype=torch.float32), persistent=False
+        )
         bound = 1.0 / (in_channels * num_subsets) ** 0.5
-        self.weight = nn.Parameter(torch.empty(num_subsets, in_channels, out_channels).uniform_(-bound, bound))
+        self.weight = nn.Parameter(
+            torch.empty(num_subsets, in_channels, out_channels).uniform_(-bound, bound)
+        )
         self.bias = nn.Parameter(torch.zeros(out_channels))
 
     @property
@@ -102,7 +114,8 @@ class GraphConv(nn.Module):
         return torch.einsum("kwv,nkvd->nwd", self.adjacency, per_subset) + self.bias
 
     def dense(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """The same map as one matmul on flattened joints: weight ``(V*C_in, V*C_out)``, bias ``(V*C_out,)``.
+        """The same map as one matmul on flattened joints: weight ``(V*C_in, V*C_out)``, bias
+        ``(V*C_out,)``.
 
         ``forward(x).flatten(1) == x.flatten(1) @ weight + bias``.
         """

@@ -17,6 +17,7 @@ CM_PER_METRE = 100.0
 # rise of the footstep count on walking (its maximum lies near 10-30 cm/s on the Bandai walks) and
 # wide enough to pass it on running (near 200 cm/s, where the rolling ankle never stops).
 DEFAULT_TOLERANCES_CM_S = np.arange(0.0, 400.0 + 0.25, 0.5)
+CALIBRATION_SCALES = np.round(np.arange(0.5, 3.0001, 0.05), 2)  # the grid of calibration_scale
 
 ArrayOrSequences = np.ndarray | Sequence[np.ndarray]
 
@@ -65,8 +66,10 @@ def bone_length_errors(
     references_cm = np.broadcast_to(
         np.asarray(reference, dtype=np.float64) * scale_to_cm, (len(lengths), len(bones))
     )
-    squared = np.concatenate([((l - r) ** 2).ravel() for l, r in zip(lengths, references_cm)])
-    sigma = np.mean([l.std(axis=0).mean() for l in lengths])
+    squared = np.concatenate(
+        [((length - r) ** 2).ravel() for length, r in zip(lengths, references_cm)]
+    )
+    sigma = np.mean([length.std(axis=0).mean() for length in lengths])
     return {"rmse_cm": float(np.sqrt(squared.mean())), "sigma_cm": float(sigma)}
 
 
@@ -225,14 +228,13 @@ def calibration_scale(
     pred_std: np.ndarray,
     truth: np.ndarray,
     observed_mask: np.ndarray,
-    grid: np.ndarray = np.round(np.arange(0.5, 3.0001, 0.05), 2),
+    grid: np.ndarray = CALIBRATION_SCALES,
 ) -> dict[str, float]:
     """The factor c of ``grid`` for which ``c * pred_std`` is best calibrated at the filled joints.
 
     Shapes as in :func:`calibration`. Best = the smallest largest deviation of the 1σ and 2σ
-    coverage
-    from the nominal 0.683 / 0.954, each relative to its half tolerance band (0.08 and 0.04: the
-    target bands 60-76 % and 90-98 %). Returns the factor and the coverages at it.
+    coverage from the nominal 0.683 / 0.954, each relative to its half tolerance band (0.08 and
+    0.04: the target bands 60-76 % and 90-98 %). Returns the factor and the coverages at it.
     """
     missing = ~np.asarray(observed_mask, dtype=bool)
     error = np.abs(np.asarray(pred_mean)[missing] - np.asarray(truth)[missing])

@@ -68,7 +68,10 @@ class RootFrameEstimator:
     """
 
     def __init__(
-        self, skeleton: Skeleton, fps: float, heading_time_constant_s: float = DEFAULT_HEADING_TIME_CONSTANT_S
+        self,
+        skeleton: Skeleton,
+        fps: float,
+        heading_time_constant_s: float = DEFAULT_HEADING_TIME_CONSTANT_S,
     ) -> None:
         if fps <= 0 or heading_time_constant_s < 0:
             raise ValueError("fps must be > 0 and heading_time_constant_s >= 0")
@@ -77,7 +80,9 @@ class RootFrameEstimator:
         self.fps = fps
         self.heading_time_constant_s = heading_time_constant_s
         dt = 1.0 / fps
-        self.alpha = 1.0 if heading_time_constant_s == 0 else 1.0 - math.exp(-dt / heading_time_constant_s)
+        self.alpha = (
+            1.0 if heading_time_constant_s == 0 else 1.0 - math.exp(-dt / heading_time_constant_s)
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -101,8 +106,11 @@ class RootFrameEstimator:
         norm = float(np.hypot(facing[0], facing[1]))
         return facing / norm if norm > 1e-9 else None
 
-    def update(self, world_joints: np.ndarray, mask: np.ndarray | None = None) -> tuple[float, float, float] | None:
-        """world_joints (V, 3) metres, mask (V,) bool or None → (x, y, yaw) or None (hips missing)."""
+    def update(
+        self, world_joints: np.ndarray, mask: np.ndarray | None = None
+    ) -> tuple[float, float, float] | None:
+        """world_joints (V, 3) metres, mask (V,) bool or None → (x, y, yaw) or None (hips
+        missing)."""
         hips = world_joints[self.hips]
         if (mask is not None and not mask[self.hips]) or not np.all(np.isfinite(hips[:2])):
             return None
@@ -126,7 +134,10 @@ class RootFrameEstimator:
 
 def world_to_local(world: np.ndarray, root: np.ndarray) -> np.ndarray:
     """world (..., V, 3), root (..., 3) → root-local joints (..., V, 3)."""
-    shifted = world - np.concatenate([root[..., :2], np.zeros_like(root[..., :1])], axis=-1)[..., None, :]
+    shifted = (
+        world
+        - np.concatenate([root[..., :2], np.zeros_like(root[..., :1])], axis=-1)[..., None, :]
+    )
     xy = rotate_xy(shifted[..., :2], -root[..., 2:3])
     return np.concatenate([xy, shifted[..., 2:]], axis=-1)
 
@@ -201,7 +212,9 @@ def to_world(clip: Clip) -> np.ndarray:
 
 def mirror(clip: Clip, skeleton: Skeleton) -> Clip:
     """Lateral mirror: swap left/right joints, negate y of every joint, root (x, -y, -yaw)."""
-    joints = clip.joints[:, skeleton.mirror_permutation] * np.array([1.0, -1.0, 1.0], dtype=clip.joints.dtype)
+    joints = clip.joints[:, skeleton.mirror_permutation] * np.array(
+        [1.0, -1.0, 1.0], dtype=clip.joints.dtype
+    )
     return replace(
         clip,
         joints=joints,
@@ -222,7 +235,8 @@ def reverse_time(clip: Clip) -> Clip:
 
 
 def content_label(file_name: str | Path) -> str:
-    """Content label of a clip file: ``dataset-2_walk-turn-left_active_041.bvh`` → ``walk-turn-left``.
+    """Content label of a clip file: ``dataset-2_walk-turn-left_active_041.bvh`` →
+    ``walk-turn-left``.
 
     Names outside the Bandai pattern ``dataset-{n}_{content}_{style}_{id}`` give their stem.
     """
@@ -232,10 +246,11 @@ def content_label(file_name: str | Path) -> str:
 
 
 def performance_group(name: str | Path) -> str:
-    """The performance a take belongs to: ``dataset-2_walk_active_041`` → ``dataset-2_walk_active``.
+    """The performance a take belongs to: ``dataset-2_walk_active_041`` →
+    ``dataset-2_walk_active``.
 
-    Repeat takes of one (dataset, content, style) are near-duplicates, so splits keep a group on one
-    side. Names outside the Bandai pattern drop a trailing ``_<digits>`` take number, if any.
+    Repeat takes of one (dataset, content, style) are near-duplicates, so splits keep a group on
+    one side. Names outside the Bandai pattern drop a trailing ``_<digits>`` take number, if any.
     """
     stem = Path(name).stem
     match = _BANDAI_NAME.match(stem)

@@ -39,19 +39,32 @@ class Skeleton:
     def __post_init__(self) -> None:
         n = len(self.joints)
         if len(self.parents) != n or len(self.bvh_names) != n:
-            raise ValueError(f"skeleton {self.name!r}: joints, parents and bvh names differ in length")
+            raise ValueError(
+                f"skeleton {self.name!r}: joints, parents and bvh names differ in length"
+            )
         if len(set(self.joints)) != n:
             raise ValueError(f"skeleton {self.name!r}: duplicate joint names")
         roots = [j for j, p in enumerate(self.parents) if p < 0]
         if roots != [0]:
-            raise ValueError(f"skeleton {self.name!r}: joint 0 must be the only root, got roots {roots}")
+            raise ValueError(
+                f"skeleton {self.name!r}: joint 0 must be the only root, got roots {roots}"
+            )
         for j, p in enumerate(self.parents):
             if p >= j and j > 0:
-                raise ValueError(f"skeleton {self.name!r}: parent of joint {j} must come before it")
+                raise ValueError(
+                    f"skeleton {self.name!r}: parent of joint {j} must come before it"
+                )
         used = [j for pair in self.mirror_pairs for j in pair]
         if len(set(used)) != len(used):
             raise ValueError(f"skeleton {self.name!r}: a joint appears in two mirror pairs")
-        indices = [self.centre, self.hips, *self.facing_hips, *self.facing_shoulders, *self.heels, *used]
+        indices = [
+            self.centre,
+            self.hips,
+            *self.facing_hips,
+            *self.facing_shoulders,
+            *self.heels,
+            *used,
+        ]
         indices += [j for s in self.missing_sets.values() for j in s]
         if any(not 0 <= j < n for j in indices):
             raise ValueError(f"skeleton {self.name!r}: joint index out of range")
@@ -81,7 +94,8 @@ class Skeleton:
         return {
             "name": self.name,
             "joints": [
-                {"name": n, "parent": p, "bvh": b} for n, p, b in zip(self.joints, self.parents, self.bvh_names)
+                {"name": n, "parent": p, "bvh": b}
+                for n, p, b in zip(self.joints, self.parents, self.bvh_names)
             ],
             "mirror_pairs": [list(p) for p in self.mirror_pairs],
             "centre": self.centre,
@@ -107,7 +121,10 @@ class Skeleton:
                 facing_hips=tuple(int(i) for i in data["facing_hips"]),  # type: ignore[arg-type]
                 facing_shoulders=tuple(int(i) for i in data["facing_shoulders"]),  # type: ignore[arg-type]
                 heels=tuple(int(i) for i in data.get("heels", [])),
-                missing_sets={str(k): tuple(int(i) for i in v) for k, v in data.get("missing_sets", {}).items()},
+                missing_sets={
+                    str(k): tuple(int(i) for i in v)
+                    for k, v in data.get("missing_sets", {}).items()
+                },
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"invalid skeleton definition: {exc}") from exc
