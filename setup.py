@@ -6,8 +6,15 @@ from setuptools import find_packages, setup
 
 PACKAGE = "graph_motion_glow_ros"
 TOOLS = [
-    "completer", "completer_managed", "train", "prepare_data", "evaluate", "replay", "record",
-    "complete_bag", "bench",
+    "completer",
+    "completer_managed",
+    "train",
+    "prepare_data",
+    "evaluate",
+    "replay",
+    "record",
+    "complete_bag",
+    "bench",
 ]
 
 setup(
@@ -28,7 +35,9 @@ setup(
     zip_safe=False,
     maintainer="graph_motion_glow_ros maintainers",
     maintainer_email="maintainers@graph-motion-glow-ros.invalid",
-    description="Live motion-capture completion with graph-based normalizing flows (STMG, SMG, MG).",
+    description=(
+        "Live motion-capture completion with graph-based normalizing flows (STMG, SMG, MG)."
+    ),
     license="BSD-3-Clause",
     extras_require={"test": ["pytest", "hypothesis"]},
     entry_points={"console_scripts": [f"{tool} = {PACKAGE}.{tool}:main" for tool in TOOLS]},

@@ -9,6 +9,7 @@ from graph_motion_glow_ros.ros import completer_node
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the completer node until shutdown; the exit status."""
     return completer_node.main(argv)
 
 

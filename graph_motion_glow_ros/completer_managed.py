@@ -9,6 +9,7 @@ from graph_motion_glow_ros.ros import managed_completer_node
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the lifecycle completer node until shutdown; the exit status."""
     return managed_completer_node.main(argv)
 
 

@@ -40,16 +40,32 @@ TOPICS = [
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The demo's command line; its defaults are those of ``./run.sh demo``."""
     parser = argparse.ArgumentParser(
         prog="demo",
-        description="demo: run the live completer on a bundled clip with occluded markers, record the outputs to "
-        "a rosbag2, evaluate the recording against the clip's ground truth and print the figures.",
+        description=(
+            "demo: run the live completer on a bundled clip with occluded markers, record the "
+            "outputs to a rosbag2, evaluate the recording against the clip's ground truth and "
+            "print the figures."
+        ),
     )
-    parser.add_argument("--clip", default=str(DEFAULT_CLIP), help="prepared .npz or .bvh clip to replay")
-    parser.add_argument("--clip-name", default="dataset-2_walk-turn-left_elderly_002", help="clip inside a prepared .npz")
-    parser.add_argument("--occlusion", default="RA", help="occlusion scenario, e.g. RA, LL, RA+LL, R4M, RA/bursts")
-    parser.add_argument("--model", default="", help="checkpoint (default: the bundled realtime STMG)")
-    parser.add_argument("--out", default="out/demo", help="output folder (bag, ground truth, JSON, picture)")
+    parser.add_argument(
+        "--clip", default=str(DEFAULT_CLIP), help="prepared .npz or .bvh clip to replay"
+    )
+    parser.add_argument(
+        "--clip-name",
+        default="dataset-2_walk-turn-left_elderly_002",
+        help="clip inside a prepared .npz",
+    )
+    parser.add_argument(
+        "--occlusion", default="RA", help="occlusion scenario, e.g. RA, LL, RA+LL, R4M, RA/bursts"
+    )
+    parser.add_argument(
+        "--model", default="", help="checkpoint (default: the bundled realtime STMG)"
+    )
+    parser.add_argument(
+        "--out", default="out/demo", help="output folder (bag, ground truth, JSON, picture)"
+    )
     parser.add_argument("--rate", type=float, default=200.0, help="marker rate of the replay, Hz")
     return parser
 
@@ -74,8 +90,9 @@ class Process:
         self.name = name
         self.log_path = log_dir / f"{name}.log"
         self.log = open(self.log_path, "w", encoding="utf-8")
-        self.popen = subprocess.Popen(argv, env=env, stdout=self.log, stderr=subprocess.STDOUT,
-                                      start_new_session=True)
+        self.popen = subprocess.Popen(
+            argv, env=env, stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True
+        )
 
     def wait(self, timeout: float) -> int | None:
         try:
@@ -124,28 +141,55 @@ def _wait_for_line(process: Process, text: str, timeout: float) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Replay, complete, record and evaluate as ``args`` say; the exit status."""
     out = Path(args.out)
     if out.exists():
         shutil.rmtree(out)
     (out / "logs").mkdir(parents=True)
-    bag, truth, report, picture = out / "bag", out / "ground_truth.npz", out / "evaluation.json", out / "completion.png"
+    bag, truth, report, picture = (
+        out / "bag",
+        out / "ground_truth.npz",
+        out / "evaluation.json",
+        out / "completion.png",
+    )
     env = _env()
     node_args = ["--ros-args", "-p", f"model_path:={args.model}"] if args.model else []
-    replay_args = ["--clip", args.clip, "--occlusion", args.occlusion, "--rate", str(args.rate),
-                   "--ground-truth", str(truth), "--wait-for-subscribers", "2"]
+    replay_args = [
+        "--clip",
+        args.clip,
+        "--occlusion",
+        args.occlusion,
+        "--rate",
+        str(args.rate),
+        "--ground-truth",
+        str(truth),
+        "--wait-for-subscribers",
+        "2",
+    ]
     if args.clip_name:
         replay_args += ["--clip-name", args.clip_name]
-    print(f"[demo] completer + record on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, replaying {args.clip} "
-          f"with occlusion {args.occlusion}")
+    print(
+        f"[demo] completer + record on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, replaying "
+        f"{args.clip} with occlusion {args.occlusion}"
+    )
     with ExitStack() as stack:
-        completer = stack.enter_context(Process("completer", _executable("completer") + node_args, env, out / "logs"))
+        completer = stack.enter_context(
+            Process("completer", _executable("completer") + node_args, env, out / "logs")
+        )
         recorder = stack.enter_context(
-            Process("record", _executable("record") + ["--output", str(bag), "--topics", *TOPICS], env, out / "logs")
+            Process(
+                "record",
+                _executable("record") + ["--output", str(bag), "--topics", *TOPICS],
+                env,
+                out / "logs",
+            )
         )
         if not _wait_for_line(completer, "completing ", 60.0):
             print(f"[demo] the completer did not start:\n{completer.tail()}", file=sys.stderr)
             return 1
-        replay = stack.enter_context(Process("replay", _executable("replay") + replay_args, env, out / "logs"))
+        replay = stack.enter_context(
+            Process("replay", _executable("replay") + replay_args, env, out / "logs")
+        )
         code = replay.wait(timeout=600.0)
         if code != 0:
             print(f"[demo] replay failed ({code}):\n{replay.tail()}", file=sys.stderr)
@@ -154,13 +198,30 @@ def run(args: argparse.Namespace) -> int:
         recorder.stop()
         completer.stop()
     evaluate = subprocess.run(
-        _executable("evaluate") + ["bag", "--bag", str(bag), "--ground-truth", str(truth), "--json", str(report),
-                                   "--plot", str(picture), "--checkpoint", args.model or str(BUNDLED_MODEL),
-                                   "--quiet"],
-        env=env, capture_output=True, text=True, timeout=600,
+        _executable("evaluate")
+        + [
+            "bag",
+            "--bag",
+            str(bag),
+            "--ground-truth",
+            str(truth),
+            "--json",
+            str(report),
+            "--plot",
+            str(picture),
+            "--checkpoint",
+            args.model or str(BUNDLED_MODEL),
+            "--quiet",
+        ],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     if evaluate.returncode != 0:
-        print(f"[demo] evaluate bag failed:\n{evaluate.stdout}\n{evaluate.stderr}", file=sys.stderr)
+        print(
+            f"[demo] evaluate bag failed:\n{evaluate.stdout}\n{evaluate.stderr}", file=sys.stderr
+        )
         return 1
     print_summary(json.loads(report.read_text()), args.occlusion)
     print(f"[demo] bag: {bag}\n[demo] picture: {picture}\n[demo] figures: {report}")
@@ -171,25 +232,44 @@ def print_summary(result: dict, occlusion: str) -> None:
     """The demo's short table from the ``evaluate bag`` JSON."""
     truth = result.get("ground_truth", {})
     rows = [
-        (f"filled-joint error, {occlusion} (cm, mean)", truth.get("model", {}).get("filled_error_cm_mean")),
-        ("  hold-last-observed baseline (cm)", truth.get("hold_last", {}).get("filled_error_cm_mean")),
+        (
+            f"filled-joint error, {occlusion} (cm, mean)",
+            truth.get("model", {}).get("filled_error_cm_mean"),
+        ),
+        (
+            "  hold-last-observed baseline (cm)",
+            truth.get("hold_last", {}).get("filled_error_cm_mean"),
+        ),
         ("  linear (ridge) baseline (cm)", truth.get("linear", {}).get("filled_error_cm_mean")),
-        ("observed joints passed through, max error (cm)", truth.get("model", {}).get("passthrough_cm_max")),
-        ("bone-length RMSE of completed poses (cm)", result.get("bone_lengths", {}).get("rmse_cm")),
-        ("latency p99, marker frame -> its recorded completion (ms)",
-         (result.get("latency_ms") or {}).get("p99")),
+        (
+            "observed joints passed through, max error (cm)",
+            truth.get("model", {}).get("passthrough_cm_max"),
+        ),
+        (
+            "bone-length RMSE of completed poses (cm)",
+            result.get("bone_lengths", {}).get("rmse_cm"),
+        ),
+        (
+            "latency p99, marker frame -> its recorded completion (ms)",
+            (result.get("latency_ms") or {}).get("p99"),
+        ),
         ("completed poses recorded (one per marker frame)", result.get("timing", {}).get("ticks")),
         ("gaps between completions (> 1.5 model periods)", result.get("timing", {}).get("gaps")),
     ]
     width = max(len(name) for name, _ in rows)
     print()
     for name, value in rows:
-        text = "n/a" if value is None else (f"{value:.2f}" if isinstance(value, float) else str(value))
+        text = (
+            "n/a"
+            if value is None
+            else (f"{value:.2f}" if isinstance(value, float) else str(value))
+        )
         print(f"  {name:<{width}}  {text:>8}")
     print()
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Parse ``argv`` and run the demo; the exit status."""
     return run(build_parser().parse_args(argv))
 
 

@@ -1,10 +1,11 @@
 """Prepare motion-capture data for training: BVH folder (or MoGlow npz) → one prepared npz.
 
 Every clip is converted to the canonical representation (20 fps, metres, REP 103 axes,
-causal root frame, controls) and assigned a deterministic split by performance group (or by file). A JSON file with
-sanity statistics can be written next to it.
+causal root frame, controls) and assigned a deterministic split by performance group (or by file).
+A JSON file with sanity statistics can be written next to it.
 
-    python -m graph_motion_glow_ros.prepare_data --bvh-dir DIR --out data/bandai.npz --json stats.json
+    python -m graph_motion_glow_ros.prepare_data --bvh-dir DIR --out data/bandai.npz --json
+    stats.json
 """
 
 from __future__ import annotations
@@ -55,7 +56,8 @@ def _convert_or_reason(path: Path, **settings: Any) -> Clip | str:
 def convert_bvh_dir(
     directory: Path, skeleton: Skeleton, workers: int, **settings: Any
 ) -> tuple[list[Clip], list[dict[str, str]]]:
-    """Convert every BVH file below ``directory``; bad files are skipped and returned with the reason."""
+    """Convert every BVH file below ``directory``; bad files are skipped and returned with the
+    reason."""
     files = find_bvh_files(directory)
     if not files:
         raise FileNotFoundError(f"{directory}: no .bvh files found")
@@ -99,7 +101,9 @@ def moglow_splits(paths: Sequence[Path], clip_counts: Sequence[int]) -> list[str
     return splits
 
 
-def dataset_stats(clips: Sequence[Clip], splits: Sequence[str], skeleton: Skeleton) -> dict[str, Any]:
+def dataset_stats(
+    clips: Sequence[Clip], splits: Sequence[str], skeleton: Skeleton
+) -> dict[str, Any]:
     """Sanity statistics of prepared clips (see docs/data.md)."""
     children = np.array([c for c, _ in skeleton.bones])
     parents = np.array([p for _, p in skeleton.bones])
@@ -133,8 +137,12 @@ def dataset_stats(clips: Sequence[Clip], splits: Sequence[str], skeleton: Skelet
         "root_integration_error_m_max_clip": worst_integration,
         "root_integration_yaw_error_rad_max": yaw_error,
         "foot_min_height_m": _summary(foot_minima),
-        "forward_speed_median_mps": {k: float(np.median(np.concatenate(v))) for k, v in sorted(forward.items())},
-        "yaw_rate_mean_radps": {k: float(np.mean(np.concatenate(v))) for k, v in sorted(yaw_rate.items())},
+        "forward_speed_median_mps": {
+            k: float(np.median(np.concatenate(v))) for k, v in sorted(forward.items())
+        },
+        "yaw_rate_mean_radps": {
+            k: float(np.mean(np.concatenate(v))) for k, v in sorted(yaw_rate.items())
+        },
         "labels": {k: len(v) for k, v in sorted(forward.items())},
         "splits": {s: sum(1 for x in splits if x == s) for s in SPLITS},
     }
@@ -149,7 +157,11 @@ def _summary(values: Sequence[float]) -> dict[str, float] | None:
     if not values:
         return None
     array = np.asarray(values)
-    return {"min": float(array.min()), "median": float(np.median(array)), "max": float(array.max())}
+    return {
+        "min": float(array.min()),
+        "median": float(np.median(array)),
+        "max": float(array.max()),
+    }
 
 
 def _directory_attribution(directory: Path) -> str:
@@ -166,51 +178,75 @@ class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescrip
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``prepare_data``."""
     parser = argparse.ArgumentParser(
         prog="prepare_data",
         description=(
-            "Convert motion capture into one prepared training file (npz): every clip resampled\n"
-            "to --fps, in metres and REP 103 axes (x forward, y left, z up), with a causal root\n"
-            "frame, controls (forward m/s, left m/s, yaw rate rad/s) and a deterministic\n"
-            "train/val/test split by performance group (--split-by). Bad BVH files are skipped with a warning and listed in the\n"
-            "statistics (--json). See docs/data.md."
+            "Convert motion capture into one prepared training file (npz): every clip "
+            "resampled\nto --fps, in metres and REP 103 axes (x forward, y left, z up), with a "
+            "causal root\nframe, controls (forward m/s, left m/s, yaw rate rad/s) and a "
+            "deterministic\ntrain/val/test split by performance group (--split-by). Bad BVH files "
+            "are skipped with a warning and listed in the\nstatistics (--json). See docs/data.md."
         ),
         epilog=(
-            "example:\n  python -m graph_motion_glow_ros.prepare_data \\\n"
-            "      --bvh-dir ../shared/data/bandai-namco-locomotion ../shared/data/bandai-namco-gestures \\\n"
-            "      --out data/bandai.npz --json data/bandai.json"
+            "example:\n  python -m graph_motion_glow_ros.prepare_data \\\n      --bvh-dir "
+            "../shared/data/bandai-namco-locomotion ../shared/data/bandai-namco-gestures \\\n     "
+            " --out data/bandai.npz --json data/bandai.json"
         ),
         formatter_class=_HelpFormatter,
     )
     source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument("--bvh-dir", type=Path, nargs="+",
-                        help="folder(s) searched recursively for .bvh files (clip names must be unique)")
+    source.add_argument(
+        "--bvh-dir",
+        type=Path,
+        nargs="+",
+        help="folder(s) searched recursively for .bvh files (clip names must be unique)",
+    )
     source.add_argument(
         "--moglow-npz",
         type=Path,
         nargs="+",
-        help="MoGlow all_locomotion_{train,test}_20fps.npz file(s); files named *test* form the test split",
+        help=(
+            "MoGlow all_locomotion_{train,test}_20fps.npz file(s); files named *test* form the "
+            "test split"
+        ),
     )
     parser.add_argument("--out", type=Path, required=True, help="prepared npz file to write")
     parser.add_argument("--json", type=Path, help="also write statistics (JSON) to this file")
-    parser.add_argument("--skeleton", default=DEFAULT_SKELETON, help="skeleton name in config/skeletons or a YAML path")
-    parser.add_argument("--fps", type=float, default=20.0, help="output frame rate (resampled by time)")
-    parser.add_argument("--scale", type=float, default=0.01, help="metres per BVH unit (0.01 = centimetres)")
-    parser.add_argument("--up-axis", choices=["y", "z"], default="y", help="vertical axis of the BVH files")
+    parser.add_argument(
+        "--skeleton",
+        default=DEFAULT_SKELETON,
+        help="skeleton name in config/skeletons or a YAML path",
+    )
+    parser.add_argument(
+        "--fps", type=float, default=20.0, help="output frame rate (resampled by time)"
+    )
+    parser.add_argument(
+        "--scale", type=float, default=0.01, help="metres per BVH unit (0.01 = centimetres)"
+    )
+    parser.add_argument(
+        "--up-axis", choices=["y", "z"], default="y", help="vertical axis of the BVH files"
+    )
     parser.add_argument(
         "--heading-time-constant",
         type=float,
         default=DEFAULT_HEADING_TIME_CONSTANT_S,
         help="time constant (s) of the causal facing-direction smoother",
     )
-    parser.add_argument("--val-fraction", type=float, default=0.1, help="fraction of groups (or files) in val")
-    parser.add_argument("--test-fraction", type=float, default=0.1, help="fraction of groups (or files) in test")
+    parser.add_argument(
+        "--val-fraction", type=float, default=0.1, help="fraction of groups (or files) in val"
+    )
+    parser.add_argument(
+        "--test-fraction", type=float, default=0.1, help="fraction of groups (or files) in test"
+    )
     parser.add_argument(
         "--split-by",
         choices=SPLIT_BY,
         default="group",
-        help="group: every take of one (dataset, content, style) performance on one side (measures "
-        "generalisation); file: by file name (repeat takes on both sides; history only)",
+        help=(
+            "group: every take of one (dataset, content, style) performance on one side (measures "
+            "generalisation); file: by file name (repeat takes on both sides; history only)"
+        ),
     )
     parser.add_argument(
         "--moglow-units-per-metre",
@@ -218,10 +254,15 @@ def build_parser() -> argparse.ArgumentParser:
         default=MOGLOW_UNITS_PER_METRE,
         help="MoGlow length units per metre (an unverified estimate)",
     )
-    parser.add_argument("--workers", type=int, default=2, help="conversion processes (1 = no multiprocessing)")
+    parser.add_argument(
+        "--workers", type=int, default=2, help="conversion processes (1 = no multiprocessing)"
+    )
     parser.add_argument(
         "--attribution",
-        help="licence/attribution text stored in the file; if omitted, the text of BVH_DIR/README.md",
+        help=(
+            "licence/attribution text stored in the file; if omitted, the text of "
+            "BVH_DIR/README.md"
+        ),
     )
     return parser
 
@@ -247,7 +288,9 @@ def _prepare_bvh(args: argparse.Namespace, skeleton: Skeleton) -> Prepared:
         skipped += bad
     clips, duplicates = _unique_names(clips)
     skipped += duplicates
-    splits = [split_of(c.name, args.val_fraction, args.test_fraction, args.split_by) for c in clips]
+    splits = [
+        split_of(c.name, args.val_fraction, args.test_fraction, args.split_by) for c in clips
+    ]
     attribution = args.attribution
     if attribution is None:
         attribution = "\n\n".join(_directory_attribution(d) for d in args.bvh_dir).strip()
@@ -266,7 +309,8 @@ def _prepare_bvh(args: argparse.Namespace, skeleton: Skeleton) -> Prepared:
 
 
 def _unique_names(clips: Sequence[Clip]) -> tuple[list[Clip], list[dict[str, str]]]:
-    """Clips with the first occurrence of each name kept; later duplicates (other folders) skipped."""
+    """Clips with the first occurrence of each name kept; later duplicates (other folders)
+    skipped."""
     kept: list[Clip] = []
     skipped: list[dict[str, str]] = []
     seen: set[str] = set()
@@ -297,6 +341,7 @@ def _prepare_moglow(args: argparse.Namespace, skeleton: Skeleton) -> Prepared:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Convert the clips that ``argv`` names and write the prepared npz file; the exit status."""
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
     started = time.perf_counter()
@@ -306,14 +351,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         clips, splits, skipped, source = prepare(args, skeleton)
         if not clips:
             raise ValueError("no clip could be converted")
-        source.update(fps=args.fps, skeleton=skeleton.name, modified="converted by graph_motion_glow_ros.prepare_data")
+        source.update(
+            fps=args.fps,
+            skeleton=skeleton.name,
+            modified="converted by graph_motion_glow_ros.prepare_data",
+        )
         content_hash = save_prepared(args.out, clips, skeleton, source, splits)
     except (OSError, ValueError) as exc:
         LOG.error("%s", exc)
         return 1
     stats = dataset_stats(clips, splits, skeleton)
     stats.update(
-        skipped=skipped, seconds=round(time.perf_counter() - started, 2), out=str(args.out), content_hash=content_hash
+        skipped=skipped,
+        seconds=round(time.perf_counter() - started, 2),
+        out=str(args.out),
+        content_hash=content_hash,
     )
     LOG.info(
         "wrote %s: %d clips, %d frames, %d skipped, %.1f s",

@@ -1,4 +1,7 @@
-"""``record``: write ROS topics to a rosbag2 (``python -m graph_motion_glow_ros.record --help``)."""
+"""``record``: write ROS topics to a rosbag2.
+
+``python -m graph_motion_glow_ros.record --help`` lists the options.
+"""
 
 import sys
 
@@ -6,6 +9,7 @@ from graph_motion_glow_ros.ros import recorder
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the recorder until shutdown; the exit status."""
     return recorder.main(argv)
 
 

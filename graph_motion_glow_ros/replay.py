@@ -1,4 +1,7 @@
-"""``replay``: publish a clip as live markers and cmd_vel (``python -m graph_motion_glow_ros.replay --help``)."""
+"""``replay``: publish a clip as live markers and cmd_vel.
+
+``python -m graph_motion_glow_ros.replay --help`` lists the options.
+"""
 
 import sys
 
@@ -6,6 +9,7 @@ from graph_motion_glow_ros.ros import replay_node
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the replay node until the clip ends or shutdown; the exit status."""
     return replay_node.main(argv)
 
 
