@@ -3,12 +3,10 @@
 Examples::
 
     evaluate paper --data data/bandai_all.npz --checkpoints mg.pt smg.pt stmg.pt --json
-    out/paper.json --plots out/
-    evaluate stream --data data/bandai_all.npz --checkpoint stmg.pt --performer-scale 0.85 1 1.15
-    --json out/stream.json
-    evaluate bag --bag run1 --ground-truth run1_truth.npz --baseline-data data/bandai_all.npz
-    --json out/bag.json
-    evaluate training --runs runs/mg runs/smg runs/stmg --json out/nll.json --markdown out/nll.md
+    out/paper.json --plots out/ evaluate stream --data data/bandai_all.npz --checkpoint stmg.pt
+    --performer-scale 0.85 1 1.15 --json out/stream.json evaluate bag --bag run1 --ground-truth
+    run1_truth.npz --baseline-data data/bandai_all.npz --json out/bag.json evaluate training --runs
+    runs/mg runs/smg runs/stmg --json out/nll.json --markdown out/nll.md
 
 Definitions of every number: docs/evaluation.md.
 """
@@ -220,7 +218,7 @@ def stream_methods(
 
 def stored_alphas(path: Path | None) -> dict[str, Any] | None:
     """``--ridge-alphas``: a YAML/JSON with ``alphas`` and ``default_alpha``
-    (config/ridge_alphas.yaml), or an ``evaluate stream`` result (its ``settings.methods.linear``)."""
+    (config/ridge_alphas.yaml), or an ``evaluate stream`` result (``settings.methods.linear``)."""
     if path is None:
         return None
     try:

@@ -2,8 +2,8 @@
 truth.
 
 The recorded completion is the ground truth interpolated at the tick stamps, with every filled
-joint
-moved by a known offset, so the filled-joint error, calibration and footsteps have known answers.
+joint moved by a known offset, so the filled-joint error, calibration and footsteps have known
+answers.
 """
 
 from __future__ import annotations
@@ -393,8 +393,8 @@ def test_reads_the_replay_tools_ground_truth(tmp_path: Path, clip, skeleton: Ske
 
 def test_bag_futures_against_ground_truth(tmp_path: Path, recording: dict, clip) -> None:
     """Futures recorded at every tick: sample 0 is the ground truth of the next second
-    (interpolated as
-    the ticks are), sample 1 the same 3 cm to the left: best-of-2 error 0, mean 1.5 cm, APD 3
+    (interpolated as the ticks are), sample 1 the same 3 cm to the left: best-of-2 error 0, mean
+    1.5 cm, APD 3
     cm."""
     world, horizon = to_world(clip), 20
     futures = {}

@@ -174,9 +174,8 @@ def test_world_path_of_ground_truth_matches_the_clip(clips) -> None:
 
 class OracleFlow(torch.nn.Module):
     """A stand-in flow whose every sampling step returns the ground truth's next frame, found by
-    the
-    window of controls it is given (forward windows while generating, time-reversed windows with
-    the
+    the window of controls it is given (forward windows while generating, time-reversed windows
+    with the
     current frame while reconstructing), and which checks its inputs."""
 
     def __init__(

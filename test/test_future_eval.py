@@ -102,7 +102,10 @@ def mean_future_turn(yaw_rate: float, world: np.ndarray, controls: np.ndarray, t
     """Heading change (rad) from the completed pose at ``tick`` to the last frame of the bundled
     model's
     mean future when cmd_vel holds the clip's linear velocity and ``yaw_rate``."""
-    from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
+    from graph_motion_glow_ros.core.completion import (
+        CompletionConfig,
+        StreamingCompleter,
+    )
 
     completer = StreamingCompleter.from_checkpoint(None, CompletionConfig(seed=0), device="cpu")
     observed = np.ones(SKELETON.num_joints, dtype=bool)

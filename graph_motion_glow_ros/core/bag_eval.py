@@ -1,9 +1,9 @@
 """Offline evaluation of a recorded completion: ``evaluate bag``.
 
-A bag of ``~/completed_pose``, ``~/completed_cloud`` and optionally ``~/future/samples``
-(read by core.bag_reading) is scored on its own (tick timing, latency, bone lengths, footsteps) and,
-with a replay ground truth joined on the header stamps, against it: filled-joint error, calibration,
-the hold-last and linear baselines of the same frames and the futures (core.future_eval).
+A bag of ``~/completed_pose``, ``~/completed_cloud`` and optionally ``~/future/samples`` (read
+by core.bag_reading) is scored on its own (tick timing, latency, bone lengths, footsteps) and, with
+a replay ground truth joined on the header stamps, against it: filled-joint error, calibration, the
+hold-last and linear baselines of the same frames and the futures (core.future_eval).
 """
 
 from __future__ import annotations
@@ -111,8 +111,8 @@ def tick_timing(stamps_ns: np.ndarray, nominal_fps: float) -> dict[str, Any]:
 
 def latency_summary(track: CompletedTrack) -> dict[str, float] | None:
     """Receive time minus header stamp of the completed poses, ms: with a live recorder and stamps
-    from the
-    marker source's clock (same machine), the end-to-end latency from marker frame to recorded
+    from the marker source's clock (same machine), the end-to-end latency from marker frame to
+    recorded
     completion."""
     if track.received_ns is None or not len(track.received_ns):
         return None
@@ -167,11 +167,9 @@ def future_scores(
     futures: FutureTrack, truth: GroundTruth, skeleton: Skeleton
 ) -> dict[str, Any] | None:
     """:class:`~graph_motion_glow_ros.core.future_eval.FutureScores` of recorded futures against
-    the
-    ground truth interpolated at each tick's stamp, the one before (one model period) and the H
-    future
-    offsets ``(h + 1) / fps``; ticks whose window leaves the ground truth or crosses a replay loop
-    are
+    the ground truth interpolated at each tick's stamp, the one before (one model period) and the H
+    future offsets ``(h + 1) / fps``; ticks whose window leaves the ground truth or crosses a
+    replay loop are
     skipped. None when no tick can be scored."""
     period_ns = 1e9 / truth.fps
     horizon = futures.samples.shape[2]
@@ -266,9 +264,8 @@ def bag_baselines(
     loaded: LoadedModel | None,
 ) -> tuple[np.ndarray | None, RidgeCompletion | None, str]:
     """Mean pose, ridge and their source for the bag's baselines: ``baseline_data`` (ridge fitted
-    on its
-    train split, alphas on its val split) wins over a ridge stored in the checkpoint ``loaded``
-    (payload
+    on its train split, alphas on its val split) wins over a ridge stored in the checkpoint
+    ``loaded`` (payload
     key ``ridge``, RidgeCompletion.to_dict())."""
     if baseline_data is not None:
         ridge = fit_ridge(baseline_data)
@@ -331,8 +328,8 @@ def plot_strip(
     frames: int = 8,
 ) -> Path:
     """Side view (forward vs up, each frame in its own facing frame) of ``frames`` ticks spread
-    over the
-    bag, preferring ticks with filled joints: observed joints blue, filled orange, ground truth
+    over the bag, preferring ticks with filled joints: observed joints blue, filled orange, ground
+    truth
     faint."""
     import matplotlib
 

@@ -1,17 +1,17 @@
 """Reading recorded completions: rosbag2 files of the completer's outputs and replay ground truths.
 
-The bag (mcap or sqlite3, written by ``record`` or ``ros2 bag record``) is read with ``rosbags`` and
-its Jazzy typestore, so no ROS installation is needed. Poses (``geometry_msgs/PoseArray``, one pose
-per model joint) and clouds (``sensor_msgs/PointCloud2`` with fields x y z float32, observed uint8,
-uncertainty float32) are joined on their header stamps: every output of one tick carries the stamp
-of the input frame it completes. Sampled futures (``~/future/samples``: fields x y z sample step
+The bag (mcap or sqlite3, written by ``record`` or ``ros2 bag record``) is read with ``rosbags``
+and its Jazzy typestore, so no ROS installation is needed. Poses (``geometry_msgs/PoseArray``, one
+pose per model joint) and clouds (``sensor_msgs/PointCloud2`` with fields x y z float32, observed
+uint8, uncertainty float32) are joined on their header stamps: every output of one tick carries the
+stamp of the input frame it completes. Sampled futures (``~/future/samples``: fields x y z sample step
 joint) are read by stamp as well.
 
 A ground-truth file written by ``replay --ground-truth`` (keys ``joints`` world metres, ``masks``,
 ``stamps_ns``, optionally ``passes``; or the generic ``world``, ``mask``, ``stamps`` in seconds) is
 joined on the same stamps: a tick's true pose is the ground truth interpolated linearly in time
-between the model frames around its stamp (as ``replay`` interpolates what it publishes), within one
-replay pass.
+between the model frames around its stamp (as ``replay`` interpolates what it publishes), within
+one replay pass.
 """
 
 from __future__ import annotations
@@ -287,7 +287,8 @@ def load_ground_truth(path: str | Path) -> GroundTruth:
         or stamps.shape != world.shape[:1]
     ):
         raise ValueError(
-            f"{path}: inconsistent shapes world {world.shape}, mask {mask.shape}, stamps {stamps.shape}"
+            f"{path}: inconsistent shapes world {world.shape}, mask {mask.shape}, "
+            f"stamps {stamps.shape}"
         )
     if len(stamps) < 2 or np.any(np.diff(stamps) <= 0):
         raise ValueError(f"{path}: need at least two frames with increasing stamps")

@@ -9,8 +9,7 @@ axes: the pose without the path). Per horizon (0.5 s and 1 s):
   ticks; ``ade_mean`` / ``fde_mean``: the average sample; ``ade_traj`` / ``fde_traj``: the mean
   trajectory (the node's ``~/future/mean``);
 - ``zero_velocity`` (the true current pose held) and ``constant_velocity`` (every joint continues
-its
-  true last step) baselines at the same ticks; ``apd_cm``: average pairwise distance of the
+  its true last step) baselines at the same ticks; ``apd_cm``: average pairwise distance of the
   samples.
 
 Feet: the heels' horizontal speed (cm/s) while in contact (heel below the clip's contact height) —
@@ -25,7 +24,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from graph_motion_glow_ros.core.metrics import CM_PER_METRE, footstep_statistics, horizontal_speeds
+from graph_motion_glow_ros.core.metrics import (
+    CM_PER_METRE,
+    footstep_statistics,
+    horizontal_speeds,
+)
 
 HORIZONS_S = (0.5, 1.0)
 CONTACT_MARGIN_M = (
@@ -103,8 +106,7 @@ class FutureScores:
         contact_m: float,
     ) -> None:
         """samples (K, H, V, 3), truth (H, V, 3) of the next H frames, current / previous (V, 3)
-        true
-        poses of this tick and the one before, ``contact_m`` the clip's contact height; world
+        true poses of this tick and the one before, ``contact_m`` the clip's contact height; world
         metres."""
         horizon = truth.shape[0]
         baselines = baseline_futures(current, previous, horizon)

@@ -4,11 +4,10 @@ The training data has one skeleton. To score what a user with another body gets,
 stream`` replays each clip as a *performer*: every position of the clip (root-local joints and the
 root path) scaled by ``scale``, and optionally every segment's length multiplied by its own factor
 in ``1 ± jitter`` (:func:`~graph_motion_glow_ros.core.body.random_body_factors`, the same factor
-for
-a left segment and its mirror image, drawn per clip from a seed). The controls' linear velocities
-scale with the root path; yaw rates do not change. The root path follows the uniform scale only
-(a jittered leg does not change the stride). Bone lengths are scored against the performer's own
-bones: the clip's bones times the performer's bone factors.
+for a left segment and its mirror image, drawn per clip from a seed). The controls' linear
+velocities scale with the root path; yaw rates do not change. The root path follows the uniform
+scale only (a jittered leg does not change the stride). Bone lengths are scored against the
+performer's own bones: the clip's bones times the performer's bone factors.
 """
 
 from __future__ import annotations

@@ -176,10 +176,9 @@ def pooled_metrics(
     warmup: int = 10,
 ) -> dict[str, float]:
     """Several clips' scores, pooled: filled-joint errors (cm) and bone-length RMSE of the
-    completed
-    poses against ``reference`` ((n_bones,) or one row per clip) over all frames after ``warmup``,
-    min-of-K ADE/FDE at the full horizon (world, cm) over all future ticks, and the largest error
-    at
+    completed poses against ``reference`` ((n_bones,) or one row per clip) over all frames after
+    ``warmup``, min-of-K ADE/FDE at the full horizon (world, cm) over all future ticks, and the
+    largest error at
     observed joints (0 when observations pass through unchanged)."""
     keep = slice(warmup, None)
     errors = np.concatenate(
@@ -251,8 +250,7 @@ def pooled_calibration(
 ) -> dict[str, Any]:
     """:func:`~graph_motion_glow_ros.core.metrics.calibration` of the published uncertainty at the
     filled joints of several clips (frames after ``warmup``); with ``fit_scale`` also the factor on
-    the
-    uncertainty that calibrates it best
+    the uncertainty that calibrates it best
     (:func:`~graph_motion_glow_ros.core.metrics.calibration_scale`)."""
     keep = slice(warmup, None)
     arrays = (
@@ -284,15 +282,13 @@ def evaluate_streams(
     """The live protocol offline: every clip under every occlusion scenario through every method.
 
     Masks come from :func:`scenario_masks` and are shared by all methods. Clip controls are passed
-    as
-    the ``cmd_vel`` of every tick when ``use_controls``; the methods named in
-    ``futures_without_cmd_vel``
-    are streamed once more without it, for their futures' scores (``"<name>/no_cmd_vel"``). Bone
-    lengths are scored against ``references`` ((n_bones,) or one row per clip; default: the median
-    bone lengths of the clips' ground truth). Returns ``{"scenarios": {scenario: {method:
-    pooled_metrics}}, "futures": {scenario | "all": {method: FutureScores.summary}}, "calibration":
-    {method:
-    {scenario: ..., "all": ...}}}`` with calibration for the methods named in ``calibrate``.
+    as the ``cmd_vel`` of every tick when ``use_controls``; the methods named in
+    ``futures_without_cmd_vel`` are streamed once more without it, for their futures' scores
+    (``"<name>/no_cmd_vel"``). Bone lengths are scored against ``references`` ((n_bones,) or one
+    row per clip; default: the median bone lengths of the clips' ground truth). Returns
+    ``{"scenarios": {scenario: {method: pooled_metrics}}, "futures": {scenario | "all": {method:
+    FutureScores.summary}}, "calibration": {method: {scenario: ..., "all": ...}}}`` with
+    calibration for the methods named in ``calibrate``.
     """
     worlds = [to_world(c) for c in clips]
     if references is None:
@@ -358,8 +354,8 @@ def evaluate_performers(
     """:func:`evaluate_streams` once per performer (core.performer), every other setting equal.
 
     Bone lengths are scored against each performer's own bones (the clips' median bone lengths
-    times
-    its bone factors). Returns ``{"performers": {name: {"scale", "jitter", **evaluate_streams}}}``.
+    times its bone factors). Returns ``{"performers": {name: {"scale", "jitter",
+    **evaluate_streams}}}``.
     """
     reference = reference_bone_lengths([c.joints for c in clips], skeleton.bones)
     result: dict[str, Any] = {"performers": {}}

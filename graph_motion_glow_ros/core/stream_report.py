@@ -114,8 +114,7 @@ def bones_and_calibration_table(performers: dict[str, Any]) -> str:
 
 def futures_table(performers: dict[str, Any], coordinates: str = "world") -> str:
     """Futures over all scenarios per performer and method (min-of-K / mean-of-K / mean trajectory
-    ADE
-    and FDE at 0.5 s and 1 s, APD), with the zero- and constant-velocity baselines of the same
+    ADE and FDE at 0.5 s and 1 s, APD), with the zero- and constant-velocity baselines of the same
     ticks."""
     header = (
         ["performer", "method"]

@@ -1,6 +1,5 @@
 """The methods ``evaluate stream`` compares: flow completers and baselines, and the linear
-baseline's
-ridge with its strengths chosen on validation streams.
+baseline's ridge with its strengths chosen on validation streams.
 
 Every method runs in its own :class:`~graph_motion_glow_ros.core.completion.StreamingCompleter`
 with the same body reference, so they share the root-frame and body estimates and differ only in
@@ -50,17 +49,13 @@ def sweep_ridge_alphas(
     warmup: int = 10,
 ) -> RidgeCompletion:
     """Ridge strengths chosen on validation streams: for every joint set (a skeleton set, a union,
-    or
-    ``R<k>M``: k random joints per clip) the alpha of ``grid`` with the lowest mean filled-joint
-    error
-    of the linear filler streamed through the completer (estimated root frame and body, as in the
-    evaluation) over ``clips``, which must not be the scored ones. Fixed sets keep their alpha;
-    every
-    other set (random ones) takes the alpha of the random sets (or the best on average).
+    or ``R<k>M``: k random joints per clip) the alpha of ``grid`` with the lowest mean filled-joint
+    error of the linear filler streamed through the completer (estimated root frame and body, as in
+    the evaluation) over ``clips``, which must not be the scored ones. Fixed sets keep their alpha;
+    every other set (random ones) takes the alpha of the random sets (or the best on average).
 
     Returns the ridge with these alphas and its ``sweep``: grid, errors (cm) per set, the choice,
-    and
-    the sets whose optimum lies at an edge of the grid (the grid then needs widening).
+    and the sets whose optimum lies at an edge of the grid (the grid then needs widening).
     """
     worlds = [to_world(c) for c in clips]
     mean_pose = ridge.mean.reshape(skeleton.num_joints, 3)
@@ -140,9 +135,9 @@ def fit_ridge(
     body estimate is the identity (``body_reference`` None skips it; the sweep is then 3x faster).
 
     ``stored``: alphas chosen before (``{"alphas": {set: alpha}, "default_alpha": a,
-    "sweep": ...}``, e.g. config/ridge_alphas.yaml) instead of a sweep. Without a val split the alphas are swept on
-    held-out blocks of the train split (:meth:`RidgeCompletion.fit`). Raises ValueError without a
-    train split."""
+    "sweep": ...}``, e.g. config/ridge_alphas.yaml) instead of a sweep. Without a val split the
+    alphas are swept on held-out blocks of the train split (:meth:`RidgeCompletion.fit`). Raises
+    ValueError without a train split."""
     train = data.clips_of("train")
     if not train:
         raise ValueError("the data file has no train split to fit the linear baseline on")
