@@ -1,4 +1,5 @@
-"""Shared pytest configuration: paths to the repository, the installed package and the shared data."""
+"""Shared pytest configuration: paths to the repository, the installed package and the shared
+data."""
 
 from __future__ import annotations
 
@@ -16,6 +17,9 @@ INSTALL_PREFIX = REPO / "install" / "graph_motion_glow_ros"
 
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
+
+# The real-data and tiny-model fixtures, available to every test module without an import.
+pytest_plugins = ["conftest_data", "model_fixtures"]
 
 
 @pytest.fixture(scope="session")
@@ -48,6 +52,3 @@ def ros_env(tmp_path: Path) -> dict[str, str]:
     env["RMW_IMPLEMENTATION"] = env.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     env["ROS_LOG_DIR"] = str(tmp_path / "ros_log")
     return env
-
-
-from conftest_data import *  # noqa: E402,F401,F403 - real-data fixtures shared by every test module

@@ -1,7 +1,6 @@
 """Data fixtures: the model skeleton, the hand-made BVH files and a small sample of real clips.
 
-Import the fixtures a test module needs (``from conftest_data import bandai_sample_clips``)
-or register this module with ``pytest_plugins = ["conftest_data"]`` in ``conftest.py``.
+``conftest.py`` registers this module as a pytest plugin: its fixtures need no import.
 """
 
 from __future__ import annotations

@@ -3,10 +3,10 @@
 The checkpoint is a real one (``core.checkpoint`` format, loadable by the ``completer`` node): an
 STMG with ``condition_on_current`` and ``mask_aware``, its standardiser fitted on the clips below
 (augmented), ActNorm initialised by one teacher-forced pass in train mode
-(``core.checkpoint.untrained_checkpoint``). Untrained, so its samples are roughly the training distribution's
-per-coordinate spread around the mean pose — fast and well-scaled, not accurate.
+(``core.checkpoint.untrained_checkpoint``). Untrained, so its samples are roughly the training
+distribution's per-coordinate spread around the mean pose — fast and well-scaled, not accurate.
 
-Import the fixtures a test module needs: ``from model_fixtures import tiny_checkpoint``.
+``conftest.py`` registers this module as a pytest plugin: its fixtures need no import.
 """
 
 from __future__ import annotations
@@ -22,13 +22,25 @@ from graph_motion_glow_ros.core.representation import Clip
 from graph_motion_glow_ros.core.skeleton import Skeleton
 
 BANDAI_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "bandai-namco-locomotion"
-FIXTURE_CLIPS = ("dataset-2_walk_active_001", "dataset-2_run_normal_001", "dataset-2_walk-turn-left_active_001")
+FIXTURE_CLIPS = (
+    "dataset-2_walk_active_001",
+    "dataset-2_run_normal_001",
+    "dataset-2_walk-turn-left_active_001",
+)
 # About 34 k parameters: a tick (16 candidates + 8 x 20 futures) costs ~15 ms of one core, mostly
 # per-step overhead (the realtime preset: ~55 ms).
 TINY_STMG = {
-    "num_steps": 2, "lstm_hidden": 16, "lstm_layers": 1, "graph_scales": [1, 2], "gcn_hidden": 2,
-    "history_hidden": 4, "history_layers": 1, "history_features": 8, "temporal_kernel": 3,
-    "mask_aware": True, "condition_on_current": True,
+    "num_steps": 2,
+    "lstm_hidden": 16,
+    "lstm_layers": 1,
+    "graph_scales": [1, 2],
+    "gcn_hidden": 2,
+    "history_hidden": 4,
+    "history_layers": 1,
+    "history_features": 8,
+    "temporal_kernel": 3,
+    "mask_aware": True,
+    "condition_on_current": True,
 }
 
 
@@ -39,12 +51,17 @@ def bandai_clip_path(name: str) -> Path:
 
 def tiny_config(skeleton: Skeleton, **overrides: object) -> ModelConfig:
     """The tiny STMG completion model (realtime preset keys, tiny sizes)."""
-    return ModelConfig.from_preset("realtime", "stmg", num_joints=skeleton.num_joints, **{**TINY_STMG, **overrides})
+    return ModelConfig.from_preset(
+        "realtime", "stmg", num_joints=skeleton.num_joints, **{**TINY_STMG, **overrides}
+    )
 
 
-def write_tiny_checkpoint(path: Path, clips: list[Clip], skeleton: Skeleton, seed: int = 0,
-                          **overrides: object) -> Path:
-    return untrained_checkpoint(path, tiny_config(skeleton, **overrides), clips, skeleton, preset="tiny", seed=seed)
+def write_tiny_checkpoint(
+    path: Path, clips: list[Clip], skeleton: Skeleton, seed: int = 0, **overrides: object
+) -> Path:
+    return untrained_checkpoint(
+        path, tiny_config(skeleton, **overrides), clips, skeleton, preset="tiny", seed=seed
+    )
 
 
 @pytest.fixture(scope="session")

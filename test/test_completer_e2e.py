@@ -1,9 +1,11 @@
-"""End to end with real ROS: the installed ``completer`` with a real (tiny, untrained) STMG checkpoint,
-fed by the installed ``replay`` of a real clip or by a test publisher, recorded by ``record``.
+"""End to end with real ROS: the installed ``completer`` with a real (tiny, untrained) STMG
+checkpoint, fed by the installed ``replay`` of a real clip or by a test publisher, recorded by
+``record``.
 
 Every process runs in a private ROS domain on localhost. The completer gets ``OMP_NUM_THREADS=1``:
 its ticks are a few small matrix products per flow step, and on a busy 2-core machine torch's
-default two spinning intra-op threads make them several times slower (bench ``tick`` measures both).
+default two spinning intra-op threads make them several times slower (bench ``tick`` measures
+both).
 """
 
 from __future__ import annotations
@@ -20,11 +22,19 @@ import pytest
 import torch
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseArray, Twist
-from model_fixtures import bandai_clip_path, fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
+from model_fixtures import bandai_clip_path
 from rclpy.node import Node
 from rclpy.time import Time
+from ros_helpers import (
+    COMPLETER_OUTPUTS,
+    RELIABLE,
+    Collector,
+    RosTool,
+    in_process_ros,
+    stamp_ns,
+    wait_for,
+)
 from rosgraph_msgs.msg import Clock
-from ros_helpers import COMPLETER_OUTPUTS, RELIABLE, Collector, RosTool, in_process_ros, stamp_ns, wait_for
 from std_msgs.msg import Header
 from test_record import read_bag
 from test_ros_tools import FakeCompleter, completer_setup, frame, walking_pose
@@ -40,16 +50,28 @@ CLIP = bandai_clip_path("dataset-2_walk_active_001")
 REPLAY_S = 4.0
 TICK_NS = 50_000_000  # the tiny model's 20 fps
 COMPLETER_ENV = {"OMP_NUM_THREADS": "1"}
-OUTPUTS = {name: spec for name, spec in COMPLETER_OUTPUTS.items() if name != "vis"}  # no RViz subscriber
+# no RViz subscriber
+OUTPUTS = {name: spec for name, spec in COMPLETER_OUTPUTS.items() if name != "vis"}
 DIAGNOSTIC_KEYS = {
-    "input_rate_hz", "tick_rate_hz", "inference_ms_mean", "inference_ms_max", "observed_fraction", "num_futures",
-    "completion_rate_hz", "completion_ms_mean", "completion_ms_max",
-    "cmd_vel_age_s", "predicted_only", "model_id", *(str(problem) for problem in COUNTED),
+    "input_rate_hz",
+    "tick_rate_hz",
+    "inference_ms_mean",
+    "inference_ms_max",
+    "observed_fraction",
+    "num_futures",
+    "completion_rate_hz",
+    "completion_ms_mean",
+    "completion_ms_max",
+    "cmd_vel_age_s",
+    "predicted_only",
+    "model_id",
+    *(str(problem) for problem in COUNTED),
 }
 # An untrained flow (ActNorm-initialised, zero-initialised couplings) samples roughly the training
-# spread around the mean root-local pose, so a filled hand lands somewhere near where hands are, not
-# on the right joint. No joint of a walking person is more than ~1 m from the hips (arm + torso): 1.5 m
-# leaves room for that spread and still fails a wrong root frame (the walker covers metres in world).
+# spread around the mean root-local pose, so a filled hand lands somewhere near where hands are,
+# not on the right joint. No joint of a walking person is more than ~1 m from the hips (arm +
+# torso): 1.5 m leaves room for that spread and still fails a wrong root frame (the walker covers
+# metres in world).
 FILLED_BOUND_FROM_HIPS_M = 1.5
 
 
@@ -73,9 +95,15 @@ def assert_finite_outputs(outputs: dict[str, list]) -> None:
         assert len(pose.poses) == 21 and np.isfinite(positions(pose)).all()
     for name in ("cloud", "samples"):
         for cloud in outputs[name]:
-            assert np.isfinite(conversions.cloud_to_numpy(cloud)[["x", "y", "z"]].tolist()).all(), name
+            assert np.isfinite(
+                conversions.cloud_to_numpy(cloud)[["x", "y", "z"]].tolist()
+            ).all(), name
     for mean in outputs["mean"]:
-        points = [(t.translation.x, t.translation.y, t.translation.z) for p in mean.points for t in p.transforms]
+        points = [
+            (t.translation.x, t.translation.y, t.translation.z)
+            for p in mean.points
+            for t in p.transforms
+        ]
         assert np.isfinite(points).all()
 
 
@@ -99,29 +127,61 @@ class ReplayedRun:
 
 @pytest.fixture(scope="module")
 def replayed(tmp_path_factory: pytest.TempPathFactory, tiny_checkpoint: Path) -> ReplayedRun:
-    """``replay`` (200 Hz, right arm occluded) -> ``completer`` (defaults: 16 candidates, 8 x 20 futures)
+    """``replay`` (200 Hz, right arm occluded) -> ``completer`` (defaults: 16 candidates, 8 x 20
+    futures)
     -> the test's subscribers and ``record``."""
     if not CLIP.is_file():
         pytest.skip(f"shared mocap clip {CLIP} not found")
     tmp = tmp_path_factory.mktemp("e2e")
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_LOG_DIR=str(tmp / "ros_log"),
-               RMW_IMPLEMENTATION=os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"),
-               ROS_DOMAIN_ID=str(1 + (os.getpid() + hash(str(tmp))) % 100))
+    env = dict(
+        os.environ,
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        ROS_LOG_DIR=str(tmp / "ros_log"),
+        RMW_IMPLEMENTATION=os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp"),
+        ROS_DOMAIN_ID=str(1 + (os.getpid() + hash(str(tmp))) % 100),
+    )
     truth_file, bag_dir = tmp / "truth.npz", tmp / "bag"
-    replay_args = ["--clip", str(CLIP), "--rate", "200", "--occlusion", "RA", "--duration", str(REPLAY_S),
-                   "--ground-truth", str(truth_file), "--wait-for-subscribers", "1"]
+    replay_args = [
+        "--clip",
+        str(CLIP),
+        "--rate",
+        "200",
+        "--occlusion",
+        "RA",
+        "--duration",
+        str(REPLAY_S),
+        "--ground-truth",
+        str(truth_file),
+        "--wait-for-subscribers",
+        "1",
+    ]
     record_args = ["--output", str(bag_dir), "--topics", OUTPUTS["pose"][1]]
-    completer = RosTool("completer", completer_args(tiny_checkpoint, completion_rate="tick"),
-                        {**env, **COMPLETER_ENV}, installed=True)
-    with pytest.MonkeyPatch.context() as monkeypatch, in_process_ros(env, monkeypatch) as node, \
-            completer as node_tool, RosTool("record", record_args, env, installed=True) as record_tool:
+    completer = RosTool(
+        "completer",
+        completer_args(tiny_checkpoint, completion_rate="tick"),
+        {**env, **COMPLETER_ENV},
+        installed=True,
+    )
+    with (
+        pytest.MonkeyPatch.context() as monkeypatch,
+        in_process_ros(env, monkeypatch) as node,
+        completer as node_tool,
+        RosTool("record", record_args, env, installed=True) as record_tool,
+    ):
         collectors = {name: Collector(node, *spec) for name, spec in OUTPUTS.items()}
-        wait_for(lambda: len(node.get_subscriptions_info_by_topic(OUTPUTS["pose"][1])) >= 2, 30.0,
-                 "the test's and record's subscriptions to the completed pose")
+        wait_for(
+            lambda: len(node.get_subscriptions_info_by_topic(OUTPUTS["pose"][1])) >= 2,
+            30.0,
+            "the test's and record's subscriptions to the completed pose",
+        )
         with RosTool("replay", replay_args, env, installed=True) as replay_tool:
             assert replay_tool.wait(30.0) == 0, replay_tool.stderr()
         count = len(collectors["diagnostics"].snapshot())
-        wait_for(lambda: len(collectors["diagnostics"].snapshot()) > count, 3.0, "diagnostics after the replay")
+        wait_for(
+            lambda: len(collectors["diagnostics"].snapshot()) > count,
+            3.0,
+            "diagnostics after the replay",
+        )
         assert node_tool.process.poll() is None, node_tool.stderr()
         assert node_tool.stop() == 0, node_tool.stderr()
         time.sleep(0.3)  # the last messages in flight reach the test and record
@@ -139,40 +199,56 @@ def replay_pauses_ns(run: ReplayedRun) -> np.ndarray:
 
 
 def sample_index(run: ReplayedRun, stamp: int) -> int:
-    """The published sample a completion stamped ``stamp`` completes (the newest at or before it)."""
+    """The published sample a completion stamped ``stamp`` completes (the newest at or before
+    it)."""
     return int(np.searchsorted(run.truth["sample_stamps_ns"], stamp, side="right")) - 1
 
 
 def test_completed_poses_have_21_finite_joints_and_input_stamps(replayed: ReplayedRun) -> None:
     poses = replayed.during_replay()
     skipped = int(status_values(replayed.outputs["diagnostics"][-1])["skipped_ticks"])
-    assert len(poses) + skipped >= 0.8 * REPLAY_S * 20, replayed.log  # every timer tick completes or is counted
+    # every timer tick completes or is counted
+    assert len(poses) + skipped >= 0.8 * REPLAY_S * 20, replayed.log
     assert_finite_outputs(replayed.outputs)
     for pose in replayed.outputs["pose"]:
         assert pose.header.frame_id == "world"
-        assert all((q.orientation.x, q.orientation.y, q.orientation.z, q.orientation.w) == (0, 0, 0, 1)
-                   for q in pose.poses)
+        assert all(
+            (q.orientation.x, q.orientation.y, q.orientation.z, q.orientation.w) == (0, 0, 0, 1)
+            for q in pose.poses
+        )
     stamps = [stamp_ns(p.header) for p in replayed.outputs["pose"]]
     assert all(b > a for a, b in zip(stamps, stamps[1:]))
     inputs = set(replayed.truth["sample_stamps_ns"].tolist())
-    # A tick with no new marker frame since the previous tick is stamped by extrapolation on the node clock
-    # (docs/ros.md); all others carry the stamp of the frame they complete. Frames stop coming when the
-    # replay process itself pauses on a busy machine (its publication times show it): those ticks are
-    # allowed, and 5 % more for delivery jitter.
+    # A tick with no new marker frame since the previous tick is stamped by extrapolation on the
+    # node clock (docs/ros.md); all others carry the stamp of the frame they complete. Frames stop
+    # coming when the replay process itself pauses on a busy machine (its publication times show
+    # it): those ticks are allowed, and 5 % more for delivery jitter.
     extrapolated = [s for s in (stamp_ns(p.header) for p in poses) if s not in inputs]
     pauses = replay_pauses_ns(replayed)
     allowed = 0.05 * len(poses) + sum(int(np.ceil(pause / TICK_NS)) for pause in pauses)
-    assert len(extrapolated) <= allowed, (len(extrapolated), len(poses), "replay pauses (ms):", pauses / 1e6)
+    assert len(extrapolated) <= allowed, (
+        len(extrapolated),
+        len(poses),
+        "replay pauses (ms):",
+        pauses / 1e6,
+    )
     for stamp in extrapolated:
         assert sample_index(replayed, stamp) >= 0  # later than a published frame, not garbage
-    for name in ("cloud", "samples", "mean"):  # every output of a tick carries the stamp of its pose
+    # every output of a tick carries the stamp of its pose
+    for name in ("cloud", "samples", "mean"):
         topic_stamps = [stamp_ns(m.header) for m in replayed.outputs[name]]
-        assert topic_stamps == stamps[: len(topic_stamps)] and len(topic_stamps) >= len(stamps) - 1, name
+        assert (
+            topic_stamps == stamps[: len(topic_stamps)] and len(topic_stamps) >= len(stamps) - 1
+        ), name
 
 
-def test_observed_joints_pass_through_and_filled_joints_stay_on_the_body(replayed: ReplayedRun) -> None:
+def test_observed_joints_pass_through_and_filled_joints_stay_on_the_body(
+    replayed: ReplayedRun,
+) -> None:
     truth = replayed.truth
-    clouds = {stamp_ns(c.header): conversions.cloud_to_numpy(c)[0] for c in replayed.outputs["cloud"]}
+    clouds = {
+        stamp_ns(c.header): conversions.cloud_to_numpy(c)[0] for c in replayed.outputs["cloud"]
+    }
     occluded = list(Skeleton.load().missing_sets["RA"])
     checked = 0
     inputs = set(truth["sample_stamps_ns"].tolist())
@@ -182,8 +258,10 @@ def test_observed_joints_pass_through_and_filled_joints_stay_on_the_body(replaye
             continue  # an extrapolated tick (no new frame): it completes no frame of its own
         frame = truth["sample_frames"][sample_index(replayed, stamp)]
         if np.ceil(frame) >= len(truth["frames"]):
-            continue  # the ground truth ends at the last sample's frame: its successor is not stored
-        published = interpolate(truth["joints"], np.array([frame]))[0]  # what replay sent at that stamp
+            # the ground truth ends at the last sample's frame: its successor is not stored
+            continue
+        # what replay sent at that stamp
+        published = interpolate(truth["joints"], np.array([frame]))[0]
         mask = truth["masks"][int(np.floor(frame + 0.5))]
         cloud = clouds[stamp]
         completed = positions(pose)
@@ -201,9 +279,12 @@ def test_futures_are_8_samples_of_20_frames_and_a_20_point_mean(replayed: Replay
     joints = Skeleton.load().joints
     degraded = int(status_values(replayed.outputs["diagnostics"][-1])["degraded_ticks"])
     samples = replayed.outputs["samples"]
-    assert (samples[0].height, samples[0].width) == (8, 20 * 21)  # the first tick always computes all K
+    # the first tick always computes all K
+    assert (samples[0].height, samples[0].width) == (8, 20 * 21)
     for cloud in samples:
-        assert cloud.width == 20 * 21 and (cloud.height == 8 if degraded == 0 else cloud.height <= 8)
+        assert cloud.width == 20 * 21 and (
+            cloud.height == 8 if degraded == 0 else cloud.height <= 8
+        )
         points = conversions.cloud_to_numpy(cloud)
         assert (points["sample"] == np.arange(cloud.height)[:, None]).all()
         assert (points["step"] == np.repeat(np.arange(20), 21)[None]).all()
@@ -211,8 +292,9 @@ def test_futures_are_8_samples_of_20_frames_and_a_20_point_mean(replayed: Replay
     for mean in replayed.outputs["mean"]:
         assert list(mean.joint_names) == list(joints) and len(mean.points) == 20
         assert all(len(p.transforms) == 21 for p in mean.points)
-        assert [p.time_from_start.sec * 10**9 + p.time_from_start.nanosec for p in mean.points] == [
-            (h + 1) * 50_000_000 for h in range(20)]
+        assert [
+            p.time_from_start.sec * 10**9 + p.time_from_start.nanosec for p in mean.points
+        ] == [(h + 1) * 50_000_000 for h in range(20)]
 
 
 def test_diagnostics_report_every_counter_and_no_problem(replayed: ReplayedRun) -> None:
@@ -220,17 +302,29 @@ def test_diagnostics_report_every_counter_and_no_problem(replayed: ReplayedRun) 
     assert messages
     for msg in messages:
         assert len(msg.status) == 1 and set(status_values(msg)) == DIAGNOSTIC_KEYS
-        assert msg.status[0].name == "completer" and msg.status[0].hardware_id.startswith("stmg-tiny")
+        assert msg.status[0].name == "completer" and msg.status[0].hardware_id.startswith(
+            "stmg-tiny"
+        )
     last = status_values(messages[-1])
     assert last["model_id"].startswith("stmg-tiny")
-    for counter in ("tick_errors", "non_finite_output", "resets", "out_of_order", "non_finite", "out_of_range",
-                    "wrong_length", "cmd_vel_invalid", "unstamped"):
+    for counter in (
+        "tick_errors",
+        "non_finite_output",
+        "resets",
+        "out_of_order",
+        "non_finite",
+        "out_of_range",
+        "wrong_length",
+        "cmd_vel_invalid",
+        "unstamped",
+    ):
         assert int(last[counter]) == 0, (counter, last, replayed.log)
     during = [status_values(m) for m in messages if float(status_values(m)["input_rate_hz"]) > 0]
     assert max(float(v["input_rate_hz"]) for v in during) > 150  # 200 Hz markers
     assert max(float(v["tick_rate_hz"]) for v in during) > 10  # 20 Hz less skipped ticks
     assert any(float(v["cmd_vel_age_s"]) < 0.5 for v in during)  # replay's cmd_vel arrives
-    assert any(abs(float(v["observed_fraction"]) - 18 / 21) < 1e-3 for v in during)  # all but the right arm
+    # all but the right arm
+    assert any(abs(float(v["observed_fraction"]) - 18 / 21) < 1e-3 for v in during)
     assert all(m.status[0].level != DiagnosticStatus.ERROR for m in messages)
 
 
@@ -248,8 +342,11 @@ def test_no_tick_skipped(replayed: ReplayedRun, record_property) -> None:
     record_property("degraded_ticks", degraded)
     record_property("inference_ms_max", worst)
     if skipped or degraded:
-        warnings.warn(f"completer on this machine: {skipped} skipped and {degraded} degraded "
-                      f"ticks, inference up to {worst:.0f} ms", stacklevel=1)
+        warnings.warn(
+            f"completer on this machine: {skipped} skipped and {degraded} degraded "
+            f"ticks, inference up to {worst:.0f} ms",
+            stacklevel=1,
+        )
     assert skipped == 0 or degraded > 0, replayed.log
 
 
@@ -261,28 +358,46 @@ class GatedCompleter(FakeCompleter):
         self.gate = threading.Event()
         self.started = 0
 
-    def tick(self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None,
-             num_futures: int) -> TickResult:
+    def tick(
+        self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None, num_futures: int
+    ) -> TickResult:
         self.started += 1
         assert self.gate.wait(30.0), "the test never opened the gate"
         return super().tick(positions, mask, control, num_futures)
 
 
 def test_every_replayed_frame_is_completed_on_arrival_with_its_own_stamp(
-    tmp_path: Path, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, tiny_checkpoint: Path,
+    tmp_path: Path,
+    ros_env: dict[str, str],
+    monkeypatch: pytest.MonkeyPatch,
+    tiny_checkpoint: Path,
     record_property,
 ) -> None:
-    """``completion_rate: input`` (the default): ``replay`` at 200 Hz with the right arm occluded ->
-    one completed pose per marker frame, stamped with that frame's stamp, its observed joints passed
-    through, its filled ones on the body; the futures keep coming at the model rate."""
+    """``completion_rate: input`` (the default): ``replay`` at 200 Hz with the right arm occluded
+    -> one completed pose per marker frame, stamped with that frame's stamp, its observed joints
+    passed through, its filled ones on the body; the futures keep coming at the model rate."""
     if not CLIP.is_file():
         pytest.skip(f"shared mocap clip {CLIP} not found")
     truth_file = tmp_path / "truth.npz"
-    replay_args = ["--clip", str(CLIP), "--rate", "200", "--occlusion", "RA", "--duration", "3",
-                   "--ground-truth", str(truth_file), "--wait-for-subscribers", "1"]
+    replay_args = [
+        "--clip",
+        str(CLIP),
+        "--rate",
+        "200",
+        "--occlusion",
+        "RA",
+        "--duration",
+        "3",
+        "--ground-truth",
+        str(truth_file),
+        "--wait-for-subscribers",
+        "1",
+    ]
     args = completer_args(tiny_checkpoint)
-    with in_process_ros(ros_env, monkeypatch) as node, \
-            RosTool("completer", args, {**ros_env, **COMPLETER_ENV}, installed=True) as tool:
+    with (
+        in_process_ros(ros_env, monkeypatch) as node,
+        RosTool("completer", args, {**ros_env, **COMPLETER_ENV}, installed=True) as tool,
+    ):
         collectors = {name: Collector(node, *spec) for name, spec in OUTPUTS.items()}
         wait_for(lambda: node.count_publishers(OUTPUTS["pose"][1]) > 0, 30.0, "the completer")
         with RosTool("replay", replay_args, ros_env, installed=True) as replay_tool:
@@ -327,14 +442,25 @@ def test_a_tick_that_fires_during_an_overrun_waits_on_sim_time(
     the first one finishes, none skipped; with 0 it is skipped and counted."""
     fake = GatedCompleter()
     with completer_setup(ros_env, monkeypatch, fake, use_sim_time=True, tick_queue=tick_queue) as (
-            node, completer):
+        node,
+        completer,
+    ):
         poses = Collector(node, PoseArray, "/completer/completed_pose")
         diagnostics = Collector(node, DiagnosticArray, "/diagnostics")
         clock = node.create_publisher(Clock, "/clock", RELIABLE)
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
-        wait_for(lambda: min(clock.get_subscription_count(), markers.get_subscription_count(),
-                             completer.count_subscribers(COMPLETER_OUTPUTS["pose"][1])) > 0,
-                 10.0, "the completer's subscriptions and the pose subscriber")
+        wait_for(
+            lambda: (
+                min(
+                    clock.get_subscription_count(),
+                    markers.get_subscription_count(),
+                    completer.count_subscribers(COMPLETER_OUTPUTS["pose"][1]),
+                )
+                > 0
+            ),
+            10.0,
+            "the completer's subscriptions and the pose subscriber",
+        )
         frames = [1_000 * 20]  # sim time in periods, far from the wall clock
 
         def advance() -> None:
@@ -376,7 +502,9 @@ def test_record_bag_holds_every_completed_pose(replayed: ReplayedRun) -> None:
     assert len(replayed.bag) == len(in_bag) == len(received)  # the node published each tick once
     for pose in received:
         stored = in_bag[stamp_ns(pose.header)]
-        assert np.array_equal([(p.position.x, p.position.y, p.position.z) for p in stored.poses], positions(pose))
+        assert np.array_equal(
+            [(p.position.x, p.position.y, p.position.z) for p in stored.poses], positions(pose)
+        )
 
 
 # ---------------------------------------------------------------------------------- bad input
@@ -427,28 +555,55 @@ class MarkerSource:
 
 def assert_bad_input_counted(last: dict[str, str]) -> None:
     """The counters after the bad input the test sends: each problem counted, nothing failed."""
-    assert int(last["non_finite"]) == 2 and int(last["out_of_range"]) == 1 and int(last["wrong_length"]) == 2
-    assert int(last["cmd_vel_invalid"]) == 2 and int(last["out_of_order"]) == 1 and int(last["resets"]) == 1
+    assert (
+        int(last["non_finite"]) == 2
+        and int(last["out_of_range"]) == 1
+        and int(last["wrong_length"]) == 2
+    )
+    assert (
+        int(last["cmd_vel_invalid"]) == 2
+        and int(last["out_of_order"]) == 1
+        and int(last["resets"]) == 1
+    )
     assert int(last["tick_errors"]) == 0 and int(last["non_finite_output"]) == 0
 
 
 def test_bad_input_never_crashes_or_publishes_nan_and_markers_lost_then_back(
-    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, tiny_checkpoint: Path, fixture_clips: list[Clip]
+    ros_env: dict[str, str],
+    monkeypatch: pytest.MonkeyPatch,
+    tiny_checkpoint: Path,
+    fixture_clips: list[Clip],
 ) -> None:
-    parameters = {"input_qos": "reliable", "num_candidates": 8, "num_futures": 2, "horizon": 5, "lost_after_s": 0.5}
+    parameters = {
+        "input_qos": "reliable",
+        "num_candidates": 8,
+        "num_futures": 2,
+        "horizon": 5,
+        "lost_after_s": 0.5,
+    }
     args = completer_args(tiny_checkpoint, **parameters)
-    with in_process_ros(ros_env, monkeypatch) as node, \
-            RosTool("completer", args, {**ros_env, **COMPLETER_ENV}, installed=True) as tool:
+    with (
+        in_process_ros(ros_env, monkeypatch) as node,
+        RosTool("completer", args, {**ros_env, **COMPLETER_ENV}, installed=True) as tool,
+    ):
         collectors = {name: Collector(node, *spec) for name, spec in OUTPUTS.items()}
         source = MarkerSource(node, to_world(fixture_clips[0]))
-        wait_for(lambda: source.markers.get_subscription_count() > 0 and source.commands.get_subscription_count() > 0,
-                 30.0, "the completer's subscriptions")
+        wait_for(
+            lambda: (
+                source.markers.get_subscription_count() > 0
+                and source.commands.get_subscription_count() > 0
+            ),
+            30.0,
+            "the completer's subscriptions",
+        )
         source.valid(0.5)
         good = source.world[0]
-        source.send(np.where(np.arange(21)[:, None] == 3, [np.nan, 0.0, 1.0], good))  # partly NaN: non_finite
+        # partly NaN: non_finite
+        source.send(np.where(np.arange(21)[:, None] == 3, [np.nan, 0.0, 1.0], good))
         source.send(np.where(np.arange(21)[:, None] == 4, np.inf, good))  # non_finite
         source.send(np.where(np.arange(21)[:, None] == 5, 1e12, good))  # out_of_range
-        source.send(np.full((21, 3), np.nan))  # every marker missing (the convention, not a problem)
+        # every marker missing (the convention, not a problem)
+        source.send(np.full((21, 3), np.nan))
         source.send(good[:15])  # wrong_length
         source.send(np.concatenate([good, good[:9]]))  # wrong_length
         source.command(float("nan"), 0.0, 0.0)  # cmd_vel_invalid
@@ -464,28 +619,42 @@ def test_bad_input_never_crashes_or_publishes_nan_and_markers_lost_then_back(
         source.valid(1.5)
         end_at = node.get_clock().now().nanoseconds
         count = len(collectors["diagnostics"].snapshot())
-        wait_for(lambda: len(collectors["diagnostics"].snapshot()) > count + 1, 4.0, "diagnostics after the return")
+        wait_for(
+            lambda: len(collectors["diagnostics"].snapshot()) > count + 1,
+            4.0,
+            "diagnostics after the return",
+        )
         assert tool.process.poll() is None, tool.stderr()
         outputs = {name: collector.snapshot() for name, collector in collectors.items()}
         assert tool.stop() == 0, tool.stderr()
 
     assert_finite_outputs(outputs)
     assert_bad_input_counted(status_values(outputs["diagnostics"][-1]))
-    during = {phase: [status_values(m) for m in outputs["diagnostics"] if start < stamp_ns(m.header) < end]
-              for phase, (start, end) in {"lost": (lost_at, back_at), "back": (back_at + 200_000_000, end_at)}.items()}
+    during = {
+        phase: [
+            status_values(m) for m in outputs["diagnostics"] if start < stamp_ns(m.header) < end
+        ]
+        for phase, (start, end) in {
+            "lost": (lost_at, back_at),
+            "back": (back_at + 200_000_000, end_at),
+        }.items()
+    }
     assert any(v["predicted_only"] == "True" for v in during["lost"])
     assert during["back"] and all(v["predicted_only"] == "False" for v in during["back"])
     assert any(m.status[0].level == DiagnosticStatus.WARN for m in outputs["diagnostics"])
 
-    # while lost: pure predictions at 20 Hz, stamps extrapolated past the last frame, nothing observed
-    lost_from, back_from = lost_at + source.offset_ns, back_at + source.offset_ns  # in the source's stamps
+    # while lost: pure predictions at 20 Hz, stamps extrapolated past the last frame, nothing
+    # observed in the source's stamps
+    lost_from, back_from = lost_at + source.offset_ns, back_at + source.offset_ns
     clouds = {stamp_ns(c.header): conversions.cloud_to_numpy(c)[0] for c in outputs["cloud"]}
     silent = [s for s in clouds if lost_from + 600_000_000 < s < back_from]
     assert len(silent) >= 25
     assert all(not clouds[s]["observed"].any() for s in silent)
     # back: completions of the new frames, observed joints passed through again
     sent = dict(source.sent)
-    resumed = [p for p in outputs["pose"] if stamp_ns(p.header) > back_from and stamp_ns(p.header) in sent]
+    resumed = [
+        p for p in outputs["pose"] if stamp_ns(p.header) > back_from and stamp_ns(p.header) in sent
+    ]
     assert len(resumed) >= 10
     for pose in resumed:
         assert np.abs(positions(pose) - sent[stamp_ns(pose.header)]).max() < 1e-3
@@ -510,7 +679,9 @@ def wrong_format(path: Path, payload: dict) -> str:
     return "not a graph_motion_glow_ros checkpoint"
 
 
-@pytest.mark.parametrize("damage", [corrupt, wrong_num_joints, wrong_format], ids=lambda f: f.__name__)
+@pytest.mark.parametrize(
+    "damage", [corrupt, wrong_num_joints, wrong_format], ids=lambda f: f.__name__
+)
 def test_completer_refuses_a_bad_model_file_with_one_line(
     tmp_path: Path, ros_env: dict[str, str], tiny_checkpoint: Path, damage
 ) -> None:

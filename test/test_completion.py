@@ -9,7 +9,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from model_fixtures import fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
 
 from graph_motion_glow_ros.core import completion
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
@@ -58,7 +57,14 @@ def observe(world: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 def assert_finite(result: TickResult) -> None:
-    for name in ("completed", "uncertainty", "futures", "future_mean", "estimated_control", "root"):
+    for name in (
+        "completed",
+        "uncertainty",
+        "futures",
+        "future_mean",
+        "estimated_control",
+        "root",
+    ):
         assert np.isfinite(getattr(result, name)).all(), name
 
 
@@ -98,14 +104,21 @@ def test_observed_joints_pass_through_before_any_facing_is_seen(
     mask[[HIPS, 9, 10, 12]] = True  # spine and head: no left/right pair, so no facing direction
     first = completer.tick(observe(world[0], mask), mask)
     assert_finite(first)
-    assert np.array_equal(first.observed, mask) and np.abs(first.completed[mask] - world[0][mask]).max() < 1e-9
-    assert np.linalg.norm(first.completed[~mask, :2] - world[0][HIPS, :2], axis=1).max() < 1.5  # near the body
+    assert (
+        np.array_equal(first.observed, mask)
+        and np.abs(first.completed[mask] - world[0][mask]).max() < 1e-9
+    )
+    # near the body
+    assert np.linalg.norm(first.completed[~mask, :2] - world[0][HIPS, :2], axis=1).max() < 1.5
     assert not first.predicted_only
-    second = completer.tick(world[1], np.ones(21, dtype=bool))  # the facing appears: a proper root frame
+    # the facing appears: a proper root frame
+    second = completer.tick(world[1], np.ones(21, dtype=bool))
     assert np.allclose(second.root, RootFrameEstimator(SKELETON, completer.fps).update(world[1]))
 
 
-def test_garbage_in_gives_finite_output(completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]) -> None:
+def test_garbage_in_gives_finite_output(
+    completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]
+) -> None:
     _, world = walk
     for t in range(5):
         completer.tick(world[t], np.ones(21, dtype=bool))
@@ -118,7 +131,9 @@ def test_garbage_in_gives_finite_output(completer: StreamingCompleter, walk: tup
     assert not result.observed[[2, 4, 7]].any() and result.observed.sum() == 18
 
 
-def test_state_and_ring_buffer_advance(completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]) -> None:
+def test_state_and_ring_buffer_advance(
+    completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]
+) -> None:
     _, world = walk
     filler = completer.filler
     assert not filler.state.h.any()
@@ -133,7 +148,8 @@ def test_state_and_ring_buffer_advance(completer: StreamingCompleter, walk: tupl
         expected = np.where(mask[:, None], world[t], result.completed)
         buffered = completer.history.poses[-1]
         assert np.abs(buffered - in_root_frame(expected, result.root)).max() < 1e-9
-        assert np.array_equal(completer.history.masks[-1], mask)  # with what was observed, not what was filled
+        # with what was observed, not what was filled
+        assert np.array_equal(completer.history.masks[-1], mask)
     assert all(not torch.equal(a, b) for a, b in zip(states, states[1:]))
 
 
@@ -142,7 +158,10 @@ def test_futures_have_shape_k_h_v_3(
     tiny_checkpoint: Path, walk: tuple[Clip, np.ndarray], count: int
 ) -> None:
     completer = StreamingCompleter.from_checkpoint(
-        tiny_checkpoint, CompletionConfig(num_candidates=4, num_futures=count, horizon=6), device="cpu")
+        tiny_checkpoint,
+        CompletionConfig(num_candidates=4, num_futures=count, horizon=6),
+        device="cpu",
+    )
     _, world = walk
     for t in range(3):
         result = completer.tick(world[t], np.ones(21, dtype=bool))
@@ -152,7 +171,12 @@ def test_futures_have_shape_k_h_v_3(
         assert np.array_equal(result.future_mean, np.repeat(result.completed[None], 6, axis=0))
     else:
         assert np.allclose(result.future_mean, result.futures.mean(axis=0))
-    assert completer.tick(world[3], np.ones(21, dtype=bool), num_futures=2).futures.shape == (2, 6, 21, 3)
+    assert completer.tick(world[3], np.ones(21, dtype=bool), num_futures=2).futures.shape == (
+        2,
+        6,
+        21,
+        3,
+    )
 
 
 @pytest.mark.parametrize("forward, left", [(1.0, 0.0), (0.0, 1.0)])
@@ -186,7 +210,8 @@ def test_pure_prediction_after_lost_after_s_then_resync(
         assert not completer.tick(world[t], everything).predicted_only
     limit = completer.config.lost_after_s * completer.fps  # 5 ticks
     lost = [completer.tick(np.full((21, 3), np.nan), nothing) for _ in range(int(limit) + 3)]
-    assert all(r.predicted_only for r in lost)  # nothing observed: pure predictions, finite, moving on
+    # nothing observed: pure predictions, finite, moving on
+    assert all(r.predicted_only for r in lost)
     for result in lost:
         assert_finite(result)
     assert len(completer.history.poses) == completer.history.length  # still the old history
@@ -199,7 +224,9 @@ def test_pure_prediction_after_lost_after_s_then_resync(
     assert np.abs(back.completed - world[20]).max() < 1e-9
 
 
-def test_a_short_dropout_keeps_the_history(completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]) -> None:
+def test_a_short_dropout_keeps_the_history(
+    completer: StreamingCompleter, walk: tuple[Clip, np.ndarray]
+) -> None:
     _, world = walk
     for t in range(8):
         completer.tick(world[t], np.ones(21, dtype=bool))
@@ -229,7 +256,8 @@ def test_missing_hips_align_the_ground_plane_with_the_previous_pose(
     mask[[HIPS, *SKELETON.facing_hips]] = False
     result = completer.tick(observe(world[10], mask), mask)
     assert calls == [18]  # aligned on the 18 observed joints
-    assert np.linalg.norm(result.root[:2] - clip.root[10, :2]) < 0.05  # the walker moves ~7 cm per frame
+    # the walker moves ~7 cm per frame
+    assert np.linalg.norm(result.root[:2] - clip.root[10, :2]) < 0.05
     assert abs(result.root[2] - clip.root[10, 2]) < 0.1
     assert np.linalg.norm(result.completed[HIPS] - world[10][HIPS]) < 0.1
 
@@ -257,7 +285,8 @@ def test_align_ground_plane_recovers_a_known_yaw_and_translation(seed: int) -> N
     template = rng.normal(0.0, 0.4, (12, 3))
     truth = np.array([rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-math.pi, math.pi)])
     target = local_to_world(template, truth) + rng.normal(0.0, 0.002, template.shape)
-    fallback = truth + [0.3, -0.2, 0.4 + 4 * math.pi]  # a far-off guess on another turn of the circle
+    # a far-off guess on another turn of the circle
+    fallback = truth + [0.3, -0.2, 0.4 + 4 * math.pi]
     root = align_ground_plane(template, target, fallback)
     assert np.abs(root[:2] - truth[:2]).max() < 0.005
     assert abs(root[2] - (truth[2] + 4 * math.pi)) < 0.005  # continuous with the fallback's yaw
@@ -270,7 +299,9 @@ def test_align_ground_plane_falls_back_on_degenerate_input() -> None:
     fallback = np.array([1.0, 2.0, 0.7])
     root = align_ground_plane(point, local_to_world(point, np.array([3.0, 4.0, 0.7])), fallback)
     assert root[2] == pytest.approx(0.7)  # one point: no direction, the fallback's yaw
-    assert np.allclose(local_to_world(point, root), local_to_world(point, np.array([3.0, 4.0, 0.7])))
+    assert np.allclose(
+        local_to_world(point, root), local_to_world(point, np.array([3.0, 4.0, 0.7]))
+    )
 
 
 # ----------------------------------------------------------------------------- stream_eval
@@ -294,9 +325,15 @@ def baseline_completers(training_clips: list[Clip]) -> dict[str, StreamingComple
     mean_pose = joints.mean(axis=0)
     ridge = RidgeCompletion.fit(joints, SKELETON.missing_sets, alpha=1e-2)
     config = CompletionConfig(num_futures=2, horizon=5)
-    fillers = {"hold_last": HoldLastFiller(mean_pose), "constant_velocity": ConstantVelocityFiller(mean_pose),
-               "linear": LinearFiller(ridge, mean_pose)}
-    return {name: StreamingCompleter(SKELETON, 20.0, filler, config) for name, filler in fillers.items()}
+    fillers = {
+        "hold_last": HoldLastFiller(mean_pose),
+        "constant_velocity": ConstantVelocityFiller(mean_pose),
+        "linear": LinearFiller(ridge, mean_pose),
+    }
+    return {
+        name: StreamingCompleter(SKELETON, 20.0, filler, config)
+        for name, filler in fillers.items()
+    }
 
 
 def test_stream_clip_shapes_and_passthrough(
@@ -307,17 +344,26 @@ def test_stream_clip_shapes_and_passthrough(
     mask = np.ones(world.shape[:2], dtype=bool)
     mask[:, RA] = False
     flow = StreamingCompleter.from_checkpoint(
-        tiny_checkpoint, CompletionConfig(num_candidates=4, num_futures=2, horizon=5), device="cpu")
+        tiny_checkpoint, CompletionConfig(num_candidates=4, num_futures=2, horizon=5), device="cpu"
+    )
     methods = {"flow": flow, **baseline_completers(ridge_clips)}
     for name, method in methods.items():
         run = stream_clip(method, world, mask, clip.controls.astype(np.float64), futures_every=10)
-        assert run.completed.shape == world.shape and run.uncertainty.shape == world.shape[:2], name
-        assert run.futures.shape == (len(world), 2, 5, 21, 3) and run.inference_ms.shape == (len(world),)
+        assert run.completed.shape == world.shape and run.uncertainty.shape == world.shape[:2], (
+            name
+        )
+        assert run.futures.shape == (len(world), 2, 5, 21, 3) and run.inference_ms.shape == (
+            len(world),
+        )
         assert np.isfinite(run.completed).all() and np.isfinite(run.futures[::10]).all()
         assert np.isnan(run.futures[1::10]).all()  # futures only every 10th tick
         assert np.abs(run.completed[mask] - world[mask]).max() < 1e-9, name
-        metrics = pooled_metrics([run], [world], [mask], SKELETON.bones, np.ones(len(SKELETON.bones)), warmup=10)
-        assert metrics["passthrough_cm_max"] < 1e-6 and metrics["filled_joints"] == 3 * (len(world) - 10)
+        metrics = pooled_metrics(
+            [run], [world], [mask], SKELETON.bones, np.ones(len(SKELETON.bones)), warmup=10
+        )
+        assert metrics["passthrough_cm_max"] < 1e-6 and metrics["filled_joints"] == 3 * (
+            len(world) - 10
+        )
         assert metrics["filled_error_cm_mean"] > 0 and "ade_cm" in metrics
 
 
@@ -329,8 +375,9 @@ def test_linear_filler_beats_hold_last_on_the_right_arm(
     fitted, scored = {performance(c) for c in ridge_clips}, {performance(c) for c in fixture_clips}
     assert ridge_clips and not fitted & scored
     methods = baseline_completers(ridge_clips)
-    result = evaluate_streams(methods, fixture_clips[:2], ["RA"], SKELETON, futures_every=0,
-                              warmup=10)
+    result = evaluate_streams(
+        methods, fixture_clips[:2], ["RA"], SKELETON, futures_every=0, warmup=10
+    )
     scores = result["scenarios"]["RA"]
     assert set(scores) == {"hold_last", "constant_velocity", "linear"}
     assert scores["linear"]["filled_error_cm_mean"] < scores["hold_last"]["filled_error_cm_mean"]

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from conftest_data import bandai21, bandai_sample_clips  # noqa: F401 - fixtures
 
 from graph_motion_glow_ros.core import representation as rep
 from graph_motion_glow_ros.core.skeleton import Skeleton
@@ -25,14 +24,14 @@ def body(skeleton: Skeleton, x: float = 0.0, y: float = 0.0, yaw: float = 0.0) -
     return rep.local_to_world(local, np.array([x, y, yaw]))
 
 
-def test_estimator_reads_position_and_facing(bandai21: Skeleton) -> None:  # noqa: F811
+def test_estimator_reads_position_and_facing(bandai21: Skeleton) -> None:
     estimator = rep.RootFrameEstimator(bandai21, FPS)
     for _ in range(3):
         x, y, yaw = estimator.update(body(bandai21, 1.5, -2.0, 2.0))
     assert (x, y, yaw) == pytest.approx((1.5, -2.0, 2.0), abs=1e-9)
 
 
-def test_heading_is_smoothed_on_the_unit_circle(bandai21: Skeleton) -> None:  # noqa: F811
+def test_heading_is_smoothed_on_the_unit_circle(bandai21: Skeleton) -> None:
     estimator = rep.RootFrameEstimator(bandai21, FPS, heading_time_constant_s=0.25)
     estimator.update(body(bandai21, yaw=0.0))
     _, _, yaw = estimator.update(body(bandai21, yaw=math.pi / 2))
@@ -42,14 +41,14 @@ def test_heading_is_smoothed_on_the_unit_circle(bandai21: Skeleton) -> None:  # 
     assert estimator.update(body(bandai21, yaw=math.pi / 2))[2] == pytest.approx(math.pi / 2)
 
 
-def test_yaw_is_continuous_over_several_turns(bandai21: Skeleton) -> None:  # noqa: F811
+def test_yaw_is_continuous_over_several_turns(bandai21: Skeleton) -> None:
     estimator = rep.RootFrameEstimator(bandai21, FPS, heading_time_constant_s=0.0)
     angles = np.linspace(0.0, 6 * math.pi, 200)
     yaws = [estimator.update(body(bandai21, yaw=a))[2] for a in angles]
     np.testing.assert_allclose(yaws, angles, atol=1e-9)
 
 
-def test_estimator_is_causal(bandai21: Skeleton) -> None:  # noqa: F811
+def test_estimator_is_causal(bandai21: Skeleton) -> None:
     rng = np.random.default_rng(1)
     world = np.stack([body(bandai21, t * 0.05, 0.0, 0.3 * math.sin(t / 5)) for t in range(40)])
     changed = world.copy()
@@ -59,7 +58,7 @@ def test_estimator_is_causal(bandai21: Skeleton) -> None:  # noqa: F811
     assert not np.allclose(a[25:], b[25:])
 
 
-def test_estimator_with_missing_markers(bandai21: Skeleton) -> None:  # noqa: F811
+def test_estimator_with_missing_markers(bandai21: Skeleton) -> None:
     estimator = rep.RootFrameEstimator(bandai21, FPS, heading_time_constant_s=0.0)
     mask = np.ones(bandai21.num_joints, dtype=bool)
     no_hips = mask.copy()
@@ -89,7 +88,9 @@ def test_controls_of_a_circle_are_known() -> None:
     controls = rep.controls_from_root(np.column_stack([xy, yaw]), FPS)
     expected_forward = speed * math.sin(rate * dt) / (rate * dt)
     expected_left = speed * (1 - math.cos(rate * dt)) / (rate * dt)
-    np.testing.assert_allclose(controls, np.tile([expected_forward, expected_left, rate], (30, 1)), atol=1e-9)
+    np.testing.assert_allclose(
+        controls, np.tile([expected_forward, expected_left, rate], (30, 1)), atol=1e-9
+    )
 
 
 def test_controls_in_the_frame_of_the_previous_root() -> None:
@@ -114,16 +115,17 @@ def test_integrate_controls_inverts_controls_from_root() -> None:
     np.testing.assert_allclose(rep.wrap_angle(again[:, 2] - wrapped[:, 2]), 0.0, atol=1e-9)
 
 
-def test_world_round_trip_of_real_clips(bandai21: Skeleton, bandai_sample_clips) -> None:  # noqa: F811
+def test_world_round_trip_of_real_clips(bandai21: Skeleton, bandai_sample_clips) -> None:
     for clip in bandai_sample_clips:
         again = rep.clip_from_world(rep.to_world(clip), bandai21, clip.fps, clip.name, clip.label)
         np.testing.assert_allclose(again.joints, clip.joints, atol=1e-5)
         np.testing.assert_allclose(again.root, clip.root, atol=1e-6)
-        assert abs(np.median(clip.joints[:, bandai21.hips, :2])) < 1e-6  # origin = hips on the floor
+        # origin = hips on the floor
+        assert abs(np.median(clip.joints[:, bandai21.hips, :2])) < 1e-6
         assert clip.joints.dtype == np.float32 and clip.controls.dtype == np.float32
 
 
-def test_mirror_is_the_mirrored_world(bandai21: Skeleton, bandai_sample_clips) -> None:  # noqa: F811
+def test_mirror_is_the_mirrored_world(bandai21: Skeleton, bandai_sample_clips) -> None:
     for clip in bandai_sample_clips:
         mirrored = rep.mirror(clip, bandai21)
         world = rep.to_world(clip)[:, bandai21.mirror_permutation] * [1.0, -1.0, 1.0]
@@ -132,27 +134,36 @@ def test_mirror_is_the_mirrored_world(bandai21: Skeleton, bandai_sample_clips) -
         np.testing.assert_allclose(mirrored.root, direct.root, atol=1e-6)
         np.testing.assert_allclose(mirrored.controls, direct.controls, atol=1e-4)
         twice = rep.mirror(mirrored, bandai21)
-        assert np.abs(twice.joints - clip.joints).max() < 1e-5 and np.abs(twice.root - clip.root).max() < 1e-5
+        assert (
+            np.abs(twice.joints - clip.joints).max() < 1e-5
+            and np.abs(twice.root - clip.root).max() < 1e-5
+        )
         np.testing.assert_array_equal(twice.controls, clip.controls)
 
 
-def test_mirrored_turns_turn_the_other_way(bandai21: Skeleton, bandai_sample_clips) -> None:  # noqa: F811
+def test_mirrored_turns_turn_the_other_way(bandai21: Skeleton, bandai_sample_clips) -> None:
     left = [c for c in bandai_sample_clips if c.label == "walk-turn-left"]
     assert left and all(c.controls[:, 2].mean() > 0.1 for c in left)
     assert all(rep.mirror(c, bandai21).controls[:, 2].mean() < -0.1 for c in left)
 
 
-def test_time_reversal_is_exact(bandai_sample_clips) -> None:  # noqa: F811
+def test_time_reversal_is_exact(bandai_sample_clips) -> None:
     for clip in bandai_sample_clips:
         reversed_clip = rep.reverse_time(clip)
         np.testing.assert_array_equal(reversed_clip.root, clip.root[::-1])
         path = rep.integrate_controls(reversed_clip.controls, clip.fps, reversed_clip.root[0])
         np.testing.assert_allclose(path, reversed_clip.root, atol=1e-4)
         twice = rep.reverse_time(reversed_clip)
-        for a, b in ((twice.joints, clip.joints), (twice.root, clip.root), (twice.controls, clip.controls)):
+        for a, b in (
+            (twice.joints, clip.joints),
+            (twice.root, clip.root),
+            (twice.controls, clip.controls),
+        ):
             assert np.abs(a - b).max() < 1e-5
         if clip.label == "walk":
-            assert reversed_clip.controls[:, 0].mean() == pytest.approx(-clip.controls[:, 0].mean(), rel=0.05)
+            assert reversed_clip.controls[:, 0].mean() == pytest.approx(
+                -clip.controls[:, 0].mean(), rel=0.05
+            )
 
 
 @pytest.mark.parametrize(

@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from model_fixtures import fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
 from test_model import HISTORY, tiny_model
 
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
