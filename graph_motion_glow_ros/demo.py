@@ -54,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument(
         "--clip-name",
-        default="dataset-2_walk-turn-left_elderly_002",
+        default="dataset-2_walk-turn-left_active_022",
         help="clip inside a prepared .npz",
     )
     parser.add_argument(
