@@ -14,8 +14,15 @@ from graph_motion_glow_ros import bench
 
 TINY_PRESET = {
     "common": {
-        "num_steps": 2, "lstm_hidden": 8, "graph_scales": [1, 2], "gcn_hidden": 2, "history_len": 3,
-        "history_hidden": 4, "history_layers": 1, "history_features": 4, "temporal_kernel": 3,
+        "num_steps": 2,
+        "lstm_hidden": 8,
+        "graph_scales": [1, 2],
+        "gcn_hidden": 2,
+        "history_len": 3,
+        "history_hidden": 4,
+        "history_layers": 1,
+        "history_features": 4,
+        "temporal_kernel": 3,
     },
     "variants": {"stmg": {}, "smg": {}, "mg": {}},
 }
@@ -25,13 +32,30 @@ def test_sampling_part_writes_one_row_per_variant_and_batch(tmp_path: Path, caps
     preset = tmp_path / "tiny.yaml"
     preset.write_text(yaml.safe_dump(TINY_PRESET))
     out = tmp_path / "results" / "bench.json"
-    code = bench.main(["--only", "sampling", "--json", str(out), "--repeats", "3", "--presets", str(preset),
-                       "--batches", "1", "2", "--threads", "1"])
+    code = bench.main(
+        [
+            "--only",
+            "sampling",
+            "--json",
+            str(out),
+            "--repeats",
+            "3",
+            "--presets",
+            str(preset),
+            "--batches",
+            "1",
+            "2",
+            "--threads",
+            "1",
+        ]
+    )
     assert code == 0
     results = json.loads(out.read_text())
     assert set(results) == {"sampling"}
     rows = results["sampling"]
-    assert [(r["variant"], r["batch"]) for r in rows] == [(v, b) for v in ("stmg", "smg", "mg") for b in (1, 2)]
+    assert [(r["variant"], r["batch"]) for r in rows] == [
+        (v, b) for v in ("stmg", "smg", "mg") for b in (1, 2)
+    ]
     for row in rows:
         assert row["preset"] == "tiny"
         assert row["ms_per_frame"] > 0 and row["eager_ms_per_frame"] > 0
@@ -44,14 +68,31 @@ def test_training_part_reports_frames_per_second_per_variant(tmp_path: Path, cap
     preset = tmp_path / "tiny.yaml"
     preset.write_text(yaml.safe_dump(TINY_PRESET))
     out = tmp_path / "bench.json"
-    code = bench.main(["--only", "training", "--json", str(out), "--presets", str(preset), "--threads", "1",
-                       "--train-batch", "4", "--train-window", "8", "--train-repeats", "2"])
+    code = bench.main(
+        [
+            "--only",
+            "training",
+            "--json",
+            str(out),
+            "--presets",
+            str(preset),
+            "--threads",
+            "1",
+            "--train-batch",
+            "4",
+            "--train-window",
+            "8",
+            "--train-repeats",
+            "2",
+        ]
+    )
     assert code == 0
     rows = json.loads(out.read_text())["training"]
     assert [r["variant"] for r in rows] == ["stmg", "smg", "mg"]
     for row in rows:
         assert row["frames_per_s"] > 0 and row["step_s"] > 0
-        # frames predicted per step: every window frame after the 3-frame history of the tiny preset
+        # frames predicted per step: every window frame after the 3-frame history of the tiny
+        # preset
         assert abs(row["frames_per_s"] * row["step_s"] - 4 * (8 - 3)) < 1e-6
     assert_printed_table(capsys.readouterr().out, "training", rows)
 
@@ -63,7 +104,7 @@ def assert_printed_table(output: str, part: str, rows: list[dict]) -> None:
     start = next(i for i, line in enumerate(lines) if line.startswith(f"== {part}:"))
     columns = list(bench.PARTS[part].columns)
     assert lines[start + 1].split() == columns
-    body = lines[start + 2: start + 2 + len(rows)]
+    body = lines[start + 2 : start + 2 + len(rows)]
     assert len(body) == len(rows)
     for line, row in zip(body, rows):
         cells = line.split()
@@ -81,13 +122,39 @@ def test_bad_repeats_is_an_error(capsys) -> None:
     assert "--repeats" in capsys.readouterr().err
 
 
-TICK_KEYS = {"p50_ms", "p99_ms", "max_ms", "skipped", "ticks", "rss_mb", "cpu_percent", "inference_p99_ms", "model"}
+TICK_KEYS = {
+    "p50_ms",
+    "p99_ms",
+    "max_ms",
+    "skipped",
+    "ticks",
+    "rss_mb",
+    "cpu_percent",
+    "inference_p99_ms",
+    "model",
+}
 
 
-def test_tick_part_times_the_installed_completer_node(tmp_path: Path, ros_env: dict[str, str]) -> None:
+def test_tick_part_times_the_installed_completer_node(
+    tmp_path: Path, ros_env: dict[str, str]
+) -> None:
     out = tmp_path / "tick.json"
-    args = ["--only", "tick", "--json", str(out), "--duration", "4", "--warmup", "1", "--threads", "1",
-            "--domain-id", ros_env["ROS_DOMAIN_ID"], "--node-param", "seed:=3"]
+    args = [
+        "--only",
+        "tick",
+        "--json",
+        str(out),
+        "--duration",
+        "4",
+        "--warmup",
+        "1",
+        "--threads",
+        "1",
+        "--domain-id",
+        ros_env["ROS_DOMAIN_ID"],
+        "--node-param",
+        "seed:=3",
+    ]
     with RosTool("bench", args, ros_env, installed=True) as tool:
         assert tool.wait(120.0) == 0, tool.stderr()
     tick = json.loads(out.read_text())["tick"]  # one object, not a list of rows
@@ -95,11 +162,13 @@ def test_tick_part_times_the_installed_completer_node(tmp_path: Path, ros_env: d
     assert tick["model_source"] in ("bundled", "untrained")  # no --checkpoint
     if tick["model_source"] == "untrained":
         assert tick["model_id"].startswith("stmg-realtime") and "untrained" in tick["model"]
-    assert tick["node_command"].split()[0].endswith("lib/graph_motion_glow_ros/completer")  # what ros2 run starts
+    # what ros2 run starts
+    assert tick["node_command"].split()[0].endswith("lib/graph_motion_glow_ros/completer")
     assert tick["node_parameters"] == ["seed:=3"] and tick["node_command"].endswith("-p seed:=3")
     assert 0 < tick["p50_ms"] <= tick["p99_ms"] <= tick["max_ms"] < 1000
     assert tick["ticks"] + tick["skipped"] >= 0.7 * 4 * 20
-    assert tick["extrapolated"] <= 0.1 * tick["ticks"]  # at 200 Hz nearly every tick has a new frame
+    # at 200 Hz nearly every tick has a new frame
+    assert tick["extrapolated"] <= 0.1 * tick["ticks"]
     assert 0 < tick["cpu_percent"] < 250 and 50 < tick["rss_mb"] < 4000
     assert 0 < tick["inference_mean_ms"] <= tick["inference_p99_ms"] <= tick["inference_max_ms"]
     assert tick["input_rate_hz"] > 100

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pytest
 import torch
@@ -17,6 +19,9 @@ from graph_motion_glow_ros.core.body import (
 from graph_motion_glow_ros.core.representation import Clip
 from graph_motion_glow_ros.core.skeleton import Skeleton
 
+if TYPE_CHECKING:
+    from graph_motion_glow_ros.core.completion import StreamingCompleter
+
 RIGHT_ARM = (18, 19, 20)
 LEFT_ARM = (14, 15, 16)
 
@@ -31,13 +36,17 @@ def reference(clip: Clip, bandai21: Skeleton) -> BodyReference:
     return BodyReference.from_poses(clip.joints.astype(np.float64), bandai21)
 
 
-def test_uniform_factor_scales_the_pose_about_the_floor_point_under_the_hips(clip: Clip, bandai21: Skeleton) -> None:
+def test_uniform_factor_scales_the_pose_about_the_floor_point_under_the_hips(
+    clip: Clip, bandai21: Skeleton
+) -> None:
     joints = clip.joints.astype(np.float64)
     scaled = rescale_bones(joints, np.full(joints.shape[:2], 1.15), bandai21)
     np.testing.assert_allclose(scaled, 1.15 * joints, atol=1e-9)
 
 
-def test_one_bone_factor_changes_that_bone_only_and_keeps_every_direction(clip: Clip, bandai21: Skeleton) -> None:
+def test_one_bone_factor_changes_that_bone_only_and_keeps_every_direction(
+    clip: Clip, bandai21: Skeleton
+) -> None:
     joints = clip.joints[:5].astype(np.float64)
     factors = np.ones(joints.shape[:2])
     factors[:, 15] = 1.3  # the left upper arm (the bone UpperArm_L -> LowerArm_L ends at joint 15)
@@ -49,7 +58,11 @@ def test_one_bone_factor_changes_that_bone_only_and_keeps_every_direction(clip: 
     for child, parent in bandai21.bones:
         before = joints[:, child] - joints[:, parent]
         after = scaled[:, child] - scaled[:, parent]
-        cosine = (before * after).sum(-1) / np.linalg.norm(before, axis=-1) / np.linalg.norm(after, axis=-1)
+        cosine = (
+            (before * after).sum(-1)
+            / np.linalg.norm(before, axis=-1)
+            / np.linalg.norm(after, axis=-1)
+        )
         np.testing.assert_allclose(cosine, 1.0, atol=1e-9)
     # the joints above that bone and the other arm did not move
     np.testing.assert_allclose(scaled[:, LEFT_ARM[0]], joints[:, LEFT_ARM[0]], atol=1e-12)
@@ -62,11 +75,15 @@ def test_rescale_bones_agrees_on_numpy_and_torch(clip: Clip, bandai21: Skeleton)
     joints = np.repeat(clip.joints[None, :6].astype(np.float64), 4, axis=0)
     per_frame = factors[:, None, :].expand(-1, 6, -1)
     from_torch = rescale_bones(torch.as_tensor(joints), per_frame.double(), bandai21).numpy()
-    np.testing.assert_allclose(from_torch, rescale_bones(joints, per_frame.numpy().astype(float), bandai21), atol=1e-9)
+    np.testing.assert_allclose(
+        from_torch, rescale_bones(joints, per_frame.numpy().astype(float), bandai21), atol=1e-9
+    )
 
 
 def test_random_bodies_stay_in_range_and_symmetric(bandai21: Skeleton) -> None:
-    scale, factors = random_body_factors((500,), bandai21, (0.8, 1.25), 0.1, torch.Generator().manual_seed(0))
+    scale, factors = random_body_factors(
+        (500,), bandai21, (0.8, 1.25), 0.1, torch.Generator().manual_seed(0)
+    )
     assert 0.8 <= float(scale.min()) and float(scale.max()) <= 1.25
     relative = factors / scale[:, None]
     assert float((relative - 1).abs().max()) <= 0.1 + 1e-6
@@ -90,7 +107,9 @@ def test_estimator_starts_canonical_and_finds_a_uniform_scale(
     assert estimator.summary()["uncalibrated_bones"] == []
 
 
-def test_estimator_rejects_outliers(clip: Clip, bandai21: Skeleton, reference: BodyReference) -> None:
+def test_estimator_rejects_outliers(
+    clip: Clip, bandai21: Skeleton, reference: BodyReference
+) -> None:
     estimator = BodyEstimator(reference, bandai21, min_samples=5, outlier_ratio=0.25)
     mask = np.ones(21, dtype=bool)
     for frame in clip.joints[:10].astype(np.float64):
@@ -107,14 +126,17 @@ def test_estimator_rejects_outliers(clip: Clip, bandai21: Skeleton, reference: B
 def test_an_occluded_limb_takes_its_mirror_image_then_the_body_scale(
     clip: Clip, bandai21: Skeleton, reference: BodyReference
 ) -> None:
-    joints = rescale_bones(clip.joints.astype(np.float64), np.full(clip.joints.shape[:2], 0.9), bandai21)
+    joints = rescale_bones(
+        clip.joints.astype(np.float64), np.full(clip.joints.shape[:2], 0.9), bandai21
+    )
     joints = rescale_bones(joints, _factors_with({15: 1.2, 19: 1.2}), bandai21)  # long forearms
     mask = np.ones(21, dtype=bool)
     mask[list(RIGHT_ARM)] = False
     estimator = BodyEstimator(reference, bandai21)
     for frame in joints[:30]:
         factors = estimator.update(frame, mask)
-    assert factors[19] == pytest.approx(factors[15], rel=1e-9)  # the unseen right forearm = the left one
+    # the unseen right forearm = the left one
+    assert factors[19] == pytest.approx(factors[15], rel=1e-9)
     assert factors[15] == pytest.approx(0.9 * 1.2, rel=5e-3)
     no_arms = np.ones(21, dtype=bool)
     no_arms[list(RIGHT_ARM + LEFT_ARM)] = False
@@ -148,10 +170,12 @@ def test_body_map_is_exact_for_a_scaled_body_and_invertible(
 def test_body_map_reduces_the_error_of_other_proportions(
     clip: Clip, bandai21: Skeleton, reference: BodyReference
 ) -> None:
-    """Long legs and short arms: mapped back with the estimated bones, the pose is much closer to the
-    canonical pose than the raw performer pose is."""
+    """Long legs and short arms: mapped back with the estimated bones, the pose is much closer to
+    the canonical pose than the raw performer pose is."""
     joints = clip.joints.astype(np.float64)
-    factors = _factors_with({1: 1.1, 2: 1.1, 3: 1.1, 5: 1.1, 6: 1.1, 7: 1.1, 15: 0.9, 16: 0.9, 19: 0.9, 20: 0.9})
+    factors = _factors_with(
+        {1: 1.1, 2: 1.1, 3: 1.1, 5: 1.1, 6: 1.1, 7: 1.1, 15: 0.9, 16: 0.9, 19: 0.9, 20: 0.9}
+    )
     performer = rescale_bones(joints, np.broadcast_to(factors, joints.shape[:2]), bandai21)
     estimator = BodyEstimator(reference, bandai21)
     for frame in performer[:20]:
@@ -173,19 +197,24 @@ def _linear_completer(
     frames = np.concatenate([c.joints for c in train]).astype(np.float64)
     ridge = RidgeCompletion.fit(frames, {"RA": RIGHT_ARM}, alpha=1e-2)
     config = CompletionConfig(num_futures=0)
-    return StreamingCompleter(bandai21, 20.0, LinearFiller(ridge, frames.mean(axis=0)), config, body_reference=body)
+    return StreamingCompleter(
+        bandai21, 20.0, LinearFiller(ridge, frames.mean(axis=0)), config, body_reference=body
+    )
 
 
 def test_the_completer_maps_a_taller_performer_into_the_training_body(
     bandai_sample_clips: list[Clip], bandai21: Skeleton
 ) -> None:
-    """A performer 15 % taller with the right arm occluded: with the online body estimate the ridge's
-    filled-joint error stays near its error on the training body; without, it grows several-fold."""
+    """A performer 15 % taller with the right arm occluded: with the online body estimate the
+    ridge's filled-joint error stays near its error on the training body; without, it grows
+    several-fold."""
     from graph_motion_glow_ros.core.representation import to_world
 
     held_out = next(c for c in bandai_sample_clips if c.label == "walk")
     train = [c for c in bandai_sample_clips if c is not held_out]
-    reference = BodyReference.from_poses(np.concatenate([c.joints for c in train]).astype(float), bandai21)
+    reference = BodyReference.from_poses(
+        np.concatenate([c.joints for c in train]).astype(float), bandai21
+    )
     world = to_world(held_out)
     mask = np.ones(world.shape[:2], dtype=bool)
     mask[:, list(RIGHT_ARM)] = False

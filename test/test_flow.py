@@ -156,10 +156,10 @@ def test_couplings_and_flow_steps_are_exact_flow_layers(channels: int, columns: 
         step = perturbed(FlowStep(channels, columns, network, channels // 2))
         for layer in (coupling, step):
 
-            def forward(v: torch.Tensor, layer: nn.Module = layer):
+            def forward(v: torch.Tensor, layer: nn.Module = layer, state: tuple = state):
                 return layer(v, cond[: v.shape[0], : v.shape[1]], _states(state, v))[:2]
 
-            def inverse(v: torch.Tensor, layer: nn.Module = layer):
+            def inverse(v: torch.Tensor, layer: nn.Module = layer, state: tuple = state):
                 return layer.inverse(v, cond[: v.shape[0], : v.shape[1]], _states(state, v))[:2]
 
             check_flow_layer(forward, inverse, x)

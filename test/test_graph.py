@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 import torch
 
-from graph_motion_glow_ros.core.graph import GraphConv, hop_distances, partition_adjacency, partition_subsets
+from graph_motion_glow_ros.core.graph import (
+    GraphConv,
+    hop_distances,
+    partition_adjacency,
+    partition_subsets,
+)
 from graph_motion_glow_ros.core.skeleton import Skeleton
 
 
@@ -60,7 +65,9 @@ def test_subsets_partition_the_neighbourhood(skeleton: Skeleton, scale: int) -> 
 
 def test_subset_normalisation_averages_each_subset(skeleton: Skeleton) -> None:
     adjacency = partition_adjacency(skeleton.parents, skeleton.centre, 1, "subset")
-    np.testing.assert_allclose(adjacency[:, 0, [0, 1, 5, 9]], [[1, 0, 0, 0], [0, 0.5, 0.5, 0], [0, 0, 0, 1]])
+    np.testing.assert_allclose(
+        adjacency[:, 0, [0, 1, 5, 9]], [[1, 0, 0, 0], [0, 0.5, 0.5, 0], [0, 0, 0, 1]]
+    )
     row_sums = adjacency.sum(axis=2)
     nonempty = partition_subsets(skeleton.parents, skeleton.centre, 1).any(axis=2)
     np.testing.assert_allclose(row_sums[nonempty], 1.0, rtol=1e-6)
@@ -69,7 +76,8 @@ def test_subset_normalisation_averages_each_subset(skeleton: Skeleton) -> None:
 
 def test_neighbourhood_normalisation_divides_by_degree(skeleton: Skeleton) -> None:
     adjacency = partition_adjacency(skeleton.parents, skeleton.centre, 1, "neighbourhood")
-    np.testing.assert_allclose(adjacency[:, 0, [0, 1, 5, 9]].sum(axis=0), [0.25] * 4)  # deg_1(hips) = 4
+    # deg_1(hips) = 4
+    np.testing.assert_allclose(adjacency[:, 0, [0, 1, 5, 9]].sum(axis=0), [0.25] * 4)
     np.testing.assert_allclose(adjacency.sum(axis=(0, 2)), 1.0, rtol=1e-6)
 
 
@@ -85,7 +93,9 @@ def test_graph_conv_dense_form_equals_the_einsum(skeleton: Skeleton) -> None:
         conv.bias.normal_()
     x = torch.randn(4, 21, 3)
     weight, bias = conv.dense()
-    torch.testing.assert_close(x.flatten(1) @ weight + bias, conv(x).flatten(1), atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(
+        x.flatten(1) @ weight + bias, conv(x).flatten(1), atol=1e-5, rtol=1e-5
+    )
 
 
 def test_graph_conv_moves_a_joint_into_its_one_hop_neighbours(skeleton: Skeleton) -> None:

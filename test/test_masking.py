@@ -48,7 +48,9 @@ def test_limb_sets_follow_the_skeleton(skeleton: Skeleton) -> None:
         joint_set_indices("R4M", skeleton)
 
 
-@pytest.mark.parametrize("name, missing", [("none", []), ("RA", [18, 19, 20]), ("RA+LL", [2, 3, 4, 18, 19, 20])])
+@pytest.mark.parametrize(
+    "name, missing", [("none", []), ("RA", [18, 19, 20]), ("RA+LL", [2, 3, 4, 18, 19, 20])]
+)
 def test_always_scenarios(skeleton: Skeleton, name: str, missing: list[int]) -> None:
     mask = scenario_mask(name, 50, FPS, skeleton, np.random.default_rng(0))
     assert mask.shape == (50, 21) and mask.dtype == bool
@@ -74,21 +76,34 @@ def test_bursts_period_and_duration(skeleton: Skeleton) -> None:
 
 def test_burst_parameters(skeleton: Skeleton) -> None:
     rng = np.random.default_rng(0)
-    mask = occlusion_mask("LL", "bursts", 100, FPS, skeleton, rng, period_s=2.0, duration_s=0.25, phase_s=0.5)
+    mask = occlusion_mask(
+        "LL", "bursts", 100, FPS, skeleton, rng, period_s=2.0, duration_s=0.25, phase_s=0.5
+    )
     assert runs(~mask[:, 2]) == [(10, 15), (50, 55), (90, 95)]
     with pytest.raises(ValueError, match="longer than period_s"):
-        occlusion_mask("LL", "bursts", 100, FPS, skeleton, np.random.default_rng(0), period_s=0.5, duration_s=1.0)
+        occlusion_mask(
+            "LL",
+            "bursts",
+            100,
+            FPS,
+            skeleton,
+            np.random.default_rng(0),
+            period_s=0.5,
+            duration_s=1.0,
+        )
 
 
 def test_long_gap(skeleton: Skeleton) -> None:
     starts = set()
     for seed in range(10):
         occluded = ~scenario_mask("LL/long", 200, FPS, skeleton, np.random.default_rng(seed))[:, 3]
-        (start, stop), = runs(occluded)
+        ((start, stop),) = runs(occluded)
         assert stop - start == 60 and 10 <= start <= 140
         starts.add(start)
     assert len(starts) > 1
-    fixed = scenario_mask("LL/long", 200, FPS, skeleton, np.random.default_rng(0), start_s=1.0, duration_s=2.0)
+    fixed = scenario_mask(
+        "LL/long", 200, FPS, skeleton, np.random.default_rng(0), start_s=1.0, duration_s=2.0
+    )
     assert runs(~fixed[:, 4]) == [(20, 60)]
 
 
@@ -97,7 +112,8 @@ def test_total_loss(skeleton: Skeleton) -> None:
     mask = scenario_mask("total_loss:5", 200, FPS, skeleton, np.random.default_rng(0), start_s=2.0)
     assert (~mask[40:140]).all() and mask[:40].all() and mask[140:].all()
     short = scenario_mask("total_loss:5", 60, FPS, skeleton, np.random.default_rng(0))
-    assert short[:10].all() and (~short[10:]).all()  # cut at the clip's end, after 0.5 s of observation
+    # cut at the clip's end, after 0.5 s of observation
+    assert short[:10].all() and (~short[10:]).all()
     with pytest.raises(ValueError, match="fixes"):
         scenario_mask("total_loss:5", 60, FPS, skeleton, np.random.default_rng(0), duration_s=1.0)
 
@@ -111,7 +127,9 @@ def test_random_four_markers_are_drawn_per_event(skeleton: Skeleton) -> None:
 
 
 def test_random_bursts_lengths(skeleton: Skeleton) -> None:
-    occluded = ~scenario_mask("R4M/random_bursts", 2000, FPS, skeleton, np.random.default_rng(5)).all(axis=1)
+    occluded = ~scenario_mask(
+        "R4M/random_bursts", 2000, FPS, skeleton, np.random.default_rng(5)
+    ).all(axis=1)
     bursts = runs(occluded)
     gaps = runs(~occluded)
     assert len(bursts) > 20
@@ -139,13 +157,24 @@ def test_scenarios_are_reproducible_and_valid(skeleton: Skeleton) -> None:
 
 def config(**overrides) -> MaskConfig:
     """A config with one 'what' and one 'when' choice unless overridden."""
-    base = dict(p_complete=0.0, p_limb=0.0, p_random_joints=0.0, p_all_joints=0.0,
-                p_always=0.0, p_bursts=0.0, p_random_bursts=0.0, p_long=0.0)
+    base = dict(
+        p_complete=0.0,
+        p_limb=0.0,
+        p_random_joints=0.0,
+        p_all_joints=0.0,
+        p_always=0.0,
+        p_bursts=0.0,
+        p_random_bursts=0.0,
+        p_long=0.0,
+    )
     return MaskConfig(**{**base, **overrides})
 
 
 def test_training_mask_shape_and_reproducibility(skeleton: Skeleton) -> None:
-    masks = [random_training_mask(64, 40, skeleton, torch.Generator().manual_seed(7), MaskConfig()) for _ in range(2)]
+    masks = [
+        random_training_mask(64, 40, skeleton, torch.Generator().manual_seed(7), MaskConfig())
+        for _ in range(2)
+    ]
     assert masks[0].shape == (64, 40, 21) and masks[0].dtype == torch.bool
     assert torch.equal(masks[0], masks[1])
     other = random_training_mask(64, 40, skeleton, torch.Generator().manual_seed(8), MaskConfig())
@@ -167,8 +196,13 @@ def test_training_mask_what_fractions(skeleton: Skeleton) -> None:
 
 
 def test_training_mask_limb_exact(skeleton: Skeleton) -> None:
-    mask = random_training_mask(16, 20, skeleton, torch.Generator().manual_seed(0),
-                                config(p_limb=1.0, p_always=1.0, limb_sets=("RA",)))
+    mask = random_training_mask(
+        16,
+        20,
+        skeleton,
+        torch.Generator().manual_seed(0),
+        config(p_limb=1.0, p_always=1.0, limb_sets=("RA",)),
+    )
     expected = torch.ones(21, dtype=torch.bool)
     expected[[18, 19, 20]] = False
     assert (mask == expected).all()
@@ -176,7 +210,9 @@ def test_training_mask_limb_exact(skeleton: Skeleton) -> None:
 
 def test_training_mask_bursts_vary_over_time(skeleton: Skeleton) -> None:
     cfg = config(p_all_joints=1.0, p_bursts=1.0, burst_period_s=(1.0, 1.0), burst_duty=(0.5, 0.5))
-    occluded = ~random_training_mask(32, 80, skeleton, torch.Generator().manual_seed(1), cfg)[:, :, 0]
+    occluded = ~random_training_mask(32, 80, skeleton, torch.Generator().manual_seed(1), cfg)[
+        :, :, 0
+    ]
     windows = occluded.float().unfold(1, 20, 1).sum(-1)
     assert (windows == 10).all()
     assert len({int(torch.argmax(row.int())) for row in occluded}) > 1  # random phase per sample
@@ -184,18 +220,24 @@ def test_training_mask_bursts_vary_over_time(skeleton: Skeleton) -> None:
 
 def test_training_mask_long_gaps_and_random_bursts(skeleton: Skeleton) -> None:
     cfg = config(p_all_joints=1.0, p_long=1.0, long_duration_s=(1.0, 1.0))
-    occluded = ~random_training_mask(32, 60, skeleton, torch.Generator().manual_seed(2), cfg)[:, :, 0]
+    occluded = ~random_training_mask(32, 60, skeleton, torch.Generator().manual_seed(2), cfg)[
+        :, :, 0
+    ]
     for row in occluded.numpy():
-        (start, stop), = runs(row)
+        ((start, stop),) = runs(row)
         assert stop - start == 20
     cfg = config(p_limb=1.0, p_random_bursts=1.0, random_burst_mean_s=(0.25, 0.25))
-    occluded = ~random_training_mask(200, 200, skeleton, torch.Generator().manual_seed(3), cfg).all(dim=2)
+    occluded = ~random_training_mask(
+        200, 200, skeleton, torch.Generator().manual_seed(3), cfg
+    ).all(dim=2)
     lengths = [b - a for row in occluded.numpy() for a, b in runs(row)[1:-1]]
     assert abs(np.mean(lengths) - 5.0) < 0.5  # geometric run lengths with mean 0.25 s = 5 frames
 
 
 def test_mask_config_round_trip_and_validation() -> None:
-    cfg = MaskConfig(p_complete=0.5, p_limb=0.5, p_random_joints=0.0, p_all_joints=0.0, limb_sets=("LL",))
+    cfg = MaskConfig(
+        p_complete=0.5, p_limb=0.5, p_random_joints=0.0, p_all_joints=0.0, limb_sets=("LL",)
+    )
     assert MaskConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ValueError, match="sum to 1"):
         MaskConfig(p_complete=0.9)

@@ -321,8 +321,9 @@ def test_fast_sampler_is_rebuilt_when_parameters_change() -> None:
 def test_generation_is_reproducible_with_a_seeded_generator(variant: str) -> None:
     model = tiny_model(variant)
     poses, controls, mask = random_inputs(2, HISTORY + 6)
-    run = (
-        lambda seed, fast=True: generate(  # noqa: E731
+
+    def run(seed: int, fast: bool = True) -> torch.Tensor:
+        return generate(
             model,
             poses[:, :HISTORY],
             mask[:, :HISTORY],
@@ -330,7 +331,7 @@ def test_generation_is_reproducible_with_a_seeded_generator(variant: str) -> Non
             generator=torch.Generator().manual_seed(seed),
             fast=fast,
         )
-    )
+
     first = run(7)
     assert first.shape == (2, 6, 21, 3) and torch.isfinite(first).all()
     torch.testing.assert_close(run(7), first, atol=0, rtol=0)

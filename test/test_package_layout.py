@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
-
 from conftest import INSTALL_PREFIX, REPO
 
 PACKAGE = "graph_motion_glow_ros"
@@ -25,7 +24,8 @@ def _prepend(variable: str, path: Path) -> None:
 
 @pytest.fixture(scope="module", autouse=True)
 def sourced_install() -> None:
-    """What `source install/setup.bash` does for this package: the ament prefix and its site-packages."""
+    """What `source install/setup.bash` does for this package: the ament prefix and its
+    site-packages."""
     _prepend("AMENT_PREFIX_PATH", INSTALL_PREFIX)
     for site in (INSTALL_PREFIX / "lib").glob("python3*/site-packages"):
         _prepend("PYTHONPATH", site)
@@ -39,7 +39,9 @@ def ros2_run_path(executable: str) -> Path:
 @pytest.mark.parametrize("tool", TOOLS)
 def test_tool_resolves_and_prints_help(tool: str) -> None:
     path = ros2_run_path(tool)
-    assert path.is_file() and os.access(path, os.X_OK), f"{path} missing: run `colcon build` (./run.sh setup)"
+    assert path.is_file() and os.access(path, os.X_OK), (
+        f"{path} missing: run `colcon build` (./run.sh setup)"
+    )
     result = subprocess.run([str(path), "--help"], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert "usage:" in result.stdout.lower()
@@ -49,7 +51,11 @@ def test_tool_resolves_and_prints_help(tool: str) -> None:
 @pytest.mark.parametrize("tool", TOOLS)
 def test_tool_runs_as_python_module(tool: str) -> None:
     result = subprocess.run(
-        [sys.executable, "-m", f"{PACKAGE}.{tool}", "--help"], capture_output=True, text=True, timeout=120, cwd=REPO
+        [sys.executable, "-m", f"{PACKAGE}.{tool}", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
     )
     assert result.returncode == 0, result.stderr
     assert "usage:" in result.stdout.lower()

@@ -1,7 +1,8 @@
-"""The offline trainer: the ``train`` CLI, checkpoints, exact resume, distributed training, bad input, export.
+"""The offline trainer: the ``train`` CLI, checkpoints, exact resume, distributed training, bad
+input, export.
 
-Every run trains a tiny model (``TINY_MODEL``) for a few steps on six real Bandai clips, four in the
-train split and two in the val split, with a tiny training YAML (``TINY_TRAINING``).
+Every run trains a tiny model (``TINY_MODEL``) for a few steps on six real Bandai clips, four in
+the train split and two in the val split, with a tiny training YAML (``TINY_TRAINING``).
 """
 
 from __future__ import annotations
@@ -29,8 +30,7 @@ from graph_motion_glow_ros.core.checkpoint import load_model, read_payload, save
 from graph_motion_glow_ros.core.clips import convert_bvh_file
 from graph_motion_glow_ros.core.dataset import Standardiser, augment, load_prepared, save_prepared
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.training import compare_runs
-from graph_motion_glow_ros.core.training import Trainer, TrainConfig, learning_rate
+from graph_motion_glow_ros.core.training import TrainConfig, Trainer, compare_runs, learning_rate
 
 REPO = Path(__file__).resolve().parents[1]
 CLIPS = {  # clip -> split: both splits hold walking, running and turning
@@ -45,16 +45,26 @@ TINY_TRAINING = {
     "batch_size": 8,  # even: the two distributed ranks get equal halves
     "window_frames": 16,
     "window_stride": 8,
-    "warmup_steps": 100,  # every run here stays in the warm-up: the rate does not depend on --steps
+    # every run here stays in the warm-up: the rate does not depend on --steps
+    "warmup_steps": 100,
     "validate_every": 2,
     "checkpoint_every": 2,
     "validation_windows": 16,
 }
 TINY_MODEL = {
-    "num_steps": 2, "lstm_hidden": 16, "lstm_layers": 1, "gcn_hidden": 4, "history_hidden": 4,
-    "history_layers": 1, "history_features": 8, "graph_scales": 1, "temporal_kernel": 3,
+    "num_steps": 2,
+    "lstm_hidden": 16,
+    "lstm_layers": 1,
+    "gcn_hidden": 4,
+    "history_hidden": 4,
+    "history_layers": 1,
+    "history_features": 8,
+    "graph_scales": 1,
+    "temporal_kernel": 3,
 }
-MODEL_ARGS = [arg for key, value in TINY_MODEL.items() for arg in ("--model-set", f"{key}={value}")]
+MODEL_ARGS = [
+    arg for key, value in TINY_MODEL.items() for arg in ("--model-set", f"{key}={value}")
+]
 
 
 @pytest.fixture(scope="module")
@@ -76,8 +86,13 @@ def data_file(workdir: Path, skeleton: Skeleton) -> Path:
         pytest.skip(f"shared mocap clips not found: {missing}")
     clips = [convert_bvh_file(p, skeleton) for p in paths]
     path = workdir / "data.npz"
-    save_prepared(path, clips, skeleton, {"source": "bandai-namco-locomotion (CC BY-NC 4.0)"},
-                  splits=list(CLIPS.values()))
+    save_prepared(
+        path,
+        clips,
+        skeleton,
+        {"source": "bandai-namco-locomotion (CC BY-NC 4.0)"},
+        splits=list(CLIPS.values()),
+    )
     return path
 
 
@@ -101,15 +116,27 @@ def train_yaml(workdir: Path) -> Path:
 
 @pytest.fixture(autouse=True)
 def keep_torch_threads():
-    """``train --threads 1`` sets the process-wide thread count; give the rest of the session its own back."""
+    """``train --threads 1`` sets the process-wide thread count; give the rest of the session its
+    own back."""
     threads = torch.get_num_threads()
     yield
     torch.set_num_threads(threads)
 
 
 def train_args(data: Path, out: Path, config: Path, *extra: str) -> list[str]:
-    return ["--data", str(data), "--out", str(out), "--config", str(config), "--threads", "1", "--quiet",
-            *MODEL_ARGS, *extra]
+    return [
+        "--data",
+        str(data),
+        "--out",
+        str(out),
+        "--config",
+        str(config),
+        "--threads",
+        "1",
+        "--quiet",
+        *MODEL_ARGS,
+        *extra,
+    ]
 
 
 def run_train(data: Path, out: Path, config: Path, *extra: str) -> int:
@@ -128,15 +155,21 @@ def recorded_losses(payload: dict) -> dict[int, tuple[float, float]]:
 
 
 def optimiser_tensors(payload: dict) -> dict[str, torch.Tensor]:
-    return {f"{index}.{name}": value for index, state in payload["optimiser"]["state"].items()
-            for name, value in state.items()}
+    return {
+        f"{index}.{name}": value
+        for index, state in payload["optimiser"]["state"].items()
+        for name, value in state.items()
+    }
 
 
-# --------------------------------------------------------------------------- CLI runs and checkpoints
+# --------------------------------------------------------------------------- CLI runs and
+# checkpoints
 
 
 @pytest.mark.parametrize("variant", ["stmg", "smg", "mg"])
-def test_cli_run_writes_self_contained_checkpoints(variant, data_file, train_yaml, tmp_path) -> None:
+def test_cli_run_writes_self_contained_checkpoints(
+    variant, data_file, train_yaml, tmp_path
+) -> None:
     out = tmp_path / variant
     assert run_train(data_file, out, train_yaml, "--variant", variant, "--steps", "4") == 0
     assert {"latest.pt", "best.pt", "summary.json"} <= {p.name for p in out.iterdir()}
@@ -155,18 +188,27 @@ def test_cli_run_writes_self_contained_checkpoints(variant, data_file, train_yam
     assert payload["data_hash"] == data_hash == summary["data_hash"]
     assert payload["code_version"] and payload["fps"] == 20.0 and payload["step"] == 4
     assert [entry["step"] for entry in payload["history"]] == [2, 4]
-    assert loaded.model.config.variant == variant and loaded.model.config.num_steps == TINY_MODEL["num_steps"]
+    assert (
+        loaded.model.config.variant == variant
+        and loaded.model.config.num_steps == TINY_MODEL["num_steps"]
+    )
     assert loaded.model.config.lstm_hidden == TINY_MODEL["lstm_hidden"]
     assert loaded.skeleton.to_dict() == Skeleton.load().to_dict()
-    # The standardiser is the one of the augmented train split (mirror + time reversal), nothing else.
+    # The standardiser is the one of the augmented train split (mirror + time reversal), nothing
+    # else.
     prepared = load_prepared(data_file)
     expected = Standardiser.fit(augment(prepared.clips_of("train"), prepared.skeleton))
     np.testing.assert_allclose(loaded.standardiser.pose_mean, expected.pose_mean, atol=1e-6)
     np.testing.assert_allclose(loaded.standardiser.pose_std, expected.pose_std, atol=1e-6)
     np.testing.assert_allclose(loaded.standardiser.control_std, expected.control_std, atol=1e-6)
-    # The file holds the trained model: resumed from it, the trainer's validation gives the recorded NLL.
-    resumed = Trainer(data_file, out, variant, "realtime", TrainConfig.load(train_yaml), resume=True)
-    assert resumed.step == 4 and resumed.validate() == pytest.approx(payload["history"][-1]["val_nll"], rel=1e-6)
+    # The file holds the trained model: resumed from it, the trainer's validation gives the
+    # recorded NLL.
+    resumed = Trainer(
+        data_file, out, variant, "realtime", TrainConfig.load(train_yaml), resume=True
+    )
+    assert resumed.step == 4 and resumed.validate() == pytest.approx(
+        payload["history"][-1]["val_nll"], rel=1e-6
+    )
     best = read_payload(out / "best.pt")
     assert best["step"] in (2, 4) and best["data_hash"] == data_hash
 
@@ -183,13 +225,17 @@ def test_mask_aware_and_current_frame_runs(flag, data_file, train_yaml, tmp_path
 
 
 def test_seed_sets_the_initial_weights(data_file, train_yaml, tmp_path) -> None:
-    """--seed decides the initialisation: equal seeds give equal models in one process, another seed not."""
+    """--seed decides the initialisation: equal seeds give equal models in one process, another
+    seed not."""
     states = []
     for name, seed in (("a", "0"), ("b", "0"), ("c", "1")):
-        assert run_train(data_file, tmp_path / name, train_yaml, "--steps", "0", "--seed", seed) == 0
+        assert (
+            run_train(data_file, tmp_path / name, train_yaml, "--steps", "0", "--seed", seed) == 0
+        )
         states.append(read_payload(tmp_path / name / "latest.pt")["model_state"])
     assert_same_tensors(states[0], states[1])
-    recurrent = "steps.0.coupling.network.lstm.weight_hh_l0"  # random init only: no data-dependent part
+    # random init only: no data-dependent part
+    recurrent = "steps.0.coupling.network.lstm.weight_hh_l0"
     assert not torch.equal(states[0][recurrent], states[2][recurrent])
 
 
@@ -197,7 +243,8 @@ def test_seed_sets_the_initial_weights(data_file, train_yaml, tmp_path) -> None:
 
 
 def test_resume_continues_exactly(data_file, train_yaml, tmp_path) -> None:
-    """6 steps straight == 3 steps, then --resume to 6: parameters, Adam moments and recorded losses."""
+    """6 steps straight == 3 steps, then --resume to 6: parameters, Adam moments and recorded
+    losses."""
     assert run_train(data_file, tmp_path / "a", train_yaml, "--steps", "6") == 0
     assert run_train(data_file, tmp_path / "b", train_yaml, "--steps", "3") == 0
     assert read_payload(tmp_path / "b" / "latest.pt")["step"] == 3
@@ -207,7 +254,8 @@ def test_resume_continues_exactly(data_file, train_yaml, tmp_path) -> None:
     assert_same_tensors(straight["model_state"], resumed["model_state"])
     assert_same_tensors(optimiser_tensors(straight), optimiser_tensors(resumed))
     losses, resumed_losses = recorded_losses(straight), recorded_losses(resumed)
-    assert sorted(losses) == [2, 4, 6] and sorted(resumed_losses) == [2, 3, 4, 6]  # 3: the end of the first run
+    # 3: the end of the first run
+    assert sorted(losses) == [2, 4, 6] and sorted(resumed_losses) == [2, 3, 4, 6]
     assert all(losses[step] == resumed_losses[step] for step in (2, 4, 6))
 
 
@@ -215,9 +263,12 @@ class Killed(Exception):
     """Stands for the process being killed."""
 
 
-def test_resume_after_a_kill_follows_the_cosine_schedule(data_file, workdir, tmp_path, monkeypatch) -> None:
-    """A run killed after its step-2 checkpoint and resumed with the same --steps equals the unbroken run,
-    with the cosine decay active (the learning rate depends on --steps, which the resumed run repeats)."""
+def test_resume_after_a_kill_follows_the_cosine_schedule(
+    data_file, workdir, tmp_path, monkeypatch
+) -> None:
+    """A run killed after its step-2 checkpoint and resumed with the same --steps equals the
+    unbroken run, with the cosine decay active (the learning rate depends on --steps, which the
+    resumed run repeats)."""
     config = workdir / "cosine.yaml"
     config.write_text(yaml.safe_dump({**TINY_TRAINING, "warmup_steps": 1, "learning_rate": 5e-3}))
     assert run_train(data_file, tmp_path / "a", config, "--steps", "6") == 0
@@ -252,24 +303,48 @@ def free_port() -> int:
 def test_distributed_matches_single_process(data_file, train_yaml, tmp_path) -> None:
     """torchrun, 2 CPU ranks (gloo), 3 steps == one process with the same global batch of 8.
 
-    Each rank's loss is the mean over its 4 windows and DDP averages the gradients, so the gradients
-    are the single-process ones up to float32 summation order (~1e-6 relative after 3 steps): Adam's
-    moments must agree to 1e-3 relative, while other windows, noise or masks change them by O(1).
-    The parameters need one more allowance: at step 0 the ActNorm biases and the zero-initialised
-    coupling outputs have an analytically zero gradient (ActNorm was just initialised on that very
-    batch), so their rounding noise decides the sign of Adam's first update, +-lr_0, in either run:
-    parameters agree to 2 lr_0 (+1e-6) absolute, while a different initialisation moves them by O(0.1).
+    Each rank's loss is the mean over its 4 windows and DDP averages the gradients, so the
+    gradients are the single-process ones up to float32 summation order (~1e-6 relative after 3
+    steps): Adam's moments must agree to 1e-3 relative, while other windows, noise or masks change
+    them by O(1). The parameters need one more allowance: at step 0 the ActNorm biases and the
+    zero-initialised coupling outputs have an analytically zero gradient (ActNorm was just
+    initialised on that very batch), so their rounding noise decides the sign of Adam's first
+    update, +-lr_0, in either run: parameters agree to 2 lr_0 (+1e-6) absolute, while a different
+    initialisation moves them by O(0.1).
     """
     args = train_args(data_file, tmp_path / "ddp", train_yaml, "--steps", "3", "--device", "cpu")
-    env = {**os.environ, "OMP_NUM_THREADS": "1",
-           "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")]))}
-    command = [sys.executable, "-m", "torch.distributed.run", "--nnodes", "1", "--nproc-per-node", "2",
-               "--master-addr", "127.0.0.1", "--master-port", str(free_port()),
-               "-m", "graph_motion_glow_ros.train", *args]
-    result = subprocess.run(command, env=env, cwd=REPO, capture_output=True, text=True, timeout=180)
+    env = {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])),
+    }
+    command = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nnodes",
+        "1",
+        "--nproc-per-node",
+        "2",
+        "--master-addr",
+        "127.0.0.1",
+        "--master-port",
+        str(free_port()),
+        "-m",
+        "graph_motion_glow_ros.train",
+        *args,
+    ]
+    result = subprocess.run(
+        command, env=env, cwd=REPO, capture_output=True, text=True, timeout=180
+    )
     assert result.returncode == 0, result.stderr[-3000:]
-    assert run_train(data_file, tmp_path / "single", train_yaml, "--steps", "3", "--device", "cpu") == 0
-    distributed, single = (read_payload(tmp_path / name / "latest.pt") for name in ("ddp", "single"))
+    assert (
+        run_train(data_file, tmp_path / "single", train_yaml, "--steps", "3", "--device", "cpu")
+        == 0
+    )
+    distributed, single = (
+        read_payload(tmp_path / name / "latest.pt") for name in ("ddp", "single")
+    )
     assert distributed["step"] == single["step"] == 3
 
     moments, single_moments = optimiser_tensors(distributed), optimiser_tensors(single)
@@ -279,8 +354,13 @@ def test_distributed_matches_single_process(data_file, train_yaml, tmp_path) -> 
         torch.testing.assert_close(moments[key], expected, rtol=1e-3, atol=1e-3 * scale, msg=key)
     first_rate = learning_rate(TrainConfig(**TINY_TRAINING), 0, 3)
     for key, expected in single["model_state"].items():
-        torch.testing.assert_close(distributed["model_state"][key], expected, rtol=1e-5,
-                                   atol=2 * first_rate + 1e-6, msg=key)
+        torch.testing.assert_close(
+            distributed["model_state"][key],
+            expected,
+            rtol=1e-5,
+            atol=2 * first_rate + 1e-6,
+            msg=key,
+        )
     summary = json.loads((tmp_path / "ddp" / "summary.json").read_text())
     assert summary["train_nll"] == pytest.approx(single["history"][-1]["train_nll"], rel=1e-5)
     assert summary["val_nll"] == pytest.approx(single["history"][-1]["val_nll"], rel=1e-5)
@@ -299,24 +379,40 @@ def test_missing_data_file_is_one_clear_error(train_yaml, tmp_path) -> None:
     """The real command line: exit code 2, one error line naming the file, no traceback."""
     missing = tmp_path / "nowhere.npz"
     result = subprocess.run(
-        [sys.executable, "-m", "graph_motion_glow_ros.train", *train_args(missing, tmp_path / "run", train_yaml)],
-        cwd=REPO, capture_output=True, text=True, timeout=120,
+        [
+            sys.executable,
+            "-m",
+            "graph_motion_glow_ros.train",
+            *train_args(missing, tmp_path / "run", train_yaml),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     lines = [line for line in result.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and lines[0].startswith("train: error: ") and str(missing) in lines[0], lines
+    assert (
+        len(lines) == 1 and lines[0].startswith("train: error: ") and str(missing) in lines[0]
+    ), lines
     assert "not found" in lines[0]
 
 
 @pytest.mark.parametrize("damage", ["garbage", "truncated"])
-def test_corrupt_data_file_is_one_clear_error(damage, data_file, train_yaml, tmp_path, capsys) -> None:
+def test_corrupt_data_file_is_one_clear_error(
+    damage, data_file, train_yaml, tmp_path, capsys
+) -> None:
     corrupt = tmp_path / "corrupt.npz"
     content = data_file.read_bytes()
-    corrupt.write_bytes(b"not an npz file" * 10 if damage == "garbage" else content[: len(content) // 2])
+    corrupt.write_bytes(
+        b"not an npz file" * 10 if damage == "garbage" else content[: len(content) // 2]
+    )
     assert run_train(corrupt, tmp_path / "run", train_yaml, "--steps", "1") == 2
     lines = error_lines(capsys)
-    assert len(lines) == 1 and lines[0].startswith("train: error: ") and str(corrupt) in lines[0], lines
+    assert (
+        len(lines) == 1 and lines[0].startswith("train: error: ") and str(corrupt) in lines[0]
+    ), lines
     assert not (tmp_path / "run" / "latest.pt").exists()
 
 
@@ -329,8 +425,9 @@ def stmg_run(data_file, train_yaml, workdir) -> Path:
 
 
 @pytest.mark.parametrize("mismatch", ["data", "variant", "corrupt"])
-def test_resume_against_an_incompatible_checkpoint(mismatch, stmg_run, data_file, other_data_file, train_yaml,
-                                                   tmp_path, capsys) -> None:
+def test_resume_against_an_incompatible_checkpoint(
+    mismatch, stmg_run, data_file, other_data_file, train_yaml, tmp_path, capsys
+) -> None:
     out = tmp_path / "run"
     shutil.copytree(stmg_run, out)
     before = (out / "latest.pt").read_bytes()
@@ -345,18 +442,47 @@ def test_resume_against_an_incompatible_checkpoint(mismatch, stmg_run, data_file
     capsys.readouterr()
     assert run_train(data, out, train_yaml, "--steps", "4", "--resume", *extra) == 2
     lines = error_lines(capsys)
-    assert len(lines) == 1 and lines[0].startswith("train: error: ") and str(out / "latest.pt") in lines[0], lines
-    assert {"data": "other data", "variant": "stmg", "corrupt": "not a readable checkpoint"}[mismatch] in lines[0]
-    assert (out / "latest.pt").read_bytes() == before, "a refused resume must not touch the checkpoint"
+    assert (
+        len(lines) == 1
+        and lines[0].startswith("train: error: ")
+        and str(out / "latest.pt") in lines[0]
+    ), lines
+    assert {"data": "other data", "variant": "stmg", "corrupt": "not a readable checkpoint"}[
+        mismatch
+    ] in lines[0]
+    assert (out / "latest.pt").read_bytes() == before, (
+        "a refused resume must not touch the checkpoint"
+    )
 
 
-def test_warm_start_takes_every_fitting_tensor(stmg_run, data_file, train_yaml, tmp_path, capsys) -> None:
-    """A model with one encoder layer fewer starts from a trained one: every tensor it shares is copied,
-    the dropped layer is simply not there; a model that shares nothing is refused clearly."""
-    assert run_train(data_file, tmp_path / "two", train_yaml, "--model-set", "history_layers=2", "--steps", "1") == 0
+def test_warm_start_takes_every_fitting_tensor(
+    stmg_run, data_file, train_yaml, tmp_path, capsys
+) -> None:
+    """A model with one encoder layer fewer starts from a trained one: every tensor it shares is
+    copied, the dropped layer is simply not there; a model that shares nothing is refused
+    clearly."""
+    assert (
+        run_train(
+            data_file,
+            tmp_path / "two",
+            train_yaml,
+            "--model-set",
+            "history_layers=2",
+            "--steps",
+            "1",
+        )
+        == 0
+    )
     source = torch.load(tmp_path / "two" / "best.pt", weights_only=False)["model_state"]
     out = tmp_path / "warm"
-    args = ["--init-from", str(tmp_path / "two" / "best.pt"), "--model-set", "history_layers=1", "--steps", "0"]
+    args = [
+        "--init-from",
+        str(tmp_path / "two" / "best.pt"),
+        "--model-set",
+        "history_layers=1",
+        "--steps",
+        "0",
+    ]
     assert run_train(data_file, out, train_yaml, *args) == 0
     warm = torch.load(out / "latest.pt", weights_only=False)["model_state"]
     assert not any(name.startswith("encoder.layers.1.") for name in warm)
@@ -364,9 +490,24 @@ def test_warm_start_takes_every_fitting_tensor(stmg_run, data_file, train_yaml, 
     for name, value in warm.items():
         assert torch.equal(value, source[name]), name
     capsys.readouterr()
-    assert run_train(data_file, tmp_path / "mg", train_yaml, "--variant", "mg", "--init-from",
-                     str(stmg_run / "best.pt"), "--model-set", "lstm_hidden=5", "--model-set", "num_steps=1",
-                     "--steps", "0") == 2
+    assert (
+        run_train(
+            data_file,
+            tmp_path / "mg",
+            train_yaml,
+            "--variant",
+            "mg",
+            "--init-from",
+            str(stmg_run / "best.pt"),
+            "--model-set",
+            "lstm_hidden=5",
+            "--model-set",
+            "num_steps=1",
+            "--steps",
+            "0",
+        )
+        == 2
+    )
     lines = error_lines(capsys)
     assert len(lines) == 1 and "no tensor of it fits this model" in lines[0], lines
 
@@ -375,9 +516,12 @@ def test_warm_start_takes_every_fitting_tensor(stmg_run, data_file, train_yaml, 
 
 
 def test_compare_runs_at_equal_steps_and_equal_wall_time() -> None:
-    fast = [{"step": s, "val_nll": -s / 100, "minutes": s / 100} for s in (200, 400, 600, 800)]  # 8 min
+    # 8 min
+    fast = [{"step": s, "val_nll": -s / 100, "minutes": s / 100} for s in (200, 400, 600, 800)]
     slow = [{"step": s, "val_nll": -s / 50, "minutes": s / 40} for s in (200, 400)]  # 10 min
-    result = compare_runs({"MG": {"history": fast, "params": 10}, "STMG": {"history": slow, "params": 9}})
+    result = compare_runs(
+        {"MG": {"history": fast, "params": 10}, "STMG": {"history": slow, "params": 9}}
+    )
     assert result["common_step"] == 400 and result["common_minutes"] == 8.0
     mg, stmg = result["runs"]["MG"], result["runs"]["STMG"]
     assert mg["val_nll_at_common_step"] == -4.0 and stmg["val_nll_at_common_step"] == -8.0
@@ -390,19 +534,36 @@ def test_compare_runs_at_equal_steps_and_equal_wall_time() -> None:
 
 def test_evaluate_training_reads_run_folders(stmg_run: Path, tmp_path: Path) -> None:
     out, table = tmp_path / "nll.json", tmp_path / "nll.md"
-    assert evaluate.main(["training", "--runs", str(stmg_run), "--labels", "STMG", "--json", str(out),
-                          "--markdown", str(table)]) == 0
+    assert (
+        evaluate.main(
+            [
+                "training",
+                "--runs",
+                str(stmg_run),
+                "--labels",
+                "STMG",
+                "--json",
+                str(out),
+                "--markdown",
+                str(table),
+            ]
+        )
+        == 0
+    )
     run = json.loads(out.read_text())["runs"]["STMG"]
     assert run["steps"] == 2 and run["variant"] == "stmg" and run["params"] > 0
     assert math.isfinite(run["best_val_nll"]) and run["run"] == str(stmg_run)
     assert table.read_text().startswith("| run | params |") and "| STMG |" in table.read_text()
-    assert evaluate.main(["training", "--runs", str(tmp_path), "--json", str(out)]) == 2  # no latest.pt
+    # no latest.pt
+    assert evaluate.main(["training", "--runs", str(tmp_path), "--json", str(out)]) == 2
 
 
 # --------------------------------------------------------------------------- atomic checkpoints
 
 
-@pytest.mark.parametrize("failure", [OSError("disk full"), KeyboardInterrupt()], ids=["oserror", "interrupt"])
+@pytest.mark.parametrize(
+    "failure", [OSError("disk full"), KeyboardInterrupt()], ids=["oserror", "interrupt"]
+)
 def test_save_atomic_never_leaves_a_partial_file(failure, tmp_path, monkeypatch) -> None:
     target = tmp_path / "latest.pt"
     save_atomic({"step": 1, "weights": torch.arange(10.0)}, target)
@@ -429,17 +590,34 @@ def test_save_atomic_never_leaves_a_partial_file(failure, tmp_path, monkeypatch)
 
 def test_export_is_small_and_inference_only(stmg_run, data_file, tmp_path) -> None:
     exported_path = tmp_path / "exported.pt"
-    assert train.main(["--data", str(data_file), "--export-from", str(stmg_run / "latest.pt"),
-                       "--export-to", str(exported_path)]) == 0
+    assert (
+        train.main(
+            [
+                "--data",
+                str(data_file),
+                "--export-from",
+                str(stmg_run / "latest.pt"),
+                "--export-to",
+                str(exported_path),
+            ]
+        )
+        == 0
+    )
     source = read_payload(stmg_run / "latest.pt")
     exported = load_model(exported_path)
     payload = exported.payload
     assert "optimiser" not in payload and "history" not in payload
     # The linear baseline rides along, fitted on the train split only.
     ridge = RidgeCompletion.from_dict(payload["ridge"])
-    train_joints = np.concatenate([clip.joints for clip in load_prepared(data_file).clips_of("train")])
-    np.testing.assert_allclose(ridge.mean, train_joints.reshape(len(train_joints), -1).mean(axis=0), atol=1e-6)
-    assert [e["step"] for e in payload["val_nll_history"]] == [e["step"] for e in source["history"]]
+    train_joints = np.concatenate(
+        [clip.joints for clip in load_prepared(data_file).clips_of("train")]
+    )
+    np.testing.assert_allclose(
+        ridge.mean, train_joints.reshape(len(train_joints), -1).mean(axis=0), atol=1e-6
+    )
+    assert [e["step"] for e in payload["val_nll_history"]] == [
+        e["step"] for e in source["history"]
+    ]
     assert payload["data_hash"] == source["data_hash"] and payload["variant"] == "stmg"
     assert_same_tensors(payload["model_state"], source["model_state"])
     assert exported_path.stat().st_size < (stmg_run / "latest.pt").stat().st_size
@@ -447,28 +625,49 @@ def test_export_is_small_and_inference_only(stmg_run, data_file, tmp_path) -> No
 
 def test_export_refuses_other_data(stmg_run, other_data_file, tmp_path, capsys) -> None:
     target = tmp_path / "exported.pt"
-    assert train.main(["--data", str(other_data_file), "--export-from", str(stmg_run / "latest.pt"),
-                       "--export-to", str(target)]) == 2
+    assert (
+        train.main(
+            [
+                "--data",
+                str(other_data_file),
+                "--export-from",
+                str(stmg_run / "latest.pt"),
+                "--export-to",
+                str(target),
+            ]
+        )
+        == 2
+    )
     lines = error_lines(capsys)
     assert len(lines) == 1 and str(stmg_run / "latest.pt") in lines[0], lines
     assert not target.exists()
 
 
-def test_random_bodies_change_training_bones_but_never_validation(data_file, train_yaml, tmp_path) -> None:
+def test_random_bodies_change_training_bones_but_never_validation(
+    data_file, train_yaml, tmp_path
+) -> None:
     """body_fraction 1: every training window gets other bone lengths (within the configured scale
     and jitter) and proportionally scaled linear velocities; validation windows stay canonical."""
     from graph_motion_glow_ros.core.body import bone_lengths
 
     def trainer(fraction: float) -> Trainer:
         config = TrainConfig.load(train_yaml, body_fraction=fraction, target_noise_m=0.0)
-        return Trainer(data_file, tmp_path / f"bodies{fraction}", "stmg", "realtime", config,
-                       model_overrides=dict(TINY_MODEL))
+        return Trainer(
+            data_file,
+            tmp_path / f"bodies{fraction}",
+            "stmg",
+            "realtime",
+            config,
+            model_overrides=dict(TINY_MODEL),
+        )
 
     canonical, varied = trainer(0.0), trainer(1.0)
     plain, bodies = canonical.batch(3, shard=False), varied.batch(3, shard=False)
     metres = lambda t, poses: t.standardiser.denormalise_poses(poses.double().numpy())  # noqa: E731
-    ratio = bone_lengths(metres(varied, bodies.clean_poses), varied.skeleton)[..., 1:] / bone_lengths(
-        metres(canonical, plain.clean_poses), canonical.skeleton)[..., 1:]
+    ratio = (
+        bone_lengths(metres(varied, bodies.clean_poses), varied.skeleton)[..., 1:]
+        / bone_lengths(metres(canonical, plain.clean_poses), canonical.skeleton)[..., 1:]
+    )
     assert ratio.min() > 0.8 * 0.9 - 1e-3 and ratio.max() < 1.25 * 1.1 + 1e-3
     assert np.ptp(ratio, axis=1).max() < 1e-4  # one body per window, constant over its frames
     assert ratio[:, 0].std(axis=0).min() > 0.03  # and bodies differ between windows
@@ -477,5 +676,8 @@ def test_random_bodies_change_training_bones_but_never_validation(data_file, tra
     np.testing.assert_allclose(speed[..., 2], plain_speed[..., 2], atol=1e-5)  # yaw rate unchanged
     moving = np.abs(plain_speed[..., 0]) > 0.2
     assert not np.allclose(speed[..., 0][moving], plain_speed[..., 0][moving], rtol=1e-3)
-    val_plain, val_bodies = canonical.batch(0, "val", shard=False), varied.batch(0, "val", shard=False)
+    val_plain, val_bodies = (
+        canonical.batch(0, "val", shard=False),
+        varied.batch(0, "val", shard=False),
+    )
     torch.testing.assert_close(val_plain.clean_poses, val_bodies.clean_poses)
