@@ -42,6 +42,7 @@ GAP_PERIODS = 1.5  # the second pass restarts after a gap longer than this many 
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``complete_bag``."""
     parser = argparse.ArgumentParser(
         prog="complete_bag",
         description=__doc__.split("\n\n")[0],
@@ -95,6 +96,7 @@ def output_topic(namespace: str, name: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Complete the bag and write the output bag; exit code 1 on a bad file, 0 when done."""
     args = build_parser().parse_args(argv)
     if args.out.exists():
         print(f"complete_bag: error: {args.out} already exists", file=sys.stderr)

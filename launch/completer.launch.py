@@ -1,4 +1,4 @@
-"""The completer, plain or managed (lifecycle):
+"""The completer, plain or managed (lifecycle).
 
     ros2 launch graph_motion_glow_ros completer.launch.py [params_file:=FILE] [namespace:=NS]
         [model_path:=MODEL.pt] [marker_type:=posearray|markerarray] [use_sim_time:=true]
@@ -26,6 +26,7 @@ PACKAGE = "graph_motion_glow_ros"
 
 
 def generate_launch_description() -> LaunchDescription:
+    """The launch description ``ros2 launch`` runs."""
     arguments = [
         DeclareLaunchArgument(
             "params_file",

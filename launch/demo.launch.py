@@ -25,6 +25,7 @@ LAST_TICKS_S = 1.0  # the last ticks reach the recorder before everything stops
 
 
 def generate_launch_description() -> LaunchDescription:
+    """The launch description ``ros2 launch`` runs."""
     out = LaunchConfiguration("out")
     arguments = [
         DeclareLaunchArgument(

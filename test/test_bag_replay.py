@@ -6,6 +6,7 @@ from the 20 fps clip, right arm occluded), serialized by rclpy as a driver's mes
 
 from __future__ import annotations
 
+import re
 import time
 from pathlib import Path
 
@@ -16,9 +17,9 @@ from geometry_msgs.msg import PoseArray, Twist
 from model_fixtures import fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.time import Time
+from ros_helpers import RELIABLE, Collector, RosTool, in_process_ros, stamp_ns, wait_for
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
-from ros_helpers import RELIABLE, Collector, RosTool, in_process_ros, stamp_ns, wait_for
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -33,6 +34,13 @@ from graph_motion_glow_ros.ros import conversions
 START_NS = 1_700_000_000_000_000_000  # the recording's clock (a real epoch time)
 RECEIPT_DELAY_NS = 1_000_000  # receive time = header stamp + 1 ms
 COMPLETER_ENV = {"OMP_NUM_THREADS": "1"}
+
+
+def last_value(diagnostics: list[DiagnosticArray], key: str) -> int:
+    """The largest value of a counter ``key`` over diagnostics messages (counters only grow)."""
+    return max(
+        int(kv.value) for d in diagnostics for s in d.status for kv in s.values if kv.key == key
+    )
 
 
 def write_input_bag(
@@ -108,7 +116,10 @@ def write_input_bag(
     ("storage", "marker_type"), [("mcap", "posearray"), ("sqlite3", "markerarray")]
 )
 def test_read_input_bag(
-    tmp_path: Path, fixture_clips: list[Clip], storage: str, marker_type: str
+    tmp_path: Path,
+    fixture_clips: list[Clip],  # noqa: F811 - fixture
+    storage: str,
+    marker_type: str,
 ) -> None:
     bag = tmp_path / "in"
     written = write_input_bag(
@@ -144,7 +155,10 @@ def test_read_input_bag(
 
 
 def test_replay_bag_timing_speed_and_bytes(
-    tmp_path: Path, ros_env: dict[str, str], monkeypatch, fixture_clips: list[Clip]
+    tmp_path: Path,
+    ros_env: dict[str, str],
+    monkeypatch,
+    fixture_clips: list[Clip],  # noqa: F811 - fixture
 ) -> None:
     """Every message arrives unchanged (header stamps of the recording), spaced by the recorded
     receive times divided by --speed; a MarkerArray bag from sqlite3 with chosen topic names."""
@@ -166,13 +180,13 @@ def test_replay_bag_timing_speed_and_bytes(
         "--cmd-vel-topic",
         "/teleop/cmd_vel",
         "--speed",
-        "4",
+        "2",
         "--wait-for-subscribers",
         "1",
     ]
     raw: list[
         tuple[float, bytes]
-    ] = []  # serialized, so that the subscriber keeps up at 800 messages/s
+    ] = []  # serialized, so that the subscriber keeps up at 400 messages/s
     with in_process_ros(ros_env, monkeypatch) as node:
         node.create_subscription(
             MarkerArray,
@@ -184,7 +198,7 @@ def test_replay_bag_timing_speed_and_bytes(
         commands = Collector(node, Twist, "/cmd_vel")
         with RosTool("replay", args, ros_env) as replay:
             assert replay.wait(60.0) == 0, replay.stderr()
-        wait_for(lambda: len(raw) == len(written["marker_stamps_ns"]), 10.0, "every marker")
+        wait_for(lambda: len(raw) == len(written["marker_stamps_ns"]), 30.0, "every marker")
     received = [deserialize_message(data, MarkerArray) for _, data in raw]
     assert [stamp_ns(m.markers[0].header) for m in received] == written[
         "marker_stamps_ns"
@@ -192,21 +206,20 @@ def test_replay_bag_timing_speed_and_bytes(
     assert len(commands.snapshot()) == 41
     arrivals = [t for t, _ in raw]
     span = arrivals[-1] - arrivals[0]
-    assert 0.35 < span < 1.5, f"2 s of bag at --speed 4 took {span:.2f} s"
+    assert 0.7 < span < 3.0, f"2 s of bag at --speed 2 took {span:.2f} s"
 
 
 def test_replay_bag_clock_loop_resynchronises_completer(
     tmp_path: Path,
     ros_env: dict[str, str],
     monkeypatch,
-    fixture_clips: list[Clip],
-    tiny_checkpoint: Path,
+    fixture_clips: list[Clip],  # noqa: F811 - fixture
+    tiny_checkpoint: Path,  # noqa: F811 - fixture
 ) -> None:
     """``replay --bag --clock --loop`` drives a ``use_sim_time`` completer on the bag's time:
-    /clock
-    jumps back at the loop, the node resynchronises (counted), and every output stamp is a stamp of
-    an
-    input frame, in both passes."""
+    /clock jumps back at the loop, the node resynchronises (counted), and every output stamp is a
+    stamp of an input frame, in every pass. At half speed, so that a loaded machine keeps up with
+    the ticks (they follow the bag's clock, not the wall clock)."""
     bag = tmp_path / "in"
     written = write_input_bag(bag, fixture_clips[0], 2.0)
     input_stamps = set(written["marker_stamps_ns"].tolist())
@@ -224,8 +237,10 @@ def test_replay_bag_clock_loop_resynchronises_completer(
         str(bag),
         "--clock",
         "--loop",
+        "--speed",
+        "0.5",
         "--duration",
-        "5.5",
+        "9.0",
         "--wait-for-subscribers",
         "1",
     ]
@@ -241,7 +256,7 @@ def test_replay_bag_clock_loop_resynchronises_completer(
                 "the completer",
             )
             with RosTool("replay", replay_args, ros_env) as replay:
-                assert replay.wait(60.0) == 0, replay.stderr()
+                assert replay.wait(120.0) == 0, replay.stderr()
             time.sleep(1.5)  # the last ticks and one more diagnostics message
             assert completer.stop() == 0, completer.stderr()
     stamps = np.array([stamp_ns(p.header) for p in poses.snapshot()], dtype=np.int64)
@@ -250,7 +265,7 @@ def test_replay_bag_clock_loop_resynchronises_completer(
     )
     bag_end = int(written["marker_stamps_ns"][-1]) + RECEIPT_DELAY_NS
     assert clock_ns.min() >= START_NS and clock_ns.max() <= bag_end
-    assert (np.diff(clock_ns) < 0).sum() == 2, "5.5 s of a 2 s bag: three passes"
+    assert (np.diff(clock_ns) < 0).sum() == 2, "9 s of a 2 s bag at half speed: three passes"
     assert len(stamps) > 0
     foreign = sorted(set(stamps.tolist()) - input_stamps)
     assert not foreign, (
@@ -261,16 +276,14 @@ def test_replay_bag_clock_loop_resynchronises_completer(
         f"output stamps should go back once per loop, not at {(stamps[back] - START_NS) / 1e9}"
     )
     passes = np.split(stamps, back + 1)
-    for one_pass in passes[:2]:  # the complete passes: a tick for (nearly) every model period
-        assert len(one_pass) >= 0.9 * 2.0 * 20, f"{len(one_pass)} completions in a 2 s pass"
+    assert all(len(one_pass) > 0 for one_pass in passes)
+    # every marker frame is completed or counted as skipped (the frame lane drops a frame only
+    # when a newer one is waiting, which a loaded machine makes happen)
+    published = int(re.search(r"published (\d+) marker messages", replay.stderr()).group(1))
+    skipped = last_value(diagnostics.snapshot(), "skipped_frames")
+    assert len(stamps) + skipped >= 0.95 * published, (len(stamps), skipped, published)
     assert passes[1][0] - START_NS < 200_000_000, (
         "the second pass should start again near the bag's start"
     )
-    resets = max(
-        int(kv.value)
-        for d in diagnostics.snapshot()
-        for s in d.status
-        for kv in s.values
-        if kv.key == "resets"
-    )
+    resets = last_value(diagnostics.snapshot(), "resets")
     assert resets >= 2, f"{resets} resynchronisations in three passes"

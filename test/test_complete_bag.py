@@ -34,7 +34,7 @@ TICK_NS = 50_000_000
 
 
 @pytest.fixture()
-def input_bag(tmp_path: Path, fixture_clips: list[Clip]) -> tuple[Path, Path, dict]:
+def input_bag(tmp_path: Path, fixture_clips: list[Clip]) -> tuple[Path, Path, dict]:  # noqa: F811 - fixture
     """3 s of a real walk as 200 Hz PoseArray markers, right arm occluded, and its ground truth."""
     bag = tmp_path / "in"
     written = write_input_bag(bag, fixture_clips[0], SECONDS, occlusion="RA")
@@ -87,7 +87,9 @@ def test_decode_pose_array_matches_rclpy() -> None:
 
 
 def test_complete_bag_is_read_like_a_live_recording(
-    tmp_path: Path, input_bag, tiny_checkpoint: Path
+    tmp_path: Path,
+    input_bag,
+    tiny_checkpoint: Path,  # noqa: F811 - fixture
 ) -> None:
     bag, truth_path, written = input_bag
     out = tmp_path / "out"
@@ -118,7 +120,7 @@ def test_complete_bag_is_read_like_a_live_recording(
     assert result["timing"]["gaps"] == 0
 
 
-def test_complete_bag_is_deterministic(tmp_path: Path, input_bag, tiny_checkpoint: Path) -> None:
+def test_complete_bag_is_deterministic(tmp_path: Path, input_bag, tiny_checkpoint: Path) -> None:  # noqa: F811 - fixture
     bag, _, _ = input_bag
     run(bag, tmp_path / "a", tiny_checkpoint, "--seed", "5")
     run(bag, tmp_path / "b", tiny_checkpoint, "--seed", "5", "--storage", "sqlite3")
@@ -137,7 +139,9 @@ def test_complete_bag_is_deterministic(tmp_path: Path, input_bag, tiny_checkpoin
 
 
 def test_two_pass_changes_only_filled_joints(
-    tmp_path: Path, input_bag, tiny_checkpoint: Path
+    tmp_path: Path,
+    input_bag,
+    tiny_checkpoint: Path,  # noqa: F811 - fixture
 ) -> None:
     bag, _, _ = input_bag
     run(bag, tmp_path / "one", tiny_checkpoint)

@@ -1,6 +1,6 @@
-"""The launch files: every declared argument reaches the node (read from the files' syntax tree, so
-it runs without ``launch_ros``), they are installed, and where ``launch_ros`` is importable they
-run.
+"""The launch files: every declared argument reaches the node (read from the files' syntax tree,
+so it runs without ``launch_ros``), they are installed, and where ``launch_ros`` is importable
+they run.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from pathlib import Path
 import pytest
 from ros_helpers import in_process_ros, installed_env, wait_for
 
-from graph_motion_glow_ros.core.completer_parameters import CHOICES, parameter_defaults
 from graph_motion_glow_ros import demo
+from graph_motion_glow_ros.core.completer_parameters import CHOICES, parameter_defaults
 from graph_motion_glow_ros.ros import recorder, replay_node
 
 REPO = Path(__file__).resolve().parents[1]
@@ -66,8 +66,7 @@ def assigned(tree: ast.AST, value: ast.AST) -> ast.AST:
 
 def configurations(node: ast.AST | None, tree: ast.AST | None = None) -> set[str]:
     """Names of every ``LaunchConfiguration("name")`` inside ``node`` (and, with ``tree``, inside
-    what the
-    local names it uses were assigned)."""
+    what the local names it uses were assigned)."""
     if node is None:
         return set()
     found = {c.args[0].value for c in calls(node, "LaunchConfiguration")}
@@ -220,8 +219,7 @@ def test_launch_files_installed() -> None:
 
 def test_completer_launch_runs(ros_env: dict[str, str], monkeypatch) -> None:
     """Where ``launch_ros`` is importable: launch the completer (plain, then managed, autostart)
-    from
-    the installed package and see its outputs appear in the chosen namespace."""
+    from the installed package and see its outputs appear in the chosen namespace."""
     pytest.importorskip("launch_ros")
     for managed in ("false", "true"):
         script = (

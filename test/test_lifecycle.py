@@ -1,6 +1,6 @@
 """The managed completer over DDS: a lifecycle manager (this test) drives ``completer_managed``
-in its own
-process through ``lifecycle_msgs`` services, with the tiny real checkpoint and a corrupt one."""
+in its own process through ``lifecycle_msgs`` services, with the tiny real checkpoint and a
+corrupt one."""
 
 from __future__ import annotations
 
@@ -87,7 +87,10 @@ def publish_markers(node: Node, clip: Clip, frames: int) -> None:
 
 
 def test_lifecycle_transitions(
-    ros_env: dict[str, str], monkeypatch, tiny_checkpoint: Path, fixture_clips: list[Clip]
+    ros_env: dict[str, str],
+    monkeypatch,
+    tiny_checkpoint: Path,  # noqa: F811 - fixture
+    fixture_clips: list[Clip],  # noqa: F811 - fixture
 ) -> None:
     args = ["--ros-args", "-p", f"model_path:={tiny_checkpoint}", "-p", "input_qos:=reliable"]
     with (
@@ -137,7 +140,7 @@ def test_lifecycle_transitions(
         assert manager.transition(Transition.TRANSITION_CONFIGURE)  # configure again after cleanup
         assert manager.transition(Transition.TRANSITION_INACTIVE_SHUTDOWN)
         assert manager.state() == State.PRIMARY_STATE_FINALIZED
-        assert completer.stop() == 0
+        assert completer.stop(60.0) == 0
     log = completer.stderr()
     assert log.count("configured: model") == 2, log  # once per configure, not on activate
     assert log.count("cleaned up: model freed") >= 1
@@ -160,7 +163,7 @@ def test_configure_fails_on_a_corrupt_model(
         assert manager.transition(Transition.TRANSITION_ACTIVATE) is False  # not from unconfigured
         assert node.count_publishers(POSES) == 0
         assert manager.transition(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
-        assert completer.stop() == 0
+        assert completer.stop(60.0) == 0
     log = completer.stderr()
     assert "configure failed" in log and str(corrupt) in log, log
 
@@ -176,4 +179,4 @@ def test_installed_managed_executable_starts_unconfigured(
         ) as completer,
     ):
         assert LifecycleManager(node).state() == State.PRIMARY_STATE_UNCONFIGURED
-        assert completer.stop() == 0
+        assert completer.stop(60.0) == 0

@@ -1,4 +1,4 @@
-"""The parameter table of docs/ros.md is generated from the node's parameter table, so it cannot drift.
+"""The parameter table of docs/ros.md is generated from the node's parameters: it cannot drift.
 
 ``python test/test_ros_docs.py`` rewrites the table between the markers in docs/ros.md; this test
 fails when the committed table differs from what the node declares.
@@ -47,7 +47,8 @@ def generated_block(text: str) -> str:
 def test_parameter_table_matches_the_node() -> None:
     block = generated_block(DOC.read_text(encoding="utf-8"))
     assert block == parameter_markdown(), (
-        "docs/ros.md: the parameter table differs from the node's; run python test/test_ros_docs.py"
+        "docs/ros.md: the parameter table differs from the node's; "
+        "run python test/test_ros_docs.py"
     )
 
 
@@ -60,5 +61,6 @@ def test_every_declared_parameter_is_in_the_table_once() -> None:
 if __name__ == "__main__":
     text = DOC.read_text(encoding="utf-8")
     start, end = text.index(BEGIN) + len(BEGIN), text.index(END)
-    DOC.write_text(text[:start] + "\n" + parameter_markdown() + "\n" + text[end:], encoding="utf-8")
+    table = "\n" + parameter_markdown() + "\n"
+    DOC.write_text(text[:start] + table + text[end:], encoding="utf-8")
     print(f"{DOC}: parameter table rewritten")

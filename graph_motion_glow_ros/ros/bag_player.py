@@ -36,6 +36,7 @@ from graph_motion_glow_ros.core.bag_source import (
 from graph_motion_glow_ros.ros.recorder import message_class
 
 CLOCK_TOPIC = "/clock"
+PUBLISHER_DEPTH = 1000  # reliable history: a subscriber may fall this many messages behind
 FLUSH_TIMEOUT_S = (
     5.0  # at the end, reliable subscribers get this long to acknowledge the last messages
 )
@@ -73,7 +74,7 @@ class BagPlayer(Node):
     def __init__(self, bag: InputBag, args: argparse.Namespace, **node_kwargs: Any) -> None:
         super().__init__("replay", **node_kwargs)
         self.bag, self.args = bag, args
-        qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        qos = QoSProfile(depth=PUBLISHER_DEPTH, reliability=ReliabilityPolicy.RELIABLE)
         self.publishers_by_role = {
             role: self.create_publisher(message_class(topic.msgtype), role, qos)
             for role, topic in bag.topics.items()

@@ -5,12 +5,11 @@ session, topics), its construction steps spread over the lifecycle transitions:
 
 - construction declares the parameters (state *unconfigured*);
 - ``configure`` loads and checks the model and the marker mapping and creates the session and the
-  (lifecycle) publishers; a bad model file, mapping or parameter fails the transition with one
-  error line naming it, and the node stays *unconfigured*;
+  publishers; a bad model file, mapping or parameter fails the transition with one error line
+  naming it, and the node stays *unconfigured*;
 - ``activate`` creates the subscriptions and starts the worker and the timers;
 - ``deactivate`` stops the timers and the worker and removes the subscriptions: nothing is
-  published,
-  the loaded model stays (activating again starts at once);
+  published, the loaded model stays (activating again starts at once);
 - ``cleanup`` (and ``shutdown``) frees the model, the session and the publishers.
 
 A lifecycle manager drives it through ``~/change_state`` and ``~/get_state`` (``lifecycle_msgs``),
