@@ -98,6 +98,7 @@ PARTS: dict[str, Part] = {
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``bench``."""
     parser = argparse.ArgumentParser(prog="bench", description=__doc__.split("\n\n")[0])
     parser.add_argument(
         "--only",
@@ -139,6 +140,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmarks that ``argv`` selects and print or write their table; the exit status."""
     args = build_parser().parse_args(argv)
     if args.repeats < 1 or args.threads < 1:
         print("bench: --repeats and --threads must be >= 1", file=sys.stderr)

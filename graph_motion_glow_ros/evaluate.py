@@ -122,6 +122,7 @@ def json_ready(value: Any) -> Any:
 
 
 def write_json(result: dict[str, Any], path: Path) -> None:
+    """Write ``result`` as indented JSON (NaN refused), creating the folder."""
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(json_ready(result), indent=2, allow_nan=False) + "\n")
 
@@ -140,6 +141,7 @@ def completion_config(path: Path | None) -> CompletionConfig:
 
 
 def run_paper(args: argparse.Namespace) -> int:
+    """``evaluate paper``: the paper's offline tables; the exit status."""
     data = _load_data(args.data)
     clips = data.clips_of(args.split)
     if not clips:
@@ -257,6 +259,7 @@ def stream_settings(args: argparse.Namespace) -> None:
 
 
 def run_stream(args: argparse.Namespace) -> int:
+    """``evaluate stream``: the streaming completion figures; the exit status."""
     stream_settings(args)
     data = _load_data(args.data)
     clips = data.clips_of(args.split)
@@ -320,6 +323,7 @@ def run_stream(args: argparse.Namespace) -> int:
 
 
 def run_bag(args: argparse.Namespace) -> int:
+    """``evaluate bag``: the figures of a recorded completion bag; the exit status."""
     loaded = _load_model(args.checkpoint, "cpu") if args.checkpoint is not None else None
     skeleton = loaded.skeleton if loaded is not None else Skeleton.load(args.skeleton)
     track = bag_reading.read_completion_bag(
@@ -359,6 +363,7 @@ def run_bag(args: argparse.Namespace) -> int:
 
 
 def run_training(args: argparse.Namespace) -> int:
+    """``evaluate training``: the comparison of training runs; the exit status."""
     labels = args.labels or [None] * len(args.runs)
     if len(labels) != len(args.runs):
         raise EvaluationError("give one --labels entry per run")
@@ -389,6 +394,7 @@ def run_training(args: argparse.Namespace) -> int:
 
 
 def training_table(result: dict[str, Any]) -> str:
+    """The Markdown table of a training-run comparison."""
     step, minutes = result["common_step"], result["common_minutes"]
     lines = [
         f"| run | params | steps | minutes | best val NLL | val NLL at step {step} "
@@ -408,6 +414,7 @@ def training_table(result: dict[str, Any]) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``evaluate`` and its subcommands."""
     parser = argparse.ArgumentParser(
         prog="evaluate",
         description="evaluate: offline checks of trained models and "
@@ -566,7 +573,7 @@ def build_parser() -> argparse.ArgumentParser:
     bag.add_argument(
         "--checkpoint",
         type=Path,
-        help="checkpoint: its skeleton, and its stored ridge ('ridge') " "for the linear baseline",
+        help="checkpoint: its skeleton, and its stored ridge ('ridge') for the linear baseline",
     )
     bag.add_argument(
         "--skeleton", default="bandai21", help="skeleton name or YAML when no checkpoint is given"
@@ -593,6 +600,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the ``evaluate`` subcommand that ``argv`` names; the exit status."""
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[evaluate] %(message)s")
     if args.threads:

@@ -4,8 +4,7 @@ Every clip is converted to the canonical representation (20 fps, metres, REP 103
 causal root frame, controls) and assigned a deterministic split by performance group (or by file).
 A JSON file with sanity statistics can be written next to it.
 
-    python -m graph_motion_glow_ros.prepare_data --bvh-dir DIR --out data/bandai.npz --json
-    stats.json
+    prepare_data --bvh-dir DIR --out data/bandai.npz --json stats.json
 """
 
 from __future__ import annotations

@@ -2,8 +2,8 @@
 
 Examples::
 
-    train --data data/bandai.npz --variant stmg --preset realtime --out runs/stmg --max-minutes 60 --mask-aware
-    torchrun --nproc-per-node 4 -m graph_motion_glow_ros.train --data data/bandai.npz --variant stmg --out runs/ddp
+    train --data data/bandai.npz --variant stmg --out runs/stmg --max-minutes 60 --mask-aware
+    torchrun --nproc-per-node 4 -m graph_motion_glow_ros.train --data data/bandai.npz --out ddp
 """
 
 from __future__ import annotations
@@ -17,50 +17,102 @@ import torch
 import yaml
 
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, file_sha256
-from graph_motion_glow_ros.core.training import Trainer, TrainConfig
+from graph_motion_glow_ros.core.training import TrainConfig, Trainer
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``train``."""
     parser = argparse.ArgumentParser(
         prog="train",
-        description="train: fit an STMG / SMG / MG normalizing flow by maximum likelihood on a file made by "
-        "prepare_data. Writes self-contained checkpoints (latest.pt, best.pt) to --out. Launch with torchrun "
-        "for multi-GPU or multi-node training.",
+        description=(
+            "train: fit an STMG / SMG / MG normalizing flow by maximum likelihood on a file made "
+            "by prepare_data. Writes self-contained checkpoints (latest.pt, best.pt) to --out. "
+            "Launch with torchrun for multi-GPU or multi-node training."
+        ),
     )
-    parser.add_argument("--data", required=True, help="prepared data file (.npz from prepare_data)")
-    parser.add_argument("--export-from", default=None, metavar="CKPT",
-                        help="do not train: export CKPT (e.g. OUT/best.pt) for inference to --export-to, with the "
-                        "linear baseline fitted on the train split of --data stored beside the weights")
-    parser.add_argument("--export-to", default=None, metavar="FILE", help="target of --export-from")
-    parser.add_argument("--variant", choices=["stmg", "smg", "mg"], default="stmg", help="model variant")
-    parser.add_argument("--preset", default="realtime", help="model size preset in config/models/ (realtime, paper)")
-    parser.add_argument("--out", default=None, help="output folder for checkpoints and the summary JSON")
-    parser.add_argument("--max-minutes", type=float, default=None, help="stop after this wall time (minutes)")
-    parser.add_argument("--steps", type=int, default=None, help="stop after this many optimisation steps")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT/latest.pt if it exists")
-    parser.add_argument("--init-from", metavar="CKPT",
-                        help="warm start: take every weight of CKPT whose name and shape fit this model "
-                             "(fresh optimiser and step count)")
-    parser.add_argument("--seed", type=int, default=0, help="seed for initialisation, batches and masks")
-    parser.add_argument("--mask-aware", action="store_true",
-                        help="random occlusion of history markers with the mask as an input channel")
-    parser.add_argument("--condition-on-current", action="store_true",
-                        help="also condition on the observed markers of the current frame (completion model)")
-    parser.add_argument("--model-set", action="append", default=[], metavar="KEY=VALUE",
-                        help="override one model-config key of the preset, e.g. num_steps=6 (repeatable)")
+    parser.add_argument(
+        "--data", required=True, help="prepared data file (.npz from prepare_data)"
+    )
+    parser.add_argument(
+        "--export-from",
+        default=None,
+        metavar="CKPT",
+        help="do not train: export CKPT (e.g. OUT/best.pt) for inference to --export-to, with the "
+        "linear baseline fitted on the train split of --data stored beside the weights",
+    )
+    parser.add_argument(
+        "--export-to", default=None, metavar="FILE", help="target of --export-from"
+    )
+    parser.add_argument(
+        "--variant", choices=["stmg", "smg", "mg"], default="stmg", help="model variant"
+    )
+    parser.add_argument(
+        "--preset",
+        default="realtime",
+        help="model size preset in config/models/ (realtime, paper)",
+    )
+    parser.add_argument(
+        "--out", default=None, help="output folder for checkpoints and the summary JSON"
+    )
+    parser.add_argument(
+        "--max-minutes", type=float, default=None, help="stop after this wall time (minutes)"
+    )
+    parser.add_argument(
+        "--steps", type=int, default=None, help="stop after this many optimisation steps"
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="continue from OUT/latest.pt if it exists"
+    )
+    parser.add_argument(
+        "--init-from",
+        metavar="CKPT",
+        help="warm start: take every weight of CKPT whose name and shape fit this model "
+        "(fresh optimiser and step count)",
+    )
+    parser.add_argument(
+        "--seed", type=int, default=0, help="seed for initialisation, batches and masks"
+    )
+    parser.add_argument(
+        "--mask-aware",
+        action="store_true",
+        help="random occlusion of history markers with the mask as an input channel",
+    )
+    parser.add_argument(
+        "--condition-on-current",
+        action="store_true",
+        help="also condition on the observed markers of the current frame (completion model)",
+    )
+    parser.add_argument(
+        "--model-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one model-config key of the preset, e.g. num_steps=6 (repeatable)",
+    )
     parser.add_argument("--config", default=None, help="training YAML (default config/train.yaml)")
-    parser.add_argument("--batch-size", type=int, default=None, help="override the global batch size")
+    parser.add_argument(
+        "--batch-size", type=int, default=None, help="override the global batch size"
+    )
     parser.add_argument("--lr", type=float, default=None, help="override the learning rate")
-    parser.add_argument("--target-noise-m", type=float, default=None,
-                        help="override the dequantisation noise std on poses (metres)")
-    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: all cores)")
-    parser.add_argument("--device", default="auto", choices=["auto", "cpu", "cuda"], help="compute device")
+    parser.add_argument(
+        "--target-noise-m",
+        type=float,
+        default=None,
+        help="override the dequantisation noise std on poses (metres)",
+    )
+    parser.add_argument(
+        "--threads", type=int, default=None, help="torch CPU threads (default: all cores)"
+    )
+    parser.add_argument(
+        "--device", default="auto", choices=["auto", "cpu", "cuda"], help="compute device"
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     return parser
 
 
 def parse_overrides(items: list[str]) -> dict[str, object]:
-    """``["num_steps=6", "graph_scales=1x4,2x2"]`` → ``{"num_steps": 6, "graph_scales": "1x4,2x2"}`` (YAML values)."""
+    """``["num_steps=6", "graph_scales=1x4,2x2"]`` →
+    ``{"num_steps": 6, "graph_scales": "1x4,2x2"}`` (YAML values)."""
     overrides = {}
     for item in items:
         key, sep, value = item.partition("=")
@@ -87,12 +139,19 @@ def export(source: str | None, target: str | None, data_path: str) -> int:
     except (CheckpointError, ValueError, FileNotFoundError) as exc:
         print(f"train: error: {exc}", file=sys.stderr)
         return 2
-    logging.info("exported %s (%s/%s, step %s) to %s", source, exported["variant"], exported["preset"],
-                 exported.get("step"), target)
+    logging.info(
+        "exported %s (%s/%s, step %s) to %s",
+        source,
+        exported["variant"],
+        exported["preset"],
+        exported.get("step"),
+        target,
+    )
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Train, resume or export as ``argv`` says; the exit status."""
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[train] %(message)s")
     if args.export_from or args.export_to:
@@ -112,15 +171,32 @@ def main(argv: list[str] | None = None) -> int:
             mask_aware=args.mask_aware or args.condition_on_current or None,
             condition_on_current=args.condition_on_current or None,
         )
-        trainer = Trainer(args.data, args.out, args.variant, args.preset, config, seed=args.seed,
-                          device=args.device, resume=args.resume, model_overrides=overrides,
-                          init_from=args.init_from)
+        trainer = Trainer(
+            args.data,
+            args.out,
+            args.variant,
+            args.preset,
+            config,
+            seed=args.seed,
+            device=args.device,
+            resume=args.resume,
+            model_overrides=overrides,
+            init_from=args.init_from,
+        )
     except (CheckpointError, ValueError, FileNotFoundError) as exc:
         print(f"train: error: {exc}", file=sys.stderr)
         return 2
-    summary = trainer.train(max_steps=args.steps, max_minutes=args.max_minutes, progress=not args.quiet)
-    summary.update(variant=args.variant, preset=args.preset, data_hash=trainer.data_hash, seed=args.seed,
-                   mask_aware=config.mask_aware, condition_on_current=config.condition_on_current)
+    summary = trainer.train(
+        max_steps=args.steps, max_minutes=args.max_minutes, progress=not args.quiet
+    )
+    summary.update(
+        variant=args.variant,
+        preset=args.preset,
+        data_hash=trainer.data_hash,
+        seed=args.seed,
+        mask_aware=config.mask_aware,
+        condition_on_current=config.condition_on_current,
+    )
     if trainer.is_main:
         (trainer.out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
         logging.info("done: %s", json.dumps(summary))

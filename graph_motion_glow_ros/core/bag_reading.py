@@ -4,8 +4,8 @@ The bag (mcap or sqlite3, written by ``record`` or ``ros2 bag record``) is read 
 and its Jazzy typestore, so no ROS installation is needed. Poses (``geometry_msgs/PoseArray``, one
 pose per model joint) and clouds (``sensor_msgs/PointCloud2`` with fields x y z float32, observed
 uint8, uncertainty float32) are joined on their header stamps: every output of one tick carries the
-stamp of the input frame it completes. Sampled futures (``~/future/samples``: fields x y z sample step
-joint) are read by stamp as well.
+stamp of the input frame it completes. Sampled futures (``~/future/samples``: fields x y z sample
+step joint) are read by stamp as well.
 
 A ground-truth file written by ``replay --ground-truth`` (keys ``joints`` world metres, ``masks``,
 ``stamps_ns``, optionally ``passes``; or the generic ``world``, ``mask``, ``stamps`` in seconds) is

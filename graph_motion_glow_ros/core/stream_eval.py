@@ -55,10 +55,14 @@ class HoldLastFiller:
     def _previous(self, history: History) -> np.ndarray:
         return history.poses[-1] if history.poses else self.mean_pose
 
-    def complete(self, history, observed, mask, control):  # noqa: ANN001 - Filler protocol
+    def complete(
+        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         return np.where(mask[:, None], observed, self._previous(history)), np.zeros(len(mask))
 
-    def futures(self, history, control, count, horizon):  # noqa: ANN001
+    def futures(
+        self, history: History, control: np.ndarray, count: int, horizon: int
+    ) -> np.ndarray:
         return np.broadcast_to(
             self._previous(history), (count, horizon, *self.mean_pose.shape)
         ).copy()
@@ -72,11 +76,15 @@ class ConstantVelocityFiller(HoldLastFiller):
             return np.zeros_like(self.mean_pose)
         return history.poses[-1] - history.poses[-2]
 
-    def complete(self, history, observed, mask, control):  # noqa: ANN001
+    def complete(
+        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         guess = self._previous(history) + self._velocity(history)
         return np.where(mask[:, None], observed, guess), np.zeros(len(mask))
 
-    def futures(self, history, control, count, horizon):  # noqa: ANN001
+    def futures(
+        self, history: History, control: np.ndarray, count: int, horizon: int
+    ) -> np.ndarray:
         steps = np.arange(1, horizon + 1)[:, None, None]
         path = self._previous(history)[None] + steps * self._velocity(history)[None]
         return np.broadcast_to(path, (count, *path.shape)).copy()
@@ -90,7 +98,9 @@ class LinearFiller(HoldLastFiller):
         super().__init__(mean_pose)
         self.ridge = ridge
 
-    def complete(self, history, observed, mask, control):  # noqa: ANN001
+    def complete(
+        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         if mask.all():
             return observed.copy(), np.zeros(len(mask))
         if not mask.any():

@@ -35,10 +35,13 @@ DRAIN_LIMIT_S = 2.0  # longest time spent taking already received messages after
 
 
 def parse_topic(text: str) -> tuple[str, str | None]:
-    """``'markers'`` -> ('markers', None); ``'markers:geometry_msgs/msg/PoseArray'`` -> (name, type)."""
+    """``'markers'`` -> ('markers', None); ``'markers:geometry_msgs/msg/PoseArray'`` -> (name,
+    type)."""
     name, _, msgtype = text.partition(":")
     if not name or (msgtype and msgtype.count("/") != 2):
-        raise argparse.ArgumentTypeError(f"invalid topic {text!r}: expected NAME or NAME:pkg/msg/Type")
+        raise argparse.ArgumentTypeError(
+            f"invalid topic {text!r}: expected NAME or NAME:pkg/msg/Type"
+        )
     return name, msgtype or None
 
 
@@ -63,8 +66,13 @@ def matching_qos(publishers: list[Any]) -> QoSProfile:
 class Recorder(Node):
     """Subscribes to the requested topics once they have publishers and writes every message."""
 
-    def __init__(self, writer: Writer, topics: list[tuple[str, str | None]], max_messages: int = 0,
-                 **node_kwargs: Any) -> None:
+    def __init__(
+        self,
+        writer: Writer,
+        topics: list[tuple[str, str | None]],
+        max_messages: int = 0,
+        **node_kwargs: Any,
+    ) -> None:
         super().__init__("record", **node_kwargs)
         self.writer = writer
         self.typestore = get_typestore(Stores.ROS2_JAZZY)
@@ -73,7 +81,9 @@ class Recorder(Node):
         self._pending = {self.resolve_topic_name(name): msgtype for name, msgtype in topics}
         self._warned = False
         self._started = time.monotonic()
-        self._discovery = self.create_timer(0.05, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._discovery = self.create_timer(
+            0.05, self._discover, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
 
     @property
     def total(self) -> int:
@@ -90,7 +100,9 @@ class Recorder(Node):
                 continue
             types = sorted({p.topic_type for p in publishers})
             if msgtype is None and len(types) > 1:
-                self.get_logger().error(f"{topic}: publishers disagree on the type {types}; give it explicitly")
+                self.get_logger().error(
+                    f"{topic}: publishers disagree on the type {types}; give it explicitly"
+                )
                 del self._pending[topic]
                 continue
             self._subscribe(topic, msgtype or types[0], matching_qos(publishers))
@@ -122,17 +134,36 @@ class Recorder(Node):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``record``."""
     parser = argparse.ArgumentParser(prog="record", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--output", "-o", required=True, type=Path, help="bag directory to create (must not exist)")
-    parser.add_argument("--topics", nargs="+", required=True, type=parse_topic, metavar="TOPIC[:pkg/msg/Type]",
-                        help="topics to record; the type is discovered from the graph unless given")
-    parser.add_argument("--storage", choices=sorted(STORAGE), default="mcap", help="storage plugin (default mcap)")
-    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0 = until SIGINT)")
-    parser.add_argument("--max-messages", type=int, default=0, help="stop after this many messages (0 = no limit)")
+    parser.add_argument(
+        "--output", "-o", required=True, type=Path, help="bag directory to create (must not exist)"
+    )
+    parser.add_argument(
+        "--topics",
+        nargs="+",
+        required=True,
+        type=parse_topic,
+        metavar="TOPIC[:pkg/msg/Type]",
+        help="topics to record; the type is discovered from the graph unless given",
+    )
+    parser.add_argument(
+        "--storage", choices=sorted(STORAGE), default="mcap", help="storage plugin (default mcap)"
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=0.0,
+        help="stop after this many seconds (0 = until SIGINT)",
+    )
+    parser.add_argument(
+        "--max-messages", type=int, default=0, help="stop after this many messages (0 = no limit)"
+    )
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Record the topics that ``argv`` names until shutdown; the exit status."""
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(rclpy.utilities.remove_ros_args(argv))
     if args.output.exists():
@@ -161,7 +192,10 @@ def main(argv: list[str] | None = None) -> int:
         pass
     finally:
         writer.close()
-        summary = ", ".join(f"{topic}: {count}" for topic, count in sorted(node.counts.items())) or "nothing"
+        summary = (
+            ", ".join(f"{topic}: {count}" for topic, count in sorted(node.counts.items()))
+            or "nothing"
+        )
         print(f"record: wrote {node.total} messages to {args.output} ({summary})", file=sys.stderr)
         node.destroy_node()
         rclpy.try_shutdown()

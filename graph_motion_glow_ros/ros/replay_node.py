@@ -36,12 +36,19 @@ from rclpy.time import Time
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
-from graph_motion_glow_ros.core.clips import ReplayClip, interpolate, load_clip, nearest_frame, sample_frames
+from graph_motion_glow_ros.core.clips import (
+    ReplayClip,
+    interpolate,
+    load_clip,
+    nearest_frame,
+    sample_frames,
+)
 from graph_motion_glow_ros.core.marker_mapping import DEFAULT_MAPPING, MarkerMapping
 from graph_motion_glow_ros.core.masking import scenario_mask
 from graph_motion_glow_ros.ros import bag_player, conversions
 
-FLUSH_TIMEOUT_S = 5.0  # at the end, reliable subscribers get this long to acknowledge the last frames
+# at the end, reliable subscribers get this long to acknowledge the last frames
+FLUSH_TIMEOUT_S = 5.0
 
 
 @dataclass
@@ -52,7 +59,8 @@ class GroundTruth:
     masks: list = field(default_factory=list)  # (T, V) per pass
     frame_stamps: list = field(default_factory=list)  # (T,) int64 ns per pass
     sample_stamps: list = field(default_factory=list)  # int ns per published sample
-    sample_published: list = field(default_factory=list)  # int ns: node clock right after its publication
+    # int ns: node clock right after its publication
+    sample_published: list = field(default_factory=list)
     sample_frames: list = field(default_factory=list)  # float per published sample
     sample_passes: list = field(default_factory=list)  # int per published sample
 
@@ -63,7 +71,9 @@ class GroundTruth:
         pass_index = np.repeat(np.arange(passes), count)
         played = np.ones(passes * count, dtype=bool)
         if self.sample_passes:
-            played &= (pass_index < self.sample_passes[-1]) | (frame_index <= self.sample_frames[-1] + 1e-9)
+            played &= (pass_index < self.sample_passes[-1]) | (
+                frame_index <= self.sample_frames[-1] + 1e-9
+            )
 
         def per_frame(items: list, empty_shape: tuple[int, ...]) -> np.ndarray:
             return np.concatenate(items)[played] if items else np.zeros(empty_shape)
@@ -108,7 +118,8 @@ class Replayer(Node):
         self.truth = GroundTruth()
 
     def flush(self, timeout_s: float) -> bool:
-        """Wait until reliable subscribers have acknowledged every message (before the publishers go away)."""
+        """Wait until reliable subscribers have acknowledged every message (before the publishers
+        go away)."""
         timeout = Duration(nanoseconds=int(timeout_s * 1e9))
         return all(p.wait_for_all_acked(timeout) for p in (self.markers_pub, self.cmd_vel_pub))
 
@@ -127,7 +138,8 @@ class Replayer(Node):
         self.cmd_vel_pub.publish(twist)
 
     def run(self, stop: threading.Event) -> int:
-        """Publish until the clip ends (or forever with --loop), ``--duration`` or ``stop``; samples sent."""
+        """Publish until the clip ends (or forever with --loop), ``--duration`` or ``stop``;
+        samples sent."""
         args, clip = self.args, self.clip
         frames = sample_frames(clip.num_frames, clip.fps, args.rate, args.speed)
         nearest = nearest_frame(frames)
@@ -137,12 +149,18 @@ class Replayer(Node):
         end = started + args.duration if args.duration > 0 else float("inf")
         sent, passes = 0, 0
         while not stop.is_set() and (passes == 0 or args.loop):
-            mask = scenario_mask(args.occlusion, clip.num_frames, clip.fps, clip.skeleton, self.rng)
+            mask = scenario_mask(
+                args.occlusion, clip.num_frames, clip.fps, clip.skeleton, self.rng
+            )
             pass_start_ns = stamp0 + int(round(sent / args.rate * 1e9))
             self.truth.joints.append(clip.world)
             self.truth.masks.append(mask)
             self.truth.frame_stamps.append(
-                pass_start_ns + np.round(np.arange(clip.num_frames) / clip.fps / args.speed * 1e9).astype(np.int64))
+                pass_start_ns
+                + np.round(np.arange(clip.num_frames) / clip.fps / args.speed * 1e9).astype(
+                    np.int64
+                )
+            )
             positions = interpolate(clip.world, frames)
             previous_frame = -1
             for i in range(len(frames)):
@@ -155,7 +173,9 @@ class Replayer(Node):
                 if nearest[i] != previous_frame:
                     self._publish_control(nearest[i])
                     previous_frame = nearest[i]
-                self.markers_pub.publish(self._build(header, positions[i], mask[nearest[i]], self.mapping))
+                self.markers_pub.publish(
+                    self._build(header, positions[i], mask[nearest[i]], self.mapping)
+                )
                 self.truth.sample_stamps.append(stamp)
                 self.truth.sample_published.append(self.get_clock().now().nanoseconds)
                 self.truth.sample_frames.append(float(frames[i]))
@@ -166,42 +186,72 @@ class Replayer(Node):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``replay``."""
     parser = argparse.ArgumentParser(prog="replay", description=__doc__.split("\n\n")[0])
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--clip", type=Path, help=".bvh file or prepared .npz")
-    source.add_argument("--bag", type=Path, help="rosbag2 of markers and cmd_vel (mcap or sqlite3), played "
-                        "with its recorded timing (options below)")
+    source.add_argument(
+        "--bag",
+        type=Path,
+        help="rosbag2 of markers and cmd_vel (mcap or sqlite3), played "
+        "with its recorded timing (options below)",
+    )
     parser.add_argument("--clip-name", help="clip of a prepared .npz with several clips")
-    parser.add_argument("--rate", type=float, default=200.0, help="marker rate in Hz (default 200)")
-    parser.add_argument("--jitter-ms", type=float, default=2.0, help="random publication delay, ms (default 2)")
-    parser.add_argument("--speed", type=float, default=1.0, help="playback speed factor (default 1)")
+    parser.add_argument(
+        "--rate", type=float, default=200.0, help="marker rate in Hz (default 200)"
+    )
+    parser.add_argument(
+        "--jitter-ms", type=float, default=2.0, help="random publication delay, ms (default 2)"
+    )
+    parser.add_argument(
+        "--speed", type=float, default=1.0, help="playback speed factor (default 1)"
+    )
     parser.add_argument("--loop", action="store_true", help="start over at the end of the clip")
-    parser.add_argument("--duration", type=float, default=0.0, help="stop after this many seconds (0 = clip end)")
-    parser.add_argument("--occlusion", default="none", help="core.masking scenario, e.g. RA, RA+LL, R4M, RA/bursts, "
-                        "total_loss:5 (default none)")
+    parser.add_argument(
+        "--duration", type=float, default=0.0, help="stop after this many seconds (0 = clip end)"
+    )
+    parser.add_argument(
+        "--occlusion",
+        default="none",
+        help="core.masking scenario, e.g. RA, RA+LL, R4M, RA/bursts, total_loss:5 (default none)",
+    )
     parser.add_argument("--marker-type", choices=("posearray", "markerarray"), default="posearray")
-    parser.add_argument("--marker-mapping", default=DEFAULT_MAPPING,
-                        help="config/markers/<name>.yaml or a YAML path: the source's slots, units and up axis")
+    parser.add_argument(
+        "--marker-mapping",
+        default=DEFAULT_MAPPING,
+        help="config/markers/<name>.yaml or a YAML path: the source's slots, units and up axis",
+    )
     parser.add_argument("--frame-id", default="world")
     parser.add_argument("--seed", type=int, default=0, help="occlusion and jitter seed")
     parser.add_argument("--ground-truth", type=Path, help="write what was played to this .npz")
-    parser.add_argument("--wait-for-subscribers", type=int, default=0, metavar="N",
-                        help="wait (up to 30 s) until markers and cmd_vel have N subscribers each")
+    parser.add_argument(
+        "--wait-for-subscribers",
+        type=int,
+        default=0,
+        metavar="N",
+        help="wait (up to 30 s) until markers and cmd_vel have N subscribers each",
+    )
     bag_player.add_arguments(parser)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Replay the clip that ``argv`` names until it ends or shutdown; the exit status."""
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(rclpy.utilities.remove_ros_args(argv))
     if args.rate <= 0 or args.speed <= 0 or args.jitter_ms < 0:
-        print("replay: error: --rate and --speed must be positive, --jitter-ms non-negative", file=sys.stderr)
+        print(
+            "replay: error: --rate and --speed must be positive, --jitter-ms non-negative",
+            file=sys.stderr,
+        )
         return 2
     if args.bag is not None:
         return bag_player.main(args, argv)
     try:
         clip = load_clip(args.clip, args.clip_name)
-        scenario_mask(args.occlusion, clip.num_frames, clip.fps, clip.skeleton, np.random.default_rng(0))
+        scenario_mask(
+            args.occlusion, clip.num_frames, clip.fps, clip.skeleton, np.random.default_rng(0)
+        )
         MarkerMapping.load(args.marker_mapping, clip.skeleton)
     except (OSError, ValueError) as exc:
         print(f"replay: error: {exc}", file=sys.stderr)
@@ -212,16 +262,27 @@ def main(argv: list[str] | None = None) -> int:
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = Replayer(clip, args)
     try:
-        if args.wait_for_subscribers and not node.wait_for_subscribers(args.wait_for_subscribers, 30.0, stop):
+        if args.wait_for_subscribers and not node.wait_for_subscribers(
+            args.wait_for_subscribers, 30.0, stop
+        ):
             print("replay: error: no subscribers appeared", file=sys.stderr)
             return 1
         sent = node.run(stop)
         node.get_logger().info(f"published {sent} marker frames of {clip.name}")
         if not node.flush(FLUSH_TIMEOUT_S):
-            node.get_logger().warn(f"some frames were not acknowledged by a subscriber within {FLUSH_TIMEOUT_S} s")
+            node.get_logger().warn(
+                f"some frames were not acknowledged by a subscriber within {FLUSH_TIMEOUT_S} s"
+            )
         if args.ground_truth is not None:
-            meta = {"clip_name": clip.name, "source": str(args.clip), "scenario": args.occlusion, "rate": args.rate,
-                    "speed": args.speed, "marker_type": args.marker_type, "frame_id": args.frame_id}
+            meta = {
+                "clip_name": clip.name,
+                "source": str(args.clip),
+                "scenario": args.occlusion,
+                "rate": args.rate,
+                "speed": args.speed,
+                "marker_type": args.marker_type,
+                "frame_id": args.frame_id,
+            }
             node.truth.save(args.ground_truth, clip, meta)
     finally:
         node.destroy_node()

@@ -267,10 +267,13 @@ def tick_summary(seen: Timings, started: float, ended: float) -> Row:
     during = [v for t, v in seen.diagnostics if started + 1.0 < t <= ended + 1.0]  # inside
     if not during:
         raise RuntimeError("bench tick: no diagnostics from the completer during the measurement")
-    total = lambda key: (
-        int(during[-1][key]) - (int(before[-1][key]) if before else 0)
-    )  # noqa: E731
-    mean = lambda key: float(np.mean([float(v[key]) for v in during]))  # noqa: E731
+
+    def total(key: str) -> int:
+        return int(during[-1][key]) - (int(before[-1][key]) if before else 0)
+
+    def mean(key: str) -> float:
+        return float(np.mean([float(v[key]) for v in during]))
+
     maxima = np.array([float(v["inference_ms_max"]) for v in during])
     intervals = np.diff(seen.futures_at) * 1e3
     return {
