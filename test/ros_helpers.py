@@ -1,4 +1,5 @@
-"""Helpers of the tests that run real ROS: tools as processes, an in-process harness node, collectors.
+"""Helpers of the tests that run real ROS: tools as processes, an in-process harness node,
+collectors.
 
 - :class:`RosTool` runs a tool in its own process group, either from the source tree
   (``python -m graph_motion_glow_ros.<tool>``) or as the installed executable that
@@ -65,7 +66,8 @@ def _prepend(env: dict[str, str], variable: str, path: Path) -> None:
 
 
 def installed_env(env: dict[str, str]) -> dict[str, str]:
-    """``env`` plus what ``source install/setup.bash`` adds for this package (ament prefix, site-packages)."""
+    """``env`` plus what ``source install/setup.bash`` adds for this package (ament prefix,
+    site-packages)."""
     env = dict(env)
     _prepend(env, "AMENT_PREFIX_PATH", INSTALL_PREFIX)
     for site in (INSTALL_PREFIX / "lib").glob("python3*/site-packages"):
@@ -82,22 +84,34 @@ def installed_executable(tool: str) -> Path:
 
 
 class RosTool:
-    """A tool with ``args`` in its own process group: ``python -m graph_motion_glow_ros.<tool>`` from the
-    source tree, or the installed executable with the sourced environment (``installed=True``)."""
+    """A tool with ``args`` in its own process group: ``python -m graph_motion_glow_ros.<tool>``
+    from the source tree, or the installed executable with the sourced environment
+    (``installed=True``)."""
 
-    def __init__(self, tool: str, args: list[str], env: dict[str, str], installed: bool = False) -> None:
+    def __init__(
+        self, tool: str, args: list[str], env: dict[str, str], installed: bool = False
+    ) -> None:
         if installed:
             self.command = [str(installed_executable(tool)), *args]
             self.env = installed_env(env)
         else:
             self.command = [sys.executable, "-m", f"{PACKAGE}.{tool}", *args]
-            self.env = {**env, "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")]))}
+            self.env = {
+                **env,
+                "PYTHONPATH": os.pathsep.join(filter(None, [str(REPO), env.get("PYTHONPATH")])),
+            }
         self._output = tempfile.TemporaryFile()
         self.process: subprocess.Popen | None = None
 
     def __enter__(self) -> "RosTool":
-        self.process = subprocess.Popen(self.command, env=self.env, cwd=REPO, stdout=self._output,
-                                        stderr=subprocess.STDOUT, start_new_session=True)
+        self.process = subprocess.Popen(
+            self.command,
+            env=self.env,
+            cwd=REPO,
+            stdout=self._output,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         return self
 
     def wait(self, timeout_s: float) -> int:
@@ -105,7 +119,9 @@ class RosTool:
             return self.process.wait(timeout_s)
         except subprocess.TimeoutExpired:
             self.stop()
-            raise AssertionError(f"{self.command} still running after {timeout_s} s:\n{self.stderr()}") from None
+            raise AssertionError(
+                f"{self.command} still running after {timeout_s} s:\n{self.stderr()}"
+            ) from None
 
     def stop(self, timeout_s: float = 10.0) -> int:
         """SIGINT to the process group, SIGKILL after ``timeout_s``; the exit code."""
@@ -155,9 +171,17 @@ class RosHarness:
 
 
 @contextlib.contextmanager
-def in_process_ros(env: dict[str, str], monkeypatch: pytest.MonkeyPatch, spin: bool = True) -> Iterator[Node]:
-    """A node of a fresh context in ``env``'s domain (spun in a thread); yields the harness node."""
-    for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "RMW_IMPLEMENTATION", "ROS_LOG_DIR"):
+def in_process_ros(
+    env: dict[str, str], monkeypatch: pytest.MonkeyPatch, spin: bool = True
+) -> Iterator[Node]:
+    """A node of a fresh context in ``env``'s domain (spun in a thread); yields the harness
+    node."""
+    for key in (
+        "ROS_DOMAIN_ID",
+        "ROS_AUTOMATIC_DISCOVERY_RANGE",
+        "RMW_IMPLEMENTATION",
+        "ROS_LOG_DIR",
+    ):
         monkeypatch.setenv(key, env[key])
     harness = RosHarness()
     harness._thread.start()

@@ -9,8 +9,8 @@ import pytest
 from geometry_msgs.msg import Point, Pose, PoseArray, Twist, TwistStamped
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from rclpy.time import Time
 from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.time import Time
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
 from visualization_msgs.msg import Marker, MarkerArray
@@ -30,7 +30,9 @@ bad_floats = st.one_of(
     st.sampled_from([0.0, 1e12, -1e12, float("nan"), float("inf"), 1e308]),
     st.floats(-3.0, 3.0),
 )
-joints = st.builds(lambda seed: np.random.default_rng(seed).uniform(-5.0, 5.0, (V, 3)), st.integers(0, 2**32 - 1))
+joints = st.builds(
+    lambda seed: np.random.default_rng(seed).uniform(-5.0, 5.0, (V, 3)), st.integers(0, 2**32 - 1)
+)
 masks = st.lists(st.booleans(), min_size=V, max_size=V).map(np.array)
 mappings = st.sampled_from([JOINTS21, MARKERS39])
 
@@ -50,7 +52,9 @@ def pose_array(points: list[tuple[float, float, float]]) -> PoseArray:
     return PoseArray(header=header(), poses=poses)
 
 
-def marker(marker_id: int, position: tuple[float, float, float], action: int = Marker.ADD) -> Marker:
+def marker(
+    marker_id: int, position: tuple[float, float, float], action: int = Marker.ADD
+) -> Marker:
     m = Marker(header=header(), id=marker_id, action=action)
     m.pose.position.x, m.pose.position.y, m.pose.position.z = position
     return m
@@ -60,7 +64,10 @@ def assert_well_formed(observation: conversions.JointObservation) -> None:
     assert observation.positions.shape == (V, 3) and observation.mask.shape == (V,)
     assert np.isfinite(observation.positions[observation.mask]).all()
     assert np.isnan(observation.positions[~observation.mask]).all()
-    assert np.abs(observation.positions[observation.mask]).max(initial=0.0) <= conversions.MAX_ABS_POSITION_M
+    assert (
+        np.abs(observation.positions[observation.mask]).max(initial=0.0)
+        <= conversions.MAX_ABS_POSITION_M
+    )
     assert all(count > 0 for count in observation.problems.values())
 
 
@@ -111,11 +118,15 @@ def test_markers_of_one_joint_are_averaged_and_any_one_observes_it() -> None:
     points = np.full((39, 3), np.nan)
     points[lateral] = (100.0, 500.0, 50.0)  # mm, Y up
     points[medial] = (0.0, 500.0, 150.0)
-    observation = conversions.pose_array_to_joints(pose_array([tuple(p) for p in points]), MARKERS39)
+    observation = conversions.pose_array_to_joints(
+        pose_array([tuple(p) for p in points]), MARKERS39
+    )
     assert np.flatnonzero(observation.mask).tolist() == [knee]
     assert np.allclose(observation.positions[knee], [0.1, 0.05, 0.5])
     points[medial] = np.nan
-    observation = conversions.pose_array_to_joints(pose_array([tuple(p) for p in points]), MARKERS39)
+    observation = conversions.pose_array_to_joints(
+        pose_array([tuple(p) for p in points]), MARKERS39
+    )
     assert np.allclose(observation.positions[knee], [0.05, 0.1, 0.5])
     assert not observation.problems  # all-NaN is the missing-marker convention, not a problem
 
@@ -127,7 +138,9 @@ def test_pose_array_bad_values_become_missing_and_are_counted() -> None:
     points[3] = (1e12, 0.0, 0.0)
     points[4] = (0.0, 0.0, 0.0)
     points[5] = (float("nan"),) * 3
-    observation = conversions.pose_array_to_joints(pose_array(points), JOINTS21, zero_is_missing=True)
+    observation = conversions.pose_array_to_joints(
+        pose_array(points), JOINTS21, zero_is_missing=True
+    )
     assert np.flatnonzero(~observation.mask).tolist() == [1, 2, 3, 4, 5]
     assert observation.problems == {"non_finite": 2, "out_of_range": 1}
     assert np.allclose(observation.positions[6], [0.6, 0.0, 1.0])
@@ -137,28 +150,37 @@ def test_pose_array_bad_values_become_missing_and_are_counted() -> None:
 
 @pytest.mark.parametrize("length", [0, 5, V - 1, V + 3])
 def test_pose_array_of_wrong_length_uses_the_common_prefix(length: int) -> None:
-    observation = conversions.pose_array_to_joints(pose_array([(1.0, float(i), 0.5) for i in range(length)]), JOINTS21)
+    observation = conversions.pose_array_to_joints(
+        pose_array([(1.0, float(i), 0.5) for i in range(length)]), JOINTS21
+    )
     assert observation.problems == {"wrong_length": 1}
     assert observation.mask.tolist() == [i < length for i in range(V)]
     assert np.allclose(observation.positions[: min(length, V), 1], np.arange(min(length, V)))
 
 
 def test_marker_array_ids_deletes_duplicates_and_unknowns() -> None:
-    msg = MarkerArray(markers=[
-        marker(0, (1.0, 0.0, 0.0)),
-        marker(1, (2.0, 0.0, 0.0)),
-        marker(1, (3.0, 0.0, 0.0)),  # duplicate: the last one wins
-        marker(2, (4.0, 0.0, 0.0)),
-        marker(2, (0.0, 0.0, 0.0), Marker.DELETE),
-        marker(99, (5.0, 0.0, 0.0)),  # unknown id
-        marker(4, (float("inf"), 0.0, 0.0)),
-    ])
+    msg = MarkerArray(
+        markers=[
+            marker(0, (1.0, 0.0, 0.0)),
+            marker(1, (2.0, 0.0, 0.0)),
+            marker(1, (3.0, 0.0, 0.0)),  # duplicate: the last one wins
+            marker(2, (4.0, 0.0, 0.0)),
+            marker(2, (0.0, 0.0, 0.0), Marker.DELETE),
+            marker(99, (5.0, 0.0, 0.0)),  # unknown id
+            marker(4, (float("inf"), 0.0, 0.0)),
+        ]
+    )
     observation = conversions.marker_array_to_joints(msg, JOINTS21)
     assert np.flatnonzero(observation.mask).tolist() == [0, 1]
     assert observation.positions[1, 0] == 3.0
     assert observation.problems == {"duplicate_id": 2, "unknown_id": 1, "non_finite": 1}
-    after_clear = MarkerArray(markers=[marker(0, (1.0, 0.0, 0.0)), Marker(action=Marker.DELETEALL),
-                                       marker(7, (0.5, 0.5, 0.5))])
+    after_clear = MarkerArray(
+        markers=[
+            marker(0, (1.0, 0.0, 0.0)),
+            Marker(action=Marker.DELETEALL),
+            marker(7, (0.5, 0.5, 0.5)),
+        ]
+    )
     observation = conversions.marker_array_to_joints(after_clear, JOINTS21)
     assert np.flatnonzero(observation.mask).tolist() == [7] and not observation.problems
 
@@ -168,7 +190,9 @@ def test_twist_to_control() -> None:
     twist.linear.x, twist.linear.y, twist.angular.z = 1.2, -0.3, 0.7
     twist.linear.z = 9.0  # not a control
     assert np.array_equal(conversions.twist_to_control(twist), [1.2, -0.3, 0.7])
-    assert np.array_equal(conversions.twist_to_control(TwistStamped(twist=twist)), [1.2, -0.3, 0.7])
+    assert np.array_equal(
+        conversions.twist_to_control(TwistStamped(twist=twist)), [1.2, -0.3, 0.7]
+    )
     for value in (float("nan"), float("inf"), 1e12):
         bad = Twist()
         bad.angular.z = value
@@ -179,31 +203,52 @@ def test_twist_to_control() -> None:
 
 
 @FUZZ
-@given(points=st.lists(st.tuples(bad_floats, bad_floats, bad_floats), max_size=50), mapping=mappings,
-       zero_is_missing=st.booleans())
-def test_fuzzed_pose_arrays_never_raise_and_never_leak_nan(points: list, mapping: MarkerMapping,
-                                                           zero_is_missing: bool) -> None:
+@given(
+    points=st.lists(st.tuples(bad_floats, bad_floats, bad_floats), max_size=50),
+    mapping=mappings,
+    zero_is_missing=st.booleans(),
+)
+def test_fuzzed_pose_arrays_never_raise_and_never_leak_nan(
+    points: list, mapping: MarkerMapping, zero_is_missing: bool
+) -> None:
     observation = conversions.pose_array_to_joints(pose_array(points), mapping, zero_is_missing)
     assert_well_formed(observation)
     assert observation.problems["wrong_length"] == int(len(points) != mapping.num_slots)
 
 
 @FUZZ
-@given(markers=st.lists(st.tuples(st.integers(-3, 45), st.sampled_from([Marker.ADD, Marker.DELETE, Marker.DELETEALL]),
-                                  st.tuples(bad_floats, bad_floats, bad_floats)), max_size=60), mapping=mappings)
-def test_fuzzed_marker_arrays_never_raise_and_never_leak_nan(markers: list, mapping: MarkerMapping) -> None:
+@given(
+    markers=st.lists(
+        st.tuples(
+            st.integers(-3, 45),
+            st.sampled_from([Marker.ADD, Marker.DELETE, Marker.DELETEALL]),
+            st.tuples(bad_floats, bad_floats, bad_floats),
+        ),
+        max_size=60,
+    ),
+    mapping=mappings,
+)
+def test_fuzzed_marker_arrays_never_raise_and_never_leak_nan(
+    markers: list, mapping: MarkerMapping
+) -> None:
     msg = MarkerArray(markers=[marker(i, p, action) for i, action, p in markers])
     observation = conversions.marker_array_to_joints(msg, mapping)
     assert_well_formed(observation)
-    known = [i for i, action, _ in markers if action != Marker.DELETEALL and i not in mapping.id_to_slot]
+    known = [
+        i for i, action, _ in markers if action != Marker.DELETEALL and i not in mapping.id_to_slot
+    ]
     assert observation.problems["unknown_id"] == len(known)
 
 
 @FUZZ
 @given(positions=joints, mask=masks, mapping=mappings)
-def test_source_messages_round_trip(positions: np.ndarray, mask: np.ndarray, mapping: MarkerMapping) -> None:
-    for build, parse in ((conversions.observation_to_pose_array, conversions.pose_array_to_joints),
-                         (conversions.observation_to_marker_array, conversions.marker_array_to_joints)):
+def test_source_messages_round_trip(
+    positions: np.ndarray, mask: np.ndarray, mapping: MarkerMapping
+) -> None:
+    for build, parse in (
+        (conversions.observation_to_pose_array, conversions.pose_array_to_joints),
+        (conversions.observation_to_marker_array, conversions.marker_array_to_joints),
+    ):
         observation = parse(build(header(), positions, mask, mapping), mapping)
         assert np.array_equal(observation.mask, mask) and not observation.problems
         assert np.allclose(observation.positions[mask], positions[mask], atol=1e-9)
@@ -213,7 +258,11 @@ def test_source_messages_round_trip(positions: np.ndarray, mask: np.ndarray, map
 
 
 @FUZZ
-@given(values=st.lists(bad_floats, min_size=V * 3, max_size=V * 3).map(lambda v: np.array(v).reshape(V, 3)))
+@given(
+    values=st.lists(bad_floats, min_size=V * 3, max_size=V * 3).map(
+        lambda v: np.array(v).reshape(V, 3)
+    )
+)
 def test_completed_pose_is_never_nan(values: np.ndarray) -> None:
     msg = conversions.joints_to_pose_array(header(), values)
     assert len(msg.poses) == V
@@ -231,13 +280,26 @@ def test_completed_cloud_round_trip_and_layout() -> None:
     uncertainty = np.where(observed, 0.0, rng.random(V))
     uncertainty[0] = np.nan
     msg = conversions.completed_cloud(header(), points, observed, uncertainty)
-    assert (msg.height, msg.width) == (1, V) and [f.name for f in msg.fields] == ["x", "y", "z", "observed",
-                                                                                  "uncertainty"]
-    assert msg.row_step == msg.point_step * V and len(msg.data) == msg.row_step and not msg.is_bigendian
+    assert (msg.height, msg.width) == (1, V) and [f.name for f in msg.fields] == [
+        "x",
+        "y",
+        "z",
+        "observed",
+        "uncertainty",
+    ]
+    assert (
+        msg.row_step == msg.point_step * V
+        and len(msg.data) == msg.row_step
+        and not msg.is_bigendian
+    )
     cloud = conversions.cloud_to_numpy(deserialize_message(serialize_message(msg), PointCloud2))
-    assert np.allclose(np.stack([cloud["x"][0], cloud["y"][0], cloud["z"][0]], axis=1), points, atol=1e-6)
+    assert np.allclose(
+        np.stack([cloud["x"][0], cloud["y"][0], cloud["z"][0]], axis=1), points, atol=1e-6
+    )
     assert np.array_equal(cloud["observed"][0].astype(bool), observed)
-    assert cloud["uncertainty"][0, 0] == 0.0 and np.allclose(cloud["uncertainty"][0, 1:], uncertainty[1:])
+    assert cloud["uncertainty"][0, 0] == 0.0 and np.allclose(
+        cloud["uncertainty"][0, 1:], uncertainty[1:]
+    )
 
 
 def test_future_samples_cloud_is_organised_by_sample() -> None:
@@ -260,7 +322,11 @@ def test_future_mean_trajectory_times_and_positions() -> None:
     msg = conversions.future_mean_trajectory(header(), mean, 20.0, SKELETON.joints)
     assert msg.joint_names == list(SKELETON.joints) and len(msg.points) == 4
     assert [(p.time_from_start.sec, p.time_from_start.nanosec) for p in msg.points] == [
-        (0, 50_000_000), (0, 100_000_000), (0, 150_000_000), (0, 200_000_000)]
+        (0, 50_000_000),
+        (0, 100_000_000),
+        (0, 150_000_000),
+        (0, 200_000_000),
+    ]
     assert msg.points[3].transforms[9].translation.z == mean[3, 9, 2]
     assert msg.points[0].transforms[0].translation.x == 0.0
     assert all(t.rotation.w == 1.0 for p in msg.points for t in p.transforms)
@@ -269,20 +335,38 @@ def test_future_mean_trajectory_times_and_positions() -> None:
 def test_visualization_markers_colour_observed_and_filled() -> None:
     points = np.random.default_rng(6).normal(size=(V, 3))
     observed = np.arange(V) % 2 == 0
-    msg = conversions.visualization_markers(header(), points, observed, SKELETON.bones, np.zeros((3, V, 3)))
+    msg = conversions.visualization_markers(
+        header(), points, observed, SKELETON.bones, np.zeros((3, V, 3))
+    )
     spheres, bones, *strips = msg.markers
     assert spheres.type == Marker.SPHERE_LIST and len(spheres.points) == V
-    assert spheres.colors[0] == conversions.OBSERVED_COLOUR and spheres.colors[1] == conversions.FILLED_COLOUR
+    assert (
+        spheres.colors[0] == conversions.OBSERVED_COLOUR
+        and spheres.colors[1] == conversions.FILLED_COLOUR
+    )
     assert bones.type == Marker.LINE_LIST and len(bones.points) == 2 * len(SKELETON.bones)
-    assert len(strips) == V and all(s.type == Marker.LINE_STRIP and len(s.points) == 4 for s in strips)
+    assert len(strips) == V and all(
+        s.type == Marker.LINE_STRIP and len(s.points) == 4 for s in strips
+    )
     assert len({m.id for m in msg.markers}) == len(msg.markers)
-    assert len(conversions.visualization_markers(header(), points, observed, SKELETON.bones, None).markers) == 2
+    assert (
+        len(
+            conversions.visualization_markers(
+                header(), points, observed, SKELETON.bones, None
+            ).markers
+        )
+        == 2
+    )
 
 
 def test_diagnostics_message() -> None:
-    msg = conversions.diagnostics(header(), "completer", 1, "markers lost", {"inference_ms": 12.34567, "resets": 2})
+    msg = conversions.diagnostics(
+        header(), "completer", 1, "markers lost", {"inference_ms": 12.34567, "resets": 2}
+    )
     status = msg.status[0]
-    assert status.level == b"\x01" and status.name == "completer" and status.message == "markers lost"
+    assert (
+        status.level == b"\x01" and status.name == "completer" and status.message == "markers lost"
+    )
     assert {kv.key: kv.value for kv in status.values} == {"inference_ms": "12.35", "resets": "2"}
 
 
@@ -305,21 +389,31 @@ def test_serialized_input_parses_like_the_message(count: int) -> None:
     slots[rng.random(count) < 0.3] = np.nan
     header = Header(frame_id="lab")
     header.stamp = Time(nanoseconds=42_000_000_007).to_msg()
-    message = PoseArray(header=header, poses=[Pose(position=Point(x=x, y=y, z=z)) for x, y, z in slots])
+    message = PoseArray(
+        header=header, poses=[Pose(position=Point(x=x, y=y, z=z)) for x, y, z in slots]
+    )
     data = serialize_message(message)
-    stamp, frame_id, fast = conversions.serialized_pose_array_to_joints(data, JOINTS21, False, 100.0)
+    stamp, frame_id, fast = conversions.serialized_pose_array_to_joints(
+        data, JOINTS21, False, 100.0
+    )
     slow = conversions.pose_array_to_joints(message, JOINTS21)
     assert (stamp, frame_id) == (42_000_000_007, "lab")
     assert np.array_equal(fast.mask, slow.mask) and fast.problems == slow.problems
     assert np.allclose(fast.positions[fast.mask], slow.positions[slow.mask])
-    ours = deserialize_message(conversions.serialized_poses(42_000_000_007, "lab", slots), PoseArray)
+    ours = deserialize_message(
+        conversions.serialized_poses(42_000_000_007, "lab", slots), PoseArray
+    )
     assert ours.header == message.header and len(ours.poses) == count  # (padding bytes may differ)
-    points = np.array([(p.position.x, p.position.y, p.position.z) for p in ours.poses]).reshape(-1, 3)
+    points = np.array([(p.position.x, p.position.y, p.position.z) for p in ours.poses]).reshape(
+        -1, 3
+    )
     assert np.array_equal(points, slots, equal_nan=True)  # NaN kept: the source side's convention
     assert all(p.orientation.w == 1.0 for p in ours.poses)
 
 
 def test_a_truncated_serialized_message_is_malformed_not_an_exception() -> None:
     data = conversions.serialized_pose_array(1, "x", np.zeros((21, 3)))
-    stamp, _, observation = conversions.serialized_pose_array_to_joints(data[:40], JOINTS21, False, 1.0)
+    stamp, _, observation = conversions.serialized_pose_array_to_joints(
+        data[:40], JOINTS21, False, 1.0
+    )
     assert observation.problems == {"malformed": 1} and not observation.mask.any() and stamp == 0

@@ -203,9 +203,9 @@ class OracleFlow(torch.nn.Module):
         )  # (B, N, offsets)
         flat = distance.flatten(1).argmin(dim=1)
         sequence, offset = flat // windows.shape[1], flat % windows.shape[1]
-        assert (
-            distance.flatten(1).min(dim=1).values.max() < 1e-5
-        ), "controls window not found in the crops"
+        assert distance.flatten(1).min(dim=1).values.max() < 1e-5, (
+            "controls window not found in the crops"
+        )
         return poses[sequence, offset + width - 1]
 
     def sample_step(
@@ -215,17 +215,17 @@ class OracleFlow(torch.nn.Module):
         controls,
         state=None,
         temperature=1.0,
-        current=None,  # noqa: ANN001
+        current=None,
         current_mask=None,
         generator=None,
         z=None,
         *,
         fast=True,
-    ):  # noqa: ANN001 - MotionFlow API
+    ):
         self.calls += 1
-        assert (
-            history[~history_mask] == 0
-        ).all(), "missing markers must be zeroed in standardised space"
+        assert (history[~history_mask] == 0).all(), (
+            "missing markers must be zeroed in standardised space"
+        )
         return self._next_frame("forward" if current is None else "reversed", controls), state
 
     def encode_step(
@@ -235,11 +235,11 @@ class OracleFlow(torch.nn.Module):
         history_mask,
         controls,
         state=None,
-        current=None,  # noqa: ANN001
+        current=None,
         current_mask=None,
         *,
         fast=True,
-    ):  # noqa: ANN001 - MotionFlow API
+    ):
         return torch.zeros_like(pose), pose.new_zeros(pose.shape[0]), state
 
 

@@ -119,7 +119,7 @@ def mean_future_turn(yaw_rate: float, world: np.ndarray, controls: np.ndarray, t
 
 
 @pytest.mark.usefixtures("single_torch_thread")
-def test_a_yaw_rate_step_turns_the_mean_future(shared_data) -> None:  # noqa: ANN001 - fixture path
+def test_a_yaw_rate_step_turns_the_mean_future(shared_data) -> None:
     """cmd_vel yaw rate ±0.5 rad/s on a straight walk: after 1 s the mean future's facing must have
     turned by the integrated 0.5 rad (within 25 %) relative to the future under a zero yaw rate."""
     from graph_motion_glow_ros.core.clips import convert_bvh_file

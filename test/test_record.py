@@ -1,4 +1,5 @@
-"""The ``record`` tool as a separate process: every published message reaches the bag (mcap, sqlite3)."""
+"""The ``record`` tool as a separate process: every published message reaches the bag (mcap,
+sqlite3)."""
 
 from __future__ import annotations
 
@@ -10,9 +11,9 @@ import pytest
 from geometry_msgs.msg import Pose, PoseArray, Twist
 from rclpy.duration import Duration
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from ros_helpers import RosTool, in_process_ros, wait_for
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
-from ros_helpers import RosTool, in_process_ros, wait_for
 
 NUM_MESSAGES = 150
 POSES = "/test_record/poses"
@@ -44,10 +45,23 @@ def read_bag(path: Path) -> dict[str, list]:
     return found
 
 
-@pytest.mark.parametrize(("storage", "stop"), [("mcap", "sigint"), ("sqlite3", "max_messages"), ("sqlite3", "sigint")])
-def test_record_round_trip(tmp_path: Path, ros_env: dict[str, str], monkeypatch, storage: str, stop: str) -> None:
+@pytest.mark.parametrize(
+    ("storage", "stop"), [("mcap", "sigint"), ("sqlite3", "max_messages"), ("sqlite3", "sigint")]
+)
+def test_record_round_trip(
+    tmp_path: Path, ros_env: dict[str, str], monkeypatch, storage: str, stop: str
+) -> None:
     bag = tmp_path / "bag"
-    args = ["--output", str(bag), "--storage", storage, "--topics", POSES, f"{TWIST}:geometry_msgs/msg/Twist", SENSOR]
+    args = [
+        "--output",
+        str(bag),
+        "--storage",
+        storage,
+        "--topics",
+        POSES,
+        f"{TWIST}:geometry_msgs/msg/Twist",
+        SENSOR,
+    ]
     if stop == "max_messages":
         args += ["--max-messages", str(2 * NUM_MESSAGES)]
     with in_process_ros(ros_env, monkeypatch) as node, RosTool("record", args, ros_env) as tool:
@@ -56,7 +70,11 @@ def test_record_round_trip(tmp_path: Path, ros_env: dict[str, str], monkeypatch,
         twist = node.create_publisher(Twist, TWIST, reliable)
         sensor = node.create_publisher(PoseArray, SENSOR, qos_profile_sensor_data)  # best effort
         publishers = (poses, twist, sensor)
-        wait_for(lambda: all(p.get_subscription_count() > 0 for p in publishers), 20.0, "recorder subscriptions")
+        wait_for(
+            lambda: all(p.get_subscription_count() > 0 for p in publishers),
+            20.0,
+            "recorder subscriptions",
+        )
         for i in range(NUM_MESSAGES):
             poses.publish(pose_array(i))
             command = Twist()
@@ -76,7 +94,9 @@ def test_record_round_trip(tmp_path: Path, ros_env: dict[str, str], monkeypatch,
     assert stamps == [(1000 + i, 7 * i) for i in range(NUM_MESSAGES)]
     last = found[POSES][-1][1]
     assert [p.position.z for p in last.poses] == [(NUM_MESSAGES - 1) * 0.5 + j for j in range(3)]
-    assert [(m.linear.x, m.angular.z) for _, m in found[TWIST]] == [(float(i), -0.01 * i) for i in range(NUM_MESSAGES)]
+    assert [(m.linear.x, m.angular.z) for _, m in found[TWIST]] == [
+        (float(i), -0.01 * i) for i in range(NUM_MESSAGES)
+    ]
     receive_times = np.array([t for t, _ in found[POSES]])
     assert np.all(np.diff(receive_times) >= 0) and receive_times[0] > 0
     if stop == "sigint":

@@ -1,4 +1,5 @@
-"""The ROS tools with real ROS: ``replay`` and ``completer`` as processes, the completer node in-process.
+"""The ROS tools with real ROS: ``replay`` and ``completer`` as processes, the completer node
+in-process.
 
 The node's plumbing is tested in-process with a fake completer injected through the
 constructor (outputs on every tick carry the input stamp, no NaN out for NaN in, stamp
@@ -21,7 +22,16 @@ from geometry_msgs.msg import PoseArray, Twist
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.time import Time
-from ros_helpers import COMPLETER_OUTPUTS, RELIABLE, REPO, Collector, RosTool, in_process_ros, stamp_ns, wait_for
+from ros_helpers import (
+    COMPLETER_OUTPUTS,
+    RELIABLE,
+    REPO,
+    Collector,
+    RosTool,
+    in_process_ros,
+    stamp_ns,
+    wait_for,
+)
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -34,7 +44,14 @@ from graph_motion_glow_ros.ros import conversions
 from graph_motion_glow_ros.ros.completer_node import CompleterNode, StartupError
 
 JOINTS21 = MarkerMapping.load()
-CLIP = REPO.parent / "shared" / "data" / "bandai-namco-locomotion" / "dataset-2" / "dataset-2_run_active_031.bvh"
+CLIP = (
+    REPO.parent
+    / "shared"
+    / "data"
+    / "bandai-namco-locomotion"
+    / "dataset-2"
+    / "dataset-2_run_active_031.bvh"
+)
 
 
 # -------------------------------------------------------------------------- replay tool
@@ -46,27 +63,58 @@ def test_replay_publishes_every_sample_and_matching_ground_truth(
     tmp_path: Path, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, marker_type: str
 ) -> None:
     truth_file = tmp_path / "truth.npz"
-    args = ["--clip", str(CLIP), "--rate", "80", "--speed", "2", "--jitter-ms", "2", "--occlusion", "RA",
-            "--marker-type", marker_type, "--ground-truth", str(truth_file), "--wait-for-subscribers", "1"]
+    args = [
+        "--clip",
+        str(CLIP),
+        "--rate",
+        "80",
+        "--speed",
+        "2",
+        "--jitter-ms",
+        "2",
+        "--occlusion",
+        "RA",
+        "--marker-type",
+        marker_type,
+        "--ground-truth",
+        str(truth_file),
+        "--wait-for-subscribers",
+        "1",
+    ]
     with in_process_ros(ros_env, monkeypatch) as node, RosTool("replay", args, ros_env) as tool:
-        markers = Collector(node, PoseArray if marker_type == "posearray" else MarkerArray, "/markers")
+        markers = Collector(
+            node, PoseArray if marker_type == "posearray" else MarkerArray, "/markers"
+        )
         commands = Collector(node, Twist, "/cmd_vel")
         assert tool.wait(30.0) == 0, tool.stderr()
         truth = np.load(truth_file)
-        wait_for(lambda: len(markers.snapshot()) >= len(truth["sample_stamps_ns"]), 5.0, "all marker frames")
+        wait_for(
+            lambda: len(markers.snapshot()) >= len(truth["sample_stamps_ns"]),
+            5.0,
+            "all marker frames",
+        )
     skeleton = Skeleton.load()
     mapping = MarkerMapping.load("joints21", skeleton)
-    parse = conversions.pose_array_to_joints if marker_type == "posearray" else conversions.marker_array_to_joints
+    parse = (
+        conversions.pose_array_to_joints
+        if marker_type == "posearray"
+        else conversions.marker_array_to_joints
+    )
     received = markers.snapshot()
 
     num_frames = len(truth["frames"])
-    expected_samples = int(np.floor((num_frames - 1) / 20.0 * 80 / 2 + 1e-9)) + 1  # 2x speed: 4 samples/frame
+    # 2x speed: 4 samples/frame
+    expected_samples = int(np.floor((num_frames - 1) / 20.0 * 80 / 2 + 1e-9)) + 1
     assert len(received) == len(truth["sample_stamps_ns"]) == expected_samples
-    header = (lambda m: m.header) if marker_type == "posearray" else (lambda m: m.markers[0].header)
+    header = (
+        (lambda m: m.header) if marker_type == "posearray" else (lambda m: m.markers[0].header)
+    )
     assert [stamp_ns(header(m)) for m in received] == truth["sample_stamps_ns"].tolist()
     assert np.allclose(np.diff(truth["sample_stamps_ns"]), 1e9 / 80, atol=1)
-    published = truth["sample_published_ns"]  # when each sample actually went out: after its stamp (timer
-    assert len(published) == expected_samples and (np.diff(published) >= 0).all()  # waits may end ~1 ms early)
+    # when each sample actually went out: after its stamp (timer
+    published = truth["sample_published_ns"]
+    # waits may end ~1 ms early)
+    assert len(published) == expected_samples and (np.diff(published) >= 0).all()
     assert (published >= truth["sample_stamps_ns"] - 2_000_000).all()
 
     ra = list(skeleton.missing_sets["RA"])
@@ -78,7 +126,9 @@ def test_replay_publishes_every_sample_and_matching_ground_truth(
         frame = int(round(truth["sample_frames"][sample]))
         assert truth["stamps_ns"][frame] == truth["sample_stamps_ns"][sample]
         assert np.array_equal(observation.mask, truth["masks"][frame])
-        assert np.allclose(observation.positions[observation.mask], truth["joints"][frame][truth["masks"][frame]])
+        assert np.allclose(
+            observation.positions[observation.mask], truth["joints"][frame][truth["masks"][frame]]
+        )
         assert not observation.problems
     controls = np.array([(c.linear.x, c.linear.y, c.angular.z) for c in commands.snapshot()])
     assert len(controls) == num_frames  # one cmd_vel per model frame
@@ -121,9 +171,12 @@ def test_completer_exits_with_one_line_naming_a_bad_model_file(
 
 
 class FakeCompleter:
-    """Stands in for StreamingCompleter: echoes the observation (NaN included) as the completion."""
+    """Stands in for StreamingCompleter: echoes the observation (NaN included) as the
+    completion."""
 
-    def __init__(self, seconds_per_future: float = 0.0, slow_call: int = -1, slow_s: float = 0.0) -> None:
+    def __init__(
+        self, seconds_per_future: float = 0.0, slow_call: int = -1, slow_s: float = 0.0
+    ) -> None:
         self.skeleton = Skeleton.load()
         self.fps = 20.0
         self.model_id = "fake-model"
@@ -135,28 +188,42 @@ class FakeCompleter:
     def reset(self) -> None:
         self.resets += 1
 
-    def tick(self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None,
-             num_futures: int) -> TickResult:
+    def tick(
+        self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None, num_futures: int
+    ) -> TickResult:
         self.calls.append((positions.copy(), mask.copy(), control, num_futures))
-        time.sleep(self.seconds_per_future * num_futures + (self.slow_s if len(self.calls) - 1 == self.slow_call else 0))
+        time.sleep(
+            self.seconds_per_future * num_futures
+            + (self.slow_s if len(self.calls) - 1 == self.slow_call else 0)
+        )
         futures = np.broadcast_to(positions, (num_futures, 4, *positions.shape)).copy()
         return TickResult(
-            completed=positions.copy(), observed=mask.copy(), uncertainty=np.where(mask, 0.0, np.nan),
-            futures=futures, future_mean=np.broadcast_to(positions, (4, *positions.shape)).copy(),
-            predicted_only=not mask.any(), inference_ms=1000.0 * self.seconds_per_future * num_futures,
+            completed=positions.copy(),
+            observed=mask.copy(),
+            uncertainty=np.where(mask, 0.0, np.nan),
+            futures=futures,
+            future_mean=np.broadcast_to(positions, (4, *positions.shape)).copy(),
+            predicted_only=not mask.any(),
+            inference_ms=1000.0 * self.seconds_per_future * num_futures,
             estimated_control=np.zeros(3),
         )
 
 
 @contextlib.contextmanager
-def completer_setup(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, fake: FakeCompleter,
-                    **parameters: object) -> Iterator[tuple[Node, CompleterNode]]:
+def completer_setup(
+    ros_env: dict[str, str],
+    monkeypatch: pytest.MonkeyPatch,
+    fake: FakeCompleter,
+    **parameters: object,
+) -> Iterator[tuple[Node, CompleterNode]]:
     """A CompleterNode around ``fake`` and the harness node, spun together; one completion per tick
     unless ``completion_rate="input"`` is passed."""
     parameters = {"completion_rate": "tick", **parameters}
     with in_process_ros(ros_env, monkeypatch) as harness_node:
         overrides = [Parameter(name, value=value) for name, value in parameters.items()]
-        completer = CompleterNode(fake, context=harness_node.context, parameter_overrides=overrides)
+        completer = CompleterNode(
+            fake, context=harness_node.context, parameter_overrides=overrides
+        )
         harness_node.executor.add_node(completer)
         yield harness_node, completer
 
@@ -164,8 +231,9 @@ def completer_setup(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch, fa
 def frame(node: Node, positions: np.ndarray, stamp: int) -> PoseArray:
     header = Header(frame_id="mocap")
     header.stamp = Time(nanoseconds=stamp).to_msg()
-    return conversions.observation_to_pose_array(header, positions, np.isfinite(positions).all(axis=1),
-                                                 JOINTS21)
+    return conversions.observation_to_pose_array(
+        header, positions, np.isfinite(positions).all(axis=1), JOINTS21
+    )
 
 
 def walking_pose(t: float) -> np.ndarray:
@@ -185,7 +253,9 @@ def test_node_completes_every_input_frame_on_arrival_with_its_own_stamp(
     with completer_setup(ros_env, monkeypatch, fake, completion_rate="input") as (node, completer):
         outputs = {name: Collector(node, *spec) for name, spec in COMPLETER_OUTPUTS.items()}
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
-        wait_for(lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription")
+        wait_for(
+            lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription"
+        )
         published, started = [], time.monotonic()
         for i in range(100):  # 1 s at 100 Hz, right arm missing
             positions = walking_pose(i / 100)
@@ -200,7 +270,8 @@ def test_node_completes_every_input_frame_on_arrival_with_its_own_stamp(
     poses = outputs["pose"].snapshot()
     stamps = [stamp_ns(p.header) for p in poses]
     skipped = int(diagnostic(outputs["diagnostics"].snapshot()[-1], "skipped_frames"))
-    assert set(stamps) <= set(published) and stamps == sorted(stamps)  # the frames' own stamps only
+    # the frames' own stamps only
+    assert set(stamps) <= set(published) and stamps == sorted(stamps)
     assert len(stamps) + skipped == len(published) and len(stamps) >= 0.9 * len(published)
     assert len(outputs["cloud"].snapshot()) == len(poses)
     assert 0.5 * 20 * elapsed <= ticks <= 1.2 * 20 * elapsed + 2  # the completer: model rate
@@ -220,13 +291,16 @@ def test_node_outputs_every_tick_with_the_input_stamp_and_never_nan(
     with completer_setup(ros_env, monkeypatch, fake) as (node, completer):
         outputs = {name: Collector(node, *spec) for name, spec in COMPLETER_OUTPUTS.items()}
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
-        wait_for(lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription")
+        wait_for(
+            lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription"
+        )
         occluded = list(fake.skeleton.missing_sets["RA"])
         published = []
         for i in range(100):  # 1 s at 100 Hz, right arm missing (NaN)
             positions = walking_pose(i / 100)
             positions[occluded] = np.nan
-            stamp = node.get_clock().now().nanoseconds  # a source whose clock agrees with the node's
+            # a source whose clock agrees with the node's
+            stamp = node.get_clock().now().nanoseconds
             markers.publish(frame(node, positions, stamp))
             published.append(stamp)
             time.sleep(0.01)
@@ -240,8 +314,10 @@ def test_node_outputs_every_tick_with_the_input_stamp_and_never_nan(
     stamps = [stamp_ns(p.header) for p in poses]
     during = [s for s in stamps if s <= published[-1]]
     on_input = [s for s in during if s in set(published)]  # the newest input frame's stamp
-    assert len(on_input) >= max(15, 0.8 * len(during))  # the others: no new frame since the tick before
-    assert all(b > a for a, b in zip(stamps, stamps[1:]))  # after the input stopped: extrapolated, increasing
+    # the others: no new frame since the tick before
+    assert len(on_input) >= max(15, 0.8 * len(during))
+    # after the input stopped: extrapolated, increasing
+    assert all(b > a for a, b in zip(stamps, stamps[1:]))
     for name in ("cloud", "samples", "mean", "vis"):
         first = outputs[name].snapshot()[0]
         header = first.markers[0].header if name == "vis" else first.header
@@ -252,26 +328,39 @@ def test_node_outputs_every_tick_with_the_input_stamp_and_never_nan(
         assert np.isfinite([(q.position.x, q.position.y, q.position.z) for q in pose.poses]).all()
     cloud = conversions.cloud_to_numpy(outputs["cloud"].snapshot()[5])
     assert np.isfinite(cloud[["x", "y", "z", "uncertainty"]].tolist()).all()
-    assert cloud["observed"][0, occluded].sum() == 0 and cloud["observed"][0].sum() == 21 - len(occluded)
+    assert cloud["observed"][0, occluded].sum() == 0 and cloud["observed"][0].sum() == 21 - len(
+        occluded
+    )
     samples = conversions.cloud_to_numpy(outputs["samples"].snapshot()[5])
     assert samples.shape == (8, 4 * 21) and np.isfinite(samples[["x", "y", "z"]].tolist()).all()
     mean = outputs["mean"].snapshot()[5]
-    assert [p.time_from_start.nanosec for p in mean.points] == [50_000_000, 100_000_000, 150_000_000, 200_000_000]
+    assert [p.time_from_start.nanosec for p in mean.points] == [
+        50_000_000,
+        100_000_000,
+        150_000_000,
+        200_000_000,
+    ]
     last = outputs["diagnostics"].snapshot()[-1]
     assert diagnostic(last, "model_id") == "fake-model"
     assert int(diagnostic(last, "non_finite_output")) > 0  # replaced, and counted
-    sent_rate = len(published) / ((published[-1] - published[0]) / 1e9)  # ~100 Hz, less on a busy machine
+    # ~100 Hz, less on a busy machine
+    sent_rate = len(published) / ((published[-1] - published[0]) / 1e9)
     reported = [float(diagnostic(m, "input_rate_hz")) for m in outputs["diagnostics"].snapshot()]
-    assert 0.4 * sent_rate < max(reported) < 1.5 * sent_rate, (sent_rate, reported)  # the best 1 s window holds
+    # the best 1 s window holds
+    assert 0.4 * sent_rate < max(reported) < 1.5 * sent_rate, (sent_rate, reported)
     # at least half of the ~1 s of publishing
 
 
-def test_node_resynchronises_when_stamps_jump_back(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
+def test_node_resynchronises_when_stamps_jump_back(
+    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     fake = FakeCompleter()
     with completer_setup(ros_env, monkeypatch, fake) as (node, completer):
         diagnostics = Collector(node, DiagnosticArray, "/diagnostics")
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
-        wait_for(lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription")
+        wait_for(
+            lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription"
+        )
         start = node.get_clock().now().nanoseconds
         for i in range(40):  # 0.4 s, then the "bag" loops back 30 s, then a slightly late frame
             stamp = start + i * 10_000_000 - (30_000_000_000 if i >= 20 else 0)
@@ -286,13 +375,21 @@ def test_node_resynchronises_when_stamps_jump_back(ros_env: dict[str, str], monk
     assert int(diagnostic(last, "resets")) == 1 and int(diagnostic(last, "out_of_order")) == 1
 
 
-def test_node_degrades_futures_before_skipping_ticks(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
+def test_node_degrades_futures_before_skipping_ticks(
+    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     fake = FakeCompleter(seconds_per_future=0.008)  # 8 futures: 64 ms > 0.8 x 50 ms
     with completer_setup(ros_env, monkeypatch, fake, min_futures=1) as (node, completer):
         Collector(node, *COMPLETER_OUTPUTS["samples"])  # futures are sampled for subscribers only
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
-        wait_for(lambda: markers.get_subscription_count() > 0 and completer._samples_pub.get_subscription_count() > 0,
-                 10.0, "the completer's subscription and the futures subscriber")
+        wait_for(
+            lambda: (
+                markers.get_subscription_count() > 0
+                and completer._samples_pub.get_subscription_count() > 0
+            ),
+            10.0,
+            "the completer's subscription and the futures subscriber",
+        )
         start = node.get_clock().now().nanoseconds
         for i in range(80):
             markers.publish(frame(node, walking_pose(i / 100), start + i * 10_000_000))
@@ -307,14 +404,20 @@ def test_node_degrades_futures_before_skipping_ticks(ros_env: dict[str, str], mo
 def test_a_tick_that_overruns_delays_the_next_instead_of_skipping_it(
     tick_queue: int, ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """One tick of 70 ms (period 50 ms): with ``tick_queue: 1`` the tick that fires meanwhile waits and
-    runs late with its own stamp; with 0 it is skipped and counted."""
+    """One tick of 70 ms (period 50 ms): with ``tick_queue: 1`` the tick that fires meanwhile waits
+    and runs late with its own stamp; with 0 it is skipped and counted."""
     fake = FakeCompleter(slow_call=5, slow_s=0.07)
     with completer_setup(ros_env, monkeypatch, fake, tick_queue=tick_queue) as (node, completer):
         poses = Collector(node, *COMPLETER_OUTPUTS["pose"])
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
-        wait_for(lambda: markers.get_subscription_count() > 0 and completer._pose_pub.get_subscription_count() > 0,
-                 10.0, "the completer's subscription and the pose subscriber")
+        wait_for(
+            lambda: (
+                markers.get_subscription_count() > 0
+                and completer._pose_pub.get_subscription_count() > 0
+            ),
+            10.0,
+            "the completer's subscription and the pose subscriber",
+        )
         published = []
         for i in range(100):  # 1 s at 100 Hz
             stamp = node.get_clock().now().nanoseconds
@@ -330,7 +433,8 @@ def test_a_tick_that_overruns_delays_the_next_instead_of_skipping_it(
         assert skipped == 0
         stamps = [stamp_ns(p.header) for p in poses.snapshot()]
         assert all(b > a for a, b in zip(stamps, stamps[1:]))
-        late = stamps[fake.slow_call + 1]  # the tick that waited completes the frame of its own time
+        # the tick that waited completes the frame of its own time
+        late = stamps[fake.slow_call + 1]
         assert late in set(published) and late > stamps[fake.slow_call]
 
 
@@ -341,7 +445,9 @@ def test_node_samples_futures_only_while_someone_subscribes_to_them(
     with completer_setup(ros_env, monkeypatch, fake) as (node, completer):
         poses = Collector(node, *COMPLETER_OUTPUTS["pose"])
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
-        wait_for(lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription")
+        wait_for(
+            lambda: markers.get_subscription_count() > 0, 10.0, "the completer's subscription"
+        )
         start = node.get_clock().now().nanoseconds
 
         def play(first: int, count: int) -> list[int]:
@@ -353,11 +459,16 @@ def test_node_samples_futures_only_while_someone_subscribes_to_them(
 
         alone = play(0, 40)
         mean = Collector(node, *COMPLETER_OUTPUTS["mean"])
-        wait_for(lambda: completer._mean_pub.get_subscription_count() > 0, 10.0, "the future mean subscriber")
+        wait_for(
+            lambda: completer._mean_pub.get_subscription_count() > 0,
+            10.0,
+            "the future mean subscriber",
+        )
         watched = play(40, 40)
     assert len(alone) >= 4 and set(alone) == {0}  # completion only
     assert len(poses.snapshot()) >= len(alone)
-    assert len(watched) >= 4 and min(watched[1:]) > 0 and max(watched) == 8 and mean.snapshot()  # (a slow tick
+    # (a slow tick
+    assert len(watched) >= 4 and min(watched[1:]) > 0 and max(watched) == 8 and mean.snapshot()
     # on a busy machine may halve them for a while)
 
 
@@ -368,7 +479,9 @@ def test_node_passes_fresh_cmd_vel_and_ignores_stale_or_invalid(
     with completer_setup(ros_env, monkeypatch, fake, cmd_vel_timeout_s=0.2) as (node, completer):
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
         commands = node.create_publisher(Twist, "/cmd_vel", RELIABLE)
-        wait_for(lambda: commands.get_subscription_count() > 0, 10.0, "the completer's subscriptions")
+        wait_for(
+            lambda: commands.get_subscription_count() > 0, 10.0, "the completer's subscriptions"
+        )
         command = Twist()
         command.linear.x, command.angular.z = 1.5, 0.25
         bad = Twist()
@@ -387,17 +500,28 @@ def test_node_passes_fresh_cmd_vel_and_ignores_stale_or_invalid(
     assert completer.session.counters["cmd_vel_invalid"] == 1
 
 
-def test_node_rejects_a_bad_parameter(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
+def test_node_rejects_a_bad_parameter(
+    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     with in_process_ros(ros_env, monkeypatch) as node:
         with pytest.raises(StartupError, match="marker_type"):
-            CompleterNode(FakeCompleter(), context=node.context,
-                          parameter_overrides=[Parameter("marker_type", value="pointcloud")])
+            CompleterNode(
+                FakeCompleter(),
+                context=node.context,
+                parameter_overrides=[Parameter("marker_type", value="pointcloud")],
+            )
         with pytest.raises(StartupError, match="nonexistent"):
-            CompleterNode(FakeCompleter(), context=node.context,
-                          parameter_overrides=[Parameter("marker_mapping", value="nonexistent")])
+            CompleterNode(
+                FakeCompleter(),
+                context=node.context,
+                parameter_overrides=[Parameter("marker_mapping", value="nonexistent")],
+            )
         with pytest.raises(StartupError, match="stalenes_s"):  # a typo in a parameter file
-            CompleterNode(FakeCompleter(), context=node.context,
-                          parameter_overrides=[Parameter("stalenes_s", value=0.1)])
+            CompleterNode(
+                FakeCompleter(),
+                context=node.context,
+                parameter_overrides=[Parameter("stalenes_s", value=0.1)],
+            )
 
 
 def test_node_ticks_on_sim_time(ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch) -> None:
@@ -406,8 +530,11 @@ def test_node_ticks_on_sim_time(ros_env: dict[str, str], monkeypatch: pytest.Mon
         poses = Collector(node, PoseArray, "/completer/completed_pose")
         clock = node.create_publisher(Clock, "/clock", RELIABLE)
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
-        wait_for(lambda: clock.get_subscription_count() > 0 and markers.get_subscription_count() > 0, 10.0,
-                 "the completer's subscriptions")
+        wait_for(
+            lambda: clock.get_subscription_count() > 0 and markers.get_subscription_count() > 0,
+            10.0,
+            "the completer's subscriptions",
+        )
         sim_start = 1_000 * 1_000_000_000  # the bag's time, far from the wall clock
         published = []
 
@@ -431,5 +558,7 @@ def test_node_ticks_on_sim_time(ros_env: dict[str, str], monkeypatch: pytest.Mon
     assert 12 <= ticks_while_running <= 22  # 20 Hz of sim time
     assert ticks_after_pause == ticks_while_running
     assert stamps and set(stamps) <= set(published)
-    assert resets_before_loop == 0 and completer.session.counters["resets"] == 1 and fake.resets == 1
+    assert (
+        resets_before_loop == 0 and completer.session.counters["resets"] == 1 and fake.resets == 1
+    )
     assert len(fake.calls) > ticks_after_pause and stamps[-1] < sim_start + 300_000_000

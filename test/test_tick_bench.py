@@ -1,5 +1,5 @@
-"""``bench --only tick`` pieces without a node: the summary of what the probe saw, the busy-loop load,
-the stamp of a serialized message."""
+"""``bench --only tick`` pieces without a node: the summary of what the probe saw, the busy-loop
+load, the stamp of a serialized message."""
 
 from __future__ import annotations
 
@@ -18,9 +18,14 @@ MS = 1_000_000
 
 def diagnostics(skipped_ticks: int, skipped_frames: int, degraded: int) -> dict[str, str]:
     return {
-        "skipped_ticks": str(skipped_ticks), "skipped_frames": str(skipped_frames),
-        "degraded_ticks": str(degraded), "num_futures": "8", "inference_ms_mean": "20.0",
-        "inference_ms_max": "30.0", "input_rate_hz": "200.0", "completion_rate_hz": "198.0",
+        "skipped_ticks": str(skipped_ticks),
+        "skipped_frames": str(skipped_frames),
+        "degraded_ticks": str(degraded),
+        "num_futures": "8",
+        "inference_ms_mean": "20.0",
+        "inference_ms_max": "30.0",
+        "input_rate_hz": "200.0",
+        "completion_rate_hz": "198.0",
         "model_id": "m",
     }
 
@@ -28,18 +33,23 @@ def diagnostics(skipped_ticks: int, skipped_frames: int, degraded: int) -> dict[
 def test_the_summary_counts_frames_completed_and_work_skipped_during_the_run() -> None:
     seen = Timings()
     seen.sent = {i * 5 * MS for i in range(200)}
-    seen.completed = {i * 5 * MS for i in range(198)} | {10**12}  # one completion of an earlier frame
+    # one completion of an earlier frame
+    seen.completed = {i * 5 * MS for i in range(198)} | {10**12}
     seen.completion_ms = list(np.linspace(1.0, 9.0, 199))
     seen.futures_ms = [20.0 + i % 5 for i in range(20)]
     seen.futures_at = [i * 0.05 for i in range(20)]
-    seen.diagnostics = [(0.5, diagnostics(3, 10, 1)), (2.5, diagnostics(3, 12, 2)),
-                        (3.5, diagnostics(4, 12, 2))]
+    seen.diagnostics = [
+        (0.5, diagnostics(3, 10, 1)),
+        (2.5, diagnostics(3, 12, 2)),
+        (3.5, diagnostics(4, 12, 2)),
+    ]
     row = tick_summary(seen, started=1.0, ended=3.0)
     assert row["completed_fraction"] == pytest.approx(198 / 200) and row["frames_sent"] == 200
     assert row["p50_ms"] == pytest.approx(5.0) and row["max_ms"] == pytest.approx(9.0)
     assert row["futures_p50_ms"] == pytest.approx(22.0) and row["futures_max_ms"] == 24.0
     assert row["futures_interval_p99_ms"] == pytest.approx(50.0) and row["ticks"] == 20
-    assert (row["skipped"], row["skipped_frames"], row["degraded"]) == (1, 2, 1)  # during, not before
+    # during, not before
+    assert (row["skipped"], row["skipped_frames"], row["degraded"]) == (1, 2, 1)
     assert row["completion_rate_hz"] == 198.0 and row["min_num_futures"] == 8
 
 
