@@ -102,8 +102,6 @@ def test_the_worker_runs_one_job_keeps_one_waiting_and_replaces_a_third() -> Non
 class EchoCompleter:
     """Echoes the observation and counts its resets (forkable like the real completer)."""
 
-    rates: list[float] = []  # the fps of every tick, forks included (a class attribute: shared)
-
     def __init__(self) -> None:
         self.fps, self.resets, self.ticks = 20.0, 0, 0
 
@@ -112,7 +110,6 @@ class EchoCompleter:
 
     def tick(self, positions, mask, control, num_futures):  # noqa: ANN001, ANN201 - test double
         self.ticks += 1
-        EchoCompleter.rates.append(self.fps)
         return result_of(np.where(mask[:, None], positions, 0.0), mask, num_futures)
 
 
@@ -183,22 +180,3 @@ def test_late_completions_halve_the_futures_once_per_tick_period() -> None:
     assert session.num_futures == 4 and session.counters[WorkProblem.DEGRADED_TICKS] == 1
     session.frame_done(job, 0.030, now_s=1.06)
     assert session.num_futures == 2
-
-
-def test_a_frame_between_ticks_advances_its_fork_by_the_time_since_the_tick() -> None:
-    session = LiveSession(21, 20.0, 8)
-    completer = EchoCompleter()
-    lane = FrameLane(session, completer, lambda job, outputs: None)
-    lane.refresh(completer, 0, 1_000 * MS)  # a tick completed the frame stamped 1 s
-    ones, zeros = np.ones(21, dtype=bool), np.zeros((21, 3))
-    EchoCompleter.rates.clear()
-    for stamp in (1_010 * MS, 1_040 * MS, 1_070 * MS):  # 10 ms, 40 ms and 70 ms after the tick
-        session.observe(stamp, stamp, zeros, ones)
-        lane.submit(session.frame_job(stamp, zeros, ones))
-        while not lane.worker.idle():
-            threading.Event().wait(0.001)
-    lane.close()
-    assert EchoCompleter.rates == pytest.approx(
-        [100.0, 25.0, 20.0]
-    )  # 70 ms: a full period at most
-    assert completer.fps == 20.0

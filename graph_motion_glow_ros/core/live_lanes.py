@@ -117,10 +117,10 @@ class FrameLane:
     """Completes :class:`~.live_session.FrameJob` s on its own thread against the latest tick.
 
     ``refresh`` (the tick lane, after each tick) leaves a fork of the completer as that tick left
-    it; every frame is completed by a fork of that fork, then handed to ``publish``. A frame that
-    comes a fraction of a model period after the tick advances its fork by that time (the fork's
-    ``fps`` is the inverse of the time since the tick's frame), so the control it estimates from
-    the root's motion is a velocity like a tick's.
+    it; every frame is completed by a fork of that fork, then handed to ``publish``. The fork
+    takes the frame as the next model frame (its velocity estimate spans a tick period): on the
+    bundled samples at 100 Hz this was as accurate as advancing the fork by the true time since
+    the tick (docs/ros.md).
     """
 
     def __init__(
@@ -128,28 +128,23 @@ class FrameLane:
     ) -> None:
         self.session, self.publish = session, publish
         self.generator = lane_generator(completer)
-        self.refresh(completer, session.generation, None)
+        self.refresh(completer, session.generation)
         self.worker: LatestJobWorker[FrameJob] = LatestJobWorker(self._run, "completer-frames")
 
-    def refresh(self, completer: Any, generation: int, stamp_ns: int | None) -> None:
-        """The completer after a tick of ``generation`` (resynchronisations before it) that
-        completed the frame stamped ``stamp_ns``."""
-        self._base = (generation, stamp_ns, fork(completer, self.generator))
+    def refresh(self, completer: Any, generation: int) -> None:
+        """The completer after a tick of ``generation`` (resynchronisations before it)."""
+        self._base = (generation, fork(completer, self.generator))
 
     def submit(self, job: FrameJob) -> None:
         if not self.worker.submit(job):
             self.session.frame_skipped()
 
     def _run(self, job: FrameJob) -> None:
-        generation, stamp_ns, base = self._base
+        generation, base = self._base
         trial = fork(base, self.generator)
         try:
             if generation != job.generation:  # resynchronised since that tick
                 trial.reset()
-            elif stamp_ns is not None and 0 < job.stamp_ns - stamp_ns < 1e9 / trial.fps:
-                # a fraction of a model period after the tick: the velocity estimated from the
-                # root's motion since then, and dead reckoning, use that time
-                trial.fps = 1e9 / (job.stamp_ns - stamp_ns)
             result = trial.tick(job.positions, job.mask, job.control, 0)
             self.publish(job, self.session.sanitise(job.positions, result))
         except Exception as exc:  # noqa: BLE001 - a failing completion must not stop the lane
