@@ -1,5 +1,5 @@
-"""Shared pytest configuration: paths to the repository, the installed package and the shared
-data."""
+"""Shared pytest configuration: paths to the repository,
+the installed package and the shared data."""
 
 from __future__ import annotations
 

@@ -174,8 +174,8 @@ class RosHarness:
 def in_process_ros(
     env: dict[str, str], monkeypatch: pytest.MonkeyPatch, spin: bool = True
 ) -> Iterator[Node]:
-    """A node of a fresh context in ``env``'s domain (spun in a thread); yields the harness
-    node."""
+    """A node of a fresh context in ``env``'s domain (spun in a thread);
+    yields the harness node."""
     for key in (
         "ROS_DOMAIN_ID",
         "ROS_AUTOMATIC_DISCOVERY_RANGE",

@@ -1,5 +1,5 @@
-"""Prepared data, splits, augmentation, standardisation, windows, MoGlow loader, prepare_data
-CLI."""
+"""Prepared data, splits, augmentation, standardisation, windows, MoGlow loader,
+prepare_data CLI."""
 
 from __future__ import annotations
 
@@ -195,8 +195,8 @@ def test_window_dataset(bandai_sample_clips) -> None:
 
 
 def moglow_file(path: Path, frames: int = 30) -> np.ndarray:
-    """A synthetic MoGlow npz: clip 0 walks straight, clip 1 turns clockwise, clip 2 sidesteps
-    left."""
+    """A synthetic MoGlow npz: clip 0 walks straight, clip 1 turns clockwise,
+    clip 2 sidesteps left."""
     clips = np.zeros((3, frames, 66))
     # joint 3: left, up, forward
     clips[:, :, 3 * 3 : 3 * 3 + 3] = [UNITS * 0.1, UNITS * 0.05, UNITS * 0.3]

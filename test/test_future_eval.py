@@ -21,8 +21,8 @@ SKELETON = Skeleton.load("bandai21")
 
 
 def walking_line(frames: int, speed: float = 1.0) -> np.ndarray:
-    """(frames, V, 3): a rigid random pose translated along x at ``speed`` m/s, heels on the
-    floor."""
+    """(frames, V, 3): a rigid random pose translated along x at ``speed`` m/s,
+    heels on the floor."""
     pose = np.random.default_rng(0).normal(scale=0.3, size=(SKELETON.num_joints, 3))
     pose[:, 2] = np.abs(pose[:, 2]) + 0.3
     pose[list(SKELETON.heels), 2] = 0.05

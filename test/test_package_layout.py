@@ -24,8 +24,8 @@ def _prepend(variable: str, path: Path) -> None:
 
 @pytest.fixture(scope="module", autouse=True)
 def sourced_install() -> None:
-    """What `source install/setup.bash` does for this package: the ament prefix and its
-    site-packages."""
+    """What `source install/setup.bash` does for this package:
+    the ament prefix and its site-packages."""
     _prepend("AMENT_PREFIX_PATH", INSTALL_PREFIX)
     for site in (INSTALL_PREFIX / "lib").glob("python3*/site-packages"):
         _prepend("PYTHONPATH", site)

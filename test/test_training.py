@@ -116,8 +116,8 @@ def train_yaml(workdir: Path) -> Path:
 
 @pytest.fixture(autouse=True)
 def keep_torch_threads():
-    """``train --threads 1`` sets the process-wide thread count; give the rest of the session its
-    own back."""
+    """``train --threads 1`` sets the process-wide thread count;
+    give the rest of the session its own back."""
     threads = torch.get_num_threads()
     yield
     torch.set_num_threads(threads)
@@ -225,8 +225,8 @@ def test_mask_aware_and_current_frame_runs(flag, data_file, train_yaml, tmp_path
 
 
 def test_seed_sets_the_initial_weights(data_file, train_yaml, tmp_path) -> None:
-    """--seed decides the initialisation: equal seeds give equal models in one process, another
-    seed not."""
+    """--seed decides the initialisation: equal seeds give equal models in one process,
+    another seed not."""
     states = []
     for name, seed in (("a", "0"), ("b", "0"), ("c", "1")):
         assert (
@@ -243,8 +243,8 @@ def test_seed_sets_the_initial_weights(data_file, train_yaml, tmp_path) -> None:
 
 
 def test_resume_continues_exactly(data_file, train_yaml, tmp_path) -> None:
-    """6 steps straight == 3 steps, then --resume to 6: parameters, Adam moments and recorded
-    losses."""
+    """6 steps straight == 3 steps, then --resume to 6: parameters,
+    Adam moments and recorded losses."""
     assert run_train(data_file, tmp_path / "a", train_yaml, "--steps", "6") == 0
     assert run_train(data_file, tmp_path / "b", train_yaml, "--steps", "3") == 0
     assert read_payload(tmp_path / "b" / "latest.pt")["step"] == 3

@@ -188,8 +188,8 @@ class FutureTrack:
 
 
 def _future_samples(msg: Any, num_joints: int) -> np.ndarray | None:
-    """A ``~/future/samples`` cloud (fields x y z sample step joint) -> (K, H, V, 3), None if
-    malformed."""
+    """A ``~/future/samples`` cloud (fields x y z sample step joint) -> (K, H, V, 3),
+    None if malformed."""
     fields = cloud_fields(msg)
     if not {"x", "y", "z", "sample", "step", "joint"} <= set(fields) or not len(fields["x"]):
         return None

@@ -242,8 +242,8 @@ class RidgeCompletion:
         return self._weights[missing]
 
     def predict(self, joints: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Complete ``joints (T, V, 3)`` where ``mask (T, V)`` is False; observed joints pass
-        through."""
+        """Complete ``joints (T, V, 3)`` where ``mask (T, V)`` is False;
+        observed joints pass through."""
         joints, mask = _check(joints, mask)
         if joints.shape[1] != self.num_joints:
             raise ValueError(

@@ -50,8 +50,8 @@ def median_ms(run_once: Callable[[], None], repeats: int, warmup: int = WARMUP_F
 
 
 def frame_sampler(model: MotionFlow, batch: int, fast: bool, seed: int = 0) -> Callable[[], None]:
-    """A closure that samples one frame per call and carries history and state, like
-    ``generate``."""
+    """A closure that samples one frame per call and carries history and state,
+    like ``generate``."""
     config = model.config
     generator = torch.Generator().manual_seed(seed)
     history = torch.randn((batch, config.history_len, config.num_joints, 3), generator=generator)

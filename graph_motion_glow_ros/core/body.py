@@ -191,8 +191,8 @@ class BodyEstimator:
         return float(np.median(self._factors[calibrated])) if calibrated.any() else 1.0
 
     def update(self, local: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """Add the bones of one root-local frame (V, 3) with its mask (V,); returns bone factors
-        (V,)."""
+        """Add the bones of one root-local frame (V, 3) with its mask (V,);
+        returns bone factors (V,)."""
         both = mask[self._children] & mask[self._parents]
         if both.any():
             children = self._children[both]

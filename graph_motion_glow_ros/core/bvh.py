@@ -318,8 +318,8 @@ def quat_to_matrix(q: np.ndarray) -> np.ndarray:
 
 
 def quat_slerp(q0: np.ndarray, q1: np.ndarray, weight: np.ndarray) -> np.ndarray:
-    """Shortest-path spherical interpolation of (..., 4) unit quaternions; ``weight`` broadcasts to
-    (...)."""
+    """Shortest-path spherical interpolation of (..., 4) unit quaternions;
+    ``weight`` broadcasts to (...)."""
     weight = np.asarray(weight, dtype=np.float64)[..., None]
     dot = np.sum(q0 * q1, axis=-1, keepdims=True)
     q1 = np.where(dot < 0.0, -q1, q1)

@@ -120,8 +120,8 @@ class History:
         self.controls.clear()
 
     def arrays(self, num_joints: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Padded (length, V, 3) poses, (length, V) masks (False where padded), (length, 3)
-        controls."""
+        """Padded (length, V, 3) poses, (length, V) masks (False where padded),
+        (length, 3) controls."""
         pad = self.length - len(self.poses)
         poses = np.zeros((self.length, num_joints, 3))
         masks = np.zeros((self.length, num_joints), dtype=bool)
@@ -383,8 +383,8 @@ class StreamingCompleter:
         control: np.ndarray | None = None,
         num_futures: int | None = None,
     ) -> TickResult:
-        """positions (V, 3) world metres (NaN = missing), mask (V,) True = observed, control (3,)
-        or None."""
+        """positions (V, 3) world metres (NaN = missing), mask (V,) True = observed,
+        control (3,) or None."""
         started = time.perf_counter()
         positions = np.asarray(positions, dtype=np.float64)
         mask = np.asarray(mask, dtype=bool) & np.isfinite(positions).all(axis=1)
@@ -447,8 +447,8 @@ class StreamingCompleter:
         )
 
     def body_diagnostics(self) -> dict[str, object]:
-        """The body estimate for diagnostics: scale, calibrated and uncalibrated bones, rejected
-        samples."""
+        """The body estimate for diagnostics: scale, calibrated and uncalibrated bones,
+        rejected samples."""
         if self.body is None:
             reason = (
                 "the model has no body reference" if self.config.body_estimation else "disabled"

@@ -129,8 +129,8 @@ def _pattern_params(pattern: str, params: Mapping[str, Any]) -> dict[str, Any]:
 def occlusion_events(
     pattern: str, num_frames: int, fps: float, rng: np.random.Generator, **params: Any
 ) -> list[tuple[int, int]]:
-    """Occluded frame intervals ``[start, stop)`` of a temporal pattern, inside
-    ``[0, num_frames)``."""
+    """Occluded frame intervals ``[start, stop)`` of a temporal pattern,
+    inside ``[0, num_frames)``."""
     p = _pattern_params(pattern, params)
     events: list[tuple[int, int]] = []
     if pattern == "always":

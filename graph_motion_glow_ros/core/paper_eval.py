@@ -242,8 +242,8 @@ def run_model(
 def footsteps(
     world: np.ndarray, heels: Sequence[int], fps: float, tolerances: np.ndarray
 ) -> dict[str, Any]:
-    """Table I statistics of world sequences ``(N, T, V, 3)``; NaN when no heel ever stands
-    still."""
+    """Table I statistics of world sequences ``(N, T, V, 3)``;
+    NaN when no heel ever stands still."""
     speeds = [horizontal_speeds(sequence[:, list(heels)], fps) for sequence in world]
     try:
         stats = footstep_statistics(speeds, fps, tolerances)
@@ -458,8 +458,8 @@ def markdown_report(result: Mapping[str, Any]) -> str:
 
 
 def plot_footstep_curves(result: Mapping[str, Any], directory: str | Path) -> list[Path]:
-    """One PNG per missing setting: footstep count vs tolerance for GT and every model, v_tol^95
-    marked."""
+    """One PNG per missing setting: footstep count vs tolerance for GT and every model,
+    v_tol^95 marked."""
     import matplotlib
 
     matplotlib.use("Agg")

@@ -126,8 +126,8 @@ def stream_clip(
     controls: np.ndarray | None = None,
     futures_every: int = 0,
 ) -> StreamRun:
-    """Tick through a clip. world (T, V, 3) ground truth, mask (T, V) observed; futures every n-th
-    tick (0 = never)."""
+    """Tick through a clip. world (T, V, 3) ground truth, mask (T, V) observed;
+    futures every n-th tick (0 = never)."""
     completer.reset()
     count, horizon = completer.config.num_futures, completer.config.horizon
     frames, num_joints = world.shape[:2]

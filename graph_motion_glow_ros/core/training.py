@@ -108,8 +108,8 @@ class NegativeLogLikelihood(nn.Module):
         current_mask: torch.Tensor | None,
         clean_poses: torch.Tensor | None = None,
     ) -> torch.Tensor:
-        """Mean negative log-likelihood in nats per frame. poses (B, T, V, 3), controls (B, T,
-        3)."""
+        """Mean negative log-likelihood in nats per frame. poses (B, T, V, 3),
+        controls (B, T, 3)."""
         logp, _ = self.flow.log_prob(
             poses, controls, mask, current_mask=current_mask, current_poses=clean_poses
         )
@@ -371,8 +371,8 @@ class Trainer:
         )
 
     def _initialise_actnorm(self) -> None:
-        """Data-dependent ActNorm initialisation from the whole first global batch, once, before
-        any DDP wrapping."""
+        """Data-dependent ActNorm initialisation from the whole first global batch, once,
+        before any DDP wrapping."""
         batch = self.batch(0, shard=False)
         self.flow.train()
         with torch.no_grad():

@@ -323,8 +323,8 @@ def spinning(
 def measure_tick(
     probe: TickProbe, node: subprocess.Popen, log_path: Path, args: argparse.Namespace
 ) -> Row:
-    """Markers for ``--warmup`` + ``--duration`` s once the node is up; the summary of the measured
-    part."""
+    """Markers for ``--warmup`` + ``--duration`` s once the node is up;
+    the summary of the measured part."""
     deadline = time.monotonic() + 60.0
     while (
         probe.markers.get_subscription_count() == 0
