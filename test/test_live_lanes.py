@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from model_fixtures import fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
 from test_live_session import result_of
 
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
@@ -23,13 +22,11 @@ MS = 1_000_000
 
 
 @pytest.fixture(scope="module")
-def walk(fixture_clips: list[Clip]) -> np.ndarray:  # noqa: F811 - fixture
+def walk(fixture_clips: list[Clip]) -> np.ndarray:
     return to_world(fixture_clips[0])
 
 
-def completer_after(
-    tiny_checkpoint: Path, walk: np.ndarray, frames: int
-) -> StreamingCompleter:  # noqa: F811
+def completer_after(tiny_checkpoint: Path, walk: np.ndarray, frames: int) -> StreamingCompleter:
     config = CompletionConfig(num_candidates=4, num_futures=2, horizon=3)
     completer = StreamingCompleter.from_checkpoint(tiny_checkpoint, config, device="cpu")
     mask = np.ones(21, dtype=bool)
@@ -40,7 +37,7 @@ def completer_after(
 
 
 def test_a_fork_completes_a_frame_and_leaves_the_completer_as_it_was(
-    tiny_checkpoint: Path, walk: np.ndarray  # noqa: F811
+    tiny_checkpoint: Path, walk: np.ndarray
 ) -> None:
     torch.set_num_threads(1)
     completer = completer_after(tiny_checkpoint, walk, 12)
@@ -64,7 +61,7 @@ def test_a_fork_completes_a_frame_and_leaves_the_completer_as_it_was(
 
 
 def test_a_fork_fills_what_the_frame_lacks_from_the_latest_tick(
-    tiny_checkpoint: Path, walk: np.ndarray  # noqa: F811
+    tiny_checkpoint: Path, walk: np.ndarray
 ) -> None:
     completer = completer_after(tiny_checkpoint, walk, 12)
     mask = np.ones(21, dtype=bool)
@@ -108,7 +105,7 @@ class EchoCompleter:
     def reset(self) -> None:
         self.resets += 1
 
-    def tick(self, positions, mask, control, num_futures):  # noqa: ANN001, ANN201 - test double
+    def tick(self, positions, mask, control, num_futures):
         self.ticks += 1
         return result_of(np.where(mask[:, None], positions, 0.0), mask, num_futures)
 
