@@ -142,6 +142,16 @@ class BodyReference:
             raise ValueError(f"invalid body reference: {exc}") from exc
 
 
+def _row_medians(rows: np.ndarray) -> np.ndarray:
+    """Median of each row of (N, W), by partial sorting (several times faster than np.median)."""
+    width = rows.shape[1]
+    middle = width // 2
+    if width % 2:
+        return np.partition(rows, middle, axis=1)[:, middle]
+    parted = np.partition(rows, (middle - 1, middle), axis=1)
+    return 0.5 * (parted[:, middle - 1] + parted[:, middle])
+
+
 class BodyEstimator:
     """Online estimate of the performer's bone lengths from observed joints.
 
@@ -177,6 +187,7 @@ class BodyEstimator:
         self._next = np.zeros(self.skeleton.num_joints, dtype=np.int64)
         self._count = np.zeros(self.skeleton.num_joints, dtype=np.int64)
         self.rejected = 0
+        self._own = np.ones(self.skeleton.num_joints)  # each bone's own median (1 before a sample)
         self._factors = np.ones(self.skeleton.num_joints)
 
     @property
@@ -198,28 +209,30 @@ class BodyEstimator:
             children = self._children[both]
             lengths = np.linalg.norm(local[children] - local[self._parents[both]], axis=-1)
             ratios = lengths / np.maximum(self.reference.bone_lengths[children], 1e-6)
-            current = self._own_factors()[children]
+            current = self._own[children]
             settled = self._count[children] >= self.min_samples
             outlier = settled & (np.abs(ratios / current - 1.0) > self.outlier_ratio)
             outlier |= ~np.isfinite(ratios) | (ratios <= 0.0)
             self.rejected += int(outlier.sum())
-            for joint, ratio in zip(children[~outlier], ratios[~outlier]):
-                self._samples[joint, self._next[joint]] = ratio
-                self._next[joint] = (self._next[joint] + 1) % self.window
-                self._count[joint] += 1
-            self._factors = self._filled(self._own_factors())
+            accepted = children[~outlier]
+            self._samples[accepted, self._next[accepted]] = ratios[~outlier]
+            self._next[accepted] = (self._next[accepted] + 1) % self.window
+            self._count[accepted] += 1
+            self._update_medians(accepted)
+            self._factors = self._filled(self._own)
         return self._factors
 
     def bone_factors(self) -> np.ndarray:
         """(V,) performer / canonical length of the bone ending at each joint (1 at the root)."""
         return self._factors
 
-    def _own_factors(self) -> np.ndarray:
-        seen = self._count > 0
-        factors = np.ones(self.skeleton.num_joints)
-        if seen.any():
-            factors[seen] = np.nanmedian(self._samples[seen], axis=1)
-        return factors
+    def _update_medians(self, bones: np.ndarray) -> None:
+        """Median of each given bone's samples (a full window: one vectorised median)."""
+        full = bones[self._count[bones] >= self.window]
+        if len(full):
+            self._own[full] = _row_medians(self._samples[full])
+        for bone in bones[self._count[bones] < self.window]:
+            self._own[bone] = np.median(self._samples[bone, : self._count[bone]])
 
     def _filled(self, own: np.ndarray) -> np.ndarray:
         calibrated = self.calibrated
