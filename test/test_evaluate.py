@@ -252,7 +252,10 @@ def test_oracle_model_scores_exactly_the_ground_truth(
     )
     data = paper_eval.crop_sequences(test_clips, plan, 110)
     reversed_controls = np.stack([controls_from_root(r[::-1], data.fps) for r in data.root])
-    as_tensor = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
+
+    def as_tensor(a: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(a, dtype=torch.float32)
+
     oracle = OracleFlow(
         as_tensor(standardiser.normalise_poses(data.joints)),
         as_tensor(standardiser.normalise_controls(data.controls)),

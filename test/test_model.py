@@ -130,7 +130,10 @@ def test_smg_differs_from_stmg_only_in_the_temporal_kernel() -> None:
     stmg, smg = tiny_config("stmg", temporal_kernel=5), tiny_config("smg", temporal_kernel=5)
     differing = {k for k, v in stmg.to_dict().items() if smg.to_dict()[k] != v}
     assert differing == {"variant", "temporal_kernel"} and smg.temporal_kernel == 1
-    shapes = lambda m: {k: tuple(v.shape) for k, v in m.state_dict().items()}  # noqa: E731
+
+    def shapes(model: MotionFlow) -> dict[str, tuple[int, ...]]:
+        return {k: tuple(v.shape) for k, v in model.state_dict().items()}
+
     a = shapes(MotionFlow(stmg, SKELETON.parents, SKELETON.centre))
     b = shapes(MotionFlow(smg, SKELETON.parents, SKELETON.centre))
     assert a.keys() == b.keys()

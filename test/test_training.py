@@ -663,7 +663,10 @@ def test_random_bodies_change_training_bones_but_never_validation(
 
     canonical, varied = trainer(0.0), trainer(1.0)
     plain, bodies = canonical.batch(3, shard=False), varied.batch(3, shard=False)
-    metres = lambda t, poses: t.standardiser.denormalise_poses(poses.double().numpy())  # noqa: E731
+
+    def metres(trainer: Trainer, poses: torch.Tensor) -> np.ndarray:
+        return trainer.standardiser.denormalise_poses(poses.double().numpy())
+
     ratio = (
         bone_lengths(metres(varied, bodies.clean_poses), varied.skeleton)[..., 1:]
         / bone_lengths(metres(canonical, plain.clean_poses), canonical.skeleton)[..., 1:]

@@ -80,9 +80,14 @@ class LinearGaussianFlow(nn.Module):
         return NoState()
 
     def sample_step(
-        self, history: torch.Tensor, history_mask: torch.Tensor, controls: torch.Tensor,
-        state: NoState, current: torch.Tensor | None = None,
-        current_mask: torch.Tensor | None = None, z: torch.Tensor | None = None,
+        self,
+        history: torch.Tensor,
+        history_mask: torch.Tensor,
+        controls: torch.Tensor,
+        state: NoState,
+        current: torch.Tensor | None = None,
+        current_mask: torch.Tensor | None = None,
+        z: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, NoState]:
         """z (N, V, 3) at the completer's temperature -> samples (N, V, 3) standardised."""
         batch = z.shape[0]
@@ -93,7 +98,10 @@ class LinearGaussianFlow(nn.Module):
         assert (current_mask == current_mask[0]).all()
         observed = current_mask[0].repeat_interleave(3)
         o, m = observed.nonzero().flatten(), (~observed).nonzero().flatten()
-        block = lambda rows, cols: self.covariance[rows][:, cols]  # noqa: E731
+
+        def block(rows: torch.Tensor, cols: torch.Tensor) -> torch.Tensor:
+            return self.covariance[rows][:, cols]
+
         gain = torch.linalg.solve(block(o, o), block(m, o).T).T
         x_o = current.reshape(batch, -1).double()[:, o]
         spread = torch.linalg.cholesky(block(m, m) - gain @ block(o, m))
@@ -211,8 +219,9 @@ def test_uncertainty_is_the_exact_conditional_spread_of_a_conditioned_flow(
     exact = poses.conditional()
     prior = joint_std(poses.covariance, RA)
     assert (exact.joint_std[RA] < 0.5 * prior[RA]).all()  # the observed joints say much
-    config = CompletionConfig(num_candidates=CONDITIONED_CANDIDATES,
-                              candidate_temperature=temperature, traced=False)
+    config = CompletionConfig(
+        num_candidates=CONDITIONED_CANDIDATES, candidate_temperature=temperature, traced=False
+    )
     completed, uncertainty = complete(poses.filler(True, config), poses)
     assert np.array_equal(completed[poses.mask], poses.truth[poses.mask])
     assert (uncertainty[poses.mask] == 0).all()
@@ -232,11 +241,16 @@ def test_uncertainty_of_agreement_weighted_prior_draws_is_the_kalman_spread() ->
     missing = poses.missing
     prior = joint_std(poses.covariance, missing)
     assert np.median(exact.joint_std[missing] / prior[missing]) < 0.7  # the weights matter
-    config = CompletionConfig(num_candidates=WEIGHTED_CANDIDATES, candidate_temperature=1.0,
-                              agreement_sigma_m=sigma, traced=False)
+    config = CompletionConfig(
+        num_candidates=WEIGHTED_CANDIDATES,
+        candidate_temperature=1.0,
+        agreement_sigma_m=sigma,
+        traced=False,
+    )
     completed, uncertainty = complete(poses.filler(False, config), poses)
-    np.testing.assert_allclose(uncertainty[missing], exact.joint_std[missing],
-                               rtol=UNCERTAINTY_TOLERANCE)
+    np.testing.assert_allclose(
+        uncertainty[missing], exact.joint_std[missing], rtol=UNCERTAINTY_TOLERANCE
+    )
     error = np.abs(completed[missing] - exact.mean[missing]) / exact.joint_std[missing, None]
     assert error.max() < 0.2
 
@@ -252,5 +266,6 @@ def test_the_published_uncertainty_of_a_tick_is_the_exact_conditional_spread() -
     world = local_to_world(poses.truth, np.array([2.0, -1.0, 2.5]))
     result = completer.tick(np.where(poses.mask[:, None], world, np.nan), poses.mask)
     assert (result.uncertainty[poses.mask] == 0).all()
-    np.testing.assert_allclose(result.uncertainty[RA], exact.joint_std[RA],
-                               rtol=UNCERTAINTY_TOLERANCE)
+    np.testing.assert_allclose(
+        result.uncertainty[RA], exact.joint_std[RA], rtol=UNCERTAINTY_TOLERANCE
+    )

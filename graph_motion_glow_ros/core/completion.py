@@ -176,11 +176,11 @@ class FlowFiller:
         controls = self.standardiser.normalise_controls(
             np.concatenate([controls, control[None]], axis=0)
         )
-        as_tensor = lambda a, dtype=torch.float32: (  # noqa: E731
-            torch.as_tensor(np.ascontiguousarray(a), dtype=dtype, device=self.device)[None].expand(
-                batch, *a.shape
-            )
-        )
+
+        def as_tensor(a: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+            tensor = torch.as_tensor(np.ascontiguousarray(a), dtype=dtype, device=self.device)
+            return tensor[None].expand(batch, *a.shape)
+
         return as_tensor(poses), as_tensor(masks, torch.bool), as_tensor(controls)
 
     def _sample(

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import threading
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields
 from enum import IntEnum
 from typing import Any
@@ -162,7 +162,10 @@ class _Window:
     def values(self, now_s: float) -> dict[str, object]:
         """Rates (Hz) and times (ms) of the window, ending at monotonic ``now_s``."""
         elapsed = max(now_s - self.started_s, 1e-9)
-        mean = lambda values: float(np.mean(values)) if values else 0.0  # noqa: E731
+
+        def mean(values: Sequence[float]) -> float:
+            return float(np.mean(values)) if values else 0.0
+
         return {
             "input_rate_hz": self.counts["frames"] / elapsed,
             "tick_rate_hz": self.counts["ticks"] / elapsed,

@@ -305,7 +305,10 @@ def evaluate_streams(
         references = reference_bone_lengths([c.joints for c in clips], skeleton.bones)
     bare = [name for name in futures_without_cmd_vel if use_controls and futures_every > 0]
     names = [*methods, *(f"{name}/no_cmd_vel" for name in bare)]
-    scores = lambda: FutureScores(clips[0].fps, skeleton.hips, skeleton.heels)  # noqa: E731
+
+    def scores() -> FutureScores:
+        return FutureScores(clips[0].fps, skeleton.hips, skeleton.heels)
+
     all_futures = {name: scores() for name in names}
     result: dict[str, Any] = {
         "scenarios": {},

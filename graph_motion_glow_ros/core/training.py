@@ -304,7 +304,10 @@ class Trainer:
                     < self.config.prediction_fraction
                 )
                 current = mask & ~unseen
-        move = lambda t: None if t is None else t.to(self.device)  # noqa: E731
+
+        def move(t: torch.Tensor | None) -> torch.Tensor | None:
+            return None if t is None else t.to(self.device)
+
         return Batch(move(poses), move(clean), move(controls), move(mask), move(current))
 
     def _random_bodies(
