@@ -14,7 +14,6 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, Twist
-from model_fixtures import fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
 from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.time import Time
 from ros_helpers import RELIABLE, Collector, RosTool, in_process_ros, stamp_ns, wait_for
@@ -117,7 +116,7 @@ def write_input_bag(
 )
 def test_read_input_bag(
     tmp_path: Path,
-    fixture_clips: list[Clip],  # noqa: F811 - fixture
+    fixture_clips: list[Clip],
     storage: str,
     marker_type: str,
 ) -> None:
@@ -158,7 +157,7 @@ def test_replay_bag_timing_speed_and_bytes(
     tmp_path: Path,
     ros_env: dict[str, str],
     monkeypatch,
-    fixture_clips: list[Clip],  # noqa: F811 - fixture
+    fixture_clips: list[Clip],
 ) -> None:
     """Every message arrives unchanged (header stamps of the recording), spaced by the recorded
     receive times divided by --speed; a MarkerArray bag from sqlite3 with chosen topic names."""
@@ -213,8 +212,8 @@ def test_replay_bag_clock_loop_resynchronises_completer(
     tmp_path: Path,
     ros_env: dict[str, str],
     monkeypatch,
-    fixture_clips: list[Clip],  # noqa: F811 - fixture
-    tiny_checkpoint: Path,  # noqa: F811 - fixture
+    fixture_clips: list[Clip],
+    tiny_checkpoint: Path,
 ) -> None:
     """``replay --bag --clock --loop`` drives a ``use_sim_time`` completer on the bag's time:
     /clock jumps back at the loop, the node resynchronises (counted), and every output stamp is a

@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometry_msgs.msg import Pose, PoseArray
-from model_fixtures import fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
 from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import Reader
 from test_bag_replay import write_input_bag
@@ -34,7 +33,7 @@ TICK_NS = 50_000_000
 
 
 @pytest.fixture()
-def input_bag(tmp_path: Path, fixture_clips: list[Clip]) -> tuple[Path, Path, dict]:  # noqa: F811 - fixture
+def input_bag(tmp_path: Path, fixture_clips: list[Clip]) -> tuple[Path, Path, dict]:
     """3 s of a real walk as 200 Hz PoseArray markers, right arm occluded, and its ground truth."""
     bag = tmp_path / "in"
     written = write_input_bag(bag, fixture_clips[0], SECONDS, occlusion="RA")
@@ -89,7 +88,7 @@ def test_decode_pose_array_matches_rclpy() -> None:
 def test_complete_bag_is_read_like_a_live_recording(
     tmp_path: Path,
     input_bag,
-    tiny_checkpoint: Path,  # noqa: F811 - fixture
+    tiny_checkpoint: Path,
 ) -> None:
     bag, truth_path, written = input_bag
     out = tmp_path / "out"
@@ -120,7 +119,7 @@ def test_complete_bag_is_read_like_a_live_recording(
     assert result["timing"]["gaps"] == 0
 
 
-def test_complete_bag_is_deterministic(tmp_path: Path, input_bag, tiny_checkpoint: Path) -> None:  # noqa: F811 - fixture
+def test_complete_bag_is_deterministic(tmp_path: Path, input_bag, tiny_checkpoint: Path) -> None:
     bag, _, _ = input_bag
     run(bag, tmp_path / "a", tiny_checkpoint, "--seed", "5")
     run(bag, tmp_path / "b", tiny_checkpoint, "--seed", "5", "--storage", "sqlite3")
@@ -141,7 +140,7 @@ def test_complete_bag_is_deterministic(tmp_path: Path, input_bag, tiny_checkpoin
 def test_two_pass_changes_only_filled_joints(
     tmp_path: Path,
     input_bag,
-    tiny_checkpoint: Path,  # noqa: F811 - fixture
+    tiny_checkpoint: Path,
 ) -> None:
     bag, _, _ = input_bag
     run(bag, tmp_path / "one", tiny_checkpoint)

@@ -11,7 +11,6 @@ import numpy as np
 from geometry_msgs.msg import PoseArray
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
-from model_fixtures import fixture_clips, tiny_checkpoint  # noqa: F401 - fixtures
 from rclpy.node import Node
 from rclpy.time import Time
 from ros_helpers import RELIABLE, Collector, RosTool, in_process_ros, wait_for
@@ -89,8 +88,8 @@ def publish_markers(node: Node, clip: Clip, frames: int) -> None:
 def test_lifecycle_transitions(
     ros_env: dict[str, str],
     monkeypatch,
-    tiny_checkpoint: Path,  # noqa: F811 - fixture
-    fixture_clips: list[Clip],  # noqa: F811 - fixture
+    tiny_checkpoint: Path,
+    fixture_clips: list[Clip],
 ) -> None:
     args = ["--ros-args", "-p", f"model_path:={tiny_checkpoint}", "-p", "input_qos:=reliable"]
     with (
