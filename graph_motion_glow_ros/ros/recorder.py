@@ -119,7 +119,7 @@ class Recorder(Node):
         try:
             msg_class = message_class(msgtype)
             connection = self.writer.add_connection(topic, msgtype, typestore=self.typestore)
-        except Exception as exc:  # noqa: BLE001 - unknown package or type: skip the topic, keep recording
+        except Exception as exc:  # noqa: BLE001 - unknown type: skip the topic, keep recording
             self.get_logger().error(f"{topic}: cannot record type {msgtype!r} ({exc})")
             return
 
