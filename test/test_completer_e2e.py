@@ -301,7 +301,9 @@ def test_diagnostics_report_every_counter_and_no_problem(replayed: ReplayedRun) 
     messages = replayed.outputs["diagnostics"]
     assert messages
     for msg in messages:
-        assert len(msg.status) == 1 and set(status_values(msg)) == DIAGNOSTIC_KEYS
+        keys = set(status_values(msg))
+        assert len(msg.status) == 1 and DIAGNOSTIC_KEYS <= keys
+        assert all(key.startswith("body_") for key in keys - DIAGNOSTIC_KEYS)  # the body estimate
         assert msg.status[0].name == "completer" and msg.status[0].hardware_id.startswith(
             "stmg-tiny"
         )

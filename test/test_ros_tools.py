@@ -271,8 +271,11 @@ def test_node_completes_every_input_frame_on_arrival_with_its_own_stamp(
     stamps = [stamp_ns(p.header) for p in poses]
     skipped = int(diagnostic(outputs["diagnostics"].snapshot()[-1], "skipped_frames"))
     # the frames' own stamps only
-    assert set(stamps) <= set(published) and stamps == sorted(stamps)
-    assert len(stamps) + skipped == len(published) and len(stamps) >= 0.9 * len(published)
+    frames = [stamp for stamp in stamps if stamp in set(published)]  # the frames' own stamps
+    predictions = [stamp for stamp in stamps if stamp not in set(published)]
+    assert stamps == sorted(stamps) and all(stamp > published[0] for stamp in predictions)
+    assert len(predictions) <= ticks  # a tick with no frame since the previous one: a prediction
+    assert len(frames) + skipped == len(published) and len(frames) >= 0.9 * len(published)
     assert len(outputs["cloud"].snapshot()) == len(poses)
     assert 0.5 * 20 * elapsed <= ticks <= 1.2 * 20 * elapsed + 2  # the completer: model rate
     tick_stamps = [stamp_ns(m.header) for m in outputs["samples"].snapshot()]  # futures per tick

@@ -167,18 +167,16 @@ class CompleterPublishers:
 
     def _on_diagnostics(self) -> None:
         report = self.session.diagnostics(time.monotonic(), self._now_ns())
+        body = getattr(
+            self.completer, "body_diagnostics", None
+        )  # a completer with a body estimate
+        values = report.values | (body() if body is not None else {})
         header = Header(stamp=self.get_clock().now().to_msg())
         name = f"{self.get_namespace().rstrip('/')}/{self.get_name()}".lstrip("/")
-        self._diag_pub.publish(
-            conversions.diagnostics(
-                header,
-                name,
-                int(report.level),
-                report.message,
-                report.values | self.completer.body_diagnostics(),
-                self.session.model_id,
-            )
+        message = conversions.diagnostics(
+            header, name, int(report.level), report.message, values, self.session.model_id
         )
+        self._diag_pub.publish(message)
 
 
 class CompleterNode(CompleterPublishers, Node):
