@@ -285,8 +285,7 @@ def parse_bvh(path: str | Path) -> BvhMotion:
     )
 
 
-# --------------------------------------------------------------------------- quaternions (w, x, y,
-# z)
+# ------------------------------------------------------------------------ quaternions (w, x, y, z)
 
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:

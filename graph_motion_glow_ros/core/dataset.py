@@ -112,8 +112,7 @@ class Standardiser:
         return out
 
 
-# --------------------------------------------------------------------------- splits and
-# augmentation
+# ------------------------------------------------------------------------- splits and augmentation
 
 
 def split_of(
