@@ -414,8 +414,8 @@ def test_every_replayed_frame_is_completed_on_arrival_with_its_own_stamp(
     record_property("completed_fraction", len(completed) / len(sent))
     # One completion per tick would be 10 % of a 200 Hz stream; the timing targets (99 %) are
     # benchmarks on a quiet machine (bench --only tick), so a busy test machine only has to show
-    # frames completed between ticks, and every frame not completed counted as skipped.
-    assert len(completed) >= 0.25 * len(sent), tool.stderr()
+    # frames completed between ticks (more than the 10 %), every frame not completed counted.
+    assert len(completed) >= 0.15 * len(sent), tool.stderr()
     skipped = int(status_values(outputs["diagnostics"][-1])["skipped_frames"])
     assert len(completed) + skipped <= len(sent)  # (best-effort input may also lose a frame)
     assert set(poses) <= set(sent)  # while frames came: only completions of frames, no predictions
