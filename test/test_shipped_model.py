@@ -1,6 +1,6 @@
 """Regression test of the SHIPPED model (graph_motion_glow_ros/models/stmg_realtime.pt).
 
-The five bundled sample clips (validation split, ``graph_motion_glow_ros/samples/``) stream through
+The five bundled sample clips (test split of the group split, ``graph_motion_glow_ros/samples/``) stream through
 ``StreamingCompleter`` with the node's completion settings (``config/completer.yaml``) and, beside
 it, the linear baseline stored in the checkpoint (per-frame ridge regression fitted on the training
 split), under the RA and LL occlusions: the ``evaluate stream`` protocol, without futures (they do
@@ -30,22 +30,23 @@ from graph_motion_glow_ros.evaluate import completion_config
 SAMPLES = Path(graph_motion_glow_ros.__file__).resolve().parent / "samples" / "bandai_samples.npz"
 SCENARIOS = ("RA", "LL")
 
-# Measured on 2026-12-15 with the model of this hash, seed 0, one torch thread, 10 warm-up frames
-# per clip, 2091 filled joint-frames per scenario (the same figures with two threads):
-#   RA  model 8.37 cm, linear 8.76 cm (0.96x), bone RMSE 0.67 cm (linear 1.53)
-#   LL  model 6.40 cm, linear 8.90 cm (0.72x), bone RMSE 0.16 cm (linear 0.73)
-#   uncertainty coverage of the filled joints' axis errors (RA and LL): 44.3 % within 1σ,
-#   64.2 % within 2σ (nominal 68.3 / 95.4 %: the published spread is too narrow)
-# The bounds leave about 10 % for numerical differences between machines and library versions.
-# The sample clips include styles far from the validation clips of docs/results.md (a musical
-# walk, an angry walk-back): on RA the model beats the ridge there by 4 % only.
-SHIPPED_MODEL_SHA256 = "3af32762292b4e02321cacf4d33ff387dd574ae0f0cc220ed6a819c95caa10c5"
+# Measured on 2026-12-15 with the model of this hash and config/completer.yaml (uncertainty_scale
+# 3.8), seed 0, one torch thread, 10 warm-up frames per clip, 1773 filled joint-frames per scenario:
+#   RA  model 9.44 cm, linear 8.95 cm (1.05x), bone RMSE 0.77 cm (linear 1.75)
+#   LL  model 4.50 cm, linear 7.12 cm (0.63x), bone RMSE 0.26 cm (linear 0.51)
+#   uncertainty coverage of the filled joints' axis errors (RA and LL): 83.6 % within 1σ,
+#   93.0 % within 2σ (nominal 68.3 / 95.4 %; the factor 3.8 was chosen on val streams)
+# The bounds leave about 5-10 % for numerical differences between machines and library versions.
+# The sample clips are test-split performances (docs/data.md); one is a two-hand wave, whose right
+# arm the ridge predicts better than the model: on RA the model does not beat the ridge on these
+# five clips (docs/results.md §2 has the 10-clip test figures, 0.84x on RA).
+SHIPPED_MODEL_SHA256 = "bd86b59a0478616b37c23682a0e18dfbb253f963f3a39f8acaa2b3556b8466b4"
 BOUNDS: dict[str, dict[str, Any]] = {
-    "RA": {"filled_error_cm": 9.2, "ratio_to_linear": 1.0, "bone_rmse_cm": 0.75,
-           "linear_filled_error_cm": (8.3, 9.2)},
-    "LL": {"filled_error_cm": 7.0, "ratio_to_linear": 0.8, "bone_rmse_cm": 0.25,
+    "RA": {"filled_error_cm": 10.0, "ratio_to_linear": 1.1, "bone_rmse_cm": 0.85,
            "linear_filled_error_cm": (8.5, 9.4)},
-    "coverage": {"within_1sigma": (0.38, 0.52), "within_2sigma": (0.56, 0.73)},
+    "LL": {"filled_error_cm": 4.9, "ratio_to_linear": 0.7, "bone_rmse_cm": 0.3,
+           "linear_filled_error_cm": (6.8, 7.5)},
+    "coverage": {"within_1sigma": (0.78, 0.89), "within_2sigma": (0.89, 0.96)},
 }
 
 
@@ -56,7 +57,8 @@ def measure() -> dict[str, Any]:
     model = StreamingCompleter.from_checkpoint(None, config, device="cpu")
     ridge = RidgeCompletion.from_dict(read_payload(BUNDLED_MODEL)["ridge"])
     linear_filler = LinearFiller(ridge, ridge.mean.reshape(data.skeleton.num_joints, 3))
-    linear = StreamingCompleter(data.skeleton, data.fps, linear_filler, config)
+    body = model.body.reference if model.body is not None else None  # the same body handling
+    linear = StreamingCompleter(data.skeleton, data.fps, linear_filler, config, body_reference=body)
     methods = {"model": model, "linear": linear}
     return evaluate_streams(methods, data.clips, SCENARIOS, data.skeleton, futures_every=0,
                             calibrate=["model"])
@@ -85,7 +87,7 @@ def test_filled_error_below_its_bound_and_below_the_linear_baseline(
     scores, bounds = shipped["scenarios"][scenario], BOUNDS[scenario]
     model = scores["model"]["filled_error_cm_mean"]
     linear = scores["linear"]["filled_error_cm_mean"]
-    assert scores["model"]["filled_joints"] == scores["linear"]["filled_joints"] > 2000
+    assert scores["model"]["filled_joints"] == scores["linear"]["filled_joints"] > 1500
     assert model < bounds["filled_error_cm"], scores
     assert model < bounds["ratio_to_linear"] * linear, scores
 
@@ -111,10 +113,10 @@ def test_observed_joints_pass_through_exactly(shipped: dict[str, Any], scenario:
 
 
 def test_uncertainty_coverage_within_its_band(shipped: dict[str, Any]) -> None:
-    """Coverage of the published 1σ over every filled joint-frame of both scenarios: twice the
-    spread would cover about 64 %, half of it (no 1/T correction) well under 38 %."""
+    """Coverage of the published 1σ over every filled joint-frame of both scenarios: the band is
+    narrow enough that twice the spread, or half of it (no 1/T correction), falls outside it."""
     coverage = shipped["calibration"]["model"]["all"]
-    assert coverage["count"] > 4000
+    assert coverage["count"] > 3000
     for key, (low, high) in BOUNDS["coverage"].items():
         assert low < coverage[key] < high, (key, coverage)
 

@@ -17,7 +17,7 @@ CM_PER_METRE = 100.0
 # rise of the footstep count on walking (its maximum lies near 10-30 cm/s on the Bandai walks) and
 # wide enough to pass it on running (near 200 cm/s, where the rolling ankle never stops).
 DEFAULT_TOLERANCES_CM_S = np.arange(0.0, 400.0 + 0.25, 0.5)
-CALIBRATION_SCALES = np.round(np.arange(0.5, 3.0001, 0.05), 2)  # the grid of calibration_scale
+CALIBRATION_SCALES = np.round(np.arange(0.5, 6.0001, 0.05), 2)  # the grid of calibration_scale
 
 ArrayOrSequences = np.ndarray | Sequence[np.ndarray]
 
