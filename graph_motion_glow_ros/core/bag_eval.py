@@ -328,7 +328,7 @@ def plot_strip(
     frames: int = 8,
 ) -> Path:
     """Side view (forward vs up, each frame in its own facing frame) of ``frames`` ticks spread
-    over the bag, preferring ticks with filled joints: observed joints blue, filled orange, ground
+    over the bag, preferring ticks with both observed and filled joints: observed joints blue, filled orange, ground
     truth
     faint."""
     import matplotlib
@@ -338,8 +338,11 @@ def plot_strip(
 
     count = len(track.stamps_ns)
     candidates = np.arange(count)
-    if track.observed is not None and (~track.observed).any(axis=1).any():
-        candidates = np.nonzero((~track.observed).any(axis=1))[0]
+    if track.observed is not None:
+        # completions of frames that had markers and missed some: not pure predictions
+        partly = (~track.observed).any(axis=1) & track.observed.any(axis=1)
+        if partly.any():
+            candidates = np.nonzero(partly)[0]
     chosen = candidates[
         np.round(np.linspace(0, len(candidates) - 1, min(frames, len(candidates)))).astype(int)
     ]
