@@ -1,10 +1,11 @@
 """Regression test of the SHIPPED model (graph_motion_glow_ros/models/stmg_realtime.pt).
 
-The five bundled sample clips (test split of the group split, ``graph_motion_glow_ros/samples/``) stream through
-``StreamingCompleter`` with the node's completion settings (``config/completer.yaml``) and, beside
-it, the linear baseline stored in the checkpoint (per-frame ridge regression fitted on the training
-split), under the RA and LL occlusions: the ``evaluate stream`` protocol, without futures (they do
-not change the completion's error, and they are what makes a tick slow). About 5-25 s on one core.
+The five bundled sample clips (test split of the group split, ``graph_motion_glow_ros/samples/``)
+stream through ``StreamingCompleter`` with the node's completion settings
+(``config/completer.yaml``) and, beside it, the linear baseline stored in the checkpoint (per-frame
+ridge regression fitted on the training split), under the RA and LL occlusions: the
+``evaluate stream`` protocol, without futures (they do not change the completion's error, and they
+are what makes a tick slow). About 5-25 s on one core.
 
 The bounds below belong to one model file: a new bundled model changes its hash, the measured
 figures and the bounds in the same commit (``python test/test_shipped_model.py`` prints them).
@@ -31,7 +32,8 @@ SAMPLES = Path(graph_motion_glow_ros.__file__).resolve().parent / "samples" / "b
 SCENARIOS = ("RA", "LL")
 
 # Measured on 2026-12-15 with the model of this hash and config/completer.yaml (uncertainty_scale
-# 3.8), seed 0, one torch thread, 10 warm-up frames per clip, 1773 filled joint-frames per scenario:
+# 3.8), seed 0, one torch thread, 10 warm-up frames per clip, 1773 filled joint-frames per
+# scenario:
 #   RA  model 9.44 cm, linear 8.95 cm (1.05x), bone RMSE 0.77 cm (linear 1.75)
 #   LL  model 4.50 cm, linear 7.12 cm (0.63x), bone RMSE 0.26 cm (linear 0.51)
 #   uncertainty coverage of the filled joints' axis errors (RA and LL): 83.6 % within 1σ,
@@ -58,7 +60,9 @@ def measure() -> dict[str, Any]:
     ridge = RidgeCompletion.from_dict(read_payload(BUNDLED_MODEL)["ridge"])
     linear_filler = LinearFiller(ridge, ridge.mean.reshape(data.skeleton.num_joints, 3))
     body = model.body.reference if model.body is not None else None  # the same body handling
-    linear = StreamingCompleter(data.skeleton, data.fps, linear_filler, config, body_reference=body)
+    linear = StreamingCompleter(
+        data.skeleton, data.fps, linear_filler, config, body_reference=body
+    )
     methods = {"model": model, "linear": linear}
     return evaluate_streams(methods, data.clips, SCENARIOS, data.skeleton, futures_every=0,
                             calibrate=["model"])

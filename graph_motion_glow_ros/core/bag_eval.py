@@ -328,9 +328,8 @@ def plot_strip(
     frames: int = 8,
 ) -> Path:
     """Side view (forward vs up, each frame in its own facing frame) of ``frames`` ticks spread
-    over the bag, preferring ticks with both observed and filled joints: observed joints blue, filled orange, ground
-    truth
-    faint."""
+    over the bag, preferring ticks with both observed and filled joints: observed joints blue,
+    filled orange, ground truth faint."""
     import matplotlib
 
     matplotlib.use("Agg")
