@@ -266,6 +266,16 @@ def test_the_published_uncertainty_of_a_tick_is_the_exact_conditional_spread() -
     world = local_to_world(poses.truth, np.array([2.0, -1.0, 2.5]))
     result = completer.tick(np.where(poses.mask[:, None], world, np.nan), poses.mask)
     assert (result.uncertainty[poses.mask] == 0).all()
+    # the published value is the spread times the calibration factor chosen on val (docs/results.md)
+    np.testing.assert_allclose(
+        result.uncertainty[RA] / config.uncertainty_scale, exact.joint_std[RA],
+        rtol=UNCERTAINTY_TOLERANCE,
+    )
+    unscaled = CompletionConfig(
+        num_candidates=CONDITIONED_CANDIDATES, num_futures=0, traced=False, uncertainty_scale=1.0
+    )
+    completer = StreamingCompleter(SKELETON, 20.0, poses.filler(True, unscaled), unscaled)
+    result = completer.tick(np.where(poses.mask[:, None], world, np.nan), poses.mask)
     np.testing.assert_allclose(
         result.uncertainty[RA], exact.joint_std[RA], rtol=UNCERTAINTY_TOLERANCE
     )
