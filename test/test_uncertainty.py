@@ -266,7 +266,7 @@ def test_the_published_uncertainty_of_a_tick_is_the_exact_conditional_spread() -
     world = local_to_world(poses.truth, np.array([2.0, -1.0, 2.5]))
     result = completer.tick(np.where(poses.mask[:, None], world, np.nan), poses.mask)
     assert (result.uncertainty[poses.mask] == 0).all()
-    # the published value is the spread times the calibration factor chosen on val (docs/results.md)
+    # the published value is the spread times the factor chosen on val (docs/results.md)
     np.testing.assert_allclose(
         result.uncertainty[RA] / config.uncertainty_scale, exact.joint_std[RA],
         rtol=UNCERTAINTY_TOLERANCE,
