@@ -32,7 +32,7 @@ from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -63,6 +63,7 @@ from graph_motion_glow_ros.core.live_session import (
 from graph_motion_glow_ros.core.marker_mapping import JointObservation, MarkerMapping
 from graph_motion_glow_ros.core.problems import InputProblem, WorkProblem
 from graph_motion_glow_ros.ros import conversions
+from graph_motion_glow_ros.ros.spinning import spin_until_shutdown
 
 LOG_THROTTLE_S = 5.0  # each kind of problem is logged at most this often (and always counted)
 ROS_PARAMETERS = {"use_sim_time"}  # declared by rclpy itself
@@ -420,9 +421,7 @@ def main(argv: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        spin_until_shutdown(executor)
     finally:
         node.close()
         node.destroy_node()

@@ -24,12 +24,13 @@ from typing import Any
 
 import rclpy
 from lifecycle_msgs.srv import ChangeState
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from graph_motion_glow_ros.core.completer_parameters import NODE_NAME
 from graph_motion_glow_ros.core.completion import ModelLoadError
 from graph_motion_glow_ros.ros.completer_node import CompleterNode, StartupError, build_parser
+from graph_motion_glow_ros.ros.spinning import spin_until_shutdown
 
 EXECUTABLE = "completer_managed"
 
@@ -156,9 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        spin_until_shutdown(executor)
     finally:
         node._stop()
         node.destroy_node()
