@@ -53,13 +53,17 @@ def _convert_or_reason(path: Path, **settings: Any) -> Clip | str:
 
 
 def convert_bvh_dir(
-    directory: Path, skeleton: Skeleton, workers: int, **settings: Any
+    directories: Path | Sequence[Path], skeleton: Skeleton, workers: int, **settings: Any
 ) -> tuple[list[Clip], list[dict[str, str]]]:
-    """Convert every BVH file below ``directory``; bad files are skipped and returned with the
-    reason."""
-    files = find_bvh_files(directory)
-    if not files:
-        raise FileNotFoundError(f"{directory}: no .bvh files found")
+    """Convert every BVH file below one or more folders; bad files and second clips of one name
+    (in any folder) are skipped and returned with the reason."""
+    directories = [directories] if isinstance(directories, Path) else list(directories)
+    files: list[Path] = []
+    for directory in directories:
+        found = find_bvh_files(directory)
+        if not found:
+            raise FileNotFoundError(f"{directory}: no .bvh files found")
+        files += found
     convert = functools.partial(_convert_or_reason, skeleton=skeleton, **settings)
     clips: list[Clip] = []
     skipped: list[dict[str, str]] = []
@@ -271,22 +275,15 @@ Prepared = tuple[list[Clip], list[str], list[dict[str, str]], dict[str, Any]]
 
 def _prepare_bvh(args: argparse.Namespace, skeleton: Skeleton) -> Prepared:
     """Clips, splits, skipped files and source description of one or more BVH folders."""
-    clips: list[Clip] = []
-    skipped: list[dict[str, str]] = []
-    for directory in args.bvh_dir:
-        found, bad = convert_bvh_dir(
-            directory,
-            skeleton,
-            args.workers,
-            fps=args.fps,
-            scale=args.scale,
-            up_axis=args.up_axis,
-            heading_time_constant_s=args.heading_time_constant,
-        )
-        clips += found
-        skipped += bad
-    clips, duplicates = _unique_names(clips)
-    skipped += duplicates
+    clips, skipped = convert_bvh_dir(
+        args.bvh_dir,
+        skeleton,
+        args.workers,
+        fps=args.fps,
+        scale=args.scale,
+        up_axis=args.up_axis,
+        heading_time_constant_s=args.heading_time_constant,
+    )
     splits = [
         split_of(c.name, args.val_fraction, args.test_fraction, args.split_by) for c in clips
     ]
@@ -305,22 +302,6 @@ def _prepare_bvh(args: argparse.Namespace, skeleton: Skeleton) -> Prepared:
         "attribution": attribution,
     }
     return clips, splits, skipped, source
-
-
-def _unique_names(clips: Sequence[Clip]) -> tuple[list[Clip], list[dict[str, str]]]:
-    """Clips with the first occurrence of each name kept; later duplicates (other folders)
-    skipped."""
-    kept: list[Clip] = []
-    skipped: list[dict[str, str]] = []
-    seen: set[str] = set()
-    for clip in clips:
-        if clip.name in seen:
-            LOG.warning("skipping a second clip named %r", clip.name)
-            skipped.append({"file": clip.name, "reason": f"duplicate clip name {clip.name!r}"})
-            continue
-        seen.add(clip.name)
-        kept.append(clip)
-    return kept, skipped
 
 
 def _prepare_moglow(args: argparse.Namespace, skeleton: Skeleton) -> Prepared:
