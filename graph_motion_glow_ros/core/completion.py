@@ -406,15 +406,13 @@ class StreamingCompleter:
         observed_local = world_to_local(np.where(mask[:, None], positions, 0.0), root)
         estimated = self._estimated_control(root)
         body = self._body_map(observed_local, mask)
+        canonical_control = body.control_to_canonical(estimated)
         canonical, uncertainty = self.filler.complete(
-            self.history,
-            body.to_canonical(observed_local),
-            mask,
-            body.control_to_canonical(estimated),
+            self.history, body.to_canonical(observed_local), mask, canonical_control
         )
         completed = np.where(mask[:, None], observed_local, body.to_performer(canonical))
         uncertainty = uncertainty * body.joint_factors * self.config.uncertainty_scale
-        self.history.push(canonical, mask, body.control_to_canonical(estimated))
+        self.history.push(canonical, mask, canonical_control)
         self.root, self.last_local, self.control = (
             root,
             completed,
