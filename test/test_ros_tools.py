@@ -276,7 +276,10 @@ def test_node_completes_every_input_frame_on_arrival_with_its_own_stamp(
     assert stamps == sorted(stamps) and all(stamp > published[0] for stamp in predictions)
     assert len(predictions) <= ticks  # a tick with no frame since the previous one: a prediction
     assert len(frames) + skipped == len(published) and len(frames) >= 0.9 * len(published)
-    assert len(outputs["cloud"].snapshot()) == len(poses)
+    # every completed pose has its cloud with the same stamp; only the pose published last may have
+    # lost its cloud to the node's stop, which can land between the two publications
+    cloud_stamps = [stamp_ns(c.header) for c in outputs["cloud"].snapshot()]
+    assert cloud_stamps == stamps[: len(cloud_stamps)] and len(cloud_stamps) >= len(stamps) - 1
     assert 0.5 * 20 * elapsed <= ticks <= 1.2 * 20 * elapsed + 2  # the completer: model rate
     tick_stamps = [stamp_ns(m.header) for m in outputs["samples"].snapshot()]  # futures per tick
     assert 0.5 * ticks <= len(tick_stamps) <= ticks
