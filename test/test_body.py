@@ -239,3 +239,34 @@ def test_the_completer_maps_a_taller_performer_into_the_training_body(
     assert without_body.body_diagnostics()["body_estimation"].startswith("off")
     assert taller_with < 1.3 * 1.15 * canonical  # errors grow with the body, little more
     assert taller_without > 2.0 * taller_with
+
+
+def test_frames_between_ticks_use_the_body_the_ticks_estimated(
+    bandai_sample_clips: list[Clip], bandai21: Skeleton
+) -> None:
+    """``complete_frame`` maps a taller performer with the ticks' body estimate, as accurately as
+    a tick, and leaves the estimate as it was."""
+    from graph_motion_glow_ros.core.representation import to_world
+
+    held_out = next(c for c in bandai_sample_clips if c.label == "walk")
+    train = [c for c in bandai_sample_clips if c is not held_out]
+    reference = BodyReference.from_poses(
+        np.concatenate([c.joints for c in train]).astype(float), bandai21
+    )
+    world = 1.15 * to_world(held_out)
+    seen = np.ones(21, dtype=bool)
+    seen[list(RIGHT_ARM)] = False
+    completer = _linear_completer(train, bandai21, reference)
+    tick_errors, frame_errors = [], []
+    for t in range(40):
+        frame = np.where(seen[:, None], world[t], np.nan)
+        if t >= 10:
+            before = completer.body_diagnostics()
+            between = completer.complete_frame(frame, seen).completed
+            frame_errors.append(np.linalg.norm(between - world[t], axis=-1)[~seen].mean())
+            assert completer.body_diagnostics() == before
+        completed = completer.tick(frame, seen).completed
+        if t >= 10:
+            tick_errors.append(np.linalg.norm(completed - world[t], axis=-1)[~seen].mean())
+    assert completer.body.scale == pytest.approx(1.15, rel=0.01)
+    assert np.mean(frame_errors) == pytest.approx(np.mean(tick_errors), rel=0.1)

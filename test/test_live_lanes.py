@@ -1,5 +1,6 @@
-"""The two lanes of the live completer without ROS (core/live_lanes.py, core/live_session.py): a
-fork completes a frame without advancing the completer; the frame lane, its worker and frame jobs.
+"""The two lanes of the live completer without ROS (core/live_lanes.py, core/live_session.py):
+``complete_frame`` completes a frame without advancing the completer, a fork keeps the lanes'
+draws apart; the frame lane, its worker and frame jobs.
 """
 
 from __future__ import annotations
@@ -36,6 +37,26 @@ def completer_after(tiny_checkpoint: Path, walk: np.ndarray, frames: int) -> Str
     return completer
 
 
+def test_complete_frame_leaves_the_completer_as_the_latest_tick_left_it(
+    tiny_checkpoint: Path, walk: np.ndarray
+) -> None:
+    completer = completer_after(tiny_checkpoint, walk, 12)
+    history = [p.copy() for p in completer.history.poses]
+    state, root, control = completer.filler.state, completer.root.copy(), completer.control.copy()
+    body, heading = completer.body_diagnostics(), completer.estimator._heading.copy()
+    mask = np.ones(21, dtype=bool)
+    mask[[18, 19, 20]] = False
+    for t in (12, 13, 14):  # frames between ticks, none of them advancing the completer
+        result = completer.complete_frame(np.where(mask[:, None], walk[t], np.nan), mask)
+        assert np.allclose(result.completed[mask], walk[t][mask]) and not result.futures.size
+        assert np.isfinite(result.completed).all()
+    assert all(np.array_equal(a, b) for a, b in zip(completer.history.poses, history, strict=True))
+    assert completer.filler.state is state and np.array_equal(completer.root, root)
+    assert np.array_equal(completer.control, control) and completer.lost_frames == 0
+    assert completer.body_diagnostics() == body
+    assert np.array_equal(completer.estimator._heading, heading)
+
+
 def test_a_fork_completes_a_frame_and_leaves_the_completer_as_it_was(
     tiny_checkpoint: Path, walk: np.ndarray
 ) -> None:
@@ -45,9 +66,8 @@ def test_a_fork_completes_a_frame_and_leaves_the_completer_as_it_was(
     state, root = completer.filler.state, completer.root.copy()
     generator_state = completer.filler.generator.get_state()
     trial = fork(completer, lane_generator(completer))
-    result = trial.tick(walk[12], np.ones(21, dtype=bool), None, 0)
+    result = trial.complete_frame(walk[12], np.ones(21, dtype=bool))
     assert np.allclose(result.completed, walk[12])  # everything observed: passed through
-    assert len(trial.history.poses) == len(history) and trial.filler.state is not state
     assert all(np.array_equal(a, b) for a, b in zip(completer.history.poses, history))
     assert completer.filler.state is state and np.array_equal(completer.root, root)
     assert torch.equal(completer.filler.generator.get_state(), generator_state)  # its own draws
@@ -67,7 +87,7 @@ def test_a_fork_fills_what_the_frame_lacks_from_the_latest_tick(
     mask = np.ones(21, dtype=bool)
     mask[[18, 19, 20]] = False
     frame = np.where(mask[:, None], walk[12], np.nan)
-    result = fork(completer, lane_generator(completer)).tick(frame, mask, None, 0)
+    result = fork(completer, lane_generator(completer)).complete_frame(frame, mask)
     assert np.isfinite(result.completed).all() and np.allclose(
         result.completed[mask], walk[12][mask]
     )
@@ -97,17 +117,20 @@ def test_the_worker_runs_one_job_keeps_one_waiting_and_replaces_a_third() -> Non
 
 
 class EchoCompleter:
-    """Echoes the observation and counts its resets (forkable like the real completer)."""
+    """Echoes the observation and counts its resets and frames (forkable like the real one)."""
 
     def __init__(self) -> None:
-        self.fps, self.resets, self.ticks = 20.0, 0, 0
+        self.fps, self.resets, self.frames = 20.0, 0, 0
 
     def reset(self) -> None:
         self.resets += 1
 
     def tick(self, positions, mask, control, num_futures):
-        self.ticks += 1
-        return result_of(np.where(mask[:, None], positions, 0.0), mask, num_futures)
+        raise AssertionError("the frame lane never ticks")
+
+    def complete_frame(self, positions, mask, control):
+        self.frames += 1
+        return result_of(np.where(mask[:, None], positions, 0.0), mask, 0)
 
 
 def test_the_frame_lane_publishes_every_frame_from_forks_of_the_latest_tick() -> None:
@@ -132,7 +155,7 @@ def test_the_frame_lane_publishes_every_frame_from_forks_of_the_latest_tick() ->
         3.0,
         4.0,
     ]
-    assert completer.ticks == 0  # the completer itself never advanced: only its forks did
+    assert completer.frames == 0  # frames were completed on forks, not on the completer
     report = session.diagnostics(1.0, 0)
     assert report.values["completion_rate_hz"] == 5.0 and report.values["completion_ms_max"] > 0
 

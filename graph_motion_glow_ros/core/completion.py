@@ -17,24 +17,26 @@ Per tick:
    or a baseline (ridge regression, hold-last);
 3. the completed frame enters the 10-frame ring buffer with its validity mask;
 4. futures: K samples x H frames with the control held constant, integrated into world.
+
+``StreamingCompleter.complete_frame`` does steps 1 and 2 for a frame between ticks (an input
+frame at the capture rate) and leaves the completer as the latest tick left it.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 import time
-from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
-import torch
 
 from graph_motion_glow_ros.core.body import BodyEstimator, BodyMap, BodyReference
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
 from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_device
-from graph_motion_glow_ros.core.model import FlowState
+from graph_motion_glow_ros.core.fillers import Filler, FlowFiller, History
 from graph_motion_glow_ros.core.representation import (
     RootFrameEstimator,
     controls_from_root,
@@ -43,7 +45,6 @@ from graph_motion_glow_ros.core.representation import (
     world_to_local,
 )
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.traced import TracedSampleStep, eager_rollout
 
 BUNDLED_MODEL = Path(__file__).resolve().parents[1] / "models" / "stmg_realtime.pt"
 
@@ -99,192 +100,19 @@ class TickResult:
     body_scale: float = 1.0  # estimated performer / canonical body scale
 
 
-@dataclass
-class History:
-    """The ring buffer: the last ``length`` completed frames in their own root frames."""
+@dataclass(frozen=True)
+class _Frame:
+    """One observed frame as the completer sees it before filling (root-local, performer body)."""
 
-    length: int
-    poses: deque = field(default_factory=deque)  # (V, 3) local metres
-    masks: deque = field(default_factory=deque)  # (V,) bool, True = observed (not filled)
-    controls: deque = field(default_factory=deque)  # (3,)
-
-    def push(self, pose: np.ndarray, mask: np.ndarray, control: np.ndarray) -> None:
-        for buffer, value in ((self.poses, pose), (self.masks, mask), (self.controls, control)):
-            buffer.append(value)
-            while len(buffer) > self.length:
-                buffer.popleft()
-
-    def clear(self) -> None:
-        self.poses.clear()
-        self.masks.clear()
-        self.controls.clear()
-
-    def arrays(self, num_joints: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Padded (length, V, 3) poses, (length, V) masks (False where padded),
-        (length, 3) controls."""
-        pad = self.length - len(self.poses)
-        poses = np.zeros((self.length, num_joints, 3))
-        masks = np.zeros((self.length, num_joints), dtype=bool)
-        controls = np.zeros((self.length, 3))
-        if self.poses:
-            poses[pad:] = np.stack(self.poses)
-            masks[pad:] = np.stack(self.masks)
-            controls[pad:] = np.stack(self.controls)
-            controls[:pad] = controls[pad]
-        return poses, masks, controls
-
-
-class Filler(Protocol):
-    """Fills the missing joints of a root-local frame."""
-
-    def complete(
-        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """observed (V, 3) local (ignored where ~mask) → completed (V, 3), uncertainty (V,)."""
-
-    def futures(
-        self, history: History, control: np.ndarray, count: int, horizon: int
-    ) -> np.ndarray:
-        """(count, horizon, V, 3) local poses, frame h in its own root frame."""
-
-    def reset(self) -> None:
-        """Forget any recurrent state."""
-
-
-class FlowFiller:
-    """Completion and futures from a trained flow, with explicit recurrent state."""
-
-    def __init__(self, loaded: LoadedModel, config: CompletionConfig) -> None:
-        self.model = loaded.model
-        self.standardiser = loaded.standardiser
-        self.config = config
-        self.device = next(self.model.parameters()).device
-        self.generator = torch.Generator(device=self.device).manual_seed(config.seed)
-        self.conditioned = bool(getattr(self.model.config, "condition_on_current", False))
-        self.traced = TracedSampleStep(self.model) if config.traced else None
-        self.reset()
-
-    def reset(self) -> None:
-        self.state = self.model.initial_state(1, self.device)
-
-    def _tensors(
-        self, history: History, control: np.ndarray, batch: int
-    ) -> tuple[torch.Tensor, ...]:
-        num_joints = self.model.config.num_joints
-        poses, masks, controls = history.arrays(num_joints)
-        poses = self.standardiser.normalise_poses(poses) * masks[..., None]
-        controls = self.standardiser.normalise_controls(
-            np.concatenate([controls, control[None]], axis=0)
-        )
-
-        def as_tensor(a: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
-            tensor = torch.as_tensor(np.ascontiguousarray(a), dtype=dtype, device=self.device)
-            return tensor[None].expand(batch, *a.shape)
-
-        return as_tensor(poses), as_tensor(masks, torch.bool), as_tensor(controls)
-
-    def _sample(
-        self,
-        hist: torch.Tensor,
-        hist_mask: torch.Tensor,
-        controls: torch.Tensor,
-        state: FlowState,
-        temperature: float,
-        current: torch.Tensor | None = None,
-        current_mask: torch.Tensor | None = None,
-    ) -> tuple[torch.Tensor, FlowState]:
-        """One flow draw per batch entry at ``temperature`` (traced or eager: the same latents)."""
-        shape = (hist.shape[0], self.model.config.num_joints, 3)
-        z = torch.randn(shape, generator=self.generator, device=self.device) * temperature
-        if self.traced is not None:
-            return self.traced(hist, hist_mask, controls, state, z, current, current_mask)
-        return self.model.sample_step(
-            hist, hist_mask, controls, state, current=current, current_mask=current_mask, z=z
-        )
-
-    def _current(
-        self, observed: np.ndarray, mask: np.ndarray, batch: int
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        standard = np.where(
-            mask[:, None], self.standardiser.normalise_poses(np.nan_to_num(observed)), 0.0
-        )
-        current = torch.as_tensor(standard, dtype=torch.float32, device=self.device)[None].expand(
-            batch, -1, -1
-        )
-        current_mask = torch.as_tensor(mask, device=self.device)[None].expand(batch, -1)
-        return current, current_mask
-
-    @torch.inference_mode()
-    def complete(
-        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        count = max(1, self.config.num_candidates)
-        hist, hist_mask, controls = self._tensors(history, control, count)
-        current, current_mask = self._current(observed, mask, count)
-        if not self.conditioned:
-            current, current_mask = None, None
-        samples, states = self._sample(
-            hist,
-            hist_mask,
-            controls,
-            self.state.repeat_interleave(count),
-            self.config.candidate_temperature,
-            current,
-            current_mask,
-        )
-        # (N, V, 3)
-        candidates = self.standardiser.denormalise_poses(samples.double().cpu().numpy())
-        weights = self._agreement_weights(candidates, observed, mask)
-        mean = np.einsum("n,nvc->vc", weights, candidates)
-        # Draws at temperature T < 1 concentrate around the posterior's centre, which lowers the
-        # Monte Carlo error of the mean; their spread scaled by 1/T estimates the spread at T = 1
-        # (exact for a linear flow).
-        spread = np.sqrt(np.einsum("n,nv->v", weights, ((candidates - mean) ** 2).mean(axis=-1)))
-        spread = spread / max(self.config.candidate_temperature, 1e-6)
-        completed = np.where(mask[:, None], observed, mean)
-        uncertainty = np.where(mask, 0.0, spread)
-        # The recurrent state goes on from the candidate nearest the estimate: sampling a frame
-        # leaves the same state as encoding it, so this saves a second pass through the flow on
-        # every tick.
-        nearest = int(((candidates - completed) ** 2).sum(axis=(1, 2)).argmin())
-        self.state = states.select(nearest)
-        return completed, uncertainty
-
-    def _agreement_weights(
-        self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray
-    ) -> np.ndarray:
-        """Importance weights ∝ exp(-|candidate - observation|² / 2σ²) over the observed joints.
-
-        A model conditioned on the current frame already samples p(missing | observed): its
-        candidates are weighted equally. The weighting serves history-only (paper-faithful) models.
-        """
-        if self.conditioned or not mask.any():
-            return np.full(len(candidates), 1.0 / len(candidates))
-        squared = ((candidates[:, mask] - observed[mask]) ** 2).sum(axis=(1, 2))
-        logits = -squared / (2.0 * self.config.agreement_sigma_m**2)
-        weights = np.exp(logits - logits.max())
-        return weights / weights.sum()
-
-    @torch.inference_mode()
-    def futures(
-        self, history: History, control: np.ndarray, count: int, horizon: int
-    ) -> np.ndarray:
-        num_joints = self.model.config.num_joints
-        if count <= 0 or horizon <= 0:
-            return np.zeros((max(count, 0), max(horizon, 0), num_joints, 3))
-        hist, hist_mask, controls = (
-            t.contiguous() for t in self._tensors(history, control, count)
-        )
-        state = self.state.repeat_interleave(count)
-        z = torch.randn(
-            (horizon, count, num_joints, 3), generator=self.generator, device=self.device
-        )
-        z = z * self.config.temperature
-        if self.traced is not None:  # one TorchScript call for the whole rollout
-            samples, _ = self.traced.rollout(hist, hist_mask, controls, state, z)
-        else:
-            samples, _ = eager_rollout(self.model, hist, hist_mask, controls, state, z)
-        return self.standardiser.denormalise_poses(samples.double().cpu().numpy())
+    mask: np.ndarray  # (V,) observed and finite
+    root: np.ndarray  # (x, y, yaw) of the frame
+    observed_local: np.ndarray  # (V, 3) root-local, 0 where missing
+    held: np.ndarray  # (3,) the given control, else the last one
+    held_is_given: bool  # a finite control came with the frame
+    estimated: np.ndarray  # (3,) control estimated from the root motion
+    body: "BodyMap | IdentityBodyMap"
+    canonical_control: np.ndarray  # (3,) the estimated control in the model's body
+    lost: bool  # every marker missing for longer than ``lost_after_s``
 
 
 class StreamingCompleter:
@@ -354,7 +182,7 @@ class StreamingCompleter:
 
     def resynchronise(self) -> None:
         """Forget the motion: root frame, ring buffer, recurrent state; keep the body estimate."""
-        self.history.clear()
+        self.history = History(self.history.length)  # rebound: a frame view shares the old one
         self.estimator.reset()
         self.filler.reset()
         self.root: np.ndarray | None = None
@@ -362,6 +190,124 @@ class StreamingCompleter:
         self.control = np.zeros(3)
         self.lost_frames = 0
         self._was_lost = False
+
+    def tick(
+        self,
+        positions: np.ndarray,
+        mask: np.ndarray,
+        control: np.ndarray | None = None,
+        num_futures: int | None = None,
+    ) -> TickResult:
+        """Complete one model frame, advance the completer by it, sample the futures.
+
+        positions (V, 3) world metres (NaN = missing), mask (V,) True = observed, control (3,) or
+        None (then the control is estimated from the root motion); ``num_futures`` overrides K.
+        """
+        return self._step(positions, mask, control, num_futures, advance=True)
+
+    def complete_frame(
+        self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None = None
+    ) -> TickResult:
+        """The completion ``tick`` would give for this frame, without futures, leaving the
+        completer as it was (ring buffer, root frame, recurrent state, body estimate).
+
+        The frame is taken as the next model frame after the latest tick. The filler draws from
+        its generator: a caller on another thread than the ticks completes on a :func:`fork`.
+        """
+        view = copy.copy(self)
+        view.filler = copy.copy(self.filler)
+        view.estimator = copy.copy(self.estimator)
+        return view._step(positions, mask, control, 0, advance=False)
+
+    def _step(
+        self,
+        positions: np.ndarray,
+        mask: np.ndarray,
+        control: np.ndarray | None,
+        num_futures: int | None,
+        advance: bool,
+    ) -> TickResult:
+        started = time.perf_counter()
+        frame = self._observe(positions, mask, control, update_body=advance)
+        body, mask = frame.body, frame.mask
+        canonical, uncertainty = self.filler.complete(
+            self.history, body.to_canonical(frame.observed_local), mask, frame.canonical_control
+        )
+        completed = np.where(mask[:, None], frame.observed_local, body.to_performer(canonical))
+        uncertainty = uncertainty * body.joint_factors * self.config.uncertainty_scale
+        if advance:
+            self.history.push(canonical, mask, frame.canonical_control)
+            self.root, self.last_local = frame.root, completed
+            self.control = frame.estimated if control is None else frame.held
+        count = self.config.num_futures if num_futures is None else num_futures
+        futures = self._sample_futures(frame, count)
+        world = local_to_world(completed, frame.root)
+        return TickResult(
+            completed=world,
+            observed=mask,
+            uncertainty=uncertainty,
+            futures=futures,
+            future_mean=futures.mean(axis=0)
+            if len(futures)
+            else np.repeat(world[None], self.config.horizon, axis=0),
+            predicted_only=bool(frame.lost or not mask.any()),
+            inference_ms=1000.0 * (time.perf_counter() - started),
+            estimated_control=frame.estimated,
+            root=frame.root,
+            local=completed,
+            body_scale=self.body.scale if self.body is not None else 1.0,
+        )
+
+    def _observe(
+        self,
+        positions: np.ndarray,
+        mask: np.ndarray,
+        control: np.ndarray | None,
+        update_body: bool,
+    ) -> "_Frame":
+        """Validity, loss of track, root frame, estimated control and body map of one frame."""
+        positions = np.asarray(positions, dtype=np.float64)
+        mask = np.asarray(mask, dtype=bool) & np.isfinite(positions).all(axis=1)
+        given = control is not None and bool(np.all(np.isfinite(control)))
+        held = np.asarray(control, float) if given else self.control
+        self.lost_frames = 0 if mask.any() else self.lost_frames + 1
+        lost = self.lost_frames > self.config.lost_after_s * self.fps
+        if mask.any() and self.root is not None and self.lost_frames == 0 and self._was_lost:
+            self.resynchronise()  # markers came back after a total loss: resynchronise on them
+        self._was_lost = lost
+        root = self._root_frame(positions, mask, held)
+        # no facing seen since start: a provisional frame (yaw 0) under the observed joints
+        if root is None:
+            centre = positions[mask, :2].mean(axis=0) if mask.any() else np.zeros(2)
+            root = np.array([centre[0], centre[1], 0.0])
+        observed_local = world_to_local(np.where(mask[:, None], positions, 0.0), root)
+        estimated = self._estimated_control(root)
+        body = self._body_map(observed_local, mask, update_body)
+        return _Frame(
+            mask=mask,
+            root=root,
+            observed_local=observed_local,
+            held=held,
+            held_is_given=given,
+            estimated=estimated,
+            body=body,
+            canonical_control=body.control_to_canonical(estimated),
+            lost=lost,
+        )
+
+    def _sample_futures(self, frame: "_Frame", count: int) -> np.ndarray:
+        """K futures (count, H, V, 3) in world coordinates: the given control held, else the
+        estimated one."""
+        control = frame.held if frame.held_is_given else frame.estimated
+        local = frame.body.to_performer(
+            self.filler.futures(
+                self.history,
+                frame.body.control_to_canonical(control),
+                count,
+                self.config.horizon,
+            )
+        )
+        return self._futures_to_world(local, frame.root, control)
 
     def _root_frame(
         self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray
@@ -375,74 +321,6 @@ class StreamingCompleter:
         if self.last_local is not None and mask.sum() >= 2:
             return align_ground_plane(self.last_local[mask], positions[mask], predicted)
         return predicted
-
-    def tick(
-        self,
-        positions: np.ndarray,
-        mask: np.ndarray,
-        control: np.ndarray | None = None,
-        num_futures: int | None = None,
-    ) -> TickResult:
-        """positions (V, 3) world metres (NaN = missing), mask (V,) True = observed,
-        control (3,) or None."""
-        started = time.perf_counter()
-        positions = np.asarray(positions, dtype=np.float64)
-        mask = np.asarray(mask, dtype=bool) & np.isfinite(positions).all(axis=1)
-        held = (
-            self.control
-            if control is None or not np.all(np.isfinite(control))
-            else np.asarray(control, float)
-        )
-        self.lost_frames = 0 if mask.any() else self.lost_frames + 1
-        lost = self.lost_frames > self.config.lost_after_s * self.fps
-        if mask.any() and self.root is not None and self.lost_frames == 0 and self._was_lost:
-            self.resynchronise()  # markers came back after a total loss: resynchronise on them
-        self._was_lost = lost
-        root = self._root_frame(positions, mask, held)
-        # no facing seen since start: a provisional frame (yaw 0) under the observed joints
-        if root is None:
-            centre = positions[mask, :2].mean(axis=0) if mask.any() else np.zeros(2)
-            root = np.array([centre[0], centre[1], 0.0])
-        observed_local = world_to_local(np.where(mask[:, None], positions, 0.0), root)
-        estimated = self._estimated_control(root)
-        body = self._body_map(observed_local, mask)
-        canonical_control = body.control_to_canonical(estimated)
-        canonical, uncertainty = self.filler.complete(
-            self.history, body.to_canonical(observed_local), mask, canonical_control
-        )
-        completed = np.where(mask[:, None], observed_local, body.to_performer(canonical))
-        uncertainty = uncertainty * body.joint_factors * self.config.uncertainty_scale
-        self.history.push(canonical, mask, canonical_control)
-        self.root, self.last_local, self.control = (
-            root,
-            completed,
-            estimated if control is None else held,
-        )
-        count = self.config.num_futures if num_futures is None else num_futures
-        future_control = (
-            held if control is not None and np.all(np.isfinite(control)) else estimated
-        )
-        local_futures = body.to_performer(
-            self.filler.futures(
-                self.history, body.control_to_canonical(future_control), count, self.config.horizon
-            )
-        )
-        futures = self._futures_to_world(local_futures, root, future_control)
-        return TickResult(
-            completed=local_to_world(completed, root),
-            observed=mask,
-            uncertainty=uncertainty,
-            futures=futures,
-            future_mean=futures.mean(axis=0)
-            if len(futures)
-            else np.repeat(local_to_world(completed, root)[None], self.config.horizon, axis=0),
-            predicted_only=bool(lost or not mask.any()),
-            inference_ms=1000.0 * (time.perf_counter() - started),
-            estimated_control=estimated,
-            root=root,
-            local=completed,
-            body_scale=self.body.scale if self.body is not None else 1.0,
-        )
 
     def body_diagnostics(self) -> dict[str, object]:
         """The body estimate for diagnostics: scale, calibrated and uncalibrated bones,
@@ -461,11 +339,15 @@ class StreamingCompleter:
             "body_rejected_samples": summary["rejected_samples"],
         }
 
-    def _body_map(self, observed_local: np.ndarray, mask: np.ndarray) -> BodyMap | IdentityBodyMap:
-        """The performer ↔ canonical map after adding this frame's bones to the body estimate."""
+    def _body_map(
+        self, observed_local: np.ndarray, mask: np.ndarray, update: bool
+    ) -> BodyMap | IdentityBodyMap:
+        """The performer ↔ canonical map, after adding this frame's bones to the body estimate
+        when ``update``."""
         if self.body is None or self.body_map is None:
             return IDENTITY_BODY
-        self.body_map.set_bone_factors(self.body.update(observed_local, mask))
+        if update:
+            self.body_map.set_bone_factors(self.body.update(observed_local, mask))
         return self.body_map
 
     def _estimated_control(self, root: np.ndarray) -> np.ndarray:

@@ -3,11 +3,11 @@
 The **tick lane** owns the completer: at the model rate it advances the ring buffer, the recurrent
 state and the futures (``StreamingCompleter.tick``) and then leaves a :func:`fork` of itself — the
 completer as that tick left it — for the other lane. The **frame lane** completes every input
-frame on arrival against the newest fork: ``fork(base).tick(frame, num_futures=0)`` conditions the
-frame's observed markers on the model-rate history and state of the latest tick, and the fork is
-thrown away, so the completer itself advances at 20 fps only. The lanes share no mutable state
-(the model and its TorchScript graphs are read-only), so a futures rollout in one never holds up a
-completion in the other beyond Python's lock.
+frame on arrival against the newest fork: ``base.complete_frame(frame)`` conditions the frame's
+observed markers on the model-rate history, state and body estimate of the latest tick and leaves
+the fork as it was, so the completer itself advances at 20 fps only. The lanes share no mutable
+state (the model and its TorchScript graphs are read-only), so a futures rollout in one never holds
+up a completion in the other beyond Python's lock.
 
 :class:`LatestJobWorker` runs one lane's jobs on its own thread: one job runs, one waits, and a job
 that arrives while one is already waiting replaces it (the replaced one is reported as skipped).
@@ -117,10 +117,10 @@ class FrameLane:
     """Completes :class:`~.live_session.FrameJob` s on its own thread against the latest tick.
 
     ``refresh`` (the tick lane, after each tick) leaves a fork of the completer as that tick left
-    it; every frame is completed by a fork of that fork, then handed to ``publish``. The fork
-    takes the frame as the next model frame (its velocity estimate spans a tick period): on the
-    bundled samples at 100 Hz this was as accurate as advancing the fork by the true time since
-    the tick (docs/ros.md).
+    it; every frame is completed against that fork (``complete_frame``, which changes nothing),
+    then handed to ``publish``. The fork takes the frame as the next model frame (its velocity
+    estimate spans a tick period): on the bundled samples at 100 Hz this was as accurate as
+    advancing the fork by the true time since the tick (docs/ros.md).
     """
 
     def __init__(
@@ -141,11 +141,11 @@ class FrameLane:
 
     def _run(self, job: FrameJob) -> None:
         generation, base = self._base
-        trial = fork(base, self.generator)
         try:
             if generation != job.generation:  # resynchronised since that tick
-                trial.reset()
-            result = trial.tick(job.positions, job.mask, job.control, 0)
+                base = fork(base, self.generator)
+                base.reset()
+            result = base.complete_frame(job.positions, job.mask, job.control)
             self.publish(job, self.session.sanitise(job.positions, result))
         except Exception as exc:  # noqa: BLE001 - a failing completion must not stop the lane
             self.session.failed(exc)

@@ -1,0 +1,211 @@
+"""What fills the missing joints of a frame: the ring buffer the fillers read and the flow filler.
+
+A *filler* takes the ring buffer of completed root-local frames, the current frame's observed
+joints and the control, and returns the completed frame with a per-joint uncertainty; it also
+samples futures. :class:`FlowFiller` does both with a trained flow and keeps the flow's recurrent
+state; the baselines of ``evaluate stream`` are fillers too.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol
+
+import numpy as np
+import torch
+
+from graph_motion_glow_ros.core.checkpoint import LoadedModel
+from graph_motion_glow_ros.core.model import FlowState
+from graph_motion_glow_ros.core.traced import TracedSampleStep, eager_rollout
+
+if TYPE_CHECKING:
+    from graph_motion_glow_ros.core.completion import CompletionConfig
+
+
+@dataclass
+class History:
+    """The ring buffer: the last ``length`` completed frames in their own root frames."""
+
+    length: int
+    poses: deque = field(default_factory=deque)  # (V, 3) local metres
+    masks: deque = field(default_factory=deque)  # (V,) bool, True = observed (not filled)
+    controls: deque = field(default_factory=deque)  # (3,)
+
+    def push(self, pose: np.ndarray, mask: np.ndarray, control: np.ndarray) -> None:
+        for buffer, value in ((self.poses, pose), (self.masks, mask), (self.controls, control)):
+            buffer.append(value)
+            while len(buffer) > self.length:
+                buffer.popleft()
+
+    def clear(self) -> None:
+        self.poses.clear()
+        self.masks.clear()
+        self.controls.clear()
+
+    def arrays(self, num_joints: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Padded (length, V, 3) poses, (length, V) masks (False where padded),
+        (length, 3) controls."""
+        pad = self.length - len(self.poses)
+        poses = np.zeros((self.length, num_joints, 3))
+        masks = np.zeros((self.length, num_joints), dtype=bool)
+        controls = np.zeros((self.length, 3))
+        if self.poses:
+            poses[pad:] = np.stack(self.poses)
+            masks[pad:] = np.stack(self.masks)
+            controls[pad:] = np.stack(self.controls)
+            controls[:pad] = controls[pad]
+        return poses, masks, controls
+
+
+class Filler(Protocol):
+    """Fills the missing joints of a root-local frame."""
+
+    def complete(
+        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """observed (V, 3) local (ignored where ~mask) → completed (V, 3), uncertainty (V,)."""
+
+    def futures(
+        self, history: History, control: np.ndarray, count: int, horizon: int
+    ) -> np.ndarray:
+        """(count, horizon, V, 3) local poses, frame h in its own root frame."""
+
+    def reset(self) -> None:
+        """Forget any recurrent state."""
+
+
+class FlowFiller:
+    """Completion and futures from a trained flow, with explicit recurrent state."""
+
+    def __init__(self, loaded: LoadedModel, config: CompletionConfig) -> None:
+        self.model = loaded.model
+        self.standardiser = loaded.standardiser
+        self.config = config
+        self.device = next(self.model.parameters()).device
+        self.generator = torch.Generator(device=self.device).manual_seed(config.seed)
+        self.conditioned = bool(getattr(self.model.config, "condition_on_current", False))
+        self.traced = TracedSampleStep(self.model) if config.traced else None
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = self.model.initial_state(1, self.device)
+
+    def _tensors(
+        self, history: History, control: np.ndarray, batch: int
+    ) -> tuple[torch.Tensor, ...]:
+        num_joints = self.model.config.num_joints
+        poses, masks, controls = history.arrays(num_joints)
+        poses = self.standardiser.normalise_poses(poses) * masks[..., None]
+        controls = self.standardiser.normalise_controls(
+            np.concatenate([controls, control[None]], axis=0)
+        )
+
+        def as_tensor(a: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+            tensor = torch.as_tensor(np.ascontiguousarray(a), dtype=dtype, device=self.device)
+            return tensor[None].expand(batch, *a.shape)
+
+        return as_tensor(poses), as_tensor(masks, torch.bool), as_tensor(controls)
+
+    def _sample(
+        self,
+        hist: torch.Tensor,
+        hist_mask: torch.Tensor,
+        controls: torch.Tensor,
+        state: FlowState,
+        temperature: float,
+        current: torch.Tensor | None = None,
+        current_mask: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, FlowState]:
+        """One flow draw per batch entry at ``temperature`` (traced or eager: the same latents)."""
+        shape = (hist.shape[0], self.model.config.num_joints, 3)
+        z = torch.randn(shape, generator=self.generator, device=self.device) * temperature
+        if self.traced is not None:
+            return self.traced(hist, hist_mask, controls, state, z, current, current_mask)
+        return self.model.sample_step(
+            hist, hist_mask, controls, state, current=current, current_mask=current_mask, z=z
+        )
+
+    def _current(
+        self, observed: np.ndarray, mask: np.ndarray, batch: int
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        standard = np.where(
+            mask[:, None], self.standardiser.normalise_poses(np.nan_to_num(observed)), 0.0
+        )
+        current = torch.as_tensor(standard, dtype=torch.float32, device=self.device)[None].expand(
+            batch, -1, -1
+        )
+        current_mask = torch.as_tensor(mask, device=self.device)[None].expand(batch, -1)
+        return current, current_mask
+
+    @torch.inference_mode()
+    def complete(
+        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        count = max(1, self.config.num_candidates)
+        hist, hist_mask, controls = self._tensors(history, control, count)
+        current, current_mask = self._current(observed, mask, count)
+        if not self.conditioned:
+            current, current_mask = None, None
+        samples, states = self._sample(
+            hist,
+            hist_mask,
+            controls,
+            self.state.repeat_interleave(count),
+            self.config.candidate_temperature,
+            current,
+            current_mask,
+        )
+        # (N, V, 3)
+        candidates = self.standardiser.denormalise_poses(samples.double().cpu().numpy())
+        weights = self._agreement_weights(candidates, observed, mask)
+        mean = np.einsum("n,nvc->vc", weights, candidates)
+        # Draws at temperature T < 1 concentrate around the posterior's centre, which lowers the
+        # Monte Carlo error of the mean; their spread scaled by 1/T estimates the spread at T = 1
+        # (exact for a linear flow).
+        spread = np.sqrt(np.einsum("n,nv->v", weights, ((candidates - mean) ** 2).mean(axis=-1)))
+        spread = spread / max(self.config.candidate_temperature, 1e-6)
+        completed = np.where(mask[:, None], observed, mean)
+        uncertainty = np.where(mask, 0.0, spread)
+        # The recurrent state goes on from the candidate nearest the estimate: sampling a frame
+        # leaves the same state as encoding it, so this saves a second pass through the flow on
+        # every tick.
+        nearest = int(((candidates - completed) ** 2).sum(axis=(1, 2)).argmin())
+        self.state = states.select(nearest)
+        return completed, uncertainty
+
+    def _agreement_weights(
+        self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray
+    ) -> np.ndarray:
+        """Importance weights ∝ exp(-|candidate - observation|² / 2σ²) over the observed joints.
+
+        A model conditioned on the current frame already samples p(missing | observed): its
+        candidates are weighted equally. The weighting serves history-only (paper-faithful) models.
+        """
+        if self.conditioned or not mask.any():
+            return np.full(len(candidates), 1.0 / len(candidates))
+        squared = ((candidates[:, mask] - observed[mask]) ** 2).sum(axis=(1, 2))
+        logits = -squared / (2.0 * self.config.agreement_sigma_m**2)
+        weights = np.exp(logits - logits.max())
+        return weights / weights.sum()
+
+    @torch.inference_mode()
+    def futures(
+        self, history: History, control: np.ndarray, count: int, horizon: int
+    ) -> np.ndarray:
+        num_joints = self.model.config.num_joints
+        if count <= 0 or horizon <= 0:
+            return np.zeros((max(count, 0), max(horizon, 0), num_joints, 3))
+        hist, hist_mask, controls = (
+            t.contiguous() for t in self._tensors(history, control, count)
+        )
+        state = self.state.repeat_interleave(count)
+        z = torch.randn(
+            (horizon, count, num_joints, 3), generator=self.generator, device=self.device
+        )
+        z = z * self.config.temperature
+        if self.traced is not None:  # one TorchScript call for the whole rollout
+            samples, _ = self.traced.rollout(hist, hist_mask, controls, state, z)
+        else:
+            samples, _ = eager_rollout(self.model, hist, hist_mask, controls, state, z)
+        return self.standardiser.denormalise_poses(samples.double().cpu().numpy())
