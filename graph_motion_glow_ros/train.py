@@ -17,7 +17,8 @@ import torch
 import yaml
 
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, file_sha256
-from graph_motion_glow_ros.core.training import TrainConfig, Trainer
+from graph_motion_glow_ros.core.train_config import TrainConfig
+from graph_motion_glow_ros.core.training import Trainer
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -30,6 +31,20 @@ def build_parser() -> argparse.ArgumentParser:
             "Launch with torchrun for multi-GPU or multi-node training."
         ),
     )
+    for add_arguments in (
+        _add_data_arguments,
+        _add_model_arguments,
+        _add_run_arguments,
+        _add_conditioning_arguments,
+        _add_config_arguments,
+        _add_hardware_arguments,
+    ):
+        add_arguments(parser)
+    return parser
+
+
+def _add_data_arguments(parser: argparse.ArgumentParser) -> None:
+    """The prepared data, and export instead of training."""
     parser.add_argument(
         "--data", required=True, help="prepared data file (.npz from prepare_data)"
     )
@@ -43,6 +58,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--export-to", default=None, metavar="FILE", help="target of --export-from"
     )
+
+
+def _add_model_arguments(parser: argparse.ArgumentParser) -> None:
+    """The model variant and size preset."""
     parser.add_argument(
         "--variant", choices=["stmg", "smg", "mg"], default="stmg", help="model variant"
     )
@@ -51,6 +70,10 @@ def build_parser() -> argparse.ArgumentParser:
         default="realtime",
         help="model size preset in config/models/ (realtime, paper)",
     )
+
+
+def _add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    """The output folder, the run's length, how it starts, its seed."""
     parser.add_argument(
         "--out", default=None, help="output folder for checkpoints and the summary JSON"
     )
@@ -72,6 +95,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--seed", type=int, default=0, help="seed for initialisation, batches and masks"
     )
+
+
+def _add_conditioning_arguments(parser: argparse.ArgumentParser) -> None:
+    """What the model conditions on, and model-config overrides."""
     parser.add_argument(
         "--mask-aware",
         action="store_true",
@@ -89,6 +116,10 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="KEY=VALUE",
         help="override one model-config key of the preset, e.g. num_steps=6 (repeatable)",
     )
+
+
+def _add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    """The training YAML and overrides of its keys."""
     parser.add_argument("--config", default=None, help="training YAML (default config/train.yaml)")
     parser.add_argument(
         "--batch-size", type=int, default=None, help="override the global batch size"
@@ -100,6 +131,10 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="override the dequantisation noise std on poses (metres)",
     )
+
+
+def _add_hardware_arguments(parser: argparse.ArgumentParser) -> None:
+    """CPU threads, the device, the progress bar."""
     parser.add_argument(
         "--threads", type=int, default=None, help="torch CPU threads (default: all cores)"
     )
@@ -107,7 +142,6 @@ def build_parser() -> argparse.ArgumentParser:
         "--device", default="auto", choices=["auto", "cpu", "cuda"], help="compute device"
     )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    return parser
 
 
 def parse_overrides(items: list[str]) -> dict[str, object]:
@@ -192,7 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     summary.update(
         variant=args.variant,
         preset=args.preset,
-        data_hash=trainer.data_hash,
+        data_hash=trainer.data.sha256,
         seed=args.seed,
         mask_aware=config.mask_aware,
         condition_on_current=config.condition_on_current,

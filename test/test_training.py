@@ -29,8 +29,10 @@ from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import load_model, read_payload, save_atomic
 from graph_motion_glow_ros.core.clips import convert_bvh_file
 from graph_motion_glow_ros.core.dataset import Standardiser, augment, load_prepared, save_prepared
+from graph_motion_glow_ros.core.optimisation import learning_rate
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.training import TrainConfig, Trainer, compare_runs, learning_rate
+from graph_motion_glow_ros.core.train_config import TrainConfig
+from graph_motion_glow_ros.core.training import Trainer, compare_runs
 
 REPO = Path(__file__).resolve().parents[1]
 CLIPS = {  # clip -> split: both splits hold walking, running and turning
@@ -662,25 +664,25 @@ def test_random_bodies_change_training_bones_but_never_validation(
         )
 
     canonical, varied = trainer(0.0), trainer(1.0)
-    plain, bodies = canonical.batch(3, shard=False), varied.batch(3, shard=False)
+    plain, bodies = canonical.data.batch(3), varied.data.batch(3)
 
     def metres(trainer: Trainer, poses: torch.Tensor) -> np.ndarray:
-        return trainer.standardiser.denormalise_poses(poses.double().numpy())
+        return trainer.data.standardiser.denormalise_poses(poses.double().numpy())
 
     ratio = (
-        bone_lengths(metres(varied, bodies.clean_poses), varied.skeleton)[..., 1:]
-        / bone_lengths(metres(canonical, plain.clean_poses), canonical.skeleton)[..., 1:]
+        bone_lengths(metres(varied, bodies.clean_poses), varied.data.skeleton)[..., 1:]
+        / bone_lengths(metres(canonical, plain.clean_poses), canonical.data.skeleton)[..., 1:]
     )
     assert ratio.min() > 0.8 * 0.9 - 1e-3 and ratio.max() < 1.25 * 1.1 + 1e-3
     assert np.ptp(ratio, axis=1).max() < 1e-4  # one body per window, constant over its frames
     assert ratio[:, 0].std(axis=0).min() > 0.03  # and bodies differ between windows
-    speed = varied.standardiser.denormalise_controls(bodies.controls.double().numpy())
-    plain_speed = canonical.standardiser.denormalise_controls(plain.controls.double().numpy())
+    speed = varied.data.standardiser.denormalise_controls(bodies.controls.double().numpy())
+    plain_speed = canonical.data.standardiser.denormalise_controls(plain.controls.double().numpy())
     np.testing.assert_allclose(speed[..., 2], plain_speed[..., 2], atol=1e-5)  # yaw rate unchanged
     moving = np.abs(plain_speed[..., 0]) > 0.2
     assert not np.allclose(speed[..., 0][moving], plain_speed[..., 0][moving], rtol=1e-3)
     val_plain, val_bodies = (
-        canonical.batch(0, "val", shard=False),
-        varied.batch(0, "val", shard=False),
+        canonical.data.batch(0, "val"),
+        varied.data.batch(0, "val"),
     )
     torch.testing.assert_close(val_plain.clean_poses, val_bodies.clean_poses)
