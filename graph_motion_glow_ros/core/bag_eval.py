@@ -9,6 +9,7 @@ hold-last and linear baselines of the same frames and the futures (core.future_e
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -28,7 +29,6 @@ from graph_motion_glow_ros.core.future_eval import FutureScores, contact_height
 from graph_motion_glow_ros.core.metrics import (
     bone_length_errors,
     calibration,
-    error_summary,
     filled_joint_errors,
     footstep_statistics,
     observed_passthrough_error,
@@ -39,6 +39,7 @@ from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.stream_eval import (
     HoldLastFiller,
     LinearFiller,
+    filled_error_scores,
     stream_clip,
 )
 from graph_motion_glow_ros.core.stream_report import cell
@@ -154,12 +155,7 @@ def baseline_errors(
     out = {}
     for name, filler in fillers.items():
         run = stream_clip(StreamingCompleter(skeleton, fps, filler, config), world, mask)
-        summary = error_summary(filled_joint_errors(run.completed, world, mask))
-        out[name] = {
-            "filled_error_cm_mean": summary["mean_cm"],
-            "filled_error_cm_p95": summary["p95_cm"],
-            "filled_joints": int(summary["count"]),
-        }
+        out[name] = filled_error_scores(filled_joint_errors(run.completed, world, mask))
     return out
 
 
@@ -186,6 +182,82 @@ def future_scores(
     return scores.summary() if scores.ticks else None
 
 
+def _tick_rate(timing: dict[str, Any], nominal_fps: float) -> float:
+    """The measured tick rate of ``timing`` (:func:`tick_timing`), else ``nominal_fps``."""
+    fps = timing.get("rate_hz", nominal_fps)
+    return fps if math.isfinite(fps) else nominal_fps
+
+
+def _bone_reference(
+    track: CompletedTrack, skeleton: Skeleton, truth: GroundTruth | None
+) -> tuple[np.ndarray, str]:
+    """Reference bone lengths ``(n_bones,)``: the ground truth's, else the bag's own; and what
+    they are."""
+    if truth is None:
+        reference = reference_bone_lengths(track.joints, skeleton.bones)
+        return reference, "median bone lengths of the bag's completed poses"
+    reference = reference_bone_lengths(truth.world, skeleton.bones)
+    return reference, "median bone lengths of the ground truth"
+
+
+def _messages(track: CompletedTrack, timing: dict[str, Any]) -> dict[str, Any]:
+    """Message counts, frame, tick ``timing``, latency and observed fraction of a track."""
+    return {
+        "messages": track.counts,
+        "frame_id": track.frame_id,
+        "timing": timing,
+        "latency_ms": latency_summary(track),
+        "observed_fraction": None if track.observed is None else float(track.observed.mean()),
+    }
+
+
+@dataclass(frozen=True)
+class _Joined:
+    """The ticks of a track inside the ground truth, with the ground truth at their stamps."""
+
+    ticks: np.ndarray  # (N,) indices into the track
+    completed: np.ndarray  # (N, V, 3) world metres
+    stamps_ns: np.ndarray  # (N,) int64
+    world: np.ndarray  # (N, V, 3) ground truth, world metres
+    truth_mask: np.ndarray  # (N, V) bool, the ground truth's mask
+    observed: np.ndarray  # (N, V) bool, the completer's mask (else the ground truth's)
+    filled_set: str  # where ``observed`` comes from
+
+
+def _join(track: CompletedTrack, truth: GroundTruth) -> _Joined:
+    """The track joined with ``truth`` on its stamps; ValueError when no tick lies inside it."""
+    ticks, world, truth_mask = join_ground_truth(truth, track.stamps_ns)
+    if not len(ticks):
+        raise ValueError(
+            "no tick stamp lies within the ground truth's time range: wrong file or clock?"
+        )
+    if track.observed is None:
+        observed, filled_set = truth_mask, "ground-truth mask"
+    else:
+        observed, filled_set = track.observed[ticks], "joints the cloud flags as not observed"
+    completed, stamps = track.joints[ticks], track.stamps_ns[ticks]
+    return _Joined(ticks, completed, stamps, world, truth_mask, observed, filled_set)
+
+
+def _joined_scores(
+    joined: _Joined, skeleton: Skeleton, reference: np.ndarray, gap_s: float, fps: float
+) -> dict[str, Any]:
+    """The model's filled-joint errors on the joined ticks, and the ground truth's own bone
+    lengths (against ``reference`` ``(n_bones,)``) and footsteps there."""
+    completed, world, observed = joined.completed, joined.world, joined.observed
+    model = filled_error_scores(filled_joint_errors(completed, world, observed))
+    model["passthrough_cm_max"] = observed_passthrough_error(completed, world, observed)
+    stamps = joined.stamps_ns
+    return {
+        "joined_ticks": int(len(joined.ticks)),
+        "filled_set": joined.filled_set,
+        "mask_agreement": float((observed == joined.truth_mask).mean()),
+        "model": model,
+        "ground_truth_bone_lengths": _bones(world, stamps, skeleton, reference, gap_s),
+        "ground_truth_footsteps": footsteps_at_stamps(world, stamps, skeleton.heels, gap_s, fps),
+    }
+
+
 def evaluate_track(
     track: CompletedTrack,
     skeleton: Skeleton,
@@ -198,57 +270,25 @@ def evaluate_track(
     """Everything ``evaluate bag`` reports about one recorded completion (plain data)."""
     gap_s = GAP_FACTOR / nominal_fps
     timing = tick_timing(track.stamps_ns, nominal_fps)
-    fps = timing.get("rate_hz", nominal_fps)
-    fps = fps if math.isfinite(fps) else nominal_fps
-    result: dict[str, Any] = {
-        "messages": track.counts,
-        "frame_id": track.frame_id,
-        "timing": timing,
-        "latency_ms": latency_summary(track),
-        "observed_fraction": None if track.observed is None else float(track.observed.mean()),
-    }
-    if truth is None:
-        reference = reference_bone_lengths(track.joints, skeleton.bones)
-        result["bone_length_reference"] = "median bone lengths of the bag's completed poses"
-    else:
-        reference = reference_bone_lengths(truth.world, skeleton.bones)
-        result["bone_length_reference"] = "median bone lengths of the ground truth"
+    fps = _tick_rate(timing, nominal_fps)
+    reference, described = _bone_reference(track, skeleton, truth)
+    result = _messages(track, timing)
+    result["bone_length_reference"] = described
     result["bone_lengths"] = _bones(track.joints, track.stamps_ns, skeleton, reference, gap_s)
     result["footsteps"] = footsteps_at_stamps(
         track.joints, track.stamps_ns, skeleton.heels, gap_s, fps
     )
     if truth is None:
         return result
-    ticks, world, truth_mask = join_ground_truth(truth, track.stamps_ns)
-    if not len(ticks):
-        raise ValueError(
-            "no tick stamp lies within the ground truth's time range: wrong file or clock?"
-        )
-    completed, stamps = track.joints[ticks], track.stamps_ns[ticks]
-    observed = truth_mask if track.observed is None else track.observed[ticks]
-    errors = error_summary(filled_joint_errors(completed, world, observed))
-    comparison: dict[str, Any] = {
-        "joined_ticks": int(len(ticks)),
-        "filled_set": "ground-truth mask"
-        if track.observed is None
-        else "joints the cloud flags as not observed",
-        "mask_agreement": float((observed == truth_mask).mean()),
-        "model": {
-            "filled_error_cm_mean": errors["mean_cm"],
-            "filled_error_cm_p95": errors["p95_cm"],
-            "filled_joints": int(errors["count"]),
-            "passthrough_cm_max": observed_passthrough_error(completed, world, observed),
-        },
-        "ground_truth_bone_lengths": _bones(world, stamps, skeleton, reference, gap_s),
-        "ground_truth_footsteps": footsteps_at_stamps(world, stamps, skeleton.heels, gap_s, fps),
-    }
+    joined = _join(track, truth)
+    comparison = _joined_scores(joined, skeleton, reference, gap_s, fps)
     if track.uncertainty is not None:
         comparison["calibration"] = calibration(
-            completed, track.uncertainty[ticks], world, observed
+            joined.completed, track.uncertainty[joined.ticks], joined.world, joined.observed
         )
     if mean_pose is not None:
         comparison.update(
-            baseline_errors(world, observed, skeleton, nominal_fps, mean_pose, ridge)
+            baseline_errors(joined.world, joined.observed, skeleton, nominal_fps, mean_pose, ridge)
         )
     if futures is not None:
         comparison["futures"] = future_scores(futures, truth, skeleton)
@@ -320,6 +360,70 @@ def summary(result: dict[str, Any]) -> str:
 # --------------------------------------------------------------------------- plot
 
 
+def _strip_ticks(track: CompletedTrack, frames: int) -> np.ndarray:
+    """Up to ``frames`` tick indices spread over the bag, from the ticks with both observed and
+    filled joints when there are any."""
+    candidates = np.arange(len(track.stamps_ns))
+    if track.observed is not None:
+        # completions of frames that had markers and missed some: not pure predictions
+        partly = (~track.observed).any(axis=1) & track.observed.any(axis=1)
+        if partly.any():
+            candidates = np.nonzero(partly)[0]
+    return candidates[
+        np.round(np.linspace(0, len(candidates) - 1, min(frames, len(candidates)))).astype(int)
+    ]
+
+
+def _facing_frames(
+    track: CompletedTrack, skeleton: Skeleton, truth: GroundTruth | None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """The completed poses ``(T, V, 3)`` in their own facing frames and, with ``truth``, the
+    ground truth in the same frames (NaN at ticks outside it)."""
+    root = estimate_root(track.joints, skeleton, 20.0, heading_time_constant_s=0.0)
+    local = world_to_local(track.joints, root)
+    if truth is None:
+        return local, None
+    ticks, world, _ = join_ground_truth(truth, track.stamps_ns)
+    truth_local = np.full_like(local, np.nan)
+    truth_local[ticks] = world_to_local(world, root[ticks])
+    return local, truth_local
+
+
+def _draw_bones(axis: Any, pose: np.ndarray, skeleton: Skeleton, **style: Any) -> None:
+    """The bones of one pose ``(V, 3)``, forward (x) against up (z)."""
+    for child, parent in skeleton.bones:
+        axis.plot(pose[[child, parent], 0], pose[[child, parent], 2], **style)
+
+
+def _draw_joints(axis: Any, pose: np.ndarray, which: np.ndarray, **style: Any) -> None:
+    """The joints ``which`` ``(V,)`` bool of one pose ``(V, 3)``, forward against up."""
+    axis.scatter(pose[which, 0], pose[which, 2], **style)
+
+
+def _draw_tick(
+    axis: Any,
+    pose: np.ndarray,
+    truth: np.ndarray | None,
+    observed: np.ndarray,
+    skeleton: Skeleton,
+    title: str,
+    top: float,
+) -> None:
+    """One panel: the ground truth ``(V, 3)`` faint (when known), the completed pose ``(V, 3)``
+    with its ``observed`` ``(V,)`` joints blue and the filled ones orange."""
+    if truth is not None and np.isfinite(truth).all():
+        _draw_bones(axis, truth, skeleton, color="0.6", alpha=0.4, linewidth=3)
+    _draw_bones(axis, pose, skeleton, color="0.25", linewidth=1)
+    _draw_joints(axis, pose, observed, s=12, color="tab:blue", label="observed")
+    _draw_joints(axis, pose, ~observed, s=16, color="tab:orange", label="filled")
+    axis.set_title(title, fontsize=8)
+    axis.set_aspect("equal")
+    axis.set_xlim(-0.6, 0.6)
+    axis.set_ylim(-0.05, top)
+    axis.set_xlabel("forward (m)", fontsize=7)
+    axis.tick_params(labelsize=6)
+
+
 def plot_strip(
     track: CompletedTrack,
     skeleton: Skeleton,
@@ -335,69 +439,18 @@ def plot_strip(
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
 
-    count = len(track.stamps_ns)
-    candidates = np.arange(count)
-    if track.observed is not None:
-        # completions of frames that had markers and missed some: not pure predictions
-        partly = (~track.observed).any(axis=1) & track.observed.any(axis=1)
-        if partly.any():
-            candidates = np.nonzero(partly)[0]
-    chosen = candidates[
-        np.round(np.linspace(0, len(candidates) - 1, min(frames, len(candidates)))).astype(int)
-    ]
-    root = estimate_root(track.joints, skeleton, 20.0, heading_time_constant_s=0.0)
-    local = world_to_local(track.joints, root)
-    truth_local = None
-    if truth is not None:
-        ticks, world, _ = join_ground_truth(truth, track.stamps_ns)
-        truth_local = np.full_like(local, np.nan)
-        truth_local[ticks] = world_to_local(world, root[ticks])
+    chosen = _strip_ticks(track, frames)
+    local, truth_local = _facing_frames(track, skeleton, truth)
     top = float(np.nanmax(local[chosen][..., 2])) + 0.1
     figure, axes = plt.subplots(
         1, len(chosen), figsize=(1.5 * len(chosen), 3.2), sharey=True, squeeze=False
     )
+    everything = np.ones(skeleton.num_joints, bool)
     for axis, tick in zip(axes[0], chosen):
-        observed = (
-            np.ones(skeleton.num_joints, bool) if track.observed is None else track.observed[tick]
-        )
-        if truth_local is not None and np.isfinite(truth_local[tick]).all():
-            for child, parent in skeleton.bones:
-                axis.plot(
-                    truth_local[tick, [child, parent], 0],
-                    truth_local[tick, [child, parent], 2],
-                    color="0.6",
-                    alpha=0.4,
-                    linewidth=3,
-                )
-        for child, parent in skeleton.bones:
-            axis.plot(
-                local[tick, [child, parent], 0],
-                local[tick, [child, parent], 2],
-                color="0.25",
-                linewidth=1,
-            )
-        axis.scatter(
-            local[tick, observed, 0],
-            local[tick, observed, 2],
-            s=12,
-            color="tab:blue",
-            label="observed",
-        )
-        axis.scatter(
-            local[tick, ~observed, 0],
-            local[tick, ~observed, 2],
-            s=16,
-            color="tab:orange",
-            label="filled",
-        )
-        axis.set_title(
-            f"t = {(track.stamps_ns[tick] - track.stamps_ns[0]) / 1e9:.2f} s", fontsize=8
-        )
-        axis.set_aspect("equal")
-        axis.set_xlim(-0.6, 0.6)
-        axis.set_ylim(-0.05, top)
-        axis.set_xlabel("forward (m)", fontsize=7)
-        axis.tick_params(labelsize=6)
+        observed = everything if track.observed is None else track.observed[tick]
+        title = f"t = {(track.stamps_ns[tick] - track.stamps_ns[0]) / 1e9:.2f} s"
+        truth_pose = None if truth_local is None else truth_local[tick]
+        _draw_tick(axis, local[tick], truth_pose, observed, skeleton, title, top)
     axes[0][0].set_ylabel("up (m)", fontsize=7)
     axes[0][0].legend(fontsize=6, loc="lower left")
     figure.suptitle(

@@ -104,6 +104,92 @@ def _resolve_topic(
     return None
 
 
+def _jazzy_typestore() -> Any:
+    """The rosbags typestore of ROS 2 Jazzy (imported on first use)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _pose_joints(msg: Any) -> np.ndarray:
+    """The positions ``(P, 3)`` of a deserialised PoseArray's poses."""
+    return np.array(
+        [[p.position.x, p.position.y, p.position.z] for p in msg.poses], dtype=np.float64
+    )
+
+
+def _cloud_flags(msg: Any, num_joints: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Observed ``(V,)`` bool and uncertainty ``(V,)`` of a completed cloud; None if
+    malformed."""
+    fields = cloud_fields(msg)
+    if len(fields.get("observed", ())) != num_joints or "uncertainty" not in fields:
+        return None
+    return fields["observed"].astype(bool), fields["uncertainty"].astype(np.float64)
+
+
+@dataclass
+class _Collected:
+    """What :func:`read_completion_bag` gathers, by header stamp, while it reads a bag."""
+
+    num_joints: int
+    counts: dict[str, int]
+    poses: dict[int, np.ndarray]  # stamp -> (V, 3)
+    received: dict[int, int]  # stamp -> receive time, ns
+    clouds: dict[int, tuple[np.ndarray, np.ndarray]]  # stamp -> observed (V,), uncertainty (V,)
+    order: list[int]  # pose stamps in bag order
+    frame_ids: set[str]
+
+    @classmethod
+    def empty(cls, num_joints: int) -> "_Collected":
+        """Nothing read yet, every count 0."""
+        counts = dict.fromkeys(
+            ("poses", "clouds", "malformed", "duplicate_stamps", "unmatched_poses"), 0
+        )
+        return cls(num_joints, counts, {}, {}, {}, [], set())
+
+    def add_pose(self, msg: Any, stamp: int, receive_ns: int) -> None:
+        """Keep a pose of the right shape with finite positions and a new stamp; count it."""
+        self.counts["poses"] += 1
+        joints = _pose_joints(msg)
+        if joints.shape != (self.num_joints, 3) or not np.isfinite(joints).all():
+            self.counts["malformed"] += 1
+        elif stamp in self.poses:
+            self.counts["duplicate_stamps"] += 1
+        else:
+            self.poses[stamp] = joints
+            self.received[stamp] = int(receive_ns)
+            self.order.append(stamp)
+            self.frame_ids.add(msg.header.frame_id)
+
+    def add_cloud(self, msg: Any, stamp: int) -> None:
+        """Keep the observed flags and uncertainty of a well-formed cloud; count it."""
+        self.counts["clouds"] += 1
+        flags = _cloud_flags(msg, self.num_joints)
+        if flags is None:
+            self.counts["malformed"] += 1
+        else:
+            self.clouds[stamp] = flags
+
+    def track(self, has_cloud: bool) -> CompletedTrack | None:
+        """The poses (with a cloud, when ``has_cloud``) as a track; None when none is left."""
+        order, clouds = self.order, self.clouds
+        if has_cloud:
+            self.counts["unmatched_poses"] = sum(s not in clouds for s in order)
+            order = [s for s in order if s in clouds]
+        if not order:
+            return None
+        self.counts["ticks"] = len(order)
+        return CompletedTrack(
+            stamps_ns=np.array(order, dtype=np.int64),
+            joints=np.stack([self.poses[s] for s in order]),
+            observed=np.stack([clouds[s][0] for s in order]) if has_cloud else None,
+            uncertainty=np.stack([clouds[s][1] for s in order]) if has_cloud else None,
+            frame_id=",".join(sorted(self.frame_ids)),
+            counts=self.counts,
+            received_ns=np.array([self.received[s] for s in order], dtype=np.int64),
+        )
+
+
 def read_completion_bag(
     path: str | Path, num_joints: int, pose_topic: str = POSE_TOPIC, cloud_topic: str = CLOUD_TOPIC
 ) -> CompletedTrack:
@@ -114,16 +200,9 @@ def read_completion_bag(
     before are skipped and counted. Clouds are matched to poses by header stamp; a pose without a
     cloud is dropped when the bag has a cloud topic at all.
     """
-    from rosbags.typesys import Stores, get_typestore
-
     path = Path(path)
-    typestore = get_typestore(Stores.ROS2_JAZZY)
-    counts = {"poses": 0, "clouds": 0, "malformed": 0, "duplicate_stamps": 0, "unmatched_poses": 0}
-    poses: dict[int, np.ndarray] = {}
-    received: dict[int, int] = {}
-    clouds: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    order: list[int] = []
-    frame_ids: set[str] = set()
+    typestore = _jazzy_typestore()
+    collected = _Collected.empty(num_joints)
     reader = open_bag(path)
     try:
         available = {c.topic: c.msgtype for c in reader.connections}
@@ -132,50 +211,16 @@ def read_completion_bag(
         wanted = [c for c in reader.connections if c.topic in (pose_name, cloud_name)]
         for connection, receive_ns, raw in reader.messages(connections=wanted):
             msg = typestore.deserialize_cdr(raw, connection.msgtype)
-            stamp = _stamp_ns(msg.header)
             if connection.topic == pose_name:
-                counts["poses"] += 1
-                joints = np.array(
-                    [[p.position.x, p.position.y, p.position.z] for p in msg.poses],
-                    dtype=np.float64,
-                )
-                if joints.shape != (num_joints, 3) or not np.isfinite(joints).all():
-                    counts["malformed"] += 1
-                elif stamp in poses:
-                    counts["duplicate_stamps"] += 1
-                else:
-                    poses[stamp] = joints
-                    received[stamp] = int(receive_ns)
-                    order.append(stamp)
-                    frame_ids.add(msg.header.frame_id)
+                collected.add_pose(msg, _stamp_ns(msg.header), receive_ns)
             else:
-                counts["clouds"] += 1
-                fields = cloud_fields(msg)
-                if len(fields.get("observed", ())) != num_joints or "uncertainty" not in fields:
-                    counts["malformed"] += 1
-                    continue
-                clouds[stamp] = (
-                    fields["observed"].astype(bool),
-                    fields["uncertainty"].astype(np.float64),
-                )
+                collected.add_cloud(msg, _stamp_ns(msg.header))
     finally:
         reader.close()
-    if cloud_name is not None:
-        counts["unmatched_poses"] = sum(s not in clouds for s in order)
-        order = [s for s in order if s in clouds]
-    if not order:
+    track = collected.track(cloud_name is not None)
+    if track is None:
         raise ValueError(f"{path}: no usable completed poses on {pose_name}")
-    counts["ticks"] = len(order)
-    has_cloud = cloud_name is not None
-    return CompletedTrack(
-        stamps_ns=np.array(order, dtype=np.int64),
-        joints=np.stack([poses[s] for s in order]),
-        observed=np.stack([clouds[s][0] for s in order]) if has_cloud else None,
-        uncertainty=np.stack([clouds[s][1] for s in order]) if has_cloud else None,
-        frame_id=",".join(sorted(frame_ids)),
-        counts=counts,
-        received_ns=np.array([received[s] for s in order], dtype=np.int64),
-    )
+    return track
 
 
 @dataclass
@@ -208,10 +253,8 @@ def read_future_bag(
     path: str | Path, num_joints: int, topic: str = FUTURE_TOPIC
 ) -> FutureTrack | None:
     """The sampled futures of a rosbag2 (None when it has no such topic or no usable cloud)."""
-    from rosbags.typesys import Stores, get_typestore
-
     path = Path(path)
-    typestore = get_typestore(Stores.ROS2_JAZZY)
+    typestore = _jazzy_typestore()
     futures: dict[int, np.ndarray] = {}
     skipped = 0
     reader = open_bag(path)

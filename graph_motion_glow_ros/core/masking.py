@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import asdict, dataclass, field
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -320,17 +320,24 @@ def _uniform_int(
     return (low + torch.floor(u * (high - low + 1))).long()
 
 
+def _categories(
+    probabilities: Sequence[float], batch: int, generator: torch.Generator
+) -> torch.Tensor:
+    """``(B,)`` long: one category index per sample, drawn with ``probabilities``."""
+    return torch.multinomial(
+        torch.tensor(probabilities, device=generator.device),
+        batch,
+        replacement=True,
+        generator=generator,
+    )
+
+
 def _occluded_joints(
     batch: int, skeleton: Skeleton, generator: torch.Generator, config: MaskConfig
 ) -> torch.Tensor:
     """``(B, V)`` bool, True = this sample's occluded joints."""
     device, num_joints = generator.device, skeleton.num_joints
-    what = torch.multinomial(
-        torch.tensor(config.what_probabilities, device=device),
-        batch,
-        replacement=True,
-        generator=generator,
-    )
+    what = _categories(config.what_probabilities, batch, generator)
     limb_table = torch.zeros(len(config.limb_sets), num_joints, dtype=torch.bool, device=device)
     for row, name in enumerate(config.limb_sets):
         limb_table[row, torch.from_numpy(joint_set_indices(name, skeleton)).to(device)] = True
@@ -355,12 +362,7 @@ def _occluded_frames(
 ) -> torch.Tensor:
     """``(B, T)`` bool, True = this sample's occluded frames."""
     device, fps = generator.device, config.fps
-    when = torch.multinomial(
-        torch.tensor(config.when_probabilities, device=device),
-        batch,
-        replacement=True,
-        generator=generator,
-    )[:, None]
+    when = _categories(config.when_probabilities, batch, generator)[:, None]
     t = torch.arange(num_frames, device=device)[None, :]
 
     period = torch.clamp(

@@ -25,11 +25,8 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
-import torch
 
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
-from graph_motion_glow_ros.core.generation import generate, reconstruct_history
-from graph_motion_glow_ros.core.masking import scenario_mask
 from graph_motion_glow_ros.core.metrics import (
     DEFAULT_TOLERANCES_CM_S,
     bone_length_errors,
@@ -39,201 +36,22 @@ from graph_motion_glow_ros.core.metrics import (
     horizontal_speeds,
     reference_bone_lengths,
 )
-from graph_motion_glow_ros.core.representation import (
-    Clip,
-    controls_from_root,
-    integrate_controls,
-    local_to_world,
+from graph_motion_glow_ros.core.paper_sequences import (
+    GENERATED_FRAMES,
+    SEED_FRAMES,
+    CropPlan,
+    Sequences,
+    crop_sequences,
+    plan_crops,
+    run_model,
+    seed_masks,
+    world_path,
 )
+from graph_motion_glow_ros.core.representation import Clip
 from graph_motion_glow_ros.core.skeleton import Skeleton
 
 PAPER_SETTINGS = ("none", "RA", "LL", "RA+LL", "R4M")
-SEED_FRAMES = 10
-GENERATED_FRAMES = 100
 PAPER_SEQUENCES = 150
-
-
-# --------------------------------------------------------------------------- sequences
-
-
-@dataclass(frozen=True)
-class CropPlan:
-    """Which crops of which clips make the evaluation sequences."""
-
-    clip_indices: np.ndarray  # (N,) index into the clip list
-    starts: np.ndarray  # (N,) first frame of each crop
-    eligible_clips: int  # clips long enough for one crop
-    max_crops_per_clip: int
-    note: str
-
-
-def plan_crops(
-    lengths: Sequence[int], count: int, length: int, rng: np.random.Generator
-) -> CropPlan:
-    """``count`` crops of ``length`` frames from clips of ``lengths`` frames.
-
-    With enough long clips every crop comes from another clip, at a random start. Otherwise each
-    eligible clip gets one crop and the rest go, one at a time, to the clip with the most frames
-    per crop (ties: the random clip order), so that crops are spread over the data about in
-    proportion to clip length; a clip's crops are evenly spaced from its first to its last possible
-    start.
-    """
-    if count < 1 or length < 1:
-        raise ValueError(f"need count >= 1 and length >= 1, got {count} and {length}")
-    eligible = [i for i, n in enumerate(lengths) if n >= length]
-    if not eligible:
-        raise ValueError(
-            f"no clip has the {length} frames one sequence needs (longest: "
-            f"{max(lengths, default=0)})"
-        )
-    order = rng.permutation(eligible)
-    if len(order) >= count:
-        chosen = order[:count]
-        starts = np.array([rng.integers(0, lengths[c] - length + 1) for c in chosen])
-        note = (
-            f"{count} crops of {length} frames, one per clip, from {len(eligible)} eligible clips"
-        )
-        return CropPlan(chosen.astype(np.int64), starts.astype(np.int64), len(eligible), 1, note)
-    crops = {int(c): 1 for c in order}
-    for _ in range(count - len(order)):
-        roomiest = max(order, key=lambda c: lengths[c] / crops[int(c)])  # ties: first in order
-        crops[int(roomiest)] += 1
-    clip_indices, starts = [], []
-    for clip in order:
-        k = crops[int(clip)]
-        clip_indices += [int(clip)] * k
-        starts += np.round(np.linspace(0, lengths[clip] - length, k)).astype(int).tolist()
-    overlapping = sum(k * length > lengths[c] for c, k in crops.items())
-    note = (
-        f"only {len(eligible)} clips have {length} frames: {count} crops with up to "
-        f"{max(crops.values())} per clip, evenly spaced (overlapping within {overlapping} clips)"
-    )
-    return CropPlan(
-        np.array(clip_indices), np.array(starts), len(eligible), max(crops.values()), note
-    )
-
-
-@dataclass(frozen=True)
-class Sequences:
-    """The evaluation crops, root-local, with their controls and world root path."""
-
-    joints: np.ndarray  # (N, L, V, 3) metres, root-local
-    controls: np.ndarray  # (N, L, 3)
-    root: np.ndarray  # (N, L, 3) world (x, y, yaw)
-    names: list[str]
-    fps: float
-
-    @property
-    def count(self) -> int:
-        return int(self.joints.shape[0])
-
-
-def crop_sequences(clips: Sequence[Clip], plan: CropPlan, length: int) -> Sequences:
-    """The ``length``-frame crops of ``clips`` that ``plan`` places, as float64 sequences."""
-
-    def stack(attribute: str) -> np.ndarray:
-        return np.stack(
-            [
-                getattr(clips[c], attribute)[s : s + length]
-                for c, s in zip(plan.clip_indices, plan.starts)
-            ]
-        ).astype(np.float64)
-
-    names = [f"{clips[c].name}@{s}" for c, s in zip(plan.clip_indices, plan.starts)]
-    return Sequences(stack("joints"), stack("controls"), stack("root"), names, clips[0].fps)
-
-
-def seed_masks(
-    setting: str, count: int, skeleton: Skeleton, fps: float, rng: np.random.Generator
-) -> np.ndarray:
-    """Observation masks ``(N, SEED_FRAMES, V)`` of a missing setting (R4M: one draw per
-    sequence)."""
-    return np.stack(
-        [scenario_mask(setting, SEED_FRAMES, fps, skeleton, rng) for _ in range(count)]
-    )
-
-
-def world_path(
-    joints: np.ndarray, controls: np.ndarray, root0: np.ndarray, fps: float
-) -> np.ndarray:
-    """World joints ``(N, T, V, 3)`` of root-local frames placed on the root path integrated from
-    ``controls (N, T, 3)`` starting at ``root0 (N, 3)`` (``controls[:, 0]`` is not used)."""
-    roots = np.stack([integrate_controls(c, fps, r) for c, r in zip(controls, root0)])
-    return local_to_world(joints, roots)
-
-
-# --------------------------------------------------------------------------- generation
-
-
-@dataclass
-class ModelOutput:
-    """Generated frames and, with missing markers, the reconstructed seed (root-local metres)."""
-
-    generated: np.ndarray  # (N, GENERATED_FRAMES, V, 3)
-    reconstructed: np.ndarray | None  # (N, SEED_FRAMES, V, 3)
-
-
-def run_model(
-    loaded: LoadedModel,
-    sequences: Sequences,
-    masks: np.ndarray,
-    reconstruct: bool,
-    seed: int,
-    temperature: float = 1.0,
-    batch_size: int = 150,
-) -> ModelOutput:
-    """Generate from the masked seeds of ``sequences`` (and reconstruct them when ``reconstruct``).
-
-    The latents come from a generator seeded with ``seed``, so models evaluated with the same seed
-    draw the same noise stream.
-    """
-    model, standardiser = loaded.model, loaded.standardiser
-    device = next(model.parameters()).device
-    history_len = model.config.history_len
-    if history_len != SEED_FRAMES:
-        raise ValueError(
-            f"{loaded.path}: the paper protocol seeds {SEED_FRAMES} frames, the model has "
-            f"{history_len}"
-        )
-    generator = torch.Generator(device=device).manual_seed(seed)
-
-    def tensor(values: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
-        return torch.as_tensor(np.ascontiguousarray(values), dtype=dtype, device=device)
-
-    poses = standardiser.normalise_poses(sequences.joints)
-    controls = standardiser.normalise_controls(sequences.controls)
-    reversed_controls = standardiser.normalise_controls(
-        np.stack([controls_from_root(r[::-1], sequences.fps) for r in sequences.root])
-    )
-    # missing markers zeroed in standardised space
-    seeds = poses[:, :SEED_FRAMES] * masks[..., None]
-    generated, reconstructed = [], []
-    with torch.inference_mode():
-        for start in range(0, sequences.count, batch_size):
-            part = slice(start, start + batch_size)
-            seed_t, mask_t, controls_t = (
-                tensor(seeds[part]),
-                tensor(masks[part], torch.bool),
-                tensor(controls[part]),
-            )
-            if reconstruct:
-                history, future = reconstruct_history(
-                    model,
-                    seed_t,
-                    mask_t,
-                    controls_t,
-                    tensor(reversed_controls[part]),
-                    temperature,
-                    generator,
-                )
-                reconstructed.append(history.double().cpu().numpy())
-            else:
-                future = generate(model, seed_t, mask_t, controls_t, temperature, generator)
-            generated.append(future.double().cpu().numpy())
-    return ModelOutput(
-        standardiser.denormalise_poses(np.concatenate(generated)),
-        standardiser.denormalise_poses(np.concatenate(reconstructed)) if reconstruct else None,
-    )
 
 
 # --------------------------------------------------------------------------- metrics
@@ -273,6 +91,149 @@ def _model_description(loaded: LoadedModel) -> dict[str, Any]:
     }
 
 
+@dataclass(frozen=True)
+class _Protocol:
+    """What every condition of one paper evaluation shares."""
+
+    data: Sequences
+    plan: CropPlan
+    settings: tuple[str, ...]
+    masks: dict[str, np.ndarray]  # setting -> (N, SEED_FRAMES, V) bool
+    skeleton: Skeleton
+    reference: np.ndarray  # (n_bones,) median ground-truth bone lengths, metres
+    tolerances: np.ndarray  # (n_tolerances,) cm/s
+    seed: int
+    temperature: float
+    batch_size: int
+
+    def footsteps(self, generated: np.ndarray) -> dict[str, Any]:
+        """:func:`footsteps` of root-local frames ``(N, GENERATED_FRAMES, V, 3)`` placed on the
+        root path of the crops' controls after the seed."""
+        data = self.data
+        world = world_path(
+            generated, data.controls[:, SEED_FRAMES:], data.root[:, SEED_FRAMES], data.fps
+        )
+        return footsteps(world, self.skeleton.heels, data.fps, self.tolerances)
+
+
+def _protocol_description(protocol: _Protocol) -> dict[str, Any]:
+    """The protocol's settings as reported."""
+    return {
+        "seed_frames": SEED_FRAMES,
+        "generated_frames": GENERATED_FRAMES,
+        "sequences": protocol.data.count,
+        "settings": list(protocol.settings),
+        "seed": protocol.seed,
+        "temperature": protocol.temperature,
+        "fps": protocol.data.fps,
+        "masking": (
+            "missing markers of the seed zeroed in standardised space; the mask is passed too"
+        ),
+        "r4m": "4 joints drawn per sequence, missing in all 10 seed frames",
+        "world_heels": "root-local frames on the root path integrated from the clip's controls",
+    }
+
+
+def _report_frame(protocol: _Protocol) -> dict[str, Any]:
+    """The result without models: protocol, crops, reference bones and the ground truth's
+    scores."""
+    plan, data = protocol.plan, protocol.data
+    truth_future = data.joints[:, SEED_FRAMES:]
+    truth_steps = protocol.footsteps(truth_future)
+    bones = bone_length_errors(truth_future, protocol.skeleton.bones, protocol.reference)
+    return {
+        "protocol": _protocol_description(protocol),
+        "crops": {
+            "eligible_clips": plan.eligible_clips,
+            "max_crops_per_clip": plan.max_crops_per_clip,
+            "note": plan.note,
+            "names": data.names,
+        },
+        "reference_bone_lengths_cm": (100.0 * protocol.reference).tolist(),
+        "ground_truth": {
+            "footsteps": {k: v for k, v in truth_steps.items() if k != "curve"},
+            "bone_lengths": bones,
+        },
+        "models": {},
+        "footstep_curves": {
+            "tolerances_cm_s": np.asarray(protocol.tolerances),
+            "ground_truth": truth_steps["curve"],
+        },
+    }
+
+
+def _score_condition(
+    loaded: LoadedModel, protocol: _Protocol, index: int, setting: str
+) -> tuple[dict[str, Any], np.ndarray]:
+    """One model under missing setting number ``index``: its Table I and II entries and its
+    footstep curve ``(n_tolerances,)``."""
+    mask = protocol.masks[setting]
+    output = run_model(
+        loaded,
+        protocol.data,
+        mask,
+        not mask.all(),
+        seed=protocol.seed * 1000 + index,
+        temperature=protocol.temperature,
+        batch_size=protocol.batch_size,
+    )
+    bones, reference = protocol.skeleton.bones, protocol.reference
+    steps = protocol.footsteps(output.generated)
+    curve = steps.pop("curve")
+    condition: dict[str, Any] = {
+        "footsteps": steps,
+        "generation_bone_lengths": bone_length_errors(output.generated, bones, reference),
+        "reconstruction_bone_lengths": None,
+        "reconstruction_filled_error_cm": None,
+    }
+    if output.reconstructed is not None:
+        condition["reconstruction_bone_lengths"] = bone_length_errors(
+            output.reconstructed, bones, reference
+        )
+        seed_truth = protocol.data.joints[:, :SEED_FRAMES]
+        errors = filled_joint_errors(output.reconstructed, seed_truth, mask)
+        condition["reconstruction_filled_error_cm"] = error_summary(errors)
+    return condition, curve
+
+
+def _prepare(
+    clips: Sequence[Clip],
+    skeleton: Skeleton,
+    sequences: int,
+    settings: Sequence[str],
+    seed: int,
+    temperature: float,
+    batch_size: int,
+    tolerances: np.ndarray,
+) -> _Protocol:
+    """The crops of ``clips`` (drawn with ``seed``), the seed masks of every setting and the
+    reference bone lengths."""
+    length = SEED_FRAMES + GENERATED_FRAMES
+    plan = plan_crops(
+        [c.num_frames for c in clips], sequences, length, np.random.default_rng(seed)
+    )
+    data = crop_sequences(clips, plan, length)
+    masks = {
+        setting: seed_masks(
+            setting, data.count, skeleton, data.fps, np.random.default_rng([seed, index])
+        )
+        for index, setting in enumerate(settings)
+    }
+    reference = reference_bone_lengths(data.joints, skeleton.bones)
+    return _Protocol(
+        data,
+        plan,
+        tuple(settings),
+        masks,
+        skeleton,
+        reference,
+        tolerances,
+        seed,
+        temperature,
+        batch_size,
+    )
+
+
 def paper_evaluation(
     models: Mapping[str, LoadedModel],
     clips: Sequence[Clip],
@@ -292,93 +253,17 @@ def paper_evaluation(
     """
     if not clips:
         raise ValueError("no clips to evaluate")
-    fps = clips[0].fps
-    length = SEED_FRAMES + GENERATED_FRAMES
-    rng = np.random.default_rng(seed)
-    plan = plan_crops([c.num_frames for c in clips], sequences, length, rng)
-    data = crop_sequences(clips, plan, length)
-    masks = {
-        setting: seed_masks(
-            setting, data.count, skeleton, fps, np.random.default_rng([seed, index])
-        )
-        for index, setting in enumerate(settings)
-    }
-    bones, heels = skeleton.bones, skeleton.heels
-    reference = reference_bone_lengths(data.joints, bones)
-    future_controls, future_root0 = data.controls[:, SEED_FRAMES:], data.root[:, SEED_FRAMES]
-    truth_future = data.joints[:, SEED_FRAMES:]
-    truth_world = world_path(truth_future, future_controls, future_root0, fps)
-    truth_steps = footsteps(truth_world, heels, fps, tolerances)
-    result: dict[str, Any] = {
-        "protocol": {
-            "seed_frames": SEED_FRAMES,
-            "generated_frames": GENERATED_FRAMES,
-            "sequences": data.count,
-            "settings": list(settings),
-            "seed": seed,
-            "temperature": temperature,
-            "fps": fps,
-            "masking": (
-                "missing markers of the seed zeroed in standardised space; the mask is passed too"
-            ),
-            "r4m": "4 joints drawn per sequence, missing in all 10 seed frames",
-            "world_heels": "root-local frames on the root path integrated from the clip's "
-            "controls",
-        },
-        "crops": {
-            "eligible_clips": plan.eligible_clips,
-            "max_crops_per_clip": plan.max_crops_per_clip,
-            "note": plan.note,
-            "names": data.names,
-        },
-        "reference_bone_lengths_cm": (100.0 * reference).tolist(),
-        "ground_truth": {
-            "footsteps": {k: v for k, v in truth_steps.items() if k != "curve"},
-            "bone_lengths": bone_length_errors(truth_future, bones, reference),
-        },
-        "models": {},
-        "footstep_curves": {
-            "tolerances_cm_s": np.asarray(tolerances),
-            "ground_truth": truth_steps["curve"],
-        },
-    }
+    protocol = _prepare(
+        clips, skeleton, sequences, settings, seed, temperature, batch_size, tolerances
+    )
+    result = _report_frame(protocol)
     for label, loaded in models.items():
         entry = {**_model_description(loaded), "conditions": {}}
         curves = {}
-        for index, setting in enumerate(settings):
-            mask = masks[setting]
-            missing = not mask.all()
-            output = run_model(
-                loaded,
-                data,
-                mask,
-                missing,
-                seed=seed * 1000 + index,
-                temperature=temperature,
-                batch_size=batch_size,
+        for index, setting in enumerate(protocol.settings):
+            entry["conditions"][setting], curves[setting] = _score_condition(
+                loaded, protocol, index, setting
             )
-            steps = footsteps(
-                world_path(output.generated, future_controls, future_root0, fps),
-                heels,
-                fps,
-                tolerances,
-            )
-            curves[setting] = steps.pop("curve")
-            condition: dict[str, Any] = {
-                "footsteps": steps,
-                "generation_bone_lengths": bone_length_errors(output.generated, bones, reference),
-                "reconstruction_bone_lengths": None,
-                "reconstruction_filled_error_cm": None,
-            }
-            if output.reconstructed is not None:
-                condition["reconstruction_bone_lengths"] = bone_length_errors(
-                    output.reconstructed, bones, reference
-                )
-                errors = filled_joint_errors(
-                    output.reconstructed, data.joints[:, :SEED_FRAMES], mask
-                )
-                condition["reconstruction_filled_error_cm"] = error_summary(errors)
-            entry["conditions"][setting] = condition
             if progress is not None:
                 progress(label, setting)
         result["models"][label] = entry

@@ -177,6 +177,17 @@ def scenario_masks(
     ]
 
 
+def filled_error_scores(errors_cm: np.ndarray) -> dict[str, float]:
+    """Mean and 95th percentile (cm) and count of filled-joint errors ``errors_cm`` (any shape),
+    under the keys the reports use."""
+    summary = error_summary(errors_cm)
+    return {
+        "filled_error_cm_mean": summary["mean_cm"],
+        "filled_error_cm_p95": summary["p95_cm"],
+        "filled_joints": int(summary["count"]),
+    }
+
+
 def pooled_metrics(
     runs: Sequence[StreamRun],
     worlds: Sequence[np.ndarray],
@@ -197,11 +208,8 @@ def pooled_metrics(
             for r, w, m in zip(runs, worlds, masks)
         ]
     )
-    summary = error_summary(errors)
     result: dict[str, float] = {
-        "filled_error_cm_mean": summary["mean_cm"],
-        "filled_error_cm_p95": summary["p95_cm"],
-        "filled_joints": int(summary["count"]),
+        **filled_error_scores(errors),
         "bone_rmse_cm": bone_length_errors([r.completed[keep] for r in runs], bones, reference)[
             "rmse_cm"
         ],
@@ -275,6 +283,66 @@ def pooled_calibration(
     return result
 
 
+def _stream_scenario(
+    methods: Mapping[str, StreamingCompleter],
+    clips: Sequence[Clip],
+    worlds: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    bare: Sequence[str],
+    use_controls: bool,
+    futures_every: int,
+    progress: Callable[[], None] | None,
+) -> dict[str, list[StreamRun]]:
+    """Every clip (world ``(T, V, 3)``, mask ``(T, V)``) through every method, and the methods
+    named in ``bare`` once more without cmd_vel (``"<name>/no_cmd_vel"``); runs by method."""
+    runs: dict[str, list[StreamRun]] = {name: [] for name in methods}
+    runs.update({f"{name}/no_cmd_vel": [] for name in bare})
+    for clip, world, mask in zip(clips, worlds, masks):
+        controls = clip.controls.astype(np.float64) if use_controls else None
+        for name, completer in methods.items():
+            runs[name].append(stream_clip(completer, world, mask, controls, futures_every))
+            if name in bare:
+                runs[f"{name}/no_cmd_vel"].append(
+                    stream_clip(completer, world, mask, None, futures_every)
+                )
+        if progress is not None:
+            progress()
+    return runs
+
+
+def _future_summaries(scores: Mapping[str, FutureScores]) -> dict[str, dict[str, Any]]:
+    """The summary of every method's future scores that hold at least one tick."""
+    return {name: f.summary() for name, f in scores.items() if f.ticks}
+
+
+def _add_futures(
+    futures: Mapping[str, FutureScores],
+    pooled: Mapping[str, FutureScores],
+    runs: Mapping[str, list[StreamRun]],
+    worlds: Sequence[np.ndarray],
+    skeleton: Skeleton,
+    warmup: int,
+) -> None:
+    """Add the future ticks of every method's runs to its scores in ``futures`` and
+    ``pooled``."""
+    for name, scores in futures.items():
+        add_future_ticks([scores, pooled[name]], runs[name], worlds, skeleton, warmup)
+
+
+def _calibrate_all(
+    calibrations: dict[str, dict[str, Any]],
+    collected: Mapping[str, list[tuple[StreamRun, np.ndarray, np.ndarray]]],
+    warmup: int,
+) -> None:
+    """Calibration of each method over all its (run, world, mask) of every scenario, with the
+    best scale, as ``calibrations[method]["all"]``."""
+    for name, items in collected.items():
+        if items:
+            calibrations[name]["all"] = pooled_calibration(
+                *zip(*items), warmup=warmup, fit_scale=True
+            )
+
+
 def evaluate_streams(
     methods: Mapping[str, StreamingCompleter],
     clips: Sequence[Clip],
@@ -306,52 +374,32 @@ def evaluate_streams(
     bare = [name for name in futures_without_cmd_vel if use_controls and futures_every > 0]
     names = [*methods, *(f"{name}/no_cmd_vel" for name in bare)]
 
-    def scores() -> FutureScores:
-        return FutureScores(clips[0].fps, skeleton.hips, skeleton.heels)
+    def scores() -> dict[str, FutureScores]:
+        return {name: FutureScores(clips[0].fps, skeleton.hips, skeleton.heels) for name in names}
 
-    all_futures = {name: scores() for name in names}
-    result: dict[str, Any] = {
-        "scenarios": {},
-        "futures": {},
-        "calibration": {name: {} for name in calibrate},
-    }
+    all_futures = scores()
+    calibrations: dict[str, dict[str, Any]] = {name: {} for name in calibrate}
+    result: dict[str, Any] = {"scenarios": {}, "futures": {}, "calibration": calibrations}
     collected: dict[str, list[tuple[StreamRun, np.ndarray, np.ndarray]]] = {
         name: [] for name in calibrate
     }
     for s, scenario in enumerate(scenarios):
         masks = scenario_masks(scenario, s, clips, skeleton, seed)
-        runs: dict[str, list[StreamRun]] = {name: [] for name in names}
-        for clip, world, mask in zip(clips, worlds, masks):
-            controls = clip.controls.astype(np.float64) if use_controls else None
-            for name, completer in methods.items():
-                runs[name].append(stream_clip(completer, world, mask, controls, futures_every))
-                if name in bare:
-                    runs[f"{name}/no_cmd_vel"].append(
-                        stream_clip(completer, world, mask, None, futures_every)
-                    )
-            if progress is not None:
-                progress()
+        runs = _stream_scenario(
+            methods, clips, worlds, masks, bare, use_controls, futures_every, progress
+        )
         result["scenarios"][scenario] = {
             name: pooled_metrics(runs[name], worlds, masks, skeleton.bones, references, warmup)
             for name in methods
         }
-        futures = {name: scores() for name in names}
-        for name in names:
-            add_future_ticks(
-                [futures[name], all_futures[name]], runs[name], worlds, skeleton, warmup
-            )
-        result["futures"][scenario] = {name: f.summary() for name, f in futures.items() if f.ticks}
+        futures = scores()
+        _add_futures(futures, all_futures, runs, worlds, skeleton, warmup)
+        result["futures"][scenario] = _future_summaries(futures)
         for name in calibrate:
-            result["calibration"][name][scenario] = pooled_calibration(
-                runs[name], worlds, masks, warmup
-            )
+            calibrations[name][scenario] = pooled_calibration(runs[name], worlds, masks, warmup)
             collected[name] += list(zip(runs[name], worlds, masks))
-    for name, items in collected.items():
-        if items:
-            result["calibration"][name]["all"] = pooled_calibration(
-                *zip(*items), warmup=warmup, fit_scale=True
-            )
-    result["futures"]["all"] = {name: f.summary() for name, f in all_futures.items() if f.ticks}
+    _calibrate_all(calibrations, collected, warmup)
+    result["futures"]["all"] = _future_summaries(all_futures)
     return result
 
 

@@ -38,6 +38,61 @@ from graph_motion_glow_ros.core.stream_eval import (
 LOG = logging.getLogger(__name__)
 
 
+def _mean_filled_error(
+    completer: StreamingCompleter,
+    worlds: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    warmup: int,
+) -> float:
+    """Mean filled-joint error (cm) of ``completer`` over clips (world ``(T, V, 3)``, mask
+    ``(T, V)``), frames after ``warmup``."""
+    filled = [
+        filled_joint_errors(
+            stream_clip(completer, w, m).completed[warmup:], w[warmup:], m[warmup:]
+        )
+        for w, m in zip(worlds, masks)
+    ]
+    return float(np.concatenate(filled).mean())
+
+
+def _sweep_errors(
+    ridge: RidgeCompletion,
+    clips: Sequence[Clip],
+    joint_sets: Sequence[str],
+    skeleton: Skeleton,
+    grid: Sequence[float],
+    seed: int,
+    body_reference: BodyReference | None,
+    warmup: int,
+) -> np.ndarray:
+    """Mean filled-joint errors (cm) ``(len(joint_sets), len(grid))`` of the linear filler with
+    every alpha of ``grid`` for every joint set, streamed over ``clips``."""
+    worlds = [to_world(c) for c in clips]
+    mean_pose = ridge.mean.reshape(skeleton.num_joints, 3)
+    config = CompletionConfig(num_futures=0)
+    errors = np.zeros((len(joint_sets), len(grid)))
+    for row, joint_set in enumerate(joint_sets):
+        masks = scenario_masks(joint_set, 1000 + row, clips, skeleton, seed)
+        for col, alpha in enumerate(grid):
+            filler = LinearFiller(ridge.with_alphas({}, alpha), mean_pose)
+            completer = StreamingCompleter(
+                skeleton, clips[0].fps, filler, config, body_reference=body_reference
+            )
+            errors[row, col] = _mean_filled_error(completer, worlds, masks, warmup)
+    return errors
+
+
+def _fixed_joint_sets(joint_sets: Sequence[str], skeleton: Skeleton) -> dict[str, tuple[int, ...]]:
+    """The joint indices of every joint set that names fixed joints (not ``R<k>M``)."""
+    fixed = {}
+    for joint_set in joint_sets:
+        try:
+            fixed[joint_set] = tuple(joint_set_indices(joint_set, skeleton).tolist())
+        except ValueError:  # random joints
+            continue
+    return fixed
+
+
 def sweep_ridge_alphas(
     ridge: RidgeCompletion,
     clips: Sequence[Clip],
@@ -57,32 +112,10 @@ def sweep_ridge_alphas(
     Returns the ridge with these alphas and its ``sweep``: grid, errors (cm) per set, the choice,
     and the sets whose optimum lies at an edge of the grid (the grid then needs widening).
     """
-    worlds = [to_world(c) for c in clips]
-    mean_pose = ridge.mean.reshape(skeleton.num_joints, 3)
-    config = CompletionConfig(num_futures=0)
-    errors = np.zeros((len(joint_sets), len(grid)))
-    for row, joint_set in enumerate(joint_sets):
-        masks = scenario_masks(joint_set, 1000 + row, clips, skeleton, seed)
-        for col, alpha in enumerate(grid):
-            filler = LinearFiller(ridge.with_alphas({}, alpha), mean_pose)
-            completer = StreamingCompleter(
-                skeleton, clips[0].fps, filler, config, body_reference=body_reference
-            )
-            filled = [
-                filled_joint_errors(
-                    stream_clip(completer, w, m).completed[warmup:], w[warmup:], m[warmup:]
-                )
-                for w, m in zip(worlds, masks)
-            ]
-            errors[row, col] = np.concatenate(filled).mean()
+    errors = _sweep_errors(ridge, clips, joint_sets, skeleton, grid, seed, body_reference, warmup)
     best = errors.argmin(axis=1)
     chosen = {joint_set: float(grid[b]) for joint_set, b in zip(joint_sets, best)}
-    fixed = {}
-    for joint_set in joint_sets:
-        try:
-            fixed[joint_set] = tuple(joint_set_indices(joint_set, skeleton).tolist())
-        except ValueError:  # random joints
-            continue
+    fixed = _fixed_joint_sets(joint_sets, skeleton)
     random_sets = [j for j in joint_sets if j not in fixed]
     default = (
         float(np.median([chosen[j] for j in random_sets]))
