@@ -28,6 +28,7 @@ completer:
     completion_rate: input      # (read-only) input: every frame completed on arrival; tick: 20 Hz only
     max_completion_rate_hz: 0.0 # above this input rate every n-th frame is completed (0: no limit)
     completion_budget_ms: 10.0  # a later completion halves the futures (once per tick)
+    frame_batch: 16             # (read-only) frames waiting for the frame lane, completed in one call
     # completion (read-only; core.completion.CompletionConfig)
     num_candidates: 16
     num_futures: 8              # K

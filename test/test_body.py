@@ -190,9 +190,9 @@ def test_body_map_reduces_the_error_of_other_proportions(
 def _linear_completer(
     train: list[Clip], bandai21: Skeleton, body: BodyReference | None
 ) -> "StreamingCompleter":
+    from graph_motion_glow_ros.core.baseline_fillers import LinearFiller
     from graph_motion_glow_ros.core.baselines import RidgeCompletion
     from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
-    from graph_motion_glow_ros.core.stream_eval import LinearFiller
 
     frames = np.concatenate([c.joints for c in train]).astype(np.float64)
     ridge = RidgeCompletion.fit(frames, {"RA": RIGHT_ARM}, alpha=1e-2)

@@ -11,6 +11,11 @@ import pytest
 import torch
 
 from graph_motion_glow_ros.core import completion
+from graph_motion_glow_ros.core.baseline_fillers import (
+    ConstantVelocityFiller,
+    HoldLastFiller,
+    LinearFiller,
+)
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.completion import (
     CompletionConfig,
@@ -26,9 +31,6 @@ from graph_motion_glow_ros.core.representation import (
 )
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.stream_eval import (
-    ConstantVelocityFiller,
-    HoldLastFiller,
-    LinearFiller,
     evaluate_streams,
     pooled_metrics,
     stream_clip,

@@ -16,6 +16,7 @@ import torch
 
 from graph_motion_glow_ros import evaluate
 from graph_motion_glow_ros.core import paper_eval
+from graph_motion_glow_ros.core.baseline_fillers import HoldLastFiller, LinearFiller
 from graph_motion_glow_ros.core.baselines import ALPHA_GRID, RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import LoadedModel, make_payload, save_atomic
 from graph_motion_glow_ros.core.clips import convert_bvh_file
@@ -39,8 +40,6 @@ from graph_motion_glow_ros.core.performer import Performer, perform, performers
 from graph_motion_glow_ros.core.representation import Clip, controls_from_root, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.stream_eval import (
-    HoldLastFiller,
-    LinearFiller,
     evaluate_performers,
     evaluate_streams,
 )

@@ -14,7 +14,7 @@ import torch
 from test_live_session import result_of
 
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
-from graph_motion_glow_ros.core.live_lanes import FrameLane, LatestJobWorker, fork, lane_generator
+from graph_motion_glow_ros.core.live_lanes import BatchWorker, FrameLane, fork, lane_generator
 from graph_motion_glow_ros.core.live_session import LiveSession, SessionConfig
 from graph_motion_glow_ros.core.problems import WorkProblem
 from graph_motion_glow_ros.core.representation import Clip, to_world
@@ -96,24 +96,57 @@ def test_a_fork_fills_what_the_frame_lacks_from_the_latest_tick(
     assert (result.uncertainty[~mask] > 0).all() and (result.uncertainty[mask] == 0).all()
 
 
-def test_the_worker_runs_one_job_keeps_one_waiting_and_replaces_a_third() -> None:
+def test_the_worker_batches_what_arrives_while_it_runs_and_drops_the_oldest_beyond_its_bound() -> (
+    None
+):
     gate, ran = threading.Event(), []
     started = threading.Event()
 
-    def run(job: int) -> None:
+    def run(jobs: list[int]) -> None:
         started.set()
         gate.wait(5.0)
-        ran.append(job)
+        ran.append(jobs)
 
-    worker: LatestJobWorker[int] = LatestJobWorker(run, "test-lane")
+    worker: BatchWorker[int] = BatchWorker(run, "test-lane", max_waiting=3)
     assert worker.submit(1)
     assert started.wait(5.0)
-    assert worker.submit(2)  # waits behind the running one
-    assert not worker.submit(3)  # replaces 2
+    assert worker.submit(2) and worker.submit(3) and worker.submit(4)  # wait behind the first
+    assert not worker.submit(5)  # a fourth waiting job: the oldest (2) is dropped
     assert not worker.idle()
     gate.set()
     worker.close()
-    assert ran == [1, 3] and worker.idle()
+    assert ran == [[1], [3, 4, 5]] and worker.idle()
+    with pytest.raises(ValueError, match="at least 1"):
+        BatchWorker(run, "test-lane", max_waiting=0)
+
+
+def test_frames_waiting_together_are_completed_in_one_call_like_one_at_a_time(
+    tiny_checkpoint: Path, walk: np.ndarray
+) -> None:
+    """``complete_frames`` of N frames: one flow call, each frame as ``complete_frame`` treats it
+    (the same history and state; at temperature 0 the draws are the same)."""
+    completer = completer_after(tiny_checkpoint, walk, 12)
+    completer.config.candidate_temperature = 0.0  # the filler's config: deterministic draws
+    mask = np.ones(21, dtype=bool)
+    mask[[18, 19, 20]] = False
+    frames = np.where(mask[None, :, None], walk[12:16], np.nan)
+    calls = []
+    batched = completer.filler.complete_frames
+
+    def counted(*args: object) -> tuple[np.ndarray, np.ndarray]:
+        calls.append(len(args[1]))
+        return batched(*args)
+
+    completer.filler.complete_frames = counted
+    together = completer.complete_frames(frames, np.repeat(mask[None], 4, 0), [None] * 4)
+    assert calls == [4]
+    one_by_one = [completer.complete_frame(frame, mask) for frame in frames]
+    for a, b, truth in zip(together, one_by_one, walk[12:16], strict=True):
+        assert np.allclose(a.completed[mask], truth[mask], atol=1e-9)
+        assert np.isfinite(a.completed).all()
+        assert np.allclose(a.completed, b.completed, atol=1e-5)
+        assert np.array_equal(a.root, b.root) and not a.futures.size
+    assert len(completer.history.poses) == 10  # nothing advanced
 
 
 class EchoCompleter:
@@ -128,9 +161,9 @@ class EchoCompleter:
     def tick(self, positions, mask, control, num_futures):
         raise AssertionError("the frame lane never ticks")
 
-    def complete_frame(self, positions, mask, control):
+    def complete_frames(self, positions, masks, controls):
         self.frames += 1
-        return result_of(np.where(mask[:, None], positions, 0.0), mask, 0)
+        return [result_of(np.where(m[:, None], p, 0.0), m, 0) for p, m in zip(positions, masks)]
 
 
 def test_the_frame_lane_publishes_every_frame_from_forks_of_the_latest_tick() -> None:

@@ -21,11 +21,12 @@ import pytest
 import torch
 
 import graph_motion_glow_ros
+from graph_motion_glow_ros.core.baseline_fillers import LinearFiller
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import file_sha256, read_payload
 from graph_motion_glow_ros.core.completion import BUNDLED_MODEL, StreamingCompleter
 from graph_motion_glow_ros.core.dataset import load_prepared
-from graph_motion_glow_ros.core.stream_eval import LinearFiller, evaluate_streams
+from graph_motion_glow_ros.core.stream_eval import evaluate_streams
 from graph_motion_glow_ros.evaluate import completion_config
 
 SAMPLES = Path(graph_motion_glow_ros.__file__).resolve().parent / "samples" / "bandai_samples.npz"

@@ -21,6 +21,7 @@ from graph_motion_glow_ros.core.bag_reading import (
     GroundTruth,
     join_ground_truth,
 )
+from graph_motion_glow_ros.core.baseline_fillers import HoldLastFiller, LinearFiller
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
@@ -36,12 +37,7 @@ from graph_motion_glow_ros.core.metrics import (
 )
 from graph_motion_glow_ros.core.representation import estimate_root, world_to_local
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.stream_eval import (
-    HoldLastFiller,
-    LinearFiller,
-    filled_error_scores,
-    stream_clip,
-)
+from graph_motion_glow_ros.core.stream_eval import filled_error_scores, stream_clip
 from graph_motion_glow_ros.core.stream_report import cell
 from graph_motion_glow_ros.core.stream_setup import fit_ridge
 

@@ -296,3 +296,70 @@ class BodyMap:
 
     def control_to_performer(self, control: np.ndarray) -> np.ndarray:
         return np.concatenate([control[..., :2] * self.leg_factor, control[..., 2:]], axis=-1)
+
+
+class IdentityBodyMap:
+    """The map of a model without a body reference: the performer is taken as the canonical
+    body."""
+
+    joint_factors = 1.0
+
+    @staticmethod
+    def to_canonical(local: np.ndarray) -> np.ndarray:
+        return local
+
+    to_performer = to_canonical
+    control_to_canonical = to_canonical
+    control_to_performer = to_canonical
+
+
+IDENTITY_BODY = IdentityBodyMap()
+
+
+class PerformerBody:
+    """The performer's body as a completer tracks it: the online estimate and the map it gives.
+
+    Args:
+        reference: the model's (training) body.
+        skeleton: the joint tree.
+        window, min_samples, outlier_ratio: :class:`BodyEstimator` settings.
+    """
+
+    def __init__(
+        self,
+        reference: BodyReference,
+        skeleton: Skeleton,
+        window: int,
+        min_samples: int,
+        outlier_ratio: float,
+    ) -> None:
+        self.reference = reference
+        self.estimator = BodyEstimator(reference, skeleton, window, min_samples, outlier_ratio)
+        self.map = BodyMap(reference, skeleton)
+        self._num_joints = skeleton.num_joints
+
+    @property
+    def scale(self) -> float:
+        return self.estimator.scale
+
+    def reset(self) -> None:
+        """Back to the canonical body (a new performer)."""
+        self.estimator.reset()
+        self.map.set_bone_factors(np.ones(self._num_joints))
+
+    def update(self, observed_local: np.ndarray, mask: np.ndarray) -> BodyMap:
+        """Add a frame's observed bones (root-local (V, 3), mask (V,)) and return the new map."""
+        self.map.set_bone_factors(self.estimator.update(observed_local, mask))
+        return self.map
+
+    def diagnostics(self) -> dict[str, object]:
+        """Scale, calibrated and uncalibrated bones, rejected samples (for /diagnostics)."""
+        summary = self.estimator.summary()
+        return {
+            "body_estimation": "on",
+            "body_scale": summary["scale"],
+            "body_calibrated_bones": len(summary["calibrated_bones"]),
+            "body_uncalibrated": " ".join(summary["uncalibrated_bones"]),
+            "body_rejected_samples": summary["rejected_samples"],
+        }
+

@@ -94,6 +94,12 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, bool]] = {
         "a frame completed later than this after its arrival halves the futures (once per tick)",
         False,
     ),
+    "frame_batch": (
+        16,
+        "frames that arrived while a completion ran are completed together in one call, at most "
+        "this many (an older waiting frame is dropped and counted)",
+        True,
+    ),
 }
 # CompletionConfig fields exposed as parameters (defaults come from the dataclass).
 COMPLETION_PARAMETERS: dict[str, str] = {

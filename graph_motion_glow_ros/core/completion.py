@@ -27,13 +27,20 @@ from __future__ import annotations
 import copy
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from graph_motion_glow_ros.core.body import BodyEstimator, BodyMap, BodyReference
+from graph_motion_glow_ros.core.body import (
+    IDENTITY_BODY,
+    BodyMap,
+    BodyReference,
+    IdentityBodyMap,
+    PerformerBody,
+)
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
 from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_device
 from graph_motion_glow_ros.core.fillers import Filler, FlowFiller, History
@@ -135,17 +142,15 @@ class StreamingCompleter:
         self.model_id = model_id
         self.history = History(history_length)
         self.estimator = RootFrameEstimator(skeleton, fps)
-        self.body: BodyEstimator | None = None
-        self.body_map: BodyMap | None = None
+        self.body: PerformerBody | None = None
         if body_reference is not None and self.config.body_estimation:
-            self.body = BodyEstimator(
+            self.body = PerformerBody(
                 body_reference,
                 skeleton,
                 self.config.body_window,
                 self.config.body_min_samples,
                 self.config.body_outlier_ratio,
             )
-            self.body_map = BodyMap(body_reference, skeleton)
         self.reset()
 
     @classmethod
@@ -153,15 +158,7 @@ class StreamingCompleter:
         cls, path: str | Path | None, config: CompletionConfig | None = None, device: str = "auto"
     ) -> "StreamingCompleter":
         """Load a checkpoint (None = the bundled model); raises ModelLoadError naming the file."""
-        path = Path(path) if path else BUNDLED_MODEL
-        device = str(resolve_device(device))
-        try:
-            loaded = load_model(path, device)
-        except CheckpointError as exc:
-            raise ModelLoadError(str(exc)) from exc
-        except (RuntimeError, OSError) as exc:
-            raise ModelLoadError(f"{path}: cannot load model on {device} ({exc})") from exc
-        config = config or CompletionConfig()
+        loaded, config = load_checkpoint(path, device), config or CompletionConfig()
         return cls(
             loaded.skeleton,
             float(loaded.payload.get("fps", 20.0)),
@@ -176,8 +173,6 @@ class StreamingCompleter:
         """Forget everything, the performer's body included (a new performer or clip)."""
         if self.body is not None:
             self.body.reset()
-        if self.body_map is not None:
-            self.body_map.set_bone_factors(np.ones(self.skeleton.num_joints))
         self.resynchronise()
 
     def resynchronise(self) -> None:
@@ -203,49 +198,92 @@ class StreamingCompleter:
         positions (V, 3) world metres (NaN = missing), mask (V,) True = observed, control (3,) or
         None (then the control is estimated from the root motion); ``num_futures`` overrides K.
         """
-        return self._step(positions, mask, control, num_futures, advance=True)
+        started = time.perf_counter()
+        frame = self._observe(positions, mask, control, update_body=True)
+        canonical, uncertainty = self.filler.complete(
+            self.history,
+            frame.body.to_canonical(frame.observed_local),
+            frame.mask,
+            frame.canonical_control,
+        )
+        self.history.push(canonical, frame.mask, frame.canonical_control)
+        count = self.config.num_futures if num_futures is None else num_futures
+        result = self._result(frame, canonical, uncertainty, count, started)
+        self.root, self.last_local = frame.root, result.local
+        self.control = frame.estimated if control is None else frame.held
+        return result
 
     def complete_frame(
         self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None = None
     ) -> TickResult:
-        """The completion ``tick`` would give for this frame, without futures, leaving the
-        completer as it was (ring buffer, root frame, recurrent state, body estimate).
+        """The completion ``tick`` would give for this frame (taken as the next model frame after
+        the latest tick), without futures, leaving the completer as it was (ring buffer, root
+        frame, recurrent state, body estimate). The filler draws from its generator: a caller on
+        another thread than the ticks completes on a fork (core.live_lanes)."""
+        return self.complete_frames(positions[None], mask[None], [control])[0]
 
-        The frame is taken as the next model frame after the latest tick. The filler draws from
-        its generator: a caller on another thread than the ticks completes on a :func:`fork`.
+    def complete_frames(
+        self,
+        positions: np.ndarray,
+        masks: np.ndarray,
+        controls: Sequence[np.ndarray | None],
+    ) -> list[TickResult]:
+        """:meth:`complete_frame` of N frames, each taken as the next model frame after the
+        latest tick, in one flow call where the filler can (``complete_frames``).
+
+        positions (N, V, 3), masks (N, V), one control (3,) or None per frame.
         """
+        started = time.perf_counter()
+        views = [self._view() for _ in range(len(positions))]
+        frames = [
+            view._observe(p, m, c, update_body=False)
+            for view, p, m, c in zip(views, positions, masks, controls, strict=True)
+        ]
+        canonical = [frame.body.to_canonical(frame.observed_local) for frame in frames]
+        together = [i for i, view in enumerate(views) if view.history is self.history]
+        filled: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        if together and hasattr(self.filler, "complete_frames"):
+            completed, uncertainty = self.filler.complete_frames(
+                self.history,
+                np.stack([canonical[i] for i in together]),
+                np.stack([frames[i].mask for i in together]),
+                np.stack([frames[i].canonical_control for i in together]),
+            )
+            filled = {i: (completed[n], uncertainty[n]) for n, i in enumerate(together)}
+        for i, (view, frame) in enumerate(zip(views, frames)):
+            if i not in filled:  # resynchronised in its view, or a filler of one frame at a time
+                filled[i] = view.filler.complete(
+                    view.history, canonical[i], frame.mask, frame.canonical_control
+                )
+        return [self._result(frame, *filled[i], 0, started) for i, frame in enumerate(frames)]
+
+    def _view(self) -> "StreamingCompleter":
+        """A shallow copy whose own root estimator and filler (with its recurrent state) a frame
+        may change, and whose ring buffer a resynchronisation replaces: the completer stays as
+        it is."""
         view = copy.copy(self)
         view.filler = copy.copy(self.filler)
         view.estimator = copy.copy(self.estimator)
-        return view._step(positions, mask, control, 0, advance=False)
+        return view
 
-    def _step(
+    def _result(
         self,
-        positions: np.ndarray,
-        mask: np.ndarray,
-        control: np.ndarray | None,
-        num_futures: int | None,
-        advance: bool,
+        frame: "_Frame",
+        canonical: np.ndarray,
+        uncertainty: np.ndarray,
+        num_futures: int,
+        started: float,
     ) -> TickResult:
-        started = time.perf_counter()
-        frame = self._observe(positions, mask, control, update_body=advance)
+        """The outputs for a frame filled in the model's body (canonical (V, 3), uncertainty
+        (V,)), with ``num_futures`` futures sampled from the completer's state."""
         body, mask = frame.body, frame.mask
-        canonical, uncertainty = self.filler.complete(
-            self.history, body.to_canonical(frame.observed_local), mask, frame.canonical_control
-        )
         completed = np.where(mask[:, None], frame.observed_local, body.to_performer(canonical))
-        uncertainty = uncertainty * body.joint_factors * self.config.uncertainty_scale
-        if advance:
-            self.history.push(canonical, mask, frame.canonical_control)
-            self.root, self.last_local = frame.root, completed
-            self.control = frame.estimated if control is None else frame.held
-        count = self.config.num_futures if num_futures is None else num_futures
-        futures = self._sample_futures(frame, count)
+        futures = self._sample_futures(frame, num_futures)
         world = local_to_world(completed, frame.root)
         return TickResult(
             completed=world,
             observed=mask,
-            uncertainty=uncertainty,
+            uncertainty=uncertainty * body.joint_factors * self.config.uncertainty_scale,
             futures=futures,
             future_mean=futures.mean(axis=0)
             if len(futures)
@@ -275,13 +313,19 @@ class StreamingCompleter:
         if mask.any() and self.root is not None and self.lost_frames == 0 and self._was_lost:
             self.resynchronise()  # markers came back after a total loss: resynchronise on them
         self._was_lost = lost
-        root = self._root_frame(positions, mask, held)
+        root = root_frame(
+            self.estimator, positions, mask, held, self.fps, self.root, self.last_local
+        )
         # no facing seen since start: a provisional frame (yaw 0) under the observed joints
         if root is None:
             centre = positions[mask, :2].mean(axis=0) if mask.any() else np.zeros(2)
             root = np.array([centre[0], centre[1], 0.0])
         observed_local = world_to_local(np.where(mask[:, None], positions, 0.0), root)
-        estimated = self._estimated_control(root)
+        estimated = (  # the control of the root's motion since the latest tick
+            self.control
+            if self.root is None
+            else controls_from_root(np.stack([self.root, root]), self.fps)[1]
+        )
         body = self._body_map(observed_local, mask, update_body)
         return _Frame(
             mask=mask,
@@ -307,20 +351,7 @@ class StreamingCompleter:
                 self.config.horizon,
             )
         )
-        return self._futures_to_world(local, frame.root, control)
-
-    def _root_frame(
-        self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray
-    ) -> np.ndarray | None:
-        estimate = self.estimator.update(positions, mask)
-        if estimate is not None:
-            return np.asarray(estimate)
-        if self.root is None:
-            return None
-        predicted = integrate_controls(np.stack([control, control]), self.fps, self.root)[1]
-        if self.last_local is not None and mask.sum() >= 2:
-            return align_ground_plane(self.last_local[mask], positions[mask], predicted)
-        return predicted
+        return futures_to_world(local, frame.root, control, self.fps)
 
     def body_diagnostics(self) -> dict[str, object]:
         """The body estimate for diagnostics: scale, calibrated and uncalibrated bones,
@@ -330,57 +361,62 @@ class StreamingCompleter:
                 "the model has no body reference" if self.config.body_estimation else "disabled"
             )
             return {"body_estimation": f"off ({reason})", "body_scale": 1.0}
-        summary = self.body.summary()
-        return {
-            "body_estimation": "on",
-            "body_scale": summary["scale"],
-            "body_calibrated_bones": len(summary["calibrated_bones"]),
-            "body_uncalibrated": " ".join(summary["uncalibrated_bones"]),
-            "body_rejected_samples": summary["rejected_samples"],
-        }
+        return self.body.diagnostics()
 
     def _body_map(
         self, observed_local: np.ndarray, mask: np.ndarray, update: bool
     ) -> BodyMap | IdentityBodyMap:
         """The performer ↔ canonical map, after adding this frame's bones to the body estimate
         when ``update``."""
-        if self.body is None or self.body_map is None:
+        if self.body is None:
             return IDENTITY_BODY
-        if update:
-            self.body_map.set_bone_factors(self.body.update(observed_local, mask))
-        return self.body_map
-
-    def _estimated_control(self, root: np.ndarray) -> np.ndarray:
-        if self.root is None:
-            return self.control
-        return controls_from_root(np.stack([self.root, root]), self.fps)[1]
-
-    def _futures_to_world(
-        self, local: np.ndarray, root: np.ndarray, control: np.ndarray
-    ) -> np.ndarray:
-        horizon = local.shape[1] if local.ndim == 4 else 0
-        roots = integrate_controls(np.repeat(control[None], horizon + 1, axis=0), self.fps, root)[
-            1:
-        ]
-        return local_to_world(local, np.broadcast_to(roots, (*local.shape[:2], 3)))
+        return self.body.update(observed_local, mask) if update else self.body.map
 
 
-class IdentityBodyMap:
-    """The map of a model without a body reference: the performer is taken as the canonical
-    body."""
 
-    joint_factors = 1.0
-
-    @staticmethod
-    def to_canonical(local: np.ndarray) -> np.ndarray:
-        return local
-
-    to_performer = to_canonical
-    control_to_canonical = to_canonical
-    control_to_performer = to_canonical
+def load_checkpoint(path: str | Path | None, device: str = "auto") -> LoadedModel:
+    """A checkpoint (None = the bundled model) on ``device``; ModelLoadError names the file."""
+    path = Path(path) if path else BUNDLED_MODEL
+    device = str(resolve_device(device))
+    try:
+        return load_model(path, device)
+    except CheckpointError as exc:
+        raise ModelLoadError(str(exc)) from exc
+    except (RuntimeError, OSError) as exc:
+        raise ModelLoadError(f"{path}: cannot load model on {device} ({exc})") from exc
 
 
-IDENTITY_BODY = IdentityBodyMap()
+def root_frame(
+    estimator: RootFrameEstimator,
+    positions: np.ndarray,
+    mask: np.ndarray,
+    control: np.ndarray,
+    fps: float,
+    previous: np.ndarray | None,
+    last_local: np.ndarray | None,
+) -> np.ndarray | None:
+    """The frame's root (x, y, yaw): the causal estimate when the hips are seen; else the ground
+    plane aligning the observed joints with the previous completed pose (``last_local``, root
+    ``previous``); else dead-reckoning with ``control``; None before any root is known."""
+    estimate = estimator.update(positions, mask)
+    if estimate is not None:
+        return np.asarray(estimate)
+    if previous is None:
+        return None
+    predicted = integrate_controls(np.stack([control, control]), fps, previous)[1]
+    if last_local is not None and mask.sum() >= 2:
+        return align_ground_plane(last_local[mask], positions[mask], predicted)
+    return predicted
+
+
+def futures_to_world(
+    local: np.ndarray, root: np.ndarray, control: np.ndarray, fps: float
+) -> np.ndarray:
+    """Futures ``(K, H, V, 3)`` in their own root frames -> world, the root dead-reckoned from
+    ``root`` with ``control`` held."""
+    horizon = local.shape[1] if local.ndim == 4 else 0
+    roots = integrate_controls(np.repeat(control[None], horizon + 1, axis=0), fps, root)[1:]
+    return local_to_world(local, np.broadcast_to(roots, (*local.shape[:2], 3)))
 
 
 def body_reference_of(loaded: LoadedModel) -> BodyReference | None:

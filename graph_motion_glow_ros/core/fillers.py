@@ -92,20 +92,32 @@ class FlowFiller:
         self.state = self.model.initial_state(1, self.device)
 
     def _tensors(
-        self, history: History, control: np.ndarray, batch: int
+        self, history: History, controls: np.ndarray, count: int
     ) -> tuple[torch.Tensor, ...]:
+        """Standardised model inputs for N frames after ``history``, ``count`` draws each.
+
+        controls (N, 3): each frame's control -> history (N·count, Th, V, 3), its mask
+        (N·count, Th, V), controls (N·count, Th + 1, 3); draws of one frame are adjacent.
+        """
         num_joints = self.model.config.num_joints
-        poses, masks, controls = history.arrays(num_joints)
+        poses, masks, past = history.arrays(num_joints)
         poses = self.standardiser.normalise_poses(poses) * masks[..., None]
-        controls = self.standardiser.normalise_controls(
-            np.concatenate([controls, control[None]], axis=0)
+        frames = len(controls)
+        sequence = np.concatenate(
+            [np.broadcast_to(past, (frames, *past.shape)), controls[:, None]], axis=1
         )
+        sequence = self.standardiser.normalise_controls(sequence)
 
         def as_tensor(a: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
             tensor = torch.as_tensor(np.ascontiguousarray(a), dtype=dtype, device=self.device)
-            return tensor[None].expand(batch, *a.shape)
+            return tensor[None].expand(frames * count, *a.shape)
 
-        return as_tensor(poses), as_tensor(masks, torch.bool), as_tensor(controls)
+        controls_tensor = torch.as_tensor(sequence, dtype=torch.float32, device=self.device)
+        return (
+            as_tensor(poses),
+            as_tensor(masks, torch.bool),
+            controls_tensor.repeat_interleave(count, dim=0),
+        )
 
     def _sample(
         self,
@@ -127,37 +139,48 @@ class FlowFiller:
         )
 
     def _current(
-        self, observed: np.ndarray, mask: np.ndarray, batch: int
+        self, observed: np.ndarray, mask: np.ndarray, count: int
     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """observed (N, V, 3), mask (N, V) -> standardised (N·count, V, 3) and (N·count, V)."""
         standard = np.where(
-            mask[:, None], self.standardiser.normalise_poses(np.nan_to_num(observed)), 0.0
+            mask[..., None], self.standardiser.normalise_poses(np.nan_to_num(observed)), 0.0
         )
-        current = torch.as_tensor(standard, dtype=torch.float32, device=self.device)[None].expand(
-            batch, -1, -1
+        current = torch.as_tensor(standard, dtype=torch.float32, device=self.device)
+        current_mask = torch.as_tensor(mask, device=self.device)
+        return (
+            current.repeat_interleave(count, dim=0),
+            current_mask.repeat_interleave(count, dim=0),
         )
-        current_mask = torch.as_tensor(mask, device=self.device)[None].expand(batch, -1)
-        return current, current_mask
 
-    @torch.inference_mode()
-    def complete(
-        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        count = max(1, self.config.num_candidates)
-        hist, hist_mask, controls = self._tensors(history, control, count)
+    def _candidates(
+        self, history: History, observed: np.ndarray, mask: np.ndarray, controls: np.ndarray
+    ) -> tuple[np.ndarray, FlowState]:
+        """``num_candidates`` draws of each of N frames after ``history``, from the current state.
+
+        observed (N, V, 3), mask (N, V), controls (N, 3) -> candidates (N, C, V, 3) metres and the
+        state after each draw (batch N·C).
+        """
+        count, frames = max(1, self.config.num_candidates), len(observed)
+        hist, hist_mask, control_sequence = self._tensors(history, controls, count)
         current, current_mask = self._current(observed, mask, count)
         if not self.conditioned:
             current, current_mask = None, None
         samples, states = self._sample(
             hist,
             hist_mask,
-            controls,
-            self.state.repeat_interleave(count),
+            control_sequence,
+            self.state.repeat_interleave(frames * count),
             self.config.candidate_temperature,
             current,
             current_mask,
         )
-        # (N, V, 3)
         candidates = self.standardiser.denormalise_poses(samples.double().cpu().numpy())
+        return candidates.reshape(frames, count, *candidates.shape[1:]), states
+
+    def _estimate(
+        self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """candidates (C, V, 3) of one frame -> completed (V, 3), uncertainty (V,)."""
         weights = self._agreement_weights(candidates, observed, mask)
         mean = np.einsum("n,nvc->vc", weights, candidates)
         # Draws at temperature T < 1 concentrate around the posterior's centre, which lowers the
@@ -165,14 +188,35 @@ class FlowFiller:
         # (exact for a linear flow).
         spread = np.sqrt(np.einsum("n,nv->v", weights, ((candidates - mean) ** 2).mean(axis=-1)))
         spread = spread / max(self.config.candidate_temperature, 1e-6)
-        completed = np.where(mask[:, None], observed, mean)
-        uncertainty = np.where(mask, 0.0, spread)
+        return np.where(mask[:, None], observed, mean), np.where(mask, 0.0, spread)
+
+    @torch.inference_mode()
+    def complete(
+        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        candidates, states = self._candidates(
+            history, observed[None], mask[None], np.asarray(control, float)[None]
+        )
+        completed, uncertainty = self._estimate(candidates[0], observed, mask)
         # The recurrent state goes on from the candidate nearest the estimate: sampling a frame
         # leaves the same state as encoding it, so this saves a second pass through the flow on
         # every tick.
-        nearest = int(((candidates - completed) ** 2).sum(axis=(1, 2)).argmin())
+        nearest = int(((candidates[0] - completed) ** 2).sum(axis=(1, 2)).argmin())
         self.state = states.select(nearest)
         return completed, uncertainty
+
+    @torch.inference_mode()
+    def complete_frames(
+        self, history: History, observed: np.ndarray, mask: np.ndarray, controls: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """N frames that each follow ``history`` directly, in one flow call; the state is kept.
+
+        observed (N, V, 3), mask (N, V), controls (N, 3) -> completed (N, V, 3),
+        uncertainty (N, V).
+        """
+        candidates, _ = self._candidates(history, observed, mask, controls)
+        estimates = [self._estimate(c, o, m) for c, o, m in zip(candidates, observed, mask)]
+        return np.stack([e[0] for e in estimates]), np.stack([e[1] for e in estimates])
 
     def _agreement_weights(
         self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray
@@ -197,7 +241,8 @@ class FlowFiller:
         if count <= 0 or horizon <= 0:
             return np.zeros((max(count, 0), max(horizon, 0), num_joints, 3))
         hist, hist_mask, controls = (
-            t.contiguous() for t in self._tensors(history, control, count)
+            t.contiguous()
+            for t in self._tensors(history, np.asarray(control, float)[None], count)
         )
         state = self.state.repeat_interleave(count)
         z = torch.randn(

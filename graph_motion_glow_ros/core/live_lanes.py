@@ -9,8 +9,9 @@ the fork as it was, so the completer itself advances at 20 fps only. The lanes s
 state (the model and its TorchScript graphs are read-only), so a futures rollout in one never holds
 up a completion in the other beyond Python's lock.
 
-:class:`LatestJobWorker` runs one lane's jobs on its own thread: one job runs, one waits, and a job
-that arrives while one is already waiting replaces it (the replaced one is reported as skipped).
+:class:`BatchWorker` runs one lane's jobs on its own thread: the frames that arrive while a batch
+runs are completed together in the next one (one flow call for all of them), so that a burst costs
+little more than one frame; beyond a bound the oldest waiting frame is dropped and counted.
 """
 
 from __future__ import annotations
@@ -21,8 +22,10 @@ import time
 from collections.abc import Callable
 from typing import Any, Generic, TypeVar
 
+import numpy as np
 import torch
 
+from graph_motion_glow_ros.core.completion import TickResult
 from graph_motion_glow_ros.core.live_session import FrameJob, LiveSession, Outputs
 
 SHARED_ATTRIBUTES = ("skeleton", "config", "filler", "fps", "model_id")  # read-only or replaced
@@ -54,43 +57,51 @@ def fork(completer: Any, generator: Any = None) -> Any:
     return clone
 
 
-class LatestJobWorker(Generic[Job]):
-    """A thread that runs ``run(job)`` for submitted jobs: one running, at most one waiting."""
+class BatchWorker(Generic[Job]):
+    """A thread that runs ``run(jobs)`` on everything submitted since its previous call.
 
-    def __init__(self, run: Callable[[Job], None], name: str) -> None:
+    Jobs that arrive while a batch runs wait and form the next batch together; beyond
+    ``max_waiting`` the oldest waiting job is dropped (``submit`` reports it).
+    """
+
+    def __init__(self, run: Callable[[list[Job]], None], name: str, max_waiting: int) -> None:
+        if max_waiting < 1:
+            raise ValueError("max_waiting must be at least 1")
         self._run = run
+        self._max_waiting = max_waiting
         self._condition = threading.Condition()
-        self._waiting: Job | None = None
-        self._has_waiting = False
+        self._waiting: list[Job] = []
         self._busy = False
         self._closed = False
         self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
         self._thread.start()
 
     def submit(self, job: Job) -> bool:
-        """Queue ``job``; False when it replaced a waiting job (that one is dropped)."""
+        """Queue ``job``; False when the oldest waiting job was dropped to make room."""
         with self._condition:
-            replaced = self._has_waiting
-            self._waiting, self._has_waiting = job, True
+            self._waiting.append(job)
+            dropped = len(self._waiting) > self._max_waiting
+            if dropped:
+                del self._waiting[0]
             self._condition.notify()
-        return not replaced
+        return not dropped
 
     def idle(self) -> bool:
         """Nothing running and nothing waiting."""
         with self._condition:
-            return not (self._busy or self._has_waiting)
+            return not (self._busy or self._waiting)
 
     def _loop(self) -> None:
         while True:
             with self._condition:
-                while not (self._has_waiting or self._closed):
+                while not (self._waiting or self._closed):
                     self._condition.wait()
-                if not self._has_waiting:
+                if not self._waiting:
                     return  # closed and drained
-                job, self._waiting, self._has_waiting = self._waiting, None, False
+                jobs, self._waiting = self._waiting, []
                 self._busy = True
             try:
-                self._run(job)
+                self._run(jobs)
             finally:
                 with self._condition:
                     self._busy = False
@@ -113,23 +124,53 @@ def lane_generator(completer: Any) -> torch.Generator | None:
     return torch.Generator(device=generator.device).manual_seed(generator.initial_seed() + 1)
 
 
+def complete_frame_jobs(
+    completer: Any, generation: int, jobs: list[FrameJob], generator: Any = None
+) -> list[TickResult]:
+    """Complete ``jobs`` (in order) against ``completer`` as the tick of ``generation`` left it,
+    in one ``complete_frames`` call; jobs of a later generation (resynchronised since that tick)
+    against a reset :func:`fork` of it. Nothing of ``completer`` advances."""
+    results: dict[int, TickResult] = {}
+    current = [i for i, job in enumerate(jobs) if job.generation == generation]
+    later = [i for i, job in enumerate(jobs) if job.generation != generation]
+    for indices, target in ((current, completer), (later, None)):
+        if not indices:
+            continue
+        if target is None:
+            target = fork(completer, generator)
+            target.reset()
+        completed = target.complete_frames(
+            np.stack([jobs[i].positions for i in indices]),
+            np.stack([jobs[i].mask for i in indices]),
+            [jobs[i].control for i in indices],
+        )
+        results.update(zip(indices, completed, strict=True))
+    return [results[i] for i in range(len(jobs))]
+
+
 class FrameLane:
     """Completes :class:`~.live_session.FrameJob` s on its own thread against the latest tick.
 
     ``refresh`` (the tick lane, after each tick) leaves a fork of the completer as that tick left
-    it; every frame is completed against that fork (``complete_frame``, which changes nothing),
-    then handed to ``publish``. The fork takes the frame as the next model frame (its velocity
-    estimate spans a tick period): on the bundled samples at 100 Hz this was as accurate as
-    advancing the fork by the true time since the tick (docs/ros.md).
+    it; the frames that arrived while the previous batch ran are completed together against that
+    fork (``complete_frames``: one flow call, nothing advanced), then handed to ``publish`` in
+    order. The fork takes each frame as the next model frame (its velocity estimate spans a tick
+    period): on the bundled samples at 100 Hz this was as accurate as advancing the fork by the
+    true time since the tick (docs/ros.md). At most ``max_batch`` frames wait; an older one is
+    dropped and counted.
     """
 
     def __init__(
-        self, session: LiveSession, completer: Any, publish: Callable[[FrameJob, Outputs], None]
+        self,
+        session: LiveSession,
+        completer: Any,
+        publish: Callable[[FrameJob, Outputs], None],
+        max_batch: int = 16,
     ) -> None:
         self.session, self.publish = session, publish
         self.generator = lane_generator(completer)
         self.refresh(completer, session.generation)
-        self.worker: LatestJobWorker[FrameJob] = LatestJobWorker(self._run, "completer-frames")
+        self.worker: BatchWorker[FrameJob] = BatchWorker(self._run, "completer-frames", max_batch)
 
     def refresh(self, completer: Any, generation: int) -> None:
         """The completer after a tick of ``generation`` (resynchronisations before it)."""
@@ -139,18 +180,15 @@ class FrameLane:
         if not self.worker.submit(job):
             self.session.frame_skipped()
 
-    def _run(self, job: FrameJob) -> None:
+    def _run(self, jobs: list[FrameJob]) -> None:
         generation, base = self._base
         try:
-            if generation != job.generation:  # resynchronised since that tick
-                base = fork(base, self.generator)
-                base.reset()
-            result = base.complete_frame(job.positions, job.mask, job.control)
-            self.publish(job, self.session.sanitise(job.positions, result))
+            results = complete_frame_jobs(base, generation, jobs, self.generator)
+            for job, result in zip(jobs, results, strict=True):
+                self.publish(job, self.session.sanitise(job.positions, result))
+                self.session.frame_done(job, time.perf_counter() - job.arrival_s, time.monotonic())
         except Exception as exc:  # noqa: BLE001 - a failing completion must not stop the lane
             self.session.failed(exc)
-            return
-        self.session.frame_done(job, time.perf_counter() - job.arrival_s, time.monotonic())
 
     def close(self) -> None:
         self.worker.close()

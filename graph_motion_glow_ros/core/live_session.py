@@ -58,6 +58,7 @@ class SessionConfig:
     completion_rate: str = "input"  # input: every frame on arrival; tick: one per model frame
     max_completion_rate_hz: float = 0.0  # above it every n-th frame is completed (0: no limit)
     completion_budget_ms: float = 10.0  # a later completion reduces the futures
+    frame_batch: int = 16  # frames completed together at most; beyond, the oldest waiting drops
 
     @property
     def per_frame(self) -> bool:

@@ -15,12 +15,11 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.completion import (
-    History,
     StreamingCompleter,
 )
 from graph_motion_glow_ros.core.future_eval import FutureScores, contact_height
+from graph_motion_glow_ros.core.input_rate import resample, stream_at_input_rate
 from graph_motion_glow_ros.core.masking import scenario_mask
 from graph_motion_glow_ros.core.metrics import (
     bone_length_errors,
@@ -41,72 +40,6 @@ from graph_motion_glow_ros.core.representation import Clip, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 
 LOG = logging.getLogger(__name__)
-
-
-class HoldLastFiller:
-    """Missing joints keep their last root-local position (the mean pose before any is seen)."""
-
-    def __init__(self, mean_pose: np.ndarray) -> None:
-        self.mean_pose = np.asarray(mean_pose, dtype=np.float64)
-
-    def reset(self) -> None:
-        pass
-
-    def _previous(self, history: History) -> np.ndarray:
-        return history.poses[-1] if history.poses else self.mean_pose
-
-    def complete(
-        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        return np.where(mask[:, None], observed, self._previous(history)), np.zeros(len(mask))
-
-    def futures(
-        self, history: History, control: np.ndarray, count: int, horizon: int
-    ) -> np.ndarray:
-        return np.broadcast_to(
-            self._previous(history), (count, horizon, *self.mean_pose.shape)
-        ).copy()
-
-
-class ConstantVelocityFiller(HoldLastFiller):
-    """Missing joints continue their last root-local velocity (from the last two frames)."""
-
-    def _velocity(self, history: History) -> np.ndarray:
-        if len(history.poses) < 2:
-            return np.zeros_like(self.mean_pose)
-        return history.poses[-1] - history.poses[-2]
-
-    def complete(
-        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        guess = self._previous(history) + self._velocity(history)
-        return np.where(mask[:, None], observed, guess), np.zeros(len(mask))
-
-    def futures(
-        self, history: History, control: np.ndarray, count: int, horizon: int
-    ) -> np.ndarray:
-        steps = np.arange(1, horizon + 1)[:, None, None]
-        path = self._previous(history)[None] + steps * self._velocity(history)[None]
-        return np.broadcast_to(path, (count, *path.shape)).copy()
-
-
-class LinearFiller(HoldLastFiller):
-    """Per-frame ridge regression of the missing joints from the observed joints of the same
-    frame."""
-
-    def __init__(self, ridge: RidgeCompletion, mean_pose: np.ndarray) -> None:
-        super().__init__(mean_pose)
-        self.ridge = ridge
-
-    def complete(
-        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        if mask.all():
-            return observed.copy(), np.zeros(len(mask))
-        if not mask.any():
-            return super().complete(history, observed, mask, control)
-        predicted = self.ridge.predict(observed[None], mask[None])[0]
-        return np.where(mask[:, None], observed, predicted), np.zeros(len(mask))
 
 
 @dataclass
@@ -343,6 +276,75 @@ def _calibrate_all(
             )
 
 
+def _future_scores(
+    names: Sequence[str], fps: float, skeleton: Skeleton
+) -> dict[str, FutureScores]:
+    """Empty future scores for every method named."""
+    return {name: FutureScores(fps, skeleton.hips, skeleton.heels) for name in names}
+
+
+def _input_rate_section(
+    methods: Mapping[str, StreamingCompleter],
+    clips: Sequence[Clip],
+    worlds: Sequence[np.ndarray],
+    scenarios: Sequence[str],
+    rate_hz: float,
+    use_controls: bool,
+    skeleton: Skeleton,
+    seed: int,
+    references: np.ndarray,
+    warmup: int,
+) -> dict[str, dict[str, dict[str, float]]]:
+    """``{scenario: {method: scores}}`` at ``rate_hz``, each scenario with the masks of
+    :func:`scenario_masks` (the same as at the model rate)."""
+    return {
+        scenario: _input_rate_scores(
+            methods,
+            clips,
+            worlds,
+            scenario_masks(scenario, s, clips, skeleton, seed),
+            rate_hz,
+            use_controls,
+            skeleton.bones,
+            references,
+            warmup,
+        )
+        for s, scenario in enumerate(scenarios)
+    }
+
+
+def _input_rate_scores(
+    methods: Mapping[str, StreamingCompleter],
+    clips: Sequence[Clip],
+    worlds: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    rate_hz: float,
+    use_controls: bool,
+    bones: list[tuple[int, int]],
+    references: np.ndarray,
+    warmup: int,
+) -> dict[str, dict[str, float]]:
+    """Every method's scores with every frame of the clips at ``rate_hz`` completed
+    (core.input_rate), against the ground truth resampled to that rate."""
+    resampled = [
+        resample(w, m, c.controls.astype(np.float64) if use_controls else None, c.fps, rate_hz)
+        for c, w, m in zip(clips, worlds, masks)
+    ]
+    input_warmup = int(round(warmup * rate_hz / clips[0].fps))
+    scores: dict[str, dict[str, float]] = {}
+    for name, completer in methods.items():
+        runs = []
+        for clip in resampled:
+            completed, uncertainty = stream_at_input_rate(completer, clip)
+            empty = np.zeros((len(completed), 0, 0, *completed.shape[1:]))
+            runs.append(StreamRun(completed, uncertainty, empty, np.zeros(len(completed))))
+        worlds_at_rate, masks_at_rate = [r.world for r in resampled], [r.mask for r in resampled]
+        scores[name] = pooled_metrics(
+            runs, worlds_at_rate, masks_at_rate, bones, references, input_warmup
+        )
+    return scores
+
+
 def evaluate_streams(
     methods: Mapping[str, StreamingCompleter],
     clips: Sequence[Clip],
@@ -356,6 +358,7 @@ def evaluate_streams(
     progress: Callable[[], None] | None = None,
     references: np.ndarray | None = None,
     futures_without_cmd_vel: Sequence[str] = (),
+    input_rate_hz: float = 0.0,
 ) -> dict[str, Any]:
     """The live protocol offline: every clip under every occlusion scenario through every method.
 
@@ -366,18 +369,15 @@ def evaluate_streams(
     row per clip; default: the median bone lengths of the clips' ground truth). Returns
     ``{"scenarios": {scenario: {method: pooled_metrics}}, "futures": {scenario | "all": {method:
     FutureScores.summary}}, "calibration": {method: {scenario: ..., "all": ...}}}`` with
-    calibration for the methods named in ``calibrate``.
+    calibration for the methods named in ``calibrate``; with ``input_rate_hz`` also
+    ``"input_rate": {scenario: {method: pooled_metrics}}``, every frame at that rate completed.
     """
     worlds = [to_world(c) for c in clips]
     if references is None:
         references = reference_bone_lengths([c.joints for c in clips], skeleton.bones)
     bare = [name for name in futures_without_cmd_vel if use_controls and futures_every > 0]
     names = [*methods, *(f"{name}/no_cmd_vel" for name in bare)]
-
-    def scores() -> dict[str, FutureScores]:
-        return {name: FutureScores(clips[0].fps, skeleton.hips, skeleton.heels) for name in names}
-
-    all_futures = scores()
+    all_futures = _future_scores(names, clips[0].fps, skeleton)
     calibrations: dict[str, dict[str, Any]] = {name: {} for name in calibrate}
     result: dict[str, Any] = {"scenarios": {}, "futures": {}, "calibration": calibrations}
     collected: dict[str, list[tuple[StreamRun, np.ndarray, np.ndarray]]] = {
@@ -392,7 +392,7 @@ def evaluate_streams(
             name: pooled_metrics(runs[name], worlds, masks, skeleton.bones, references, warmup)
             for name in methods
         }
-        futures = scores()
+        futures = _future_scores(names, clips[0].fps, skeleton)
         _add_futures(futures, all_futures, runs, worlds, skeleton, warmup)
         result["futures"][scenario] = _future_summaries(futures)
         for name in calibrate:
@@ -400,6 +400,9 @@ def evaluate_streams(
             collected[name] += list(zip(runs[name], worlds, masks))
     _calibrate_all(calibrations, collected, warmup)
     result["futures"]["all"] = _future_summaries(all_futures)
+    if input_rate_hz > 0:
+        settings = (input_rate_hz, use_controls, skeleton, seed, references, warmup)
+        result["input_rate"] = _input_rate_section(methods, clips, worlds, scenarios, *settings)
     return result
 
 

@@ -13,6 +13,11 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from graph_motion_glow_ros.core.baseline_fillers import (
+    ConstantVelocityFiller,
+    HoldLastFiller,
+    LinearFiller,
+)
 from graph_motion_glow_ros.core.baselines import ALPHA_GRID, RidgeCompletion
 from graph_motion_glow_ros.core.body import BodyReference
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
@@ -27,13 +32,7 @@ from graph_motion_glow_ros.core.masking import joint_set_indices, parse_scenario
 from graph_motion_glow_ros.core.metrics import filled_joint_errors
 from graph_motion_glow_ros.core.representation import Clip, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.stream_eval import (
-    ConstantVelocityFiller,
-    HoldLastFiller,
-    LinearFiller,
-    scenario_masks,
-    stream_clip,
-)
+from graph_motion_glow_ros.core.stream_eval import scenario_masks, stream_clip
 
 LOG = logging.getLogger(__name__)
 

@@ -299,7 +299,12 @@ class CompleterNode(CompleterPublishers, Node):
         tick and diagnostics timers."""
         self._frames = None
         if self.session.config.per_frame:
-            self._frames = FrameLane(self.session, self.completer, self._publish_completion)
+            self._frames = FrameLane(
+                self.session,
+                self.completer,
+                self._publish_completion,
+                self.session.config.frame_batch,
+            )
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="completer-tick")
         self._queued: list[Future] = []  # submitted ticks not finished yet (running or waiting)
         self._tick_timer = self.create_timer(self.session.period_s, self._on_tick)
