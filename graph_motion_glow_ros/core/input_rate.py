@@ -26,7 +26,7 @@ class ResampledClip:
     world: np.ndarray  # (M, V, 3) metres
     mask: np.ndarray  # (M, V) True = observed
     controls: np.ndarray | None  # (M, 3), or None: no cmd_vel
-    times_s: np.ndarray  # (M,) seconds from the first frame
+    stamps_ns: np.ndarray  # (M,) int64 nanoseconds from the first frame
     rate_hz: float
 
 
@@ -45,7 +45,7 @@ def resample(
         world=interpolate(world, frames),
         mask=mask[nearest],
         controls=None if controls is None else controls[nearest],
-        times_s=frames / fps,
+        stamps_ns=np.round(frames / fps * 1e9).astype(np.int64),
         rate_hz=float(rate_hz),
     )
 
@@ -59,12 +59,13 @@ def stream_at_input_rate(
     tick's time is completed against that tick, which took the newest frame before it.
     """
     completer.reset()
-    period = 1.0 / completer.fps
+    period_ns = int(round(1e9 / completer.fps))
     frames = len(clip.world)
     completed = np.zeros_like(clip.world, dtype=np.float64)
     uncertainty = np.zeros(clip.mask.shape)
     observations = np.where(clip.mask[..., None], clip.world, np.nan)
-    tick_frames = np.searchsorted(clip.times_s, np.arange(0.0, clip.times_s[-1] + period, period))
+    tick_ns = np.arange(0, int(clip.stamps_ns[-1]) + period_ns, period_ns, dtype=np.int64)
+    tick_frames = np.searchsorted(clip.stamps_ns, tick_ns)
     bounds = [*np.unique(np.minimum(tick_frames, frames)).tolist(), frames]
     for start, stop in zip(bounds[:-1], bounds[1:]):
         if start > 0:  # a tick on the newest frame before this period's first frame
