@@ -325,7 +325,7 @@ PAPER = (
     option("--batch-size", "sequences generated at once", type=int, default=150),
     cli.DEVICE,
 )
-STREAM = (
+STREAM_INPUTS = (
     cli.PREPARED_DATA,
     option("--checkpoint", "the completer's checkpoint (omit: baselines only)", type=Path),
     option("--mg-checkpoint", "an MG checkpoint run through the same completer", type=Path),
@@ -357,6 +357,8 @@ STREAM = (
         "control",
         action="store_true",
     ),
+)
+STREAM_PROTOCOL = (
     option("--temperature", "futures temperature (default: the completer config's)", type=float),
     option("--num-futures", "K sampled futures (default: the completer config's)", type=int),
     option(
@@ -421,7 +423,11 @@ TRAINING = (
 )
 SUBCOMMANDS = {  # name: help, options, what runs it
     "paper": ("the paper's Tables I (footsteps) and II (bone lengths)", PAPER, run_paper),
-    "stream": ("the live completion protocol offline, with baselines", STREAM, run_stream),
+    "stream": (
+        "the live completion protocol offline, with baselines",
+        STREAM_INPUTS + STREAM_PROTOCOL,
+        run_stream,
+    ),
     "bag": (
         "a rosbag2 of completed poses and clouds, optionally against ground truth",
         BAG,

@@ -23,6 +23,8 @@ from typing import Any, Iterable, Iterator, Sequence
 import numpy as np
 from tqdm import tqdm
 
+from . import cli_arguments as cli
+from .cli_arguments import option
 from .core.bvh import BvhError
 from .core.clips import convert_bvh_file, find_bvh_files
 from .core.dataset import (
@@ -198,76 +200,69 @@ def build_parser() -> argparse.ArgumentParser:
         ),
         formatter_class=_HelpFormatter,
     )
-    source = parser.add_mutually_exclusive_group(required=True)
-    source.add_argument(
+    cli.add_options(parser.add_mutually_exclusive_group(required=True), SOURCE_OPTIONS)
+    cli.add_options(parser, OUTPUT_OPTIONS + CONVERSION_OPTIONS + SPLIT_OPTIONS + OTHER_OPTIONS)
+    return parser
+
+
+# the options of build_parser, in the order of --help
+SOURCE_OPTIONS = (  # one of them, required
+    option(
         "--bvh-dir",
+        "folder(s) searched recursively for .bvh files (clip names must be unique)",
         type=Path,
         nargs="+",
-        help="folder(s) searched recursively for .bvh files (clip names must be unique)",
-    )
-    source.add_argument(
+    ),
+    option(
         "--moglow-npz",
+        "MoGlow all_locomotion_{train,test}_20fps.npz file(s); files named *test* form the test "
+        "split",
         type=Path,
         nargs="+",
-        help=(
-            "MoGlow all_locomotion_{train,test}_20fps.npz file(s); files named *test* form the "
-            "test split"
-        ),
-    )
-    parser.add_argument("--out", type=Path, required=True, help="prepared npz file to write")
-    parser.add_argument("--json", type=Path, help="also write statistics (JSON) to this file")
-    parser.add_argument(
-        "--skeleton",
-        default=DEFAULT_SKELETON,
-        help="skeleton name in config/skeletons or a YAML path",
-    )
-    parser.add_argument(
-        "--fps", type=float, default=20.0, help="output frame rate (resampled by time)"
-    )
-    parser.add_argument(
-        "--scale", type=float, default=0.01, help="metres per BVH unit (0.01 = centimetres)"
-    )
-    parser.add_argument(
-        "--up-axis", choices=["y", "z"], default="y", help="vertical axis of the BVH files"
-    )
-    parser.add_argument(
+    ),
+)
+OUTPUT_OPTIONS = (
+    option("--out", "prepared npz file to write", type=Path, required=True),
+    cli.json_file("also write statistics (JSON) to this file"),
+)
+CONVERSION_OPTIONS = (
+    option(
+        "--skeleton", "skeleton name in config/skeletons or a YAML path", default=DEFAULT_SKELETON
+    ),
+    option("--fps", "output frame rate (resampled by time)", type=float, default=20.0),
+    option("--scale", "metres per BVH unit (0.01 = centimetres)", type=float, default=0.01),
+    option("--up-axis", "vertical axis of the BVH files", choices=["y", "z"], default="y"),
+    option(
         "--heading-time-constant",
+        "time constant (s) of the causal facing-direction smoother",
         type=float,
         default=DEFAULT_HEADING_TIME_CONSTANT_S,
-        help="time constant (s) of the causal facing-direction smoother",
-    )
-    parser.add_argument(
-        "--val-fraction", type=float, default=0.1, help="fraction of groups (or files) in val"
-    )
-    parser.add_argument(
-        "--test-fraction", type=float, default=0.1, help="fraction of groups (or files) in test"
-    )
-    parser.add_argument(
+    ),
+)
+SPLIT_OPTIONS = (
+    option("--val-fraction", "fraction of groups (or files) in val", type=float, default=0.1),
+    option("--test-fraction", "fraction of groups (or files) in test", type=float, default=0.1),
+    option(
         "--split-by",
+        "group: every take of one (dataset, content, style) performance on one side (measures "
+        "generalisation); file: by file name (repeat takes on both sides; history only)",
         choices=SPLIT_BY,
         default="group",
-        help=(
-            "group: every take of one (dataset, content, style) performance on one side (measures "
-            "generalisation); file: by file name (repeat takes on both sides; history only)"
-        ),
-    )
-    parser.add_argument(
+    ),
+)
+OTHER_OPTIONS = (
+    option(
         "--moglow-units-per-metre",
+        "MoGlow length units per metre (an unverified estimate)",
         type=float,
         default=MOGLOW_UNITS_PER_METRE,
-        help="MoGlow length units per metre (an unverified estimate)",
-    )
-    parser.add_argument(
-        "--workers", type=int, default=2, help="conversion processes (1 = no multiprocessing)"
-    )
-    parser.add_argument(
+    ),
+    option("--workers", "conversion processes (1 = no multiprocessing)", type=int, default=2),
+    option(
         "--attribution",
-        help=(
-            "licence/attribution text stored in the file; if omitted, the text of "
-            "BVH_DIR/README.md"
-        ),
-    )
-    return parser
+        "licence/attribution text stored in the file; if omitted, the text of BVH_DIR/README.md",
+    ),
+)
 
 
 Prepared = tuple[list[Clip], list[str], list[dict[str, str]], dict[str, Any]]
@@ -279,9 +274,7 @@ def _prepare_bvh(args: argparse.Namespace, skeleton: Skeleton) -> Prepared:
         args.bvh_dir,
         skeleton,
         args.workers,
-        fps=args.fps,
-        scale=args.scale,
-        up_axis=args.up_axis,
+        **cli.values(args, "fps", "scale", "up_axis"),
         heading_time_constant_s=args.heading_time_constant,
     )
     splits = [
@@ -293,12 +286,9 @@ def _prepare_bvh(args: argparse.Namespace, skeleton: Skeleton) -> Prepared:
     source = {
         "kind": "bvh",
         "path": [str(d) for d in args.bvh_dir],
-        "scale": args.scale,
-        "up_axis": args.up_axis,
+        **cli.values(args, "scale", "up_axis"),
         "heading_time_constant_s": args.heading_time_constant,
-        "split_by": args.split_by,
-        "val_fraction": args.val_fraction,
-        "test_fraction": args.test_fraction,
+        **cli.values(args, "split_by", "val_fraction", "test_fraction"),
         "attribution": attribution,
     }
     return clips, splits, skipped, source
