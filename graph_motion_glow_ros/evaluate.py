@@ -9,6 +9,8 @@ Examples (one command each)::
     evaluate bag --bag run1 --ground-truth run1_truth.npz --baseline-data data/bandai_all.npz
         --json out/bag.json
     evaluate training --runs runs/mg runs/smg runs/stmg --json out/nll.json --markdown out/nll.md
+    evaluate futures-plot --data data/bandai_all.npz --json out/futures.json
+        --out docs/img/futures.png
 
 Definitions of every number: docs/evaluation.md.
 """
@@ -27,7 +29,13 @@ from tqdm import tqdm
 
 from graph_motion_glow_ros import cli_arguments as cli
 from graph_motion_glow_ros.cli_arguments import option
-from graph_motion_glow_ros.core import bag_eval, bag_reading, completer_parameters, paper_eval
+from graph_motion_glow_ros.core import (
+    bag_eval,
+    bag_reading,
+    completer_parameters,
+    future_plot,
+    paper_eval,
+)
 from graph_motion_glow_ros.core.checkpoint import load_model
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
 from graph_motion_glow_ros.core.dataset import PreparedData, load_prepared
@@ -41,7 +49,7 @@ from graph_motion_glow_ros.core.evaluation_inputs import (
 from graph_motion_glow_ros.core.json_results import write_json
 from graph_motion_glow_ros.core.masking import SCENARIOS, parse_scenario
 from graph_motion_glow_ros.core.performer import performers
-from graph_motion_glow_ros.core.representation import Clip
+from graph_motion_glow_ros.core.representation import Clip, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.stream_eval import evaluate_performers
 from graph_motion_glow_ros.core.stream_report import stream_report
@@ -298,6 +306,50 @@ def run_training(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- futures plot
+
+BANDAI_ATTRIBUTION = "Bandai Namco Research Motion Dataset, CC BY-NC 4.0, modified"
+
+
+def run_futures_plot(args: argparse.Namespace) -> int:
+    """``evaluate futures-plot``: K sampled futures beside the ground truth for test clips (by
+    default the first turn and the first run); the exit status."""
+    if not args.data.is_file():
+        raise EvaluationError(
+            f"{args.data} not found; make it with: prepare_data --bvh-dir "
+            "../shared/data/bandai-namco-locomotion ../shared/data/bandai-namco-gestures "
+            f"--out {args.data}"
+        )
+    data = _load_data(args.data)
+    config = stream_config(args)
+    completer = StreamingCompleter.from_checkpoint(args.checkpoint, config, device="cpu")
+    clips = [
+        future_plot.FutureClip(
+            clip.name,
+            to_world(clip),
+            clip.controls,
+            future_plot.default_tick(clip.num_frames, config.horizon)
+            if args.tick is None
+            else args.tick,
+        )
+        for clip in future_plot.choose_clips(data, args.clips, "test")
+    ]
+    note = BANDAI_ATTRIBUTION if "Bandai Namco" in str(data.source) else ""
+    scores = future_plot.plot_futures(completer, clips, args.out, note=note)
+    settings = {"data": str(args.data), "data_hash": data.content_hash, "split": "test"}
+    settings.update(checkpoint=str(args.checkpoint or "bundled"), out=str(args.out))
+    write_json({"clips": scores, "settings": {**settings, "completion": vars(config)}}, args.json)
+    for name, entry in scores.items():
+        print(
+            f"{name} (tick {entry['tick']}): ADE at {config.horizon / completer.fps:g} s, "
+            f"min of K={config.num_futures} {entry['ade_min_cm']:.1f} cm, "
+            f"mean of K {entry['ade_mean_cm']:.1f} cm, "
+            f"zero velocity {entry['zero_velocity_ade_cm']:.1f} cm"
+        )
+    print(f"wrote {args.out}")
+    return 0
+
+
 # --------------------------------------------------------------------------- CLI
 
 
@@ -421,6 +473,30 @@ TRAINING = (
     option("--labels", "one label per run (default: variant and folder)", nargs="+"),
     option("--markdown", "also write the table here", type=Path),
 )
+FUTURES_PLOT = (
+    option("--data", "prepared data file (.npz)", type=Path, default=Path("data/bandai_all.npz")),
+    option("--checkpoint", "the completer's checkpoint (default: the bundled model)", type=Path),
+    option(
+        "--clips",
+        "test clips by name (default: the first test turn and the first test run)",
+        nargs="+",
+    ),
+    option(
+        "--tick",
+        "the frame t at which the futures are sampled, in every clip (default: each clip's "
+        "middle, moved back so that the horizon fits)",
+        type=int,
+    ),
+    option("--temperature", "futures temperature (default: the completer config's)", type=float),
+    option("--num-futures", "K sampled futures (default: the completer config's)", type=int),
+    option(
+        "--completer-config",
+        "completion parameters (default: the installed or source config/completer.yaml)",
+        type=Path,
+    ),
+    cli.SEED,
+    option("--out", "the PNG", type=Path, default=Path("docs/img/futures.png")),
+)
 SUBCOMMANDS = {  # name: help, options, what runs it
     "paper": ("the paper's Tables I (footsteps) and II (bone lengths)", PAPER, run_paper),
     "stream": (
@@ -437,6 +513,11 @@ SUBCOMMANDS = {  # name: help, options, what runs it
         "validation NLL of training runs at equal steps and wall time",
         TRAINING,
         run_training,
+    ),
+    "futures-plot": (
+        "a picture of K sampled futures beside the ground truth (a test turn and run)",
+        FUTURES_PLOT,
+        run_futures_plot,
     ),
 }
 
