@@ -24,6 +24,7 @@ import sys
 import time
 from contextlib import ExitStack
 from pathlib import Path
+from typing import NamedTuple
 
 from graph_motion_glow_ros.core.completion import BUNDLED_MODEL
 
@@ -140,20 +141,32 @@ def _wait_for_line(process: Process, text: str, timeout: float) -> bool:
     return False
 
 
-def run(args: argparse.Namespace) -> int:
-    """Replay, complete, record and evaluate as ``args`` say; the exit status."""
-    out = Path(args.out)
+class Outputs(NamedTuple):
+    """The files a demo run writes below ``--out``."""
+
+    logs: Path
+    bag: Path
+    truth: Path
+    report: Path
+    picture: Path
+
+
+def _outputs(out: Path) -> Outputs:
+    """A fresh ``out`` folder (an old one is removed) with its logs folder."""
     if out.exists():
         shutil.rmtree(out)
     (out / "logs").mkdir(parents=True)
-    bag, truth, report, picture = (
+    return Outputs(
+        out / "logs",
         out / "bag",
         out / "ground_truth.npz",
         out / "evaluation.json",
         out / "completion.png",
     )
-    env = _env()
-    node_args = ["--ros-args", "-p", f"model_path:={args.model}"] if args.model else []
+
+
+def _replay_arguments(args: argparse.Namespace, truth: Path) -> list[str]:
+    """The ``replay`` command line: the clip with its occlusion, writing the ground truth."""
     replay_args = [
         "--clip",
         args.clip,
@@ -166,29 +179,31 @@ def run(args: argparse.Namespace) -> int:
         "--wait-for-subscribers",
         "2",
     ]
-    if args.clip_name:
-        replay_args += ["--clip-name", args.clip_name]
-    print(
-        f"[demo] completer + record on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, replaying "
-        f"{args.clip} with occlusion {args.occlusion}"
-    )
+    return replay_args + (["--clip-name", args.clip_name] if args.clip_name else [])
+
+
+def _complete_and_record(args: argparse.Namespace, outputs: Outputs, env: dict[str, str]) -> int:
+    """The completer and the recorder while the clip is replayed; they are stopped whatever
+    happens. The exit status (1: the completer did not start or the replay failed)."""
+    node_args = ["--ros-args", "-p", f"model_path:={args.model}"] if args.model else []
+    record_args = ["--output", str(outputs.bag), "--topics", *TOPICS]
     with ExitStack() as stack:
         completer = stack.enter_context(
-            Process("completer", _executable("completer") + node_args, env, out / "logs")
+            Process("completer", _executable("completer") + node_args, env, outputs.logs)
         )
         recorder = stack.enter_context(
-            Process(
-                "record",
-                _executable("record") + ["--output", str(bag), "--topics", *TOPICS],
-                env,
-                out / "logs",
-            )
+            Process("record", _executable("record") + record_args, env, outputs.logs)
         )
         if not _wait_for_line(completer, "completing ", 60.0):
             print(f"[demo] the completer did not start:\n{completer.tail()}", file=sys.stderr)
             return 1
         replay = stack.enter_context(
-            Process("replay", _executable("replay") + replay_args, env, out / "logs")
+            Process(
+                "replay",
+                _executable("replay") + _replay_arguments(args, outputs.truth),
+                env,
+                outputs.logs,
+            )
         )
         code = replay.wait(timeout=600.0)
         if code != 0:
@@ -197,18 +212,23 @@ def run(args: argparse.Namespace) -> int:
         time.sleep(1.0)  # the last ticks reach the recorder
         recorder.stop()
         completer.stop()
+    return 0
+
+
+def _evaluate_recording(args: argparse.Namespace, outputs: Outputs, env: dict[str, str]) -> int:
+    """``evaluate bag`` on the recording against the ground truth; the exit status (0 or 1)."""
     evaluate = subprocess.run(
         _executable("evaluate")
         + [
             "bag",
             "--bag",
-            str(bag),
+            str(outputs.bag),
             "--ground-truth",
-            str(truth),
+            str(outputs.truth),
             "--json",
-            str(report),
+            str(outputs.report),
             "--plot",
-            str(picture),
+            str(outputs.picture),
             "--checkpoint",
             args.model or str(BUNDLED_MODEL),
             "--quiet",
@@ -223,8 +243,24 @@ def run(args: argparse.Namespace) -> int:
             f"[demo] evaluate bag failed:\n{evaluate.stdout}\n{evaluate.stderr}", file=sys.stderr
         )
         return 1
-    print_summary(json.loads(report.read_text()), args.occlusion)
-    print(f"[demo] bag: {bag}\n[demo] picture: {picture}\n[demo] figures: {report}")
+    return 0
+
+
+def run(args: argparse.Namespace) -> int:
+    """Replay, complete, record and evaluate as ``args`` say; the exit status."""
+    outputs = _outputs(Path(args.out))
+    env = _env()
+    print(
+        f"[demo] completer + record on ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}, replaying "
+        f"{args.clip} with occlusion {args.occlusion}"
+    )
+    if _complete_and_record(args, outputs, env) or _evaluate_recording(args, outputs, env):
+        return 1
+    print_summary(json.loads(outputs.report.read_text()), args.occlusion)
+    print(
+        f"[demo] bag: {outputs.bag}\n[demo] picture: {outputs.picture}\n"
+        f"[demo] figures: {outputs.report}"
+    )
     return 0
 
 
