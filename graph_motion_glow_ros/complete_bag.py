@@ -18,13 +18,20 @@ import os
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import torch
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from tqdm import tqdm
 
-from graph_motion_glow_ros.core.bag_source import CMD_VEL, DEFAULT_TOPICS, MARKERS, read_input_bag
+from graph_motion_glow_ros.core.bag_source import (
+    CMD_VEL,
+    DEFAULT_TOPICS,
+    MARKERS,
+    InputBag,
+    read_input_bag,
+)
 from graph_motion_glow_ros.core.completer_parameters import (
     COMPLETER_FILE,
     NODE_NAME,
@@ -95,35 +102,27 @@ def output_topic(namespace: str, name: str) -> str:
     return "/" + "/".join(part for part in (namespace.strip("/"), NODE_NAME, name) if part)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Complete the bag and write the output bag; exit code 1 on a bad file, 0 when done."""
-    args = build_parser().parse_args(argv)
-    if args.out.exists():
-        print(f"complete_bag: error: {args.out} already exists", file=sys.stderr)
-        return 1
-    torch.set_num_threads(max(1, args.threads))
-    try:
-        parameters = {**parameter_defaults(), **read_completer_file(args.params_file)}
-        if args.model is not None:
-            parameters["model_path"] = args.model
-        if args.seed is not None:
-            parameters["seed"] = args.seed
-        completer = StreamingCompleter.from_checkpoint(
-            parameters["model_path"] or None, completion_config(parameters), "cpu"
-        )
-        mapping = MarkerMapping.load(str(parameters["marker_mapping"]), completer.skeleton)
-        bag = read_input_bag(args.bag, args.markers_topic, args.cmd_vel_topic or None)
-    except (ModelLoadError, OSError, ValueError) as exc:
-        print(f"complete_bag: error: {exc}", file=sys.stderr)
-        return 1
-    engine = BagCompletion(completer, mapping, parameters, futures=args.futures)
-    started, cpu_started = time.perf_counter(), time.process_time()
-    summary = engine.run(
-        bag, lambda items: tqdm(items, desc="complete_bag", unit="msg", disable=args.quiet)
+def load_inputs(
+    args: argparse.Namespace,
+) -> tuple[dict[str, Any], StreamingCompleter, MarkerMapping, InputBag]:
+    """The completer's parameters (the file's, with ``--model`` and ``--seed`` over them), the
+    completer, the marker mapping and the input bag; a bad file raises ModelLoadError, OSError or
+    ValueError."""
+    parameters = {**parameter_defaults(), **read_completer_file(args.params_file)}
+    if args.model is not None:
+        parameters["model_path"] = args.model
+    if args.seed is not None:
+        parameters["seed"] = args.seed
+    completer = StreamingCompleter.from_checkpoint(
+        parameters["model_path"] or None, completion_config(parameters), "cpu"
     )
-    if args.two_pass:
-        reverse_pass(completer, engine.ticks, int(GAP_PERIODS * engine.period_ns))
-    elapsed, cpu = time.perf_counter() - started, time.process_time() - cpu_started
+    mapping = MarkerMapping.load(str(parameters["marker_mapping"]), completer.skeleton)
+    bag = read_input_bag(args.bag, args.markers_topic, args.cmd_vel_topic or None)
+    return parameters, completer, mapping, bag
+
+
+def write_output_bag(args: argparse.Namespace, engine: BagCompletion) -> None:
+    """The node's output topics of ``engine`` to ``--out`` (the futures with ``--futures``)."""
     typestore = get_typestore(Stores.ROS2_JAZZY)
     storage = StoragePlugin.MCAP if args.storage == "mcap" else StoragePlugin.SQLITE3
     with Writer(args.out, version=BAG_VERSION, storage_plugin=storage) as writer:
@@ -135,33 +134,63 @@ def main(argv: list[str] | None = None) -> int:
             if args.futures or name in ("pose", "cloud")
         }
         engine.write(lambda name, log_ns, data: writer.write(connections[name], log_ns, data))
-    result = {
-        "bag": str(args.bag),
-        "out": str(args.out),
-        "markers": summary.markers,
-        "commands": summary.commands,
-        "ticks": summary.ticks,
-        "counters": summary.counters,
-        "recording_s": bag.duration_s,
-        "wall_s": elapsed,
-        "cpu_s": cpu,
-        "real_time_factor": bag.duration_s / max(elapsed, 1e-9),
-        "load_average_1min": os.getloadavg()[0],
-        "two_pass": args.two_pass,
-        "futures": args.futures,
-        "seed": int(parameters["seed"]),
-        "model_id": completer.model_id,
-    }
+
+
+def report(args: argparse.Namespace, result: dict[str, Any]) -> None:
+    """One summary line on stderr; the summary as JSON to ``--json`` when given."""
     print(
-        f"complete_bag: {summary.markers} marker frames, {summary.ticks} ticks of "
-        f"{bag.duration_s:.1f} s in "
-        f"{elapsed:.2f} s ({result['real_time_factor']:.1f}x real time, CPU {cpu:.2f} s, load "
-        f"{result['load_average_1min']:.2f}) -> {args.out}",
+        f"complete_bag: {result['markers']} marker frames, {result['ticks']} ticks of "
+        f"{result['recording_s']:.1f} s in "
+        f"{result['wall_s']:.2f} s ({result['real_time_factor']:.1f}x real time, CPU "
+        f"{result['cpu_s']:.2f} s, load {result['load_average_1min']:.2f}) -> {args.out}",
         file=sys.stderr,
     )
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Complete the bag and write the output bag; exit code 1 on a bad file, 0 when done."""
+    args = build_parser().parse_args(argv)
+    if args.out.exists():
+        print(f"complete_bag: error: {args.out} already exists", file=sys.stderr)
+        return 1
+    torch.set_num_threads(max(1, args.threads))
+    try:
+        parameters, completer, mapping, bag = load_inputs(args)
+    except (ModelLoadError, OSError, ValueError) as exc:
+        print(f"complete_bag: error: {exc}", file=sys.stderr)
+        return 1
+    engine = BagCompletion(completer, mapping, parameters, futures=args.futures)
+    started, cpu_started = time.perf_counter(), time.process_time()
+    summary = engine.run(
+        bag, lambda items: tqdm(items, desc="complete_bag", unit="msg", disable=args.quiet)
+    )
+    if args.two_pass:
+        reverse_pass(completer, engine.ticks, int(GAP_PERIODS * engine.period_ns))
+    elapsed, cpu = time.perf_counter() - started, time.process_time() - cpu_started
+    write_output_bag(args, engine)
+    report(
+        args,
+        {
+            "bag": str(args.bag),
+            "out": str(args.out),
+            "markers": summary.markers,
+            "commands": summary.commands,
+            "ticks": summary.ticks,
+            "counters": summary.counters,
+            "recording_s": bag.duration_s,
+            "wall_s": elapsed,
+            "cpu_s": cpu,
+            "real_time_factor": bag.duration_s / max(elapsed, 1e-9),
+            "load_average_1min": os.getloadavg()[0],
+            "two_pass": args.two_pass,
+            "futures": args.futures,
+            "seed": int(parameters["seed"]),
+            "model_id": completer.model_id,
+        },
+    )
     return 0
 
 
