@@ -227,6 +227,7 @@ def run_stream(args: argparse.Namespace) -> int:
             calibrate=flows,
             progress=bar.update,
             futures_without_cmd_vel=flows if args.futures_without_cmd_vel else (),
+            input_rate_hz=args.input_rate,
         )
     result["settings"] = {
         "data": str(args.data),
@@ -238,6 +239,7 @@ def run_stream(args: argparse.Namespace) -> int:
         "scenarios": list(args.scenarios),
         **cli.values(args, "seed", "futures_every"),
         "warmup_frames": args.warmup,
+        "input_rate_hz": args.input_rate,
         "controls": "none" if args.no_controls else "clip controls as cmd_vel",
         "performers": [{"name": b.name, "scale": b.scale, "jitter": b.jitter} for b in bodies],
         "completion": vars(config),
@@ -437,6 +439,13 @@ STREAM_PROTOCOL = (
         action="store_true",
     ),
     option("--warmup", "frames skipped at the start of each clip", type=int, default=10),
+    option(
+        "--input-rate",
+        "also complete every frame of the clips resampled to this marker rate (Hz), as the node's "
+        "frame lane does, and score them against the resampled ground truth (0 = off)",
+        type=float,
+        default=0.0,
+    ),
     option("--no-controls", "do not pass the clip's controls as cmd_vel", action="store_true"),
     option(
         "--completer-config",

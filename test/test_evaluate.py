@@ -417,6 +417,8 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
             "--proportion-jitter",
             "0.1",
             "--futures-without-cmd-vel",
+            "--input-rate",
+            "60",
             "--json",
             str(out),
             "--quiet",
@@ -425,6 +427,7 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
     assert code == 0
     result = json.loads(out.read_text())
     assert list(result["performers"]) == ["x1.15", "x1.15~0.1"]
+    assert result["settings"]["input_rate_hz"] == 60.0
     assert result["settings"]["split"] == "test" and len(result["settings"]["clips"]) == 1
     for entry in result["performers"].values():
         assert list(entry["scenarios"]) == ["RA", "R4M/bursts"]
@@ -459,6 +462,13 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
             and 0 <= calibration["all"]["within_1sigma"] <= 1
         )
         assert 0.5 <= calibration["all"]["best_scale"]["factor"] <= 3.0
+        # every frame at 60 Hz completed: three times the model-rate frames, as accurate
+        for scenario, by_method in entry["input_rate"].items():
+            for name, fast in by_method.items():
+                tick = entry["scenarios"][scenario][name]
+                assert fast["passthrough_cm_max"] < 1e-6
+                assert fast["filled_joints"] > 2.5 * tick["filled_joints"]
+                assert fast["filled_error_cm_mean"] < 1.5 * tick["filled_error_cm_mean"] + 1.0
     linear = result["settings"]["methods"]["linear"]
     assert (
         linear["sweep"]["chosen"].keys() == {"RA", "R4M"}
@@ -466,6 +476,7 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
     )
     report = out.with_suffix(".md").read_text()
     assert "model vs linear per performer" in report and "futures, root_relative" in report
+    assert "60 Hz, every frame" in report
 
 
 def test_performer_bones_are_scored_against_the_performers_own(clips, skeleton: Skeleton) -> None:

@@ -177,6 +177,24 @@ def feet_table(performers: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def input_rate_table(entry: dict[str, Any], rate_hz: float) -> str:
+    """Filled-joint error (cm) of every frame at the input rate against the model-rate figure of
+    the same clips and masks, per scenario and method."""
+    lines = [
+        f"| scenario | method | model rate | {rate_hz:g} Hz, every frame | ratio |",
+        "|---|---|---|---|---|",
+    ]
+    for scenario, by_method in entry["input_rate"].items():
+        for method, scores in by_method.items():
+            tick = entry["scenarios"][scenario][method]["filled_error_cm_mean"]
+            fast = scores["filled_error_cm_mean"]
+            lines.append(
+                f"| {scenario} | {method} | {cell(tick)} | {cell(fast)} | "
+                f"{cell(_ratio(fast, tick), 2)} |"
+            )
+    return "\n".join(lines)
+
+
 def stream_report(result: dict[str, Any]) -> str:
     """Every table of an ``evaluate stream`` result."""
     performers = result["performers"]
@@ -199,4 +217,11 @@ def stream_report(result: dict[str, Any]) -> str:
                 f"### futures, {coordinates} (cm)\n\n" + futures_table(performers, coordinates)
             )
         parts.append("### feet of the sampled futures\n\n" + feet_table(performers))
+    rate = result.get("settings", {}).get("input_rate_hz", 0.0)
+    for name, entry in performers.items():
+        if "input_rate" in entry:
+            parts.append(
+                f"### performer {name}: every frame at the input rate, filled-joint error (cm)"
+                "\n\n" + input_rate_table(entry, rate)
+            )
     return "\n\n".join(parts)
