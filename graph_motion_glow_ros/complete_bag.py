@@ -6,8 +6,10 @@ Runs the completer node's own code (``ros.bag_completion``) over the bag's messa
 order, with the node's tick schedule on the bag's clock, as fast as the CPU allows, and writes the
 node's output topics (``/completer/completed_pose``, ``/completer/completed_cloud``; with
 ``--futures`` also ``future/samples`` and ``future/mean``) to OUT, which ``evaluate bag`` reads
-like a live recording. The same bag, parameters and seed give the same output. ``--two-pass``
-blends a second, time-reversed completion into the filled joints (docs/ros.md).
+like a live recording. With ``completion_rate: input`` (the default) every marker frame is
+completed, with its own stamp; with ``tick``, one frame per model period. The same bag, parameters
+and seed give the same output. ``--two-pass`` blends a second, time-reversed completion into the
+filled joints of the ticks (it implies ``completion_rate: tick``; docs/ros.md).
 """
 
 from __future__ import annotations
@@ -84,7 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--two-pass",
         action="store_true",
-        help="blend a time-reversed second completion into the filled joints",
+        help="blend a time-reversed second completion into the filled joints (of the ticks: "
+        "implies completion_rate tick)",
     )
     parser.add_argument(
         "--storage", choices=STORAGE, default="mcap", help="output storage (default mcap)"
@@ -113,6 +116,8 @@ def load_inputs(
         parameters["model_path"] = args.model
     if args.seed is not None:
         parameters["seed"] = args.seed
+    if args.two_pass:  # the reconstruction is defined on model frames: one completion per tick
+        parameters["completion_rate"] = "tick"
     completer = StreamingCompleter.from_checkpoint(
         parameters["model_path"] or None, completion_config(parameters), "cpu"
     )
@@ -139,7 +144,8 @@ def write_output_bag(args: argparse.Namespace, engine: BagCompletion) -> None:
 def report(args: argparse.Namespace, result: dict[str, Any]) -> None:
     """One summary line on stderr; the summary as JSON to ``--json`` when given."""
     print(
-        f"complete_bag: {result['markers']} marker frames, {result['ticks']} ticks of "
+        f"complete_bag: {result['markers']} marker frames ({result['frames']} completed on their "
+        f"own), {result['ticks']} ticks of "
         f"{result['recording_s']:.1f} s in "
         f"{result['wall_s']:.2f} s ({result['real_time_factor']:.1f}x real time, CPU "
         f"{result['cpu_s']:.2f} s, load {result['load_average_1min']:.2f}) -> {args.out}",
@@ -179,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
             "markers": summary.markers,
             "commands": summary.commands,
             "ticks": summary.ticks,
+            "frames": summary.frames,
+            "completion_rate": str(parameters["completion_rate"]),
             "counters": summary.counters,
             "recording_s": bag.duration_s,
             "wall_s": elapsed,

@@ -17,7 +17,7 @@ import pytest
 from geometry_msgs.msg import Pose, PoseArray
 from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import Reader
-from test_bag_replay import write_input_bag
+from test_bag_replay import RECEIPT_DELAY_NS, write_input_bag
 
 from graph_motion_glow_ros import complete_bag
 from graph_motion_glow_ros.core.bag_eval import evaluate_track
@@ -100,15 +100,11 @@ def test_complete_bag_is_read_like_a_live_recording(
     skeleton = Skeleton.load()
     track = read_completion_bag(out, skeleton.num_joints)
     assert track.counts["unmatched_poses"] == 0 and track.counts["malformed"] == 0
-    # one tick per model period on the bag's clock, each completing the newest input frame
-    assert len(track.stamps_ns) == summary["ticks"] == pytest.approx(SECONDS * 20, abs=1)
-    assert set(track.stamps_ns.tolist()) <= set(written["marker_stamps_ns"].tolist())
-    assert np.all(np.diff(track.received_ns) == TICK_NS) and np.all(
-        track.received_ns % TICK_NS == 0
-    )
-    assert np.all(
-        track.received_ns - track.stamps_ns < TICK_NS
-    )  # the newest frame before the tick
+    # every input frame completed once, at its own stamp, received when its markers were
+    assert summary["frames"] == summary["markers"] == len(track.stamps_ns)
+    np.testing.assert_array_equal(track.stamps_ns, written["marker_stamps_ns"])
+    assert np.all(track.received_ns - track.stamps_ns == RECEIPT_DELAY_NS)
+    assert summary["ticks"] == pytest.approx(SECONDS * 20, abs=1)  # the model still ticks at 20 Hz
     truth = load_ground_truth(truth_path)
     result = evaluate_track(track, skeleton, truth)
     comparison = result["ground_truth"]
@@ -117,6 +113,24 @@ def test_complete_bag_is_read_like_a_live_recording(
     assert comparison["model"]["passthrough_cm_max"] < 1e-3  # observed markers unchanged (float32)
     assert np.isfinite(comparison["model"]["filled_error_cm_mean"])
     assert result["timing"]["gaps"] == 0
+
+
+def test_completion_rate_tick_completes_one_frame_per_tick(
+    tmp_path: Path, input_bag, tiny_checkpoint: Path
+) -> None:
+    bag, _, written = input_bag
+    params = tmp_path / "tick.yaml"
+    params.write_text("completer:\n  ros__parameters:\n    completion_rate: tick\n")
+    summary = run(bag, tmp_path / "out", tiny_checkpoint, "--params-file", str(params))
+    track = read_completion_bag(tmp_path / "out", 21)
+    # one tick per model period on the bag's clock, each completing the newest input frame
+    assert summary["frames"] == 0 and len(track.stamps_ns) == summary["ticks"]
+    assert summary["ticks"] == pytest.approx(SECONDS * 20, abs=1)
+    assert set(track.stamps_ns.tolist()) <= set(written["marker_stamps_ns"].tolist())
+    assert np.all(np.diff(track.received_ns) == TICK_NS) and np.all(
+        track.received_ns % TICK_NS == 0
+    )
+    assert np.all(track.received_ns - track.stamps_ns < TICK_NS)  # the newest frame before it
 
 
 def test_complete_bag_is_deterministic(tmp_path: Path, input_bag, tiny_checkpoint: Path) -> None:
@@ -143,9 +157,11 @@ def test_two_pass_changes_only_filled_joints(
     tiny_checkpoint: Path,
 ) -> None:
     bag, _, _ = input_bag
-    run(bag, tmp_path / "one", tiny_checkpoint)
+    params = tmp_path / "tick.yaml"
+    params.write_text("completer:\n  ros__parameters:\n    completion_rate: tick\n")
+    run(bag, tmp_path / "one", tiny_checkpoint, "--params-file", str(params))
     summary = run(bag, tmp_path / "two", tiny_checkpoint, "--two-pass")
-    assert summary["two_pass"]
+    assert summary["two_pass"] and summary["completion_rate"] == "tick"  # two-pass: per tick
     one, two = read_completion_bag(tmp_path / "one", 21), read_completion_bag(tmp_path / "two", 21)
     np.testing.assert_array_equal(one.stamps_ns, two.stamps_ns)
     np.testing.assert_array_equal(one.joints[one.observed], two.joints[two.observed])

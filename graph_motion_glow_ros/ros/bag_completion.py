@@ -35,7 +35,14 @@ from std_msgs.msg import Header
 
 from graph_motion_glow_ros.core.bag_source import MARKERS, InputBag, decode_pose_array
 from graph_motion_glow_ros.core.completion import StreamingCompleter
-from graph_motion_glow_ros.core.live_session import LiveSession, Outputs, SessionConfig, TickJob
+from graph_motion_glow_ros.core.live_lanes import complete_frame_jobs
+from graph_motion_glow_ros.core.live_session import (
+    FrameJob,
+    LiveSession,
+    Outputs,
+    SessionConfig,
+    TickJob,
+)
 from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
 from graph_motion_glow_ros.core.problems import InputProblem
 from graph_motion_glow_ros.ros import conversions
@@ -61,12 +68,21 @@ class CompletedTick:
 
 
 @dataclass
+class CompletedFrame:
+    """One input frame completed at the input rate (``completion_rate: input``)."""
+
+    job: FrameJob
+    outputs: Outputs
+
+
+@dataclass
 class Summary:
     """Counts of one offline completion."""
 
     markers: int = 0
     commands: int = 0
     ticks: int = 0
+    frames: int = 0  # input frames completed on their own (completion_rate: input)
     counters: dict[str, int] = field(default_factory=dict)
 
 
@@ -92,6 +108,9 @@ class BagCompletion:
         )
         self.period_ns = int(round(1e9 / float(completer.fps)))
         self.ticks: list[CompletedTick] = []
+        self.frames: list[CompletedFrame] = []
+        self._pending: list[FrameJob] = []  # frames since the latest tick
+        self._tick_generation = self.session.generation
 
     def _observe(self, data: bytes, msg_class: type, receipt_ns: int) -> None:
         """One marker message, as the node's ``markers`` callback handles it (PoseArray from a view
@@ -115,7 +134,7 @@ class BagCompletion:
             )
             stamp = Time.from_msg(header.stamp).nanoseconds if header is not None else 0
             frame_id = header.frame_id if header is not None else ""
-        self.session.observe(
+        accepted = self.session.observe(
             stamp,
             receipt_ns,
             observation.positions,
@@ -123,13 +142,30 @@ class BagCompletion:
             frame_id,
             observation.problems,
         )
+        if accepted:
+            job = self.session.frame_job(receipt_ns, observation.positions, observation.mask)
+            if job is not None:
+                self._pending.append(job)
+
+    def _complete_pending(self) -> None:
+        """The frames since the latest tick, completed together against it (as the node's frame
+        lane completes the frames that wait for it)."""
+        if not self._pending:
+            return
+        jobs, self._pending = self._pending, []
+        results = complete_frame_jobs(self.completer, self._tick_generation, jobs)
+        for job, result in zip(jobs, results, strict=True):
+            self.frames.append(CompletedFrame(job, self.session.sanitise(job.positions, result)))
+            self.session.frame_done(job, 0.0, 0.0)
 
     def _tick(self, now_ns: int) -> None:
+        self._complete_pending()
         job = self.session.tick(now_ns, 0, self.futures, str(self.parameters["default_frame_id"]))
         if job is None:
             return
         if job.reset:
             self.completer.reset()
+        self._tick_generation = job.generation
         result = self.completer.tick(job.positions, job.mask, job.control, job.num_futures)
         self.ticks.append(CompletedTick(now_ns, job, self.session.finish(job, result, 0.0)))
 
@@ -149,47 +185,53 @@ class BagCompletion:
                 twist = deserialize_message(message.data, classes[message.role])
                 self.session.command(conversions.twist_to_control(twist), message.log_ns)
                 summary.commands += 1
-        summary.ticks = len(self.ticks)
+        self._complete_pending()
+        summary.ticks, summary.frames = len(self.ticks), len(self.frames)
         summary.counters = {str(k): int(v) for k, v in self.session.counters.items()}
         return summary
 
     def write(self, write: Write) -> None:
-        """Serialize the outputs of every tick (the topics the node publishes)."""
-        fps = 1e9 / self.period_ns
+        """Serialize the outputs in receive-time order, on the topics the node publishes: every
+        completed frame's pose and cloud at its own stamp (a tick's only when no frame came since
+        the previous tick, or per tick with ``completion_rate: tick``), a tick's futures."""
+        messages: list[tuple[int, str, bytes]] = []
+        for frame in self.frames:
+            messages += self._completion(frame.job.receipt_ns, frame.job, frame.outputs)
+        per_frame = self.session.config.per_frame
         for tick in self.ticks:
-            header = Header(
-                frame_id=tick.job.frame_id, stamp=Time(nanoseconds=tick.job.stamp_ns).to_msg()
-            )
-            out = tick.outputs
-            write(
-                "pose",
-                tick.now_ns,
-                serialize_message(conversions.joints_to_pose_array(header, out.completed)),
-            )
-            write(
-                "cloud",
-                tick.now_ns,
-                serialize_message(
-                    conversions.completed_cloud(
-                        header, out.completed, out.observed, out.uncertainty
-                    )
-                ),
-            )
+            if not per_frame or tick.job.extrapolated:
+                messages += self._completion(tick.now_ns, tick.job, tick.outputs)
             if self.futures:
-                write(
-                    "samples",
-                    tick.now_ns,
-                    serialize_message(conversions.future_samples_cloud(header, out.futures)),
-                )
-                write(
-                    "mean",
-                    tick.now_ns,
-                    serialize_message(
-                        conversions.future_mean_trajectory(
-                            header, out.future_mean, fps, self.completer.skeleton.joints
-                        )
-                    ),
-                )
+                messages += self._futures(tick)
+        for time_ns, name, data in sorted(messages, key=lambda m: m[0]):
+            write(name, time_ns, data)
+
+    def _completion(
+        self, time_ns: int, job: TickJob | FrameJob, outputs: Outputs
+    ) -> list[tuple[int, str, bytes]]:
+        header = Header(frame_id=job.frame_id, stamp=Time(nanoseconds=job.stamp_ns).to_msg())
+        pose = conversions.joints_to_pose_array(header, outputs.completed)
+        cloud = conversions.completed_cloud(
+            header, outputs.completed, outputs.observed, outputs.uncertainty
+        )
+        return [
+            (time_ns, "pose", serialize_message(pose)),
+            (time_ns, "cloud", serialize_message(cloud)),
+        ]
+
+    def _futures(self, tick: CompletedTick) -> list[tuple[int, str, bytes]]:
+        header = Header(
+            frame_id=tick.job.frame_id, stamp=Time(nanoseconds=tick.job.stamp_ns).to_msg()
+        )
+        out, fps = tick.outputs, 1e9 / self.period_ns
+        samples = conversions.future_samples_cloud(header, out.futures)
+        mean = conversions.future_mean_trajectory(
+            header, out.future_mean, fps, self.completer.skeleton.joints
+        )
+        return [
+            (tick.now_ns, "samples", serialize_message(samples)),
+            (tick.now_ns, "mean", serialize_message(mean)),
+        ]
 
 
 def segment_bounds(stamps_ns: np.ndarray, gap_ns: int) -> list[slice]:
