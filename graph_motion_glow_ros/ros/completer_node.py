@@ -32,7 +32,6 @@ from geometry_msgs.msg import PoseArray, Twist, TwistStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -63,7 +62,7 @@ from graph_motion_glow_ros.core.live_session import (
 from graph_motion_glow_ros.core.marker_mapping import JointObservation, MarkerMapping
 from graph_motion_glow_ros.core.problems import InputProblem, WorkProblem
 from graph_motion_glow_ros.ros import conversions
-from graph_motion_glow_ros.ros.spinning import spin_until_shutdown
+from graph_motion_glow_ros.ros.spinning import serve
 
 LOG_THROTTLE_S = 5.0  # each kind of problem is logged at most this often (and always counted)
 ROS_PARAMETERS = {"use_sim_time"}  # declared by rclpy itself
@@ -412,23 +411,15 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     build_parser().parse_args(rclpy.utilities.remove_ros_args(argv))
     rclpy.init(args=argv)
-    try:
-        node = CompleterNode()
-    except (ModelLoadError, StartupError) as exc:
-        print(f"{NODE_NAME}: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
+    return serve(NODE_NAME, _frozen_node, (ModelLoadError, StartupError), CompleterNode.close)
+
+
+def _frozen_node() -> CompleterNode:
+    """A new node, with everything built so far out of the garbage collector's reach."""
+    node = CompleterNode()
     # Everything built so far (model, messages, modules) lives as long as the node: out of the
     # collector's reach, a full collection scans only what the ticks allocate (about 0.1 ms
     # instead of about 100 ms, which held Python's lock and stalled the tick in flight).
     gc.collect()
     gc.freeze()
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        spin_until_shutdown(executor)
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return node

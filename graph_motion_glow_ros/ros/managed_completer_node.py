@@ -24,13 +24,12 @@ from typing import Any
 
 import rclpy
 from lifecycle_msgs.srv import ChangeState
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 
 from graph_motion_glow_ros.core.completer_parameters import NODE_NAME
 from graph_motion_glow_ros.core.completion import ModelLoadError
 from graph_motion_glow_ros.ros.completer_node import CompleterNode, StartupError, build_parser
-from graph_motion_glow_ros.ros.spinning import spin_until_shutdown
+from graph_motion_glow_ros.ros.spinning import serve
 
 EXECUTABLE = "completer_managed"
 
@@ -148,18 +147,4 @@ def main(argv: list[str] | None = None) -> int:
     parser.prog = EXECUTABLE
     parser.parse_args(rclpy.utilities.remove_ros_args(argv))
     rclpy.init(args=argv)
-    try:
-        node = ManagedCompleterNode()
-    except StartupError as exc:
-        print(f"{EXECUTABLE}: error: {exc}", file=sys.stderr)
-        rclpy.try_shutdown()
-        return 1
-    executor = SingleThreadedExecutor()
-    executor.add_node(node)
-    try:
-        spin_until_shutdown(executor)
-    finally:
-        node._stop()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return serve(EXECUTABLE, ManagedCompleterNode, (StartupError,), ManagedCompleterNode._stop)

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import importlib
-import signal
 import sys
 import threading
 import time
@@ -22,12 +21,13 @@ from typing import Any
 
 import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
+
+from graph_motion_glow_ros.ros.spinning import init_with_stop_event, until_shutdown
 
 BAG_VERSION = 9  # the rosbag2 metadata version of Jazzy
 STORAGE = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
@@ -115,6 +115,20 @@ class Recorder(Node):
         """Subscribe to nothing new (before draining)."""
         self.destroy_timer(self._discovery)
 
+    def record(self, executor: Executor, stop: threading.Event, duration_s: float) -> None:
+        """Spin until ``stop``, ``duration_s`` (0 = no limit) or ``max_messages``; then stop the
+        discovery and drain what the subscriptions already hold (at most ``DRAIN_LIMIT_S``)."""
+        deadline = time.monotonic() + duration_s if duration_s > 0 else float("inf")
+        with until_shutdown(executor):
+            while not stop.is_set() and not self.full and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+            self.stop_discovery()
+            drain_until, idle = time.monotonic() + DRAIN_LIMIT_S, 0
+            while not self.full and idle < 3 and time.monotonic() < drain_until:
+                before = self.total
+                executor.spin_once(timeout_sec=0.0)
+                idle = idle + 1 if self.total == before else 0
+
     def _subscribe(self, topic: str, msgtype: str, qos: QoSProfile) -> None:
         try:
             msg_class = message_class(msgtype)
@@ -169,27 +183,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.output.exists():
         print(f"record: error: {args.output} already exists", file=sys.stderr)
         return 1
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = init_with_stop_event(argv)
     writer = Writer(args.output, version=BAG_VERSION, storage_plugin=STORAGE[args.storage])
     writer.open()
     node = Recorder(writer, args.topics, args.max_messages)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    deadline = time.monotonic() + args.duration if args.duration > 0 else float("inf")
     try:
-        while not stop.is_set() and not node.full and time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.05)
-        node.stop_discovery()
-        drain_until, idle = time.monotonic() + DRAIN_LIMIT_S, 0
-        while not node.full and idle < 3 and time.monotonic() < drain_until:
-            before = node.total
-            executor.spin_once(timeout_sec=0.0)
-            idle = idle + 1 if node.total == before else 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        node.record(executor, stop, args.duration)
     finally:
         writer.close()
         summary = (
