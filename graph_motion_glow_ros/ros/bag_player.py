@@ -12,17 +12,13 @@ completer detects and resynchronises on (docs/ros.md).
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import threading
 import time
 from typing import Any
 
-import rclpy
-from rclpy.duration import Duration
-from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
@@ -33,13 +29,12 @@ from graph_motion_glow_ros.core.bag_source import (
     InputBag,
     read_input_bag,
 )
+from graph_motion_glow_ros.ros.playback import Playback, play
 from graph_motion_glow_ros.ros.recorder import message_class
+from graph_motion_glow_ros.ros.spinning import init_with_stop_event
 
 CLOCK_TOPIC = "/clock"
 PUBLISHER_DEPTH = 1000  # reliable history: a subscriber may fall this many messages behind
-FLUSH_TIMEOUT_S = (
-    5.0  # at the end, reliable subscribers get this long to acknowledge the last messages
-)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -68,7 +63,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-class BagPlayer(Node):
+class BagPlayer(Playback):
     """Publishes the messages of one input bag on ``markers`` and ``cmd_vel`` (and ``/clock``)."""
 
     def __init__(self, bag: InputBag, args: argparse.Namespace, **node_kwargs: Any) -> None:
@@ -82,19 +77,11 @@ class BagPlayer(Node):
         self.clock_pub = self.create_publisher(Clock, CLOCK_TOPIC, 10) if args.clock else None
         self.passes = 0
 
-    def wait_for_subscribers(self, count: int, timeout_s: float, stop: threading.Event) -> bool:
-        deadline = time.monotonic() + timeout_s
-        while not all(
-            p.get_subscription_count() >= count for p in self.publishers_by_role.values()
-        ):
-            if stop.wait(0.05) or time.monotonic() > deadline:
-                return False
-        return True
+    def outputs(self) -> list[Publisher]:
+        return list(self.publishers_by_role.values())
 
-    def flush(self, timeout_s: float) -> bool:
-        """Wait until reliable subscribers have acknowledged every message."""
-        timeout = Duration(nanoseconds=int(timeout_s * 1e9))
-        return all(p.wait_for_all_acked(timeout) for p in self.publishers_by_role.values())
+    def published(self, sent: int) -> str:
+        return f"published {sent} marker messages in {self.passes} pass(es)"
 
     def _publish_clock(self, bag_ns: int) -> None:
         if self.clock_pub is not None:
@@ -152,25 +139,7 @@ def main(args: argparse.Namespace, argv: list[str]) -> int:
     except ValueError as exc:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 1
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    stop = init_with_stop_event(argv)
     node = BagPlayer(bag, args)
     node.get_logger().info(describe(bag))
-    try:
-        if args.wait_for_subscribers and not node.wait_for_subscribers(
-            args.wait_for_subscribers, 30.0, stop
-        ):
-            print("replay: error: no subscribers appeared", file=sys.stderr)
-            return 1
-        sent = node.run(stop)
-        node.get_logger().info(f"published {sent} marker messages in {node.passes} pass(es)")
-        if not node.flush(FLUSH_TIMEOUT_S):
-            node.get_logger().warn(
-                f"some messages were not acknowledged within {FLUSH_TIMEOUT_S} s"
-            )
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return play(node, stop, args.wait_for_subscribers)

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import sys
 import threading
 import time
@@ -28,10 +27,8 @@ from typing import Any
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseArray, Twist
-from rclpy.duration import Duration
-from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
@@ -46,9 +43,8 @@ from graph_motion_glow_ros.core.clips import (
 from graph_motion_glow_ros.core.marker_mapping import DEFAULT_MAPPING, MarkerMapping
 from graph_motion_glow_ros.core.masking import scenario_mask
 from graph_motion_glow_ros.ros import bag_player, conversions
-
-# at the end, reliable subscribers get this long to acknowledge the last frames
-FLUSH_TIMEOUT_S = 5.0
+from graph_motion_glow_ros.ros.playback import FLUSH_TIMEOUT_S, Playback, play
+from graph_motion_glow_ros.ros.spinning import init_with_stop_event
 
 
 @dataclass
@@ -100,7 +96,7 @@ class GroundTruth:
         os.replace(temporary, path)
 
 
-class Replayer(Node):
+class Replayer(Playback):
     """Publishes one clip on ``markers`` and ``cmd_vel``."""
 
     def __init__(self, clip: ReplayClip, args: argparse.Namespace, **node_kwargs: Any) -> None:
@@ -117,19 +113,29 @@ class Replayer(Node):
         self.cmd_vel_pub = self.create_publisher(Twist, "cmd_vel", qos)
         self.truth = GroundTruth()
 
-    def flush(self, timeout_s: float) -> bool:
-        """Wait until reliable subscribers have acknowledged every message (before the publishers
-        go away)."""
-        timeout = Duration(nanoseconds=int(timeout_s * 1e9))
-        return all(p.wait_for_all_acked(timeout) for p in (self.markers_pub, self.cmd_vel_pub))
+    def outputs(self) -> list[Publisher]:
+        return [self.markers_pub, self.cmd_vel_pub]
 
-    def wait_for_subscribers(self, count: int, timeout_s: float, stop: threading.Event) -> bool:
-        deadline = time.monotonic() + timeout_s
-        publishers = (self.markers_pub, self.cmd_vel_pub)
-        while not all(p.get_subscription_count() >= count for p in publishers):
-            if stop.wait(0.05) or time.monotonic() > deadline:
-                return False
-        return True
+    def published(self, sent: int) -> str:
+        return f"published {sent} marker frames of {self.clip.name}"
+
+    def unacknowledged(self) -> str:
+        return f"some frames were not acknowledged by a subscriber within {FLUSH_TIMEOUT_S} s"
+
+    def finish(self) -> None:
+        """Write what was played to ``--ground-truth`` (if given)."""
+        args = self.args
+        if args.ground_truth is not None:
+            meta = {
+                "clip_name": self.clip.name,
+                "source": str(args.clip),
+                "scenario": args.occlusion,
+                "rate": args.rate,
+                "speed": args.speed,
+                "marker_type": args.marker_type,
+                "frame_id": args.frame_id,
+            }
+            self.truth.save(args.ground_truth, self.clip, meta)
 
     def _publish_control(self, frame: int) -> None:
         forward, left, yaw = self.clip.controls[frame] * self.args.speed
@@ -256,35 +262,5 @@ def main(argv: list[str] | None = None) -> int:
     except (OSError, ValueError) as exc:
         print(f"replay: error: {exc}", file=sys.stderr)
         return 1
-    stop = threading.Event()
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.set())
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = Replayer(clip, args)
-    try:
-        if args.wait_for_subscribers and not node.wait_for_subscribers(
-            args.wait_for_subscribers, 30.0, stop
-        ):
-            print("replay: error: no subscribers appeared", file=sys.stderr)
-            return 1
-        sent = node.run(stop)
-        node.get_logger().info(f"published {sent} marker frames of {clip.name}")
-        if not node.flush(FLUSH_TIMEOUT_S):
-            node.get_logger().warn(
-                f"some frames were not acknowledged by a subscriber within {FLUSH_TIMEOUT_S} s"
-            )
-        if args.ground_truth is not None:
-            meta = {
-                "clip_name": clip.name,
-                "source": str(args.clip),
-                "scenario": args.occlusion,
-                "rate": args.rate,
-                "speed": args.speed,
-                "marker_type": args.marker_type,
-                "frame_id": args.frame_id,
-            }
-            node.truth.save(args.ground_truth, clip, meta)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    stop = init_with_stop_event(argv)
+    return play(Replayer(clip, args), stop, args.wait_for_subscribers)
