@@ -40,6 +40,8 @@ from graph_motion_glow_ros.core.checkpoint import load_model
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
 from graph_motion_glow_ros.core.dataset import PreparedData, load_prepared
 from graph_motion_glow_ros.core.evaluation_inputs import (
+    attribution_note,
+    future_clips,
     labelled_models,
     load_checked_models,
     read_scored_bag,
@@ -49,34 +51,15 @@ from graph_motion_glow_ros.core.evaluation_inputs import (
 from graph_motion_glow_ros.core.json_results import write_json
 from graph_motion_glow_ros.core.masking import SCENARIOS, parse_scenario
 from graph_motion_glow_ros.core.performer import performers
-from graph_motion_glow_ros.core.representation import Clip, to_world
+from graph_motion_glow_ros.core.representation import Clip
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.stream_eval import evaluate_performers
+from graph_motion_glow_ros.core.stream_protocol import StreamProtocol, stream_defaults
 from graph_motion_glow_ros.core.stream_report import stream_report
 from graph_motion_glow_ros.core.stream_setup import build_stream_methods
 from graph_motion_glow_ros.core.training import compare_runs
 from graph_motion_glow_ros.core.training_report import training_run, training_table
 
 LOG = logging.getLogger("evaluate")
-STREAM_SCENARIOS = tuple(
-    f"{s}{p}" for p in ("", "/bursts", "/long") for s in ("RA", "LL", "RA+LL", "R4M")
-)
-# evaluate stream options that --quick may change (None on the command line = take these)
-STREAM_DEFAULTS = {
-    "clips": 20,
-    "scenarios": list(STREAM_SCENARIOS),
-    "sweep_clips": 12,
-    "futures_every": 5,
-    "max_frames": 0,
-}
-# --quick: a small fixed setting for smoke tests (explicit options still win)
-QUICK_DEFAULTS = {
-    "clips": 2,
-    "scenarios": ["RA", "R4M/bursts"],
-    "sweep_clips": 3,
-    "futures_every": 10,
-    "max_frames": 100,
-}
 
 
 class EvaluationError(ValueError):
@@ -181,10 +164,9 @@ def stored_alphas(path: Path | None) -> dict[str, Any] | None:
 
 def stream_settings(args: argparse.Namespace) -> None:
     """``--quick``: a small fixed setting for smoke tests (explicit options still win)."""
-    for defaults in (QUICK_DEFAULTS if args.quick else {}, STREAM_DEFAULTS):
-        for key, value in defaults.items():
-            if getattr(args, key) is None:
-                setattr(args, key, value)
+    for key, value in stream_defaults(args.quick).items():
+        if getattr(args, key) is None:
+            setattr(args, key, value)
     for scenario in args.scenarios:
         try:
             parse_scenario(scenario)
@@ -211,23 +193,22 @@ def run_stream(args: argparse.Namespace) -> int:
     config = stream_config(args)
     methods, described = stream_methods(args, data, config)
     flows = [m for m in ("model", "mg") if m in methods]
-    bodies = performers(args.performer_scale, args.proportion_jitter)
+    protocol = StreamProtocol(
+        args.scenarios,
+        performers(args.performer_scale, args.proportion_jitter),
+        **cli.values(args, "seed", "futures_every", "warmup"),
+        use_controls=not args.no_controls,
+        input_rate_hz=args.input_rate,
+    )
     started = time.perf_counter()
-    with tqdm(
-        total=len(bodies) * len(args.scenarios) * len(clips), desc="stream", disable=args.quiet
-    ) as bar:
-        result = evaluate_performers(
+    with tqdm(total=protocol.runs(clips), desc="stream", disable=args.quiet) as bar:
+        result = protocol.run(
             methods,
             clips,
-            args.scenarios,
             data.skeleton,
-            bodies,
-            **cli.values(args, "seed", "futures_every", "warmup"),
-            use_controls=not args.no_controls,
             calibrate=flows,
-            progress=bar.update,
             futures_without_cmd_vel=flows if args.futures_without_cmd_vel else (),
-            input_rate_hz=args.input_rate,
+            progress=bar.update,
         )
     result["settings"] = {
         "data": str(args.data),
@@ -236,12 +217,7 @@ def run_stream(args: argparse.Namespace) -> int:
         "clips": [c.name for c in clips],
         "frames": int(sum(c.num_frames for c in clips)),
         "max_frames": args.max_frames,
-        "scenarios": list(args.scenarios),
-        **cli.values(args, "seed", "futures_every"),
-        "warmup_frames": args.warmup,
-        "input_rate_hz": args.input_rate,
-        "controls": "none" if args.no_controls else "clip controls as cmd_vel",
-        "performers": [{"name": b.name, "scale": b.scale, "jitter": b.jitter} for b in bodies],
+        **protocol.description(),
         "completion": vars(config),
         "methods": described,
         "threads": torch.get_num_threads(),
@@ -270,9 +246,7 @@ def run_bag(args: argparse.Namespace) -> int:
     )
     result["settings"] = {
         "bag": str(args.bag),
-        "pose_topic": args.pose_topic,
-        "cloud_topic": args.cloud_topic,
-        "future_topic": args.future_topic,
+        **cli.values(args, "pose_topic", "cloud_topic", "future_topic"),
         "ground_truth": None if bag.truth is None else str(args.ground_truth),
         "nominal_fps": args.fps,
         "skeleton": skeleton.name,
@@ -310,8 +284,6 @@ def run_training(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------------- futures plot
 
-BANDAI_ATTRIBUTION = "Bandai Namco Research Motion Dataset, CC BY-NC 4.0, modified"
-
 
 def run_futures_plot(args: argparse.Namespace) -> int:
     """``evaluate futures-plot``: K sampled futures beside the ground truth for test clips (by
@@ -325,19 +297,8 @@ def run_futures_plot(args: argparse.Namespace) -> int:
     data = _load_data(args.data)
     config = stream_config(args)
     completer = StreamingCompleter.from_checkpoint(args.checkpoint, config, device="cpu")
-    clips = [
-        future_plot.FutureClip(
-            clip.name,
-            to_world(clip),
-            clip.controls,
-            future_plot.default_tick(clip.num_frames, config.horizon)
-            if args.tick is None
-            else args.tick,
-        )
-        for clip in future_plot.choose_clips(data, args.clips, "test")
-    ]
-    note = BANDAI_ATTRIBUTION if "Bandai Namco" in str(data.source) else ""
-    scores = future_plot.plot_futures(completer, clips, args.out, note=note)
+    clips = future_clips(data, args.clips, config.horizon, args.tick)
+    scores = future_plot.plot_futures(completer, clips, args.out, note=attribution_note(data))
     settings = {"data": str(args.data), "data_hash": data.content_hash, "split": "test"}
     settings.update(checkpoint=str(args.checkpoint or "bundled"), out=str(args.out))
     write_json({"clips": scores, "settings": {**settings, "completion": vars(config)}}, args.json)
@@ -356,6 +317,17 @@ def run_futures_plot(args: argparse.Namespace) -> int:
 
 
 # the options of each subcommand, in the order of --help; OUTPUT ends every subcommand
+TEMPERATURE = option(
+    "--temperature", "futures temperature (default: the completer config's)", type=float
+)
+NUM_FUTURES = option(
+    "--num-futures", "K sampled futures (default: the completer config's)", type=int
+)
+COMPLETER_CONFIG = option(
+    "--completer-config",
+    "completion parameters (default: the installed or source config/completer.yaml)",
+    type=Path,
+)
 OUTPUT = (
     cli.json_file("write the results here", required=True),
     option(
@@ -413,8 +385,8 @@ STREAM_INPUTS = (
     ),
 )
 STREAM_PROTOCOL = (
-    option("--temperature", "futures temperature (default: the completer config's)", type=float),
-    option("--num-futures", "K sampled futures (default: the completer config's)", type=int),
+    TEMPERATURE,
+    NUM_FUTURES,
     option(
         "--sweep-clips",
         "val clips on which the linear baseline's alphas are swept (0 = all; default 12)",
@@ -447,11 +419,7 @@ STREAM_PROTOCOL = (
         default=0.0,
     ),
     option("--no-controls", "do not pass the clip's controls as cmd_vel", action="store_true"),
-    option(
-        "--completer-config",
-        "completion parameters (default: the installed or source config/completer.yaml)",
-        type=Path,
-    ),
+    COMPLETER_CONFIG,
     cli.SEED,
     cli.DEVICE,
 )
@@ -496,13 +464,9 @@ FUTURES_PLOT = (
         "middle, moved back so that the horizon fits)",
         type=int,
     ),
-    option("--temperature", "futures temperature (default: the completer config's)", type=float),
-    option("--num-futures", "K sampled futures (default: the completer config's)", type=int),
-    option(
-        "--completer-config",
-        "completion parameters (default: the installed or source config/completer.yaml)",
-        type=Path,
-    ),
+    TEMPERATURE,
+    NUM_FUTURES,
+    COMPLETER_CONFIG,
     cli.SEED,
     option("--out", "the PNG", type=Path, default=Path("docs/img/futures.png")),
 )

@@ -240,8 +240,15 @@ CONVERSION_OPTIONS = (
     ),
 )
 SPLIT_OPTIONS = (
-    option("--val-fraction", "fraction of groups (or files) in val", type=float, default=0.1),
-    option("--test-fraction", "fraction of groups (or files) in test", type=float, default=0.1),
+    *(
+        option(
+            f"--{name}-fraction",
+            f"fraction of groups (or files) in {name}",
+            type=float,
+            default=0.1,
+        )
+        for name in ("val", "test")
+    ),
     option(
         "--split-by",
         "group: every take of one (dataset, content, style) performance on one side (measures "

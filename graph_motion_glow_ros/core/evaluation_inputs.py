@@ -1,6 +1,6 @@
 """What an offline evaluation scores, read and checked: checkpoints against the prepared data they
-are scored on, a seeded sample of a split's clips, stored ridge alphas, a recorded completion bag
-with what it is scored against (``evaluate``)."""
+are scored on, a seeded sample of a split's clips, the clips of a futures picture, stored ridge
+alphas, a recorded completion bag with what it is scored against (``evaluate``)."""
 
 from __future__ import annotations
 
@@ -25,9 +25,12 @@ from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import LoadedModel, load_model
 from graph_motion_glow_ros.core.config_files import resolve_device
 from graph_motion_glow_ros.core.dataset import PreparedData, load_prepared
-from graph_motion_glow_ros.core.representation import Clip
+from graph_motion_glow_ros.core.future_plot import FutureClip, choose_clips, default_tick
+from graph_motion_glow_ros.core.representation import Clip, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.stream_eval import first_frames
+
+BANDAI_ATTRIBUTION = "Bandai Namco Research Motion Dataset, CC BY-NC 4.0, modified"
 
 
 def check_compatible(loaded: LoadedModel, data: PreparedData) -> None:
@@ -82,6 +85,28 @@ def sample_clips(clips: Sequence[Clip], count: int, seed: int, max_frames: int) 
     order = np.random.default_rng(seed).permutation(len(clips))
     chosen = [clips[i] for i in sorted(order[:count])] if count else list(clips)
     return [first_frames(c, max_frames) for c in chosen]
+
+
+def future_clips(
+    data: PreparedData, names: Sequence[str] | None, horizon: int, tick: int | None = None
+) -> list[FutureClip]:
+    """The test clips ``names`` (default: the first turn and the first run) in world coordinates,
+    each with the frame its futures are sampled at: ``tick``, else the clip's middle moved back so
+    that ``horizon`` frames fit."""
+    return [
+        FutureClip(
+            clip.name,
+            to_world(clip),
+            clip.controls,
+            default_tick(clip.num_frames, horizon) if tick is None else tick,
+        )
+        for clip in choose_clips(data, names, "test")
+    ]
+
+
+def attribution_note(data: PreparedData) -> str:
+    """The licence note of a figure drawn from ``data``: the Bandai Namco data's, else none."""
+    return BANDAI_ATTRIBUTION if "Bandai Namco" in str(data.source) else ""
 
 
 def read_stored_alphas(path: Path) -> dict[str, Any]:
