@@ -28,10 +28,11 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 import torch
 
+from graph_motion_glow_ros import cli_arguments as cli
+from graph_motion_glow_ros.cli_arguments import option
 from graph_motion_glow_ros.core.benchmarks import Row, format_table, sampling_rows, training_rows
 from graph_motion_glow_ros.core.model import VARIANTS
 from graph_motion_glow_ros.ros import tick_bench
@@ -100,43 +101,44 @@ PARTS: dict[str, Part] = {
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``bench``."""
     parser = argparse.ArgumentParser(prog="bench", description=__doc__.split("\n\n")[0])
-    parser.add_argument(
-        "--only",
-        choices=sorted(PARTS),
-        action="append",
-        help="run only this part (repeatable); default: every part",
-    )
-    parser.add_argument("--json", type=Path, help="write the results to this JSON file")
-    parser.add_argument(
-        "--repeats", type=int, default=20, help="timed runs per measurement (median)"
-    )
-    parser.add_argument(
-        "--presets",
-        nargs="+",
-        default=["realtime", "paper"],
-        help="model presets (names in config/models/ or YAML paths)",
-    )
-    parser.add_argument("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS))
-    parser.add_argument("--batches", nargs="+", type=int, default=[1, 8])
-    parser.add_argument("--skeleton", default="bandai21", help="skeleton name or YAML path")
-    parser.add_argument(
-        "--threads",
-        type=int,
-        default=BENCH_THREADS,
-        help="torch threads (default 2: the target machine)",
-    )
+    cli.add_options(parser, OPTIONS)
     training = parser.add_argument_group("training", "optimisation-step throughput")
-    training.add_argument(
-        "--train-batch", type=int, default=16, help="windows per step (default 16)"
-    )
-    training.add_argument(
-        "--train-window", type=int, default=40, help="frames per window (default 40)"
-    )
-    training.add_argument(
-        "--train-repeats", type=int, default=3, help="timed steps (median, default 3)"
-    )
+    cli.add_options(training, TRAINING_OPTIONS)
     tick_bench.add_arguments(parser)
     return parser
+
+
+# the options of build_parser, in the order of --help (the tick part's: ros.tick_bench)
+OPTIONS = (
+    option(
+        "--only",
+        "run only this part (repeatable); default: every part",
+        choices=sorted(PARTS),
+        action="append",
+    ),
+    cli.json_file("write the results to this JSON file"),
+    option("--repeats", "timed runs per measurement (median)", type=int, default=20),
+    option(
+        "--presets",
+        "model presets (names in config/models/ or YAML paths)",
+        nargs="+",
+        default=["realtime", "paper"],
+    ),
+    option("--variants", nargs="+", choices=VARIANTS, default=list(VARIANTS)),
+    option("--batches", nargs="+", type=int, default=[1, 8]),
+    option("--skeleton", "skeleton name or YAML path", default="bandai21"),
+    option(
+        "--threads",
+        "torch threads (default 2: the target machine)",
+        type=int,
+        default=BENCH_THREADS,
+    ),
+)
+TRAINING_OPTIONS = (
+    option("--train-batch", "windows per step (default 16)", type=int, default=16),
+    option("--train-window", "frames per window (default 40)", type=int, default=40),
+    option("--train-repeats", "timed steps (median, default 3)", type=int, default=3),
+)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
