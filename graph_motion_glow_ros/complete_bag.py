@@ -27,6 +27,8 @@ from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from tqdm import tqdm
 
+from graph_motion_glow_ros import cli_arguments as cli
+from graph_motion_glow_ros.cli_arguments import option
 from graph_motion_glow_ros.core.bag_source import (
     CMD_VEL,
     DEFAULT_TOPICS,
@@ -58,46 +60,36 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="\n\n".join(__doc__.split("\n\n")[1:]),
     )
-    parser.add_argument("--bag", required=True, type=Path, help="input rosbag2 (mcap or sqlite3)")
-    parser.add_argument(
-        "--out", required=True, type=Path, help="output bag folder to create (must not exist)"
-    )
-    parser.add_argument(
-        "--params-file",
-        default=COMPLETER_FILE,
-        help="completer parameter file (default: config/completer.yaml)",
-    )
-    parser.add_argument(
-        "--model", help="checkpoint (overrides model_path; default: the bundled model)"
-    )
-    parser.add_argument("--seed", type=int, help="random seed of the completer (overrides seed)")
-    parser.add_argument(
-        "--markers-topic", default=DEFAULT_TOPICS[MARKERS], help="bag topic of the markers"
-    )
-    parser.add_argument(
-        "--cmd-vel-topic", default=DEFAULT_TOPICS[CMD_VEL], help="bag topic of cmd_vel; '' = none"
-    )
-    parser.add_argument(
-        "--namespace", default="", help="namespace of the output topics (like the node's)"
-    )
-    parser.add_argument(
-        "--futures", action="store_true", help="also sample and write the futures (slower)"
-    )
-    parser.add_argument(
-        "--two-pass",
-        action="store_true",
-        help="blend a time-reversed second completion into the filled joints (of the ticks: "
-        "implies completion_rate tick)",
-    )
-    parser.add_argument(
-        "--storage", choices=STORAGE, default="mcap", help="output storage (default mcap)"
-    )
-    parser.add_argument("--threads", type=int, default=1, help="torch CPU threads (default 1)")
-    parser.add_argument(
-        "--json", type=Path, help="write the summary (counts, speed, load) to this file"
-    )
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    cli.add_options(parser, OPTIONS)
     return parser
+
+
+# the options of build_parser, in the order of --help
+OPTIONS = (
+    option("--bag", "input rosbag2 (mcap or sqlite3)", required=True, type=Path),
+    option("--out", "output bag folder to create (must not exist)", required=True, type=Path),
+    option(
+        "--params-file",
+        "completer parameter file (default: config/completer.yaml)",
+        default=COMPLETER_FILE,
+    ),
+    option("--model", "checkpoint (overrides model_path; default: the bundled model)"),
+    option("--seed", "random seed of the completer (overrides seed)", type=int),
+    option("--markers-topic", "bag topic of the markers", default=DEFAULT_TOPICS[MARKERS]),
+    option("--cmd-vel-topic", "bag topic of cmd_vel; '' = none", default=DEFAULT_TOPICS[CMD_VEL]),
+    option("--namespace", "namespace of the output topics (like the node's)", default=""),
+    option("--futures", "also sample and write the futures (slower)", action="store_true"),
+    option(
+        "--two-pass",
+        "blend a time-reversed second completion into the filled joints (of the ticks: implies "
+        "completion_rate tick)",
+        action="store_true",
+    ),
+    option("--storage", "output storage (default mcap)", choices=STORAGE, default="mcap"),
+    option("--threads", "torch CPU threads (default 1)", type=int, default=1),
+    cli.json_file("write the summary (counts, speed, load) to this file"),
+    cli.QUIET,
+)
 
 
 def output_topic(namespace: str, name: str) -> str:
