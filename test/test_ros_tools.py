@@ -208,6 +208,24 @@ class FakeCompleter:
             estimated_control=np.zeros(3),
         )
 
+    def complete_frames(
+        self, positions: np.ndarray, masks: np.ndarray, controls: list[np.ndarray | None]
+    ) -> list[TickResult]:
+        """The frame lane's call: each frame echoed, no futures, nothing recorded as a tick."""
+        return [
+            TickResult(
+                completed=p.copy(),
+                observed=m.copy(),
+                uncertainty=np.where(m, 0.0, np.nan),
+                futures=np.zeros((0, 4, *p.shape)),
+                future_mean=np.broadcast_to(p, (4, *p.shape)).copy(),
+                predicted_only=not m.any(),
+                inference_ms=0.0,
+                estimated_control=np.zeros(3),
+            )
+            for p, m in zip(positions, masks, strict=True)
+        ]
+
 
 @contextlib.contextmanager
 def completer_setup(
