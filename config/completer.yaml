@@ -31,6 +31,7 @@ completer:
     frame_batch: 16             # (read-only) frames waiting for the frame lane, completed in one call
     # completion (read-only; core.completion.CompletionConfig)
     num_candidates: 16
+    frame_candidates: 4         # per input frame between ticks (the frame lane): its latency
     num_futures: 8              # K
     horizon: 20                 # H frames
     temperature: 1.0

@@ -104,6 +104,7 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, bool]] = {
 # CompletionConfig fields exposed as parameters (defaults come from the dataclass).
 COMPLETION_PARAMETERS: dict[str, str] = {
     "num_candidates": "flow draws per tick for the completion estimate",
+    "frame_candidates": "flow draws per input frame completed between ticks (the frame lane)",
     "num_futures": "K sampled futures per tick",
     "horizon": "H future frames",
     "temperature": "sampling temperature of the futures",

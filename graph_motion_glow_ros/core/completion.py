@@ -65,6 +65,7 @@ class CompletionConfig:
     """Streaming completion settings (the node's parameters of the same names)."""
 
     num_candidates: int = 16  # flow draws per tick for the completion estimate
+    frame_candidates: int = 4  # flow draws per input frame between ticks (the frame lane)
     num_futures: int = 8  # K
     horizon: int = 20  # H frames (1 s at 20 fps)
     temperature: float = 1.0  # futures

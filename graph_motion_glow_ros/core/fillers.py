@@ -153,14 +153,19 @@ class FlowFiller:
         )
 
     def _candidates(
-        self, history: History, observed: np.ndarray, mask: np.ndarray, controls: np.ndarray
+        self,
+        history: History,
+        observed: np.ndarray,
+        mask: np.ndarray,
+        controls: np.ndarray,
+        count: int,
     ) -> tuple[np.ndarray, FlowState]:
-        """``num_candidates`` draws of each of N frames after ``history``, from the current state.
+        """``count`` draws of each of N frames after ``history``, from the current state.
 
         observed (N, V, 3), mask (N, V), controls (N, 3) -> candidates (N, C, V, 3) metres and the
         state after each draw (batch N·C).
         """
-        count, frames = max(1, self.config.num_candidates), len(observed)
+        count, frames = max(1, count), len(observed)
         hist, hist_mask, control_sequence = self._tensors(history, controls, count)
         current, current_mask = self._current(observed, mask, count)
         if not self.conditioned:
@@ -195,7 +200,11 @@ class FlowFiller:
         self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         candidates, states = self._candidates(
-            history, observed[None], mask[None], np.asarray(control, float)[None]
+            history,
+            observed[None],
+            mask[None],
+            np.asarray(control, float)[None],
+            self.config.num_candidates,
         )
         completed, uncertainty = self._estimate(candidates[0], observed, mask)
         # The recurrent state goes on from the candidate nearest the estimate: sampling a frame
@@ -209,12 +218,15 @@ class FlowFiller:
     def complete_frames(
         self, history: History, observed: np.ndarray, mask: np.ndarray, controls: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """N frames that each follow ``history`` directly, in one flow call; the state is kept.
+        """N frames that each follow ``history`` directly, in one flow call of ``frame_candidates``
+        draws each; the state is kept.
 
         observed (N, V, 3), mask (N, V), controls (N, 3) -> completed (N, V, 3),
         uncertainty (N, V).
         """
-        candidates, _ = self._candidates(history, observed, mask, controls)
+        candidates, _ = self._candidates(
+            history, observed, mask, controls, self.config.frame_candidates
+        )
         estimates = [self._estimate(c, o, m) for c, o, m in zip(candidates, observed, mask)]
         return np.stack([e[0] for e in estimates]), np.stack([e[1] for e in estimates])
 
