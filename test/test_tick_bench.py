@@ -26,6 +26,8 @@ def diagnostics(skipped_ticks: int, skipped_frames: int, degraded: int) -> dict[
         "inference_ms_max": "30.0",
         "input_rate_hz": "200.0",
         "completion_rate_hz": "198.0",
+        "completion_ms_mean": str(2.0 + degraded),
+        "completion_ms_max": str(5.0 * (1 + degraded)),
         "model_id": "m",
     }
 
@@ -51,6 +53,8 @@ def test_the_summary_counts_frames_completed_and_work_skipped_during_the_run() -
     # during, not before
     assert (row["skipped"], row["skipped_frames"], row["degraded"]) == (1, 2, 1)
     assert row["completion_rate_hz"] == 198.0 and row["min_num_futures"] == 8
+    # the node's own arrival -> publication times, over the windows inside the run
+    assert row["node_completion_ms_mean"] == 4.0 and row["node_completion_ms_max"] == 15.0
 
 
 def test_no_diagnostics_during_the_run_is_an_error() -> None:

@@ -294,6 +294,9 @@ def tick_summary(seen: Timings, started: float, ended: float) -> Row:
         "inference_max_ms": float(maxima.max()),
         "input_rate_hz": mean("input_rate_hz"),
         "completion_rate_hz": mean("completion_rate_hz"),
+        # inside the node: a frame's arrival in its callback -> its completion published
+        "node_completion_ms_mean": mean("completion_ms_mean"),
+        "node_completion_ms_max": max(float(v["completion_ms_max"]) for v in during),
         "model_id": during[-1]["model_id"],
     }
 
