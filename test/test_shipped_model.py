@@ -33,23 +33,23 @@ SAMPLES = Path(graph_motion_glow_ros.__file__).resolve().parent / "samples" / "b
 SCENARIOS = ("RA", "LL")
 
 # Measured on 2026-12-15 with the model of this hash and config/completer.yaml (uncertainty_scale
-# 3.8), seed 0, one torch thread, 10 warm-up frames per clip, 1773 filled joint-frames per
+# 3.6), seed 0, one torch thread, 10 warm-up frames per clip, 1773 filled joint-frames per
 # scenario:
-#   RA  model 9.44 cm, linear 8.95 cm (1.05x), bone RMSE 0.77 cm (linear 1.75)
-#   LL  model 4.50 cm, linear 7.12 cm (0.63x), bone RMSE 0.26 cm (linear 0.51)
-#   uncertainty coverage of the filled joints' axis errors (RA and LL): 83.6 % within 1σ,
-#   93.0 % within 2σ (nominal 68.3 / 95.4 %; the factor 3.8 was chosen on val streams)
+#   RA  model 9.34 cm, linear 8.96 cm (1.04x), bone RMSE 0.69 cm (linear 1.75)
+#   LL  model 4.17 cm, linear 7.12 cm (0.59x), bone RMSE 0.21 cm (linear 0.51)
+#   uncertainty coverage of the filled joints' axis errors (RA and LL): 81.4 % within 1σ,
+#   92.0 % within 2σ (nominal 68.3 / 95.4 %; the factor 3.6 was chosen on val streams)
 # The bounds leave about 5-10 % for numerical differences between machines and library versions.
 # The sample clips are test-split performances (docs/data.md); one is a two-hand wave, whose right
 # arm the ridge predicts better than the model: on RA the model does not beat the ridge on these
-# five clips (docs/results.md §2 has the 10-clip test figures, 0.84x on RA).
-SHIPPED_MODEL_SHA256 = "bd86b59a0478616b37c23682a0e18dfbb253f963f3a39f8acaa2b3556b8466b4"
+# five clips (docs/results.md §2 has the 10-clip test figures).
+SHIPPED_MODEL_SHA256 = "d5e53dfb6269ef64800e66e0f7217aaa54aa3e195251b724558519426b2cafc4"
 BOUNDS: dict[str, dict[str, Any]] = {
-    "RA": {"filled_error_cm": 10.0, "ratio_to_linear": 1.1, "bone_rmse_cm": 0.85,
+    "RA": {"filled_error_cm": 9.9, "ratio_to_linear": 1.1, "bone_rmse_cm": 0.76,
            "linear_filled_error_cm": (8.5, 9.4)},
-    "LL": {"filled_error_cm": 4.9, "ratio_to_linear": 0.7, "bone_rmse_cm": 0.3,
+    "LL": {"filled_error_cm": 4.5, "ratio_to_linear": 0.65, "bone_rmse_cm": 0.25,
            "linear_filled_error_cm": (6.8, 7.5)},
-    "coverage": {"within_1sigma": (0.78, 0.89), "within_2sigma": (0.89, 0.96)},
+    "coverage": {"within_1sigma": (0.76, 0.87), "within_2sigma": (0.88, 0.96)},
 }
 
 
