@@ -161,7 +161,7 @@ class EchoCompleter:
     def tick(self, positions, mask, control, num_futures):
         raise AssertionError("the frame lane never ticks")
 
-    def complete_frames(self, positions, masks, controls):
+    def complete_frames(self, positions, masks, controls, since_tick=None):
         self.frames += 1
         return [result_of(np.where(m[:, None], p, 0.0), m, 0) for p, m in zip(positions, masks)]
 
@@ -233,3 +233,24 @@ def test_late_completions_halve_the_futures_once_per_tick_period() -> None:
     assert session.num_futures == 4 and session.counters[WorkProblem.DEGRADED_TICKS] == 1
     session.frame_done(job, 0.030, now_s=1.06)
     assert session.num_futures == 2
+
+
+def test_frames_just_after_a_tick_stay_near_its_pose_and_move_on_in_time(
+    tiny_checkpoint: Path, walk: np.ndarray
+) -> None:
+    """``since_tick``: a frame right after the tick's frame gets the tick's pose for its missing
+    joints, one a full period later the next-model-frame completion, linear in between."""
+    completer = completer_after(tiny_checkpoint, walk, 12)
+    completer.config.candidate_temperature = 0.0  # deterministic draws
+    mask = np.ones(21, dtype=bool)
+    mask[[18, 19, 20]] = False
+    frames = np.repeat(np.where(mask[:, None], walk[12], np.nan)[None], 3, axis=0)
+    masks = np.repeat(mask[None], 3, axis=0)
+    at = completer.complete_frames(frames, masks, [None] * 3, [0.0, 0.5, 1.0])
+    latest = completer.history.poses[-1]  # the tick's completed pose, root-local
+    np.testing.assert_allclose(at[0].local[~mask], latest[~mask], atol=1e-6)
+    np.testing.assert_allclose(
+        at[1].local[~mask], 0.5 * (at[0].local[~mask] + at[2].local[~mask]), atol=1e-6
+    )
+    assert np.allclose(at[1].local[mask], at[0].local[mask])  # observed joints pass through
+

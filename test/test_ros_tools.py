@@ -209,7 +209,11 @@ class FakeCompleter:
         )
 
     def complete_frames(
-        self, positions: np.ndarray, masks: np.ndarray, controls: list[np.ndarray | None]
+        self,
+        positions: np.ndarray,
+        masks: np.ndarray,
+        controls: list[np.ndarray | None],
+        since_tick: list[float] | None = None,
     ) -> list[TickResult]:
         """The frame lane's call: each frame echoed, no futures, nothing recorded as a tick."""
         return [

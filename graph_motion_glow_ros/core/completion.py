@@ -228,14 +228,17 @@ class StreamingCompleter:
         positions: np.ndarray,
         masks: np.ndarray,
         controls: Sequence[np.ndarray | None],
+        since_tick: Sequence[float] | None = None,
     ) -> list[TickResult]:
         """:meth:`complete_frame` of N frames, each taken as the next model frame after the
         latest tick, in one flow call where the filler can (``complete_frames``).
 
-        positions (N, V, 3), masks (N, V), one control (3,) or None per frame.
+        positions (N, V, 3), masks (N, V), one control (3,) or None per frame; ``since_tick``:
+        each frame's time after the latest tick's frame in model periods (see
+        :func:`toward_latest_tick`; None: one period).
         """
         started = time.perf_counter()
-        views = [self._view() for _ in range(len(positions))]
+        views = [frame_view(self) for _ in range(len(positions))]
         frames = [
             view._observe(p, m, c, update_body=False)
             for view, p, m, c in zip(views, positions, masks, controls, strict=True)
@@ -250,6 +253,9 @@ class StreamingCompleter:
                 np.stack([frames[i].mask for i in together]),
                 np.stack([frames[i].canonical_control for i in together]),
             )
+            if since_tick is not None and self.history.poses:
+                fractions = np.asarray(since_tick, dtype=float)[together]
+                completed = toward_latest_tick(completed, self.history.poses[-1], fractions)
             filled = {i: (completed[n], uncertainty[n]) for n, i in enumerate(together)}
         for i, (view, frame) in enumerate(zip(views, frames)):
             if i not in filled:  # resynchronised in its view, or a filler of one frame at a time
@@ -257,15 +263,6 @@ class StreamingCompleter:
                     view.history, canonical[i], frame.mask, frame.canonical_control
                 )
         return [self._result(frame, *filled[i], 0, started) for i, frame in enumerate(frames)]
-
-    def _view(self) -> "StreamingCompleter":
-        """A shallow copy whose own root estimator and filler (with its recurrent state) a frame
-        may change, and whose ring buffer a resynchronisation replaces: the completer stays as
-        it is."""
-        view = copy.copy(self)
-        view.filler = copy.copy(self.filler)
-        view.estimator = copy.copy(self.estimator)
-        return view
 
     def _result(
         self,
@@ -373,6 +370,27 @@ class StreamingCompleter:
             return IDENTITY_BODY
         return self.body.update(observed_local, mask) if update else self.body.map
 
+
+
+def frame_view(completer: StreamingCompleter) -> StreamingCompleter:
+    """A shallow copy of ``completer`` whose own root estimator and filler (with its recurrent
+    state) a frame may change, and whose ring buffer a resynchronisation replaces: the completer
+    stays as it is."""
+    view = copy.copy(completer)
+    view.filler = copy.copy(completer.filler)
+    view.estimator = copy.copy(completer.estimator)
+    return view
+
+
+def toward_latest_tick(
+    completed: np.ndarray, latest: np.ndarray, fractions: np.ndarray
+) -> np.ndarray:
+    """Frames completed as the next model frame (N, V, 3), moved toward the latest tick's pose
+    ``latest`` (V, 3) in proportion to how little of a model period has passed since it
+    (``fractions`` (N,), clipped to [0, 1]): linear in time between the two estimates. Observed
+    joints are replaced by the observations afterwards."""
+    weight = np.clip(fractions, 0.0, 1.0)[:, None, None]
+    return weight * completed + (1.0 - weight) * latest[None]
 
 
 def load_checkpoint(path: str | Path | None, device: str = "auto") -> LoadedModel:

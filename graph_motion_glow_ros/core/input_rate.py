@@ -75,7 +75,10 @@ def stream_at_input_rate(
             continue
         span = slice(start, stop)
         controls = [None] * (stop - start) if clip.controls is None else list(clip.controls[span])
-        results = completer.complete_frames(observations[span], clip.mask[span], controls)
+        since = (clip.stamps_ns[span] - clip.stamps_ns[max(start - 1, 0)]) / period_ns
+        results = completer.complete_frames(
+            observations[span], clip.mask[span], controls, since.tolist()
+        )
         completed[span] = np.stack([r.completed for r in results])
         uncertainty[span] = np.stack([r.uncertainty for r in results])
     return completed, uncertainty

@@ -125,24 +125,34 @@ def lane_generator(completer: Any) -> torch.Generator | None:
 
 
 def complete_frame_jobs(
-    completer: Any, generation: int, jobs: list[FrameJob], generator: Any = None
+    completer: Any,
+    generation: int,
+    jobs: list[FrameJob],
+    generator: Any = None,
+    tick_stamp_ns: int | None = None,
 ) -> list[TickResult]:
-    """Complete ``jobs`` (in order) against ``completer`` as the tick of ``generation`` left it,
-    in one ``complete_frames`` call; jobs of a later generation (resynchronised since that tick)
-    against a reset :func:`fork` of it. Nothing of ``completer`` advances."""
+    """Complete ``jobs`` (in order) against ``completer`` as the tick of ``generation`` (of the
+    frame stamped ``tick_stamp_ns``, when known) left it, in one ``complete_frames`` call; jobs
+    of a later generation (resynchronised since that tick) against a reset :func:`fork` of it.
+    Nothing of ``completer`` advances."""
     results: dict[int, TickResult] = {}
     current = [i for i, job in enumerate(jobs) if job.generation == generation]
     later = [i for i, job in enumerate(jobs) if job.generation != generation]
+    period_ns = 1e9 / float(completer.fps)
     for indices, target in ((current, completer), (later, None)):
         if not indices:
             continue
+        since = None
         if target is None:
             target = fork(completer, generator)
             target.reset()
+        elif tick_stamp_ns is not None:
+            since = [(jobs[i].stamp_ns - tick_stamp_ns) / period_ns for i in indices]
         completed = target.complete_frames(
             np.stack([jobs[i].positions for i in indices]),
             np.stack([jobs[i].mask for i in indices]),
             [jobs[i].control for i in indices],
+            since,
         )
         results.update(zip(indices, completed, strict=True))
     return [results[i] for i in range(len(jobs))]
@@ -172,18 +182,19 @@ class FrameLane:
         self.refresh(completer, session.generation)
         self.worker: BatchWorker[FrameJob] = BatchWorker(self._run, "completer-frames", max_batch)
 
-    def refresh(self, completer: Any, generation: int) -> None:
-        """The completer after a tick of ``generation`` (resynchronisations before it)."""
-        self._base = (generation, fork(completer, self.generator))
+    def refresh(self, completer: Any, generation: int, stamp_ns: int | None = None) -> None:
+        """The completer after a tick of ``generation`` (resynchronisations before it) that
+        completed the frame stamped ``stamp_ns``."""
+        self._base = (generation, fork(completer, self.generator), stamp_ns)
 
     def submit(self, job: FrameJob) -> None:
         if not self.worker.submit(job):
             self.session.frame_skipped()
 
     def _run(self, jobs: list[FrameJob]) -> None:
-        generation, base = self._base
+        generation, base, stamp_ns = self._base
         try:
-            results = complete_frame_jobs(base, generation, jobs, self.generator)
+            results = complete_frame_jobs(base, generation, jobs, self.generator, stamp_ns)
             for job, result in zip(jobs, results, strict=True):
                 self.publish(job, self.session.sanitise(job.positions, result))
                 self.session.frame_done(job, time.perf_counter() - job.arrival_s, time.monotonic())

@@ -111,6 +111,7 @@ class BagCompletion:
         self.frames: list[CompletedFrame] = []
         self._pending: list[FrameJob] = []  # frames since the latest tick
         self._tick_generation = self.session.generation
+        self._tick_stamp_ns: int | None = None  # of the frame the latest tick completed
 
     def _observe(self, data: bytes, msg_class: type, receipt_ns: int) -> None:
         """One marker message, as the node's ``markers`` callback handles it (PoseArray from a view
@@ -153,7 +154,9 @@ class BagCompletion:
         if not self._pending:
             return
         jobs, self._pending = self._pending, []
-        results = complete_frame_jobs(self.completer, self._tick_generation, jobs)
+        results = complete_frame_jobs(
+            self.completer, self._tick_generation, jobs, tick_stamp_ns=self._tick_stamp_ns
+        )
         for job, result in zip(jobs, results, strict=True):
             self.frames.append(CompletedFrame(job, self.session.sanitise(job.positions, result)))
             self.session.frame_done(job, 0.0, 0.0)
@@ -165,7 +168,7 @@ class BagCompletion:
             return
         if job.reset:
             self.completer.reset()
-        self._tick_generation = job.generation
+        self._tick_generation, self._tick_stamp_ns = job.generation, job.stamp_ns
         result = self.completer.tick(job.positions, job.mask, job.control, job.num_futures)
         self.ticks.append(CompletedTick(now_ns, job, self.session.finish(job, result, 0.0)))
 

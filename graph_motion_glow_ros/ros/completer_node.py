@@ -381,7 +381,7 @@ class CompleterNode(CompleterPublishers, Node):
                 self.completer.reset()
             result = self.completer.tick(job.positions, job.mask, job.control, job.num_futures)
             if self._frames is not None:
-                self._frames.refresh(self.completer, job.generation)
+                self._frames.refresh(self.completer, job.generation, job.stamp_ns)
             outputs = self.session.finish(job, result, time.perf_counter() - started)
             self._publish(job, outputs)
         except Exception as exc:  # noqa: BLE001 - a failing tick must not take the node down
