@@ -340,6 +340,8 @@ class StreamingCompleter:
     def _sample_futures(self, frame: "_Frame", count: int) -> np.ndarray:
         """K futures (count, H, V, 3) in world coordinates: the given control held, else the
         estimated one."""
+        if count <= 0:  # a frame between ticks: no draw, nothing to integrate
+            return np.zeros((0, self.config.horizon, self.skeleton.num_joints, 3))
         control = frame.held if frame.held_is_given else frame.estimated
         local = frame.body.to_performer(
             self.filler.futures(

@@ -213,14 +213,11 @@ class BagCompletion:
         self, time_ns: int, job: TickJob | FrameJob, outputs: Outputs
     ) -> list[tuple[int, str, bytes]]:
         header = Header(frame_id=job.frame_id, stamp=Time(nanoseconds=job.stamp_ns).to_msg())
-        pose = conversions.joints_to_pose_array(header, outputs.completed)
+        pose = conversions.serialized_pose_array(job.stamp_ns, job.frame_id, outputs.completed)
         cloud = conversions.completed_cloud(
             header, outputs.completed, outputs.observed, outputs.uncertainty
         )
-        return [
-            (time_ns, "pose", serialize_message(pose)),
-            (time_ns, "cloud", serialize_message(cloud)),
-        ]
+        return [(time_ns, "pose", pose), (time_ns, "cloud", serialize_message(cloud))]
 
     def _futures(self, tick: CompletedTick) -> list[tuple[int, str, bytes]]:
         header = Header(
