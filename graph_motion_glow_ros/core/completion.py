@@ -253,15 +253,19 @@ class StreamingCompleter:
                 np.stack([frames[i].mask for i in together]),
                 np.stack([frames[i].canonical_control for i in together]),
             )
-            if since_tick is not None and self.history.poses:
-                fractions = np.asarray(since_tick, dtype=float)[together]
-                completed = toward_latest_tick(completed, self.history.poses[-1], fractions)
             filled = {i: (completed[n], uncertainty[n]) for n, i in enumerate(together)}
         for i, (view, frame) in enumerate(zip(views, frames)):
             if i not in filled:  # resynchronised in its view, or a filler of one frame at a time
                 filled[i] = view.filler.complete(
                     view.history, canonical[i], frame.mask, frame.canonical_control
                 )
+        if since_tick is not None and together and self.history.poses:
+            moved = toward_latest_tick(
+                np.stack([filled[i][0] for i in together]),
+                self.history.poses[-1],
+                np.asarray(since_tick, dtype=float)[together],
+            )
+            filled.update({i: (moved[n], filled[i][1]) for n, i in enumerate(together)})
         return [self._result(frame, *filled[i], 0, started) for i, frame in enumerate(frames)]
 
     def _result(
@@ -326,14 +330,8 @@ class StreamingCompleter:
         )
         body = self._body_map(observed_local, mask, update_body)
         return _Frame(
-            mask=mask,
-            root=root,
-            observed_local=observed_local,
-            held=held,
-            held_is_given=given,
-            estimated=estimated,
-            body=body,
-            canonical_control=body.control_to_canonical(estimated),
+            mask=mask, root=root, observed_local=observed_local, held=held, held_is_given=given,
+            estimated=estimated, body=body, canonical_control=body.control_to_canonical(estimated),
             lost=lost,
         )
 
@@ -371,7 +369,6 @@ class StreamingCompleter:
         if self.body is None:
             return IDENTITY_BODY
         return self.body.update(observed_local, mask) if update else self.body.map
-
 
 
 def frame_view(completer: StreamingCompleter) -> StreamingCompleter:

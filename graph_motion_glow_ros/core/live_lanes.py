@@ -165,9 +165,9 @@ class FrameLane:
     it; the frames that arrived while the previous batch ran are completed together against that
     fork (``complete_frames``: one flow call, nothing advanced), then handed to ``publish`` in
     order. The fork takes each frame as the next model frame (its velocity estimate spans a tick
-    period): on the bundled samples at 100 Hz this was as accurate as advancing the fork by the
-    true time since the tick (docs/ros.md). At most ``max_batch`` frames wait; an older one is
-    dropped and counted.
+    period), and its filled joints move toward the tick's pose by the time since the tick's frame
+    (``since_tick``, docs/ros.md). At most ``max_batch`` frames wait; an older one is dropped and
+    counted.
     """
 
     def __init__(

@@ -331,6 +331,7 @@ def _input_rate_scores(
         for c, w, m in zip(clips, worlds, masks)
     ]
     input_warmup = int(round(warmup * rate_hz / clips[0].fps))
+    worlds_at_rate, masks_at_rate = [r.world for r in resampled], [r.mask for r in resampled]
     scores: dict[str, dict[str, float]] = {}
     for name, completer in methods.items():
         runs = []
@@ -338,7 +339,6 @@ def _input_rate_scores(
             completed, uncertainty = stream_at_input_rate(completer, clip)
             empty = np.zeros((len(completed), 0, 0, *completed.shape[1:]))
             runs.append(StreamRun(completed, uncertainty, empty, np.zeros(len(completed))))
-        worlds_at_rate, masks_at_rate = [r.world for r in resampled], [r.mask for r in resampled]
         scores[name] = pooled_metrics(
             runs, worlds_at_rate, masks_at_rate, bones, references, input_warmup
         )
