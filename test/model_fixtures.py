@@ -12,7 +12,9 @@ distribution's per-coordinate spread around the mean pose — fast and well-scal
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
 from graph_motion_glow_ros.core.checkpoint import untrained_checkpoint
@@ -80,3 +82,18 @@ def tiny_checkpoint(tmp_path_factory: pytest.TempPathFactory, fixture_clips: lis
     """Path of the tiny STMG completion checkpoint (written once per session)."""
     path = tmp_path_factory.mktemp("models") / "stmg_tiny.pt"
     return write_tiny_checkpoint(path, fixture_clips, Skeleton.load())
+
+
+def count_frame_batches(filler: Any) -> list[int]:
+    """Wrap ``filler.complete_frames`` so that the number of frames of every call is appended to
+    the returned list."""
+    batches: list[int] = []
+    original = filler.complete_frames
+
+    def counted(*args: Any) -> tuple[np.ndarray, np.ndarray]:
+        batches.append(len(args[1]))
+        return original(*args)
+
+    filler.complete_frames = counted
+    return batches
+

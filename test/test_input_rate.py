@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from model_fixtures import count_frame_batches
 
 from graph_motion_glow_ros.core.baseline_fillers import LinearFiller
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
@@ -72,14 +73,7 @@ def test_the_flow_completes_the_frames_of_a_tick_period_in_one_call(
     world = to_world(fixture_clips[0])[:12]
     mask = np.ones(world.shape[:2], dtype=bool)
     mask[:, [18, 19, 20]] = False
-    batches = []
-    original = completer.filler.complete_frames
-
-    def counted(*args: object) -> tuple[np.ndarray, np.ndarray]:
-        batches.append(len(args[1]))
-        return original(*args)
-
-    completer.filler.complete_frames = counted
+    batches = count_frame_batches(completer.filler)
     clip = resample(world, mask, None, 20.0, 100.0)
     completed, _ = stream_at_input_rate(completer, clip)
     assert np.isfinite(completed).all() and sum(batches) == len(clip.world) == 56

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from model_fixtures import count_frame_batches
 from test_live_session import result_of
 
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
@@ -130,14 +131,7 @@ def test_frames_waiting_together_are_completed_in_one_call_like_one_at_a_time(
     mask = np.ones(21, dtype=bool)
     mask[[18, 19, 20]] = False
     frames = np.where(mask[None, :, None], walk[12:16], np.nan)
-    calls = []
-    batched = completer.filler.complete_frames
-
-    def counted(*args: object) -> tuple[np.ndarray, np.ndarray]:
-        calls.append(len(args[1]))
-        return batched(*args)
-
-    completer.filler.complete_frames = counted
+    calls = count_frame_batches(completer.filler)
     together = completer.complete_frames(frames, np.repeat(mask[None], 4, 0), [None] * 4)
     assert calls == [4]
     one_by_one = [completer.complete_frame(frame, mask) for frame in frames]
