@@ -138,7 +138,7 @@ def report(args: argparse.Namespace, result: dict[str, Any]) -> None:
     print(
         f"complete_bag: {result['markers']} marker frames ({result['frames']} completed on their "
         f"own), {result['ticks']} ticks of "
-        f"{result['recording_s']:.1f} s in "
+        f"{result['recording_s']:.1f} s completed and written in "
         f"{result['wall_s']:.2f} s ({result['real_time_factor']:.1f}x real time, CPU "
         f"{result['cpu_s']:.2f} s, load {result['load_average_1min']:.2f}) -> {args.out}",
         file=sys.stderr,
@@ -167,8 +167,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.two_pass:
         reverse_pass(completer, engine.ticks, int(GAP_PERIODS * engine.period_ns))
-    elapsed, cpu = time.perf_counter() - started, time.process_time() - cpu_started
+    completion_s = time.perf_counter() - started
     write_output_bag(args, engine)
+    elapsed, cpu = time.perf_counter() - started, time.process_time() - cpu_started
     report(
         args,
         {
@@ -181,7 +182,8 @@ def main(argv: list[str] | None = None) -> int:
             "completion_rate": str(parameters["completion_rate"]),
             "counters": summary.counters,
             "recording_s": bag.duration_s,
-            "wall_s": elapsed,
+            "completion_s": completion_s,
+            "wall_s": elapsed,  # completion and writing (the bag read and the model load before)
             "cpu_s": cpu,
             "real_time_factor": bag.duration_s / max(elapsed, 1e-9),
             "load_average_1min": os.getloadavg()[0],

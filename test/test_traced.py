@@ -51,6 +51,33 @@ def test_traced_step_equals_eager_at_any_batch(variant: str, conditioned: bool) 
         torch.testing.assert_close(state.c, expected_state.c, atol=1e-5, rtol=1e-5)
 
 
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_draws_sharing_a_frame_condition_equal_the_repeated_inputs(variant: str) -> None:
+    """Inputs of N frames with N·r latents and states: each frame's condition is computed once for
+    its r adjacent draws, with the numbers of inputs repeated r times (traced and fast alike)."""
+    model = tiny_model(variant, mask_aware=True, condition_on_current=True)
+    frames, draws = 2, 3
+    shared = step_inputs(model, frames)
+    full = step_inputs(model, frames * draws, seed=4)
+    repeated = {
+        name: shared[name].repeat_interleave(draws, 0)
+        for name in ("history", "history_mask", "controls", "current", "current_mask")
+    }
+    with torch.inference_mode():
+        expected, expected_state = model.sample_step(
+            **repeated, state=full["state"], z=full["z"], fast=False
+        )
+        fast, _ = model.sample_step(
+            **{name: shared[name] for name in repeated}, state=full["state"], z=full["z"]
+        )
+    few = {name: shared[name] for name in repeated}
+    pose, state = TracedSampleStep(model)(**few, state=full["state"], z=full["z"])
+    assert pose.shape == (frames * draws, 21, 3)
+    torch.testing.assert_close(fast, expected, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(pose, expected, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(state.h, expected_state.h, atol=1e-5, rtol=1e-5)
+
+
 @pytest.mark.parametrize("conditioned", [False, True])
 def test_traced_rollout_equals_eager_loop(conditioned: bool) -> None:
     model = tiny_model("stmg", mask_aware=True, condition_on_current=conditioned)

@@ -280,25 +280,28 @@ class FastSampler:
     def gate_inputs(self, cond: torch.Tensor, state: FlowState) -> list[tuple[torch.Tensor, ...]]:
         """Everything of the LSTM gates known before the frame's flow runs, for all steps at once.
 
-        cond (B, D') with D' <= D (a condition whose trailing entries are zero may leave them
-        out), state h (K, L, B, H) -> per step, per layer (B, 4H): biases + W_hh h, plus the
-        condition term on layer 0.
+        cond (N, D') with D' <= D (a condition whose trailing entries are zero may leave them
+        out) and N dividing B: each condition row serves B / N adjacent batch entries (draws of
+        one frame share its condition, computed once); state h (K, L, B, H) -> per step, per layer
+        (B, 4H): biases + W_hh h, plus the condition term on layer 0.
         """
         steps, layers, batch, hidden = state.h.shape
         flat_h = state.h.reshape(steps * layers, batch, hidden)
         gates = torch.baddbmm(self.hidden_bias, flat_h, self.hidden_weight).view(
             steps, layers, batch, -1
         )
-        gates[:, 0] += (
-            (cond @ self.cond_weight[: cond.shape[-1]]).view(batch, steps, -1).transpose(0, 1)
+        cond_term = (cond @ self.cond_weight[: cond.shape[-1]]).repeat_interleave(
+            batch // cond.shape[0], dim=0
         )
+        gates[:, 0] += cond_term.view(batch, steps, -1).transpose(0, 1)
         flat = gates.flatten(0, 1).unbind(0)
         return [flat[k * layers : (k + 1) * layers] for k in range(steps)]
 
     def sample(
         self, inputs: FrameInputs, state: FlowState, z: torch.Tensor
     ) -> tuple[torch.Tensor, FlowState]:
-        """Latent z (B, V, 3) -> (pose (B, V, 3), state), as ``MotionFlow.sample_step``."""
+        """Latent z (B, V, 3) -> (pose (B, V, 3), state), as ``MotionFlow.sample_step``; the
+        inputs may hold N rows with N dividing B, each shared by B / N adjacent draws."""
         gates = self.gate_inputs(self.condition(inputs), state)
         states = per_layer(state)
         new_states = list(states)

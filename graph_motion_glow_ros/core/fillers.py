@@ -91,13 +91,11 @@ class FlowFiller:
     def reset(self) -> None:
         self.state = self.model.initial_state(1, self.device)
 
-    def _tensors(
-        self, history: History, controls: np.ndarray, count: int
-    ) -> tuple[torch.Tensor, ...]:
-        """Standardised model inputs for N frames after ``history``, ``count`` draws each.
+    def _tensors(self, history: History, controls: np.ndarray) -> tuple[torch.Tensor, ...]:
+        """Standardised model inputs for N frames after ``history``.
 
-        controls (N, 3): each frame's control -> history (N·count, Th, V, 3), its mask
-        (N·count, Th, V), controls (N·count, Th + 1, 3); draws of one frame are adjacent.
+        controls (N, 3): each frame's control -> history (N, Th, V, 3), its mask (N, Th, V),
+        controls (N, Th + 1, 3).
         """
         num_joints = self.model.config.num_joints
         poses, masks, past = history.arrays(num_joints)
@@ -110,47 +108,40 @@ class FlowFiller:
 
         def as_tensor(a: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
             tensor = torch.as_tensor(np.ascontiguousarray(a), dtype=dtype, device=self.device)
-            return tensor[None].expand(frames * count, *a.shape)
+            return tensor[None].expand(frames, *a.shape)
 
-        controls_tensor = torch.as_tensor(sequence, dtype=torch.float32, device=self.device)
         return (
             as_tensor(poses),
             as_tensor(masks, torch.bool),
-            controls_tensor.repeat_interleave(count, dim=0),
+            torch.as_tensor(sequence, dtype=torch.float32, device=self.device),
         )
 
     def _sample(
         self,
-        hist: torch.Tensor,
-        hist_mask: torch.Tensor,
-        controls: torch.Tensor,
+        inputs: tuple[torch.Tensor, ...],
         state: FlowState,
         temperature: float,
-        current: torch.Tensor | None = None,
-        current_mask: torch.Tensor | None = None,
+        draws: int,
     ) -> tuple[torch.Tensor, FlowState]:
-        """One flow draw per batch entry at ``temperature`` (traced or eager: the same latents)."""
-        shape = (hist.shape[0], self.model.config.num_joints, 3)
+        """``draws`` flow draws per frame of ``inputs`` (history, its mask, controls and, for a
+        model conditioned on the current frame, current and its mask; N rows each) at
+        ``temperature``, the draws of a frame adjacent (traced or eager: the same latents; the
+        traced step computes each frame's condition once for all its draws)."""
+        shape = (inputs[0].shape[0] * draws, self.model.config.num_joints, 3)
         z = torch.randn(shape, generator=self.generator, device=self.device) * temperature
         if self.traced is not None:
-            return self.traced(hist, hist_mask, controls, state, z, current, current_mask)
-        return self.model.sample_step(
-            hist, hist_mask, controls, state, current=current, current_mask=current_mask, z=z
-        )
+            return self.traced(*inputs[:3], state, z, *inputs[3:])
+        hist, hist_mask, controls, *current = (t.repeat_interleave(draws, 0) for t in inputs)
+        observed = dict(zip(("current", "current_mask"), current))
+        return self.model.sample_step(hist, hist_mask, controls, state, z=z, **observed)
 
-    def _current(
-        self, observed: np.ndarray, mask: np.ndarray, count: int
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """observed (N, V, 3), mask (N, V) -> standardised (N·count, V, 3) and (N·count, V)."""
+    def _current(self, observed: np.ndarray, mask: np.ndarray) -> tuple[torch.Tensor, ...]:
+        """observed (N, V, 3), mask (N, V) -> standardised (N, V, 3) and (N, V)."""
         standard = np.where(
             mask[..., None], self.standardiser.normalise_poses(np.nan_to_num(observed)), 0.0
         )
         current = torch.as_tensor(standard, dtype=torch.float32, device=self.device)
-        current_mask = torch.as_tensor(mask, device=self.device)
-        return (
-            current.repeat_interleave(count, dim=0),
-            current_mask.repeat_interleave(count, dim=0),
-        )
+        return current, torch.as_tensor(mask, device=self.device)
 
     def _candidates(
         self,
@@ -166,18 +157,14 @@ class FlowFiller:
         state after each draw (batch N·C).
         """
         count, frames = max(1, count), len(observed)
-        hist, hist_mask, control_sequence = self._tensors(history, controls, count)
-        current, current_mask = self._current(observed, mask, count)
-        if not self.conditioned:
-            current, current_mask = None, None
+        inputs = self._tensors(history, controls)
+        if self.conditioned:
+            inputs += self._current(observed, mask)
         samples, states = self._sample(
-            hist,
-            hist_mask,
-            control_sequence,
+            inputs,
             self.state.repeat_interleave(frames * count),
             self.config.candidate_temperature,
-            current,
-            current_mask,
+            count,
         )
         candidates = self.standardiser.denormalise_poses(samples.double().cpu().numpy())
         return candidates.reshape(frames, count, *candidates.shape[1:]), states
@@ -253,8 +240,8 @@ class FlowFiller:
         if count <= 0 or horizon <= 0:
             return np.zeros((max(count, 0), max(horizon, 0), num_joints, 3))
         hist, hist_mask, controls = (
-            t.contiguous()
-            for t in self._tensors(history, np.asarray(control, float)[None], count)
+            t.repeat_interleave(count, 0)
+            for t in self._tensors(history, np.asarray(control, float)[None])
         )
         state = self.state.repeat_interleave(count)
         z = torch.randn(
