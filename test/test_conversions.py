@@ -382,6 +382,21 @@ def test_serialized_pose_array_is_byte_identical_to_rclpy_serialization() -> Non
     assert conversions.serialized_pose_array(1_234_567_890_123, "mocap", joints) == expected
 
 
+@pytest.mark.parametrize("frame_id", ["world", "", "a_longer_frame"])
+def test_serialized_completed_cloud_equals_rclpy_serialization(frame_id: str) -> None:
+    rng = np.random.default_rng(4)
+    for stamp_ns in (0, 5, 1_700_000_000_123_456_789):
+        joints, observed = rng.normal(size=(21, 3)), rng.random(21) > 0.5
+        joints[2] = np.nan
+        uncertainty = rng.random(21)
+        header = Header(frame_id=frame_id, stamp=Time(nanoseconds=stamp_ns).to_msg())
+        expected = conversions.completed_cloud(header, joints, observed, uncertainty)
+        serialized = conversions.serialized_completed_cloud(
+            stamp_ns, frame_id, joints, observed, uncertainty
+        )
+        assert serialized == serialize_message(expected)
+
+
 @pytest.mark.parametrize("count", [21, 15, 30, 0])
 def test_serialized_input_parses_like_the_message(count: int) -> None:
     rng = np.random.default_rng(count)

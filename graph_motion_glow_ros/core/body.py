@@ -189,6 +189,7 @@ class BodyEstimator:
         self.rejected = 0
         self._own = np.ones(self.skeleton.num_joints)  # each bone's own median (1 before a sample)
         self._factors = np.ones(self.skeleton.num_joints)
+        self._scale: float | None = None
 
     @property
     def calibrated(self) -> np.ndarray:
@@ -197,9 +198,12 @@ class BodyEstimator:
 
     @property
     def scale(self) -> float:
-        """One body scale: the median factor of the calibrated bones (1 before any)."""
-        calibrated = self.calibrated
-        return float(np.median(self._factors[calibrated])) if calibrated.any() else 1.0
+        """One body scale: the median factor of the calibrated bones (1 before any); computed
+        once per change of the estimate."""
+        if self._scale is None:
+            calibrated = self.calibrated
+            self._scale = float(np.median(self._factors[calibrated])) if calibrated.any() else 1.0
+        return self._scale
 
     def update(self, local: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Add the bones of one root-local frame (V, 3) with its mask (V,);
@@ -220,6 +224,7 @@ class BodyEstimator:
             self._count[accepted] += 1
             self._update_medians(accepted)
             self._factors = self._filled(self._own)
+            self._scale = None
         return self._factors
 
     def bone_factors(self) -> np.ndarray:

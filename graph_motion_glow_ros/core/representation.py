@@ -50,7 +50,11 @@ def wrap_angle(angle: np.ndarray | float) -> np.ndarray:
 def rotate_xy(xy: np.ndarray, angle: np.ndarray) -> np.ndarray:
     """Rotate (..., 2) vectors counter-clockwise by ``angle`` (...)."""
     c, s = np.cos(angle), np.sin(angle)
-    return np.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], axis=-1)
+    x, y = xy[..., 0], xy[..., 1]
+    rotated = np.empty((*np.broadcast(x, c).shape, 2), dtype=np.result_type(xy, c))
+    rotated[..., 0] = c * x - s * y
+    rotated[..., 1] = s * x + c * y
+    return rotated
 
 
 class RootFrameEstimator:

@@ -212,12 +212,11 @@ class BagCompletion:
     def _completion(
         self, time_ns: int, job: TickJob | FrameJob, outputs: Outputs
     ) -> list[tuple[int, str, bytes]]:
-        header = Header(frame_id=job.frame_id, stamp=Time(nanoseconds=job.stamp_ns).to_msg())
         pose = conversions.serialized_pose_array(job.stamp_ns, job.frame_id, outputs.completed)
-        cloud = conversions.completed_cloud(
-            header, outputs.completed, outputs.observed, outputs.uncertainty
+        cloud = conversions.serialized_completed_cloud(
+            job.stamp_ns, job.frame_id, outputs.completed, outputs.observed, outputs.uncertainty
         )
-        return [(time_ns, "pose", pose), (time_ns, "cloud", serialize_message(cloud))]
+        return [(time_ns, "pose", pose), (time_ns, "cloud", cloud)]
 
     def _futures(self, tick: CompletedTick) -> list[tuple[int, str, bytes]]:
         header = Header(

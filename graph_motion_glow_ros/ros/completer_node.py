@@ -132,12 +132,11 @@ class CompleterPublishers:
         )
 
     def _publish_completion(self, job: TickJob | FrameJob, outputs: Outputs) -> None:
-        """~/completed_pose (serialized directly) and ~/completed_cloud of one completed frame."""
+        """~/completed_pose and ~/completed_cloud of one completed frame, serialized directly."""
         pose = conversions.serialized_pose_array(job.stamp_ns, job.frame_id, outputs.completed)
         self._pose_pub.publish(pose)
-        header = Header(frame_id=job.frame_id, stamp=Time(nanoseconds=job.stamp_ns).to_msg())
-        cloud = conversions.completed_cloud(
-            header, outputs.completed, outputs.observed, outputs.uncertainty
+        cloud = conversions.serialized_completed_cloud(
+            job.stamp_ns, job.frame_id, outputs.completed, outputs.observed, outputs.uncertainty
         )
         self._cloud_pub.publish(cloud)
 

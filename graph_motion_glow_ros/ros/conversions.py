@@ -12,6 +12,7 @@ z up); masks ``(V,)`` bool, True = observed.  Marker slots become joints through
 
 from __future__ import annotations
 
+import functools
 import struct
 from collections import Counter
 from collections.abc import Mapping, Sequence
@@ -20,6 +21,7 @@ import numpy as np
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseArray, Transform, Twist, TwistStamped
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
@@ -287,17 +289,51 @@ _SAMPLES_DTYPE = np.dtype(
 )
 
 
-def completed_cloud(
-    header: Header, joints: np.ndarray, observed: np.ndarray, uncertainty: np.ndarray
-) -> PointCloud2:
-    """joints (V, 3), observed (V,) bool, uncertainty (V,) m -> 1 x V cloud
-    with fields x y z observed uncertainty."""
+def _completed_points(
+    joints: np.ndarray, observed: np.ndarray, uncertainty: np.ndarray
+) -> np.ndarray:
+    """The (1, V) structured points of :func:`completed_cloud`."""
     joints = finite(joints)
     points = np.zeros((1, len(joints)), dtype=_COMPLETED_DTYPE)
     points["x"][0], points["y"][0], points["z"][0] = joints.T
     points["observed"][0] = np.asarray(observed, dtype=bool)
     points["uncertainty"][0] = finite(uncertainty)
-    return numpy_to_cloud(header, points)
+    return points
+
+
+def completed_cloud(
+    header: Header, joints: np.ndarray, observed: np.ndarray, uncertainty: np.ndarray
+) -> PointCloud2:
+    """joints (V, 3), observed (V,) bool, uncertainty (V,) m -> 1 x V cloud
+    with fields x y z observed uncertainty."""
+    return numpy_to_cloud(header, _completed_points(joints, observed, uncertainty))
+
+
+@functools.lru_cache(maxsize=16)
+def _completed_cloud_template(frame_id: str, num_joints: int) -> tuple[bytes, int]:
+    """A serialized completed cloud of ``num_joints`` zero points in ``frame_id`` and the offset of
+    its point data (the last field but ``is_dense``, one byte)."""
+    points = np.zeros((1, num_joints), dtype=_COMPLETED_DTYPE)
+    data = serialize_message(numpy_to_cloud(Header(frame_id=frame_id), points))
+    return data, len(data) - 1 - points.nbytes
+
+
+def serialized_completed_cloud(
+    stamp_ns: int,
+    frame_id: str,
+    joints: np.ndarray,
+    observed: np.ndarray,
+    uncertainty: np.ndarray,
+) -> bytes:
+    """:func:`completed_cloud`, CDR-serialized (the same bytes as ``serialize_message`` of it),
+    from a template of the frame: only the stamp and the points change."""
+    points = _completed_points(joints, observed, uncertainty)
+    template, offset = _completed_cloud_template(frame_id, points.shape[1])
+    data = bytearray(template)
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    struct.pack_into("<iI", data, 4, sec, nanosec)
+    data[offset : offset + points.nbytes] = points.tobytes()
+    return bytes(data)
 
 
 def future_samples_cloud(header: Header, samples: np.ndarray) -> PointCloud2:
