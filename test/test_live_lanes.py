@@ -17,6 +17,7 @@ from test_live_session import result_of
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
 from graph_motion_glow_ros.core.live_lanes import BatchWorker, FrameLane, fork, lane_generator
 from graph_motion_glow_ros.core.live_session import LiveSession, SessionConfig
+from graph_motion_glow_ros.core.pending_frames import complete_frames_then_tick
 from graph_motion_glow_ros.core.problems import WorkProblem
 from graph_motion_glow_ros.core.representation import Clip, to_world
 
@@ -141,6 +142,34 @@ def test_frames_waiting_together_are_completed_in_one_call_like_one_at_a_time(
         assert np.allclose(a.completed, b.completed, atol=1e-5)
         assert np.array_equal(a.root, b.root) and not a.futures.size
     assert len(completer.history.poses) == 10  # nothing advanced
+
+
+def test_frames_then_tick_in_one_flow_call_equal_the_two_calls(
+    tiny_checkpoint: Path, walk: np.ndarray
+) -> None:
+    """Offline, the frames since a tick and the next tick share one flow call
+    (``complete_frames_then_tick``); at temperature 0 the draws are the same, so it gives what
+    ``complete_frames`` then ``tick`` give, and leaves the same ring buffer and root frame."""
+    merged, separate = (completer_after(tiny_checkpoint, walk, 12) for _ in range(2))
+    mask = np.ones(21, dtype=bool)
+    mask[[18, 19, 20]] = False
+    frames = np.where(mask[None, :, None], walk[12:15], np.nan)
+    batch = (frames, np.repeat(mask[None], 3, 0), [None] * 3, [0.3, 0.6, 1.0])
+    tick_frame = np.where(mask[:, None], walk[15], np.nan)
+    for completer in (merged, separate):
+        completer.config.candidate_temperature = 0.0
+        completer.config.frame_candidates = 2  # the tick's 4 draws as 2 rows of 2
+    calls = count_frame_batches(merged.filler)
+    results, tick = complete_frames_then_tick(merged, batch, tick_frame, mask, None, 0)
+    expected = separate.complete_frames(*batch)
+    expected_tick = separate.tick(tick_frame, mask, None, 0)
+    assert calls == []  # no separate frame call
+    for a, b in zip(results, expected, strict=True):
+        assert np.allclose(a.completed, b.completed, atol=1e-5)
+    assert np.allclose(tick.completed, expected_tick.completed, atol=1e-5)
+    assert np.allclose(merged.history.poses[-1], separate.history.poses[-1], atol=1e-5)
+    assert np.array_equal(merged.root, separate.root)
+    torch.testing.assert_close(merged.filler.state.h, separate.filler.state.h, atol=1e-5, rtol=0)
 
 
 class EchoCompleter:

@@ -24,7 +24,6 @@ frame at the capture rate) and leaves the completer as the latest tick left it.
 
 from __future__ import annotations
 
-import copy
 import math
 import time
 from collections.abc import Sequence
@@ -44,6 +43,7 @@ from graph_motion_glow_ros.core.body import (
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
 from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_device
 from graph_motion_glow_ros.core.fillers import Filler, FlowFiller, History
+from graph_motion_glow_ros.core.pending_frames import PendingFrames
 from graph_motion_glow_ros.core.representation import (
     RootFrameEstimator,
     controls_from_root,
@@ -109,7 +109,7 @@ class TickResult:
 
 
 @dataclass(frozen=True)
-class _Frame:
+class Frame:
     """One observed frame as the completer sees it before filling (root-local, performer body)."""
 
     mask: np.ndarray  # (V,) observed and finite
@@ -207,6 +207,18 @@ class StreamingCompleter:
             frame.mask,
             frame.canonical_control,
         )
+        return self._advance(frame, canonical, uncertainty, control, num_futures, started)
+
+    def _advance(
+        self,
+        frame: "Frame",
+        canonical: np.ndarray,
+        uncertainty: np.ndarray,
+        control: np.ndarray | None,
+        num_futures: int | None,
+        started: float,
+    ) -> TickResult:
+        """The end of a tick: its filled frame into the ring buffer, its outputs and futures."""
         self.history.push(canonical, frame.mask, frame.canonical_control)
         count = self.config.num_futures if num_futures is None else num_futures
         result = self._result(frame, canonical, uncertainty, count, started)
@@ -235,42 +247,18 @@ class StreamingCompleter:
 
         positions (N, V, 3), masks (N, V), one control (3,) or None per frame; ``since_tick``:
         each frame's time after the latest tick's frame in model periods (see
-        :func:`toward_latest_tick`; None: one period).
+        :func:`~.pending_frames.toward_latest_tick`; None: one period).
         """
         started = time.perf_counter()
-        views = [frame_view(self) for _ in range(len(positions))]
-        frames = [
-            view._observe(p, m, c, update_body=False)
-            for view, p, m, c in zip(views, positions, masks, controls, strict=True)
-        ]
-        canonical = [frame.body.to_canonical(frame.observed_local) for frame in frames]
-        together = [i for i, view in enumerate(views) if view.history is self.history]
+        pending = PendingFrames.observe(self, positions, masks, controls)
         filled: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-        if together and hasattr(self.filler, "complete_frames"):
-            completed, uncertainty = self.filler.complete_frames(
-                self.history,
-                np.stack([canonical[i] for i in together]),
-                np.stack([frames[i].mask for i in together]),
-                np.stack([frames[i].canonical_control for i in together]),
-            )
-            filled = {i: (completed[n], uncertainty[n]) for n, i in enumerate(together)}
-        for i, (view, frame) in enumerate(zip(views, frames)):
-            if i not in filled:  # resynchronised in its view, or a filler of one frame at a time
-                filled[i] = view.filler.complete(
-                    view.history, canonical[i], frame.mask, frame.canonical_control
-                )
-        if since_tick is not None and together and self.history.poses:
-            moved = toward_latest_tick(
-                np.stack([filled[i][0] for i in together]),
-                self.history.poses[-1],
-                np.asarray(since_tick, dtype=float)[together],
-            )
-            filled.update({i: (moved[n], filled[i][1]) for n, i in enumerate(together)})
-        return [self._result(frame, *filled[i], 0, started) for i, frame in enumerate(frames)]
+        if pending.together and hasattr(self.filler, "complete_frames"):
+            filled = pending.filled(*self.filler.complete_frames(self.history, *pending.inputs()))
+        return pending.results(self, filled, since_tick, started)
 
     def _result(
         self,
-        frame: "_Frame",
+        frame: "Frame",
         canonical: np.ndarray,
         uncertainty: np.ndarray,
         num_futures: int,
@@ -304,7 +292,7 @@ class StreamingCompleter:
         mask: np.ndarray,
         control: np.ndarray | None,
         update_body: bool,
-    ) -> "_Frame":
+    ) -> "Frame":
         """Validity, loss of track, root frame, estimated control and body map of one frame."""
         positions = np.asarray(positions, dtype=np.float64)
         mask = np.asarray(mask, dtype=bool) & np.isfinite(positions).all(axis=1)
@@ -329,13 +317,13 @@ class StreamingCompleter:
             else controls_from_root(np.stack([self.root, root]), self.fps)[1]
         )
         body = self._body_map(observed_local, mask, update_body)
-        return _Frame(
+        return Frame(
             mask=mask, root=root, observed_local=observed_local, held=held, held_is_given=given,
             estimated=estimated, body=body, canonical_control=body.control_to_canonical(estimated),
             lost=lost,
         )
 
-    def _sample_futures(self, frame: "_Frame", count: int) -> np.ndarray:
+    def _sample_futures(self, frame: "Frame", count: int) -> np.ndarray:
         """K futures (count, H, V, 3) in world coordinates: the given control held, else the
         estimated one."""
         if count <= 0:  # a frame between ticks: no draw, nothing to integrate
@@ -369,27 +357,6 @@ class StreamingCompleter:
         if self.body is None:
             return IDENTITY_BODY
         return self.body.update(observed_local, mask) if update else self.body.map
-
-
-def frame_view(completer: StreamingCompleter) -> StreamingCompleter:
-    """A shallow copy of ``completer`` whose own root estimator and filler (with its recurrent
-    state) a frame may change, and whose ring buffer a resynchronisation replaces: the completer
-    stays as it is."""
-    view = copy.copy(completer)
-    view.filler = copy.copy(completer.filler)
-    view.estimator = copy.copy(completer.estimator)
-    return view
-
-
-def toward_latest_tick(
-    completed: np.ndarray, latest: np.ndarray, fractions: np.ndarray
-) -> np.ndarray:
-    """Frames completed as the next model frame (N, V, 3), moved toward the latest tick's pose
-    ``latest`` (V, 3) in proportion to how little of a model period has passed since it
-    (``fractions`` (N,), clipped to [0, 1]): linear in time between the two estimates. Observed
-    joints are replaced by the observations afterwards."""
-    weight = np.clip(fractions, 0.0, 1.0)[:, None, None]
-    return weight * completed + (1.0 - weight) * latest[None]
 
 
 def load_checkpoint(path: str | Path | None, device: str = "auto") -> LoadedModel:

@@ -193,13 +193,25 @@ class FlowFiller:
             np.asarray(control, float)[None],
             self.config.num_candidates,
         )
-        completed, uncertainty = self._estimate(candidates[0], observed, mask)
-        # The recurrent state goes on from the candidate nearest the estimate: sampling a frame
-        # leaves the same state as encoding it, so this saves a second pass through the flow on
-        # every tick.
-        nearest = int(((candidates[0] - completed) ** 2).sum(axis=(1, 2)).argmin())
+        return self._continue_from(candidates[0], states, observed, mask)
+
+    def _continue_from(
+        self, candidates: np.ndarray, states: FlowState, observed: np.ndarray, mask: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The estimate from a frame's candidates (C, V, 3) and their states; the recurrent state
+        goes on from the candidate nearest the estimate: sampling a frame leaves the same state
+        as encoding it, so this saves a second pass through the flow on every tick."""
+        completed, uncertainty = self._estimate(candidates, observed, mask)
+        nearest = int(((candidates - completed) ** 2).sum(axis=(1, 2)).argmin())
         self.state = states.select(nearest)
         return completed, uncertainty
+
+    def _estimates(
+        self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`_estimate` of N frames: candidates (N, C, V, 3) -> (N, V, 3), (N, V)."""
+        estimates = [self._estimate(c, o, m) for c, o, m in zip(candidates, observed, mask)]
+        return np.stack([e[0] for e in estimates]), np.stack([e[1] for e in estimates])
 
     @torch.inference_mode()
     def complete_frames(
@@ -214,8 +226,44 @@ class FlowFiller:
         candidates, _ = self._candidates(
             history, observed, mask, controls, self.config.frame_candidates
         )
-        estimates = [self._estimate(c, o, m) for c, o, m in zip(candidates, observed, mask)]
-        return np.stack([e[0] for e in estimates]), np.stack([e[1] for e in estimates])
+        return self._estimates(candidates, observed, mask)
+
+    @torch.inference_mode()
+    def complete_with_frames(
+        self,
+        history: History,
+        observed: np.ndarray,
+        mask: np.ndarray,
+        control: np.ndarray,
+        frames_observed: np.ndarray,
+        frames_mask: np.ndarray,
+        frames_controls: np.ndarray,
+    ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """:meth:`complete` of a frame (observed (V, 3), mask (V,), control (3,); the state goes
+        on from it) and :meth:`complete_frames` of N frames (their arrays as there), all
+        following ``history`` directly, in one flow call: the frame's ``num_candidates`` draws
+        as rows of ``frame_candidates`` draws (when they divide it; else two calls).
+        """
+        per_row = max(1, self.config.frame_candidates)
+        rows, left = divmod(max(1, self.config.num_candidates), per_row)
+        if left:
+            return (
+                self.complete(history, observed, mask, control),
+                self.complete_frames(history, frames_observed, frames_mask, frames_controls),
+            )
+        repeat = np.concatenate
+        candidates, states = self._candidates(
+            history,
+            repeat([np.repeat(observed[None], rows, axis=0), frames_observed]),
+            repeat([np.repeat(mask[None], rows, axis=0), frames_mask]),
+            repeat([np.repeat(np.asarray(control, float)[None], rows, axis=0), frames_controls]),
+            per_row,
+        )
+        own = candidates[:rows].reshape(rows * per_row, *candidates.shape[2:])
+        return (
+            self._continue_from(own, states, observed, mask),
+            self._estimates(candidates[rows:], frames_observed, frames_mask),
+        )
 
     def _agreement_weights(
         self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray

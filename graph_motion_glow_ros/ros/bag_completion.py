@@ -34,7 +34,7 @@ from rclpy.time import Time
 from std_msgs.msg import Header
 
 from graph_motion_glow_ros.core.bag_source import MARKERS, InputBag, decode_pose_array
-from graph_motion_glow_ros.core.completion import StreamingCompleter
+from graph_motion_glow_ros.core.completion import StreamingCompleter, TickResult
 from graph_motion_glow_ros.core.live_lanes import complete_frame_jobs
 from graph_motion_glow_ros.core.live_session import (
     FrameJob,
@@ -44,6 +44,7 @@ from graph_motion_glow_ros.core.live_session import (
     TickJob,
 )
 from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
+from graph_motion_glow_ros.core.pending_frames import complete_frames_then_tick
 from graph_motion_glow_ros.core.problems import InputProblem
 from graph_motion_glow_ros.ros import conversions
 from graph_motion_glow_ros.ros.recorder import message_class
@@ -151,25 +152,48 @@ class BagCompletion:
     def _complete_pending(self) -> None:
         """The frames since the latest tick, completed together against it (as the node's frame
         lane completes the frames that wait for it)."""
-        if not self._pending:
-            return
         jobs, self._pending = self._pending, []
-        results = complete_frame_jobs(
-            self.completer, self._tick_generation, jobs, tick_stamp_ns=self._tick_stamp_ns
-        )
+        if jobs:
+            results = complete_frame_jobs(
+                self.completer, self._tick_generation, jobs, tick_stamp_ns=self._tick_stamp_ns
+            )
+            self._frames_done(jobs, results)
+
+    def _frames_done(self, jobs: list[FrameJob], results: list[TickResult]) -> None:
         for job, result in zip(jobs, results, strict=True):
             self.frames.append(CompletedFrame(job, self.session.sanitise(job.positions, result)))
             self.session.frame_done(job, 0.0, 0.0)
 
     def _tick(self, now_ns: int) -> None:
-        self._complete_pending()
+        """A tick, after the frames since the previous one: both in one flow call when those all
+        follow the previous tick (``complete_frames_then_tick``)."""
+        jobs = self._pending
         job = self.session.tick(now_ns, 0, self.futures, str(self.parameters["default_frame_id"]))
-        if job is None:
-            return
-        if job.reset:
-            self.completer.reset()
+        same = all(j.generation == self._tick_generation for j in jobs)
+        if job is None or job.reset or not jobs or not same:
+            self._complete_pending()
+            if job is None:
+                return
+            if job.reset:
+                self.completer.reset()
+            result = self.completer.tick(job.positions, job.mask, job.control, job.num_futures)
+        else:
+            self._pending = []
+            since = None
+            if self._tick_stamp_ns is not None:
+                since = [(j.stamp_ns - self._tick_stamp_ns) / self.period_ns for j in jobs]
+            frames = (
+                np.stack([j.positions for j in jobs]),
+                np.stack([j.mask for j in jobs]),
+                [j.control for j in jobs],
+                since,
+            )
+            results, result = complete_frames_then_tick(
+                self.completer,
+                frames, job.positions, job.mask, job.control, job.num_futures
+            )
+            self._frames_done(jobs, results)
         self._tick_generation, self._tick_stamp_ns = job.generation, job.stamp_ns
-        result = self.completer.tick(job.positions, job.mask, job.control, job.num_futures)
         self.ticks.append(CompletedTick(now_ns, job, self.session.finish(job, result, 0.0)))
 
     def run(self, bag: InputBag, progress: Callable[[Iterable], Iterable] = iter) -> Summary:
