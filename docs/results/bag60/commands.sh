@@ -22,4 +22,6 @@ $M.replay --bag $OUT/markers60 --clock --wait-for-subscribers 1 > $OUT/replay2.l
 sleep 2; kill -INT $REC; wait $REC; kill -INT $NODE; wait $NODE
 $M.evaluate bag --bag $OUT/offline60 --ground-truth $OUT/truth60.npz --json $OUT/offline60_eval.json > $OUT/eval_off.log 2>&1
 $M.evaluate bag --bag $OUT/live60 --ground-truth $OUT/truth60.npz --json $OUT/live60_eval.json > $OUT/eval_live.log 2>&1
+# speed: five runs of the offline completion (completion and writing of the output bag)
+for i in 1 2 3 4 5; do rm -rf $OUT/speed$i; $M.complete_bag --bag $OUT/markers60 --out $OUT/speed$i --quiet --json docs/results/bag60/speed_run$i.json; done
 echo DONE > $OUT/DONE
