@@ -32,6 +32,7 @@ completer:
     # completion (read-only; core.completion.CompletionConfig)
     num_candidates: 16
     frame_candidates: 4         # per input frame between ticks (the frame lane): its latency
+    frame_fill: attached        # frames between ticks: attached (no flow call) or flow (docs/ros.md)
     num_futures: 8              # K
     horizon: 20                 # H frames
     temperature: 1.0

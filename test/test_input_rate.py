@@ -68,7 +68,9 @@ def test_the_flow_completes_the_frames_of_a_tick_period_in_one_call(
     tiny_checkpoint: Path, fixture_clips: list[Clip]
 ) -> None:
     completer = StreamingCompleter.from_checkpoint(
-        tiny_checkpoint, CompletionConfig(num_candidates=2, num_futures=0), device="cpu"
+        tiny_checkpoint,
+        CompletionConfig(num_candidates=2, num_futures=0, frame_fill="flow"),
+        device="cpu",
     )
     world = to_world(fixture_clips[0])[:12]
     mask = np.ones(world.shape[:2], dtype=bool)

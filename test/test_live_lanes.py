@@ -17,7 +17,7 @@ from test_live_session import result_of
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
 from graph_motion_glow_ros.core.live_lanes import BatchWorker, FrameLane, fork, lane_generator
 from graph_motion_glow_ros.core.live_session import LiveSession, SessionConfig
-from graph_motion_glow_ros.core.pending_frames import complete_frames_then_tick
+from graph_motion_glow_ros.core.pending_frames import attached_fill, complete_frames_then_tick
 from graph_motion_glow_ros.core.problems import WorkProblem
 from graph_motion_glow_ros.core.representation import Clip, to_world
 
@@ -30,7 +30,7 @@ def walk(fixture_clips: list[Clip]) -> np.ndarray:
 
 
 def completer_after(tiny_checkpoint: Path, walk: np.ndarray, frames: int) -> StreamingCompleter:
-    config = CompletionConfig(num_candidates=4, num_futures=2, horizon=3)
+    config = CompletionConfig(num_candidates=4, num_futures=2, horizon=3, frame_fill="flow")
     completer = StreamingCompleter.from_checkpoint(tiny_checkpoint, config, device="cpu")
     mask = np.ones(21, dtype=bool)
     mask[[18, 19, 20]] = False
@@ -277,3 +277,51 @@ def test_frames_just_after_a_tick_stay_near_its_pose_and_move_on_in_time(
     )
     assert np.allclose(at[1].local[mask], at[0].local[mask])  # observed joints pass through
 
+
+
+# ------------------------------------------------------------ frame_fill: attached
+
+
+def test_attached_fill_carries_missing_joints_with_their_observed_ancestor() -> None:
+    """A frame that is the latest tick's pose moved rigidly: its missing joints come back moved
+    the same way; observed joints are unchanged; extrapolation follows the offsets' change."""
+    parents = (-1, 0, 1, 2)  # a chain: 0 -> 1 -> 2 -> 3
+    latest = np.array([[0.0, 0, 1], [0.0, 0, 1.2], [0.3, 0, 1.2], [0.6, 0, 1.2]])
+    moved = latest + np.array([0.1, -0.2, 0.0])
+    mask = np.array([[True, True, False, False]])
+    frame = np.where(mask[..., None], moved[None], np.nan)
+    filled = attached_fill(parents, latest, None, np.array([0.5]), frame, mask)
+    assert np.allclose(filled[0], moved) and np.array_equal(filled[0, :2], moved[:2])
+    previous = latest.copy()
+    previous[3, 0] = 0.5  # the last offset grew by 0.1 m per period
+    filled = attached_fill(parents, latest, previous, np.array([0.5]), frame, mask)
+    assert np.allclose(filled[0, 3], moved[3] + [0.05, 0, 0])
+    assert np.allclose(filled[0, 2], moved[2])
+
+
+def test_attached_fill_without_an_observed_ancestor_follows_the_observed_joints() -> None:
+    parents = (-1, 0, 0)
+    latest = np.array([[0.0, 0, 1], [0.2, 0, 1], [-0.2, 0, 1]])
+    mask = np.array([[False, True, False], [False, False, False]])
+    frame = np.where(mask[..., None], (latest + [0.0, 0.3, 0.0])[None], np.nan)
+    filled = attached_fill(parents, latest, None, np.ones(2), frame, mask)
+    assert np.allclose(filled[0], latest + [0.0, 0.3, 0.0])  # the mean shift of what is seen
+    assert np.allclose(filled[1], latest) and np.isfinite(filled).all()  # nothing seen: held
+
+
+def test_attached_frames_call_no_flow_and_pass_observed_joints_through(
+    tiny_checkpoint: Path, walk: np.ndarray
+) -> None:
+    completer = completer_after(tiny_checkpoint, walk, 12)
+    completer.config.frame_fill = "attached"
+    mask = np.ones(21, dtype=bool)
+    mask[[18, 19, 20]] = False
+    frames = np.where(mask[None, :, None], walk[12:14], np.nan)
+    calls = count_frame_batches(completer.filler)
+    masks = np.repeat(mask[None], 2, 0)
+    results = completer.complete_frames(frames, masks, [None] * 2, [0.4, 0.8])
+    assert calls == [] and len(completer.history.poses) == 10  # no flow call, nothing advanced
+    for result, truth in zip(results, walk[12:14], strict=True):
+        assert np.array_equal(result.completed[mask], truth[mask])
+        assert np.isfinite(result.completed).all() and (result.uncertainty[~mask] >= 0).all()
+        assert np.abs(result.completed[~mask] - truth[~mask]).max() < 0.5

@@ -105,6 +105,10 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, bool]] = {
 COMPLETION_PARAMETERS: dict[str, str] = {
     "num_candidates": "flow draws per tick for the completion estimate",
     "frame_candidates": "flow draws per input frame completed between ticks (the frame lane)",
+    "frame_fill": (
+        "frames between ticks: flow (frame_candidates draws) or attached (the latest ticks' "
+        "completion carried by the observed markers, no flow call)"
+    ),
     "num_futures": "K sampled futures per tick",
     "horizon": "H future frames",
     "temperature": "sampling temperature of the futures",
@@ -126,6 +130,7 @@ COMPLETION_PARAMETERS: dict[str, str] = {
     "body_outlier_ratio": "relative distance from a calibrated bone length that rejects a sample",
 }
 CHOICES = {
+    "frame_fill": ("flow", "attached"),
     "marker_type": ("posearray", "markerarray"),
     "cmd_vel_type": ("twist", "twist_stamped"),
     "input_qos": ("sensor_data", "reliable"),

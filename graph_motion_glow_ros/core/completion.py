@@ -43,7 +43,7 @@ from graph_motion_glow_ros.core.body import (
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
 from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_device
 from graph_motion_glow_ros.core.fillers import Filler, FlowFiller, History
-from graph_motion_glow_ros.core.pending_frames import PendingFrames
+from graph_motion_glow_ros.core.pending_frames import PendingFrames, attached_results
 from graph_motion_glow_ros.core.representation import (
     RootFrameEstimator,
     controls_from_root,
@@ -66,6 +66,10 @@ class CompletionConfig:
 
     num_candidates: int = 16  # flow draws per tick for the completion estimate
     frame_candidates: int = 4  # flow draws per input frame between ticks (the frame lane)
+    # how a frame between ticks is filled: "attached" (the latest ticks' completions carried by
+    # each missing joint's nearest observed ancestor; no flow call) or "flow" (frame_candidates
+    # draws conditioned on the frame's markers)
+    frame_fill: str = "attached"
     num_futures: int = 8  # K
     horizon: int = 20  # H frames (1 s at 20 fps)
     temperature: float = 1.0  # futures
@@ -183,6 +187,10 @@ class StreamingCompleter:
         self.filler.reset()
         self.root: np.ndarray | None = None
         self.last_local: np.ndarray | None = None
+        # the latest two ticks' completions (V, 3) world and the latest's uncertainty (V,)
+        self.latest_world: np.ndarray | None = None
+        self.previous_world: np.ndarray | None = None
+        self.latest_uncertainty = np.zeros(self.skeleton.num_joints)
         self.control = np.zeros(3)
         self.lost_frames = 0
         self._was_lost = False
@@ -224,6 +232,8 @@ class StreamingCompleter:
         result = self._result(frame, canonical, uncertainty, count, started)
         self.root, self.last_local = frame.root, result.local
         self.control = frame.estimated if control is None else frame.held
+        self.previous_world, self.latest_world = self.latest_world, result.completed
+        self.latest_uncertainty = result.uncertainty
         return result
 
     def complete_frame(
@@ -250,6 +260,8 @@ class StreamingCompleter:
         :func:`~.pending_frames.toward_latest_tick`; None: one period).
         """
         started = time.perf_counter()
+        if self.config.frame_fill == "attached" and self.latest_world is not None:
+            return attached_results(self, positions, masks, since_tick, started)
         pending = PendingFrames.observe(self, positions, masks, controls)
         filled: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         if pending.together and hasattr(self.filler, "complete_frames"):

@@ -125,7 +125,8 @@ def complete_frames_then_tick(
     offline, where the next tick's frame is known when the frames before it are completed."""
     seen = np.asarray(mask, dtype=bool) & np.isfinite(positions).all(axis=1)
     resynchronises = bool(seen.any() and completer.root is not None and completer._was_lost)
-    merged = len(frames[0]) > 0 and hasattr(completer.filler, "complete_with_frames")
+    merged = completer.config.frame_fill == "flow" and len(frames[0]) > 0
+    merged = merged and hasattr(completer.filler, "complete_with_frames")
     if resynchronises or not merged:
         results = completer.complete_frames(*frames)
         return results, completer.tick(positions, mask, control, num_futures)
@@ -144,3 +145,82 @@ def complete_frames_then_tick(
     results = pending.results(completer, pending.filled(completed, spread), frames[3], started)
     tick = completer._advance(frame, canonical, uncertainty, control, num_futures, started)
     return results, tick
+
+
+def attached_fill(
+    parents: Sequence[int],
+    latest: np.ndarray,
+    previous: np.ndarray | None,
+    fractions: np.ndarray,
+    positions: np.ndarray,
+    masks: np.ndarray,
+) -> np.ndarray:
+    """Frames between ticks filled from the latest tick's completion without the flow.
+
+    Each missing joint keeps its offset from its nearest observed ancestor in the latest tick's
+    completion ``latest`` (V, 3), extrapolated by how that offset changed since the tick before
+    (``previous`` (V, 3) or None) over ``fractions`` (N,) of a model period, and is carried by
+    that ancestor as observed in the frame; a joint without an observed ancestor moves with the
+    mean of the observed joints (or stays, when none is). positions (N, V, 3) world metres (NaN =
+    missing), masks (N, V) -> completed (N, V, 3), observed joints unchanged. ``parents`` must
+    list every joint after its parent.
+    """
+    masks = masks & np.isfinite(positions).all(axis=-1)
+    frames, joints = masks.shape
+    anchor = np.full((frames, joints), -1)
+    for joint, parent in enumerate(parents):
+        inherited = anchor[:, parent] if parent >= 0 else -1
+        anchor[:, joint] = np.where(masks[:, joint], joint, inherited)
+    rows = np.arange(frames)[:, None]
+    safe = np.maximum(anchor, 0)
+    offset = latest[None] - latest[safe]
+    if previous is not None:
+        change = offset - (previous[None] - previous[safe])
+        offset = offset + np.clip(fractions, 0.0, 1.0)[:, None, None] * change
+    observed = np.where(masks[..., None], positions, 0.0)
+    count = masks.sum(axis=1, keepdims=True)[..., None]
+    shift = (observed - np.where(masks[..., None], latest[None], 0.0)).sum(axis=1, keepdims=True)
+    drifted = latest[None] + shift / np.maximum(count, 1)
+    carried = np.where((anchor >= 0)[..., None], positions[rows, safe] + offset, drifted)
+    return np.where(masks[..., None], positions, carried)
+
+
+def attached_results(
+    completer: StreamingCompleter,
+    positions: np.ndarray,
+    masks: np.ndarray,
+    since_tick: Sequence[float] | None,
+    started: float,
+) -> list[TickResult]:
+    """``completer.complete_frames`` with ``frame_fill: attached`` (:func:`attached_fill`): the
+    filled joints carry the latest tick's uncertainty; no flow call, nothing advanced."""
+    from graph_motion_glow_ros.core.completion import TickResult
+
+    fractions = np.ones(len(positions)) if since_tick is None else np.asarray(since_tick, float)
+    masks = np.asarray(masks, dtype=bool) & np.isfinite(positions).all(axis=-1)
+    completed = attached_fill(
+        completer.skeleton.parents,
+        completer.latest_world,
+        completer.previous_world,
+        fractions,
+        positions,
+        masks,
+    )
+    horizon, elapsed = completer.config.horizon, 1000.0 * (time.perf_counter() - started)
+    empty = np.zeros((0, horizon, completer.skeleton.num_joints, 3))
+    return [
+        TickResult(
+            completed=pose,
+            observed=mask,
+            uncertainty=np.where(mask, 0.0, completer.latest_uncertainty),
+            futures=empty,
+            future_mean=np.repeat(pose[None], horizon, axis=0),
+            predicted_only=not mask.any(),
+            inference_ms=elapsed,
+            estimated_control=completer.control,
+            root=completer.root,
+            body_scale=completer.body.scale if completer.body is not None else 1.0,
+        )
+        for pose, mask in zip(completed, masks, strict=True)
+    ]
+
