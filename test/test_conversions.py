@@ -13,6 +13,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.time import Time
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Header
+from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
@@ -394,7 +395,22 @@ def test_serialized_completed_cloud_equals_rclpy_serialization(frame_id: str) ->
         serialized = conversions.serialized_completed_cloud(
             stamp_ns, frame_id, joints, observed, uncertainty
         )
-        assert serialized == serialize_message(expected)
+        # the same message; bytes equal but for CDR padding, which rclpy leaves uninitialised
+        assert deserialize_message(serialized, PointCloud2) == expected
+        assert len(serialized) == len(serialize_message(expected))
+
+
+@pytest.mark.parametrize("frame_id", ["world", "", "a_longer_frame"])
+def test_serialized_future_mean_is_the_trajectory_message(frame_id: str) -> None:
+    names = [f"joint_{i}" for i in range(21)]
+    rng = np.random.default_rng(5)
+    for stamp_ns in (0, 1_700_000_000_987_654_321):
+        mean = rng.normal(size=(20, 21, 3))
+        mean[3, 4] = np.nan  # written as 0, as future_mean_trajectory does
+        header = Header(frame_id=frame_id, stamp=Time(nanoseconds=stamp_ns).to_msg())
+        expected = conversions.future_mean_trajectory(header, mean, 20.0, names)
+        serialized = conversions.serialized_future_mean(stamp_ns, frame_id, mean, 20.0, names)
+        assert deserialize_message(serialized, MultiDOFJointTrajectory) == expected
 
 
 @pytest.mark.parametrize("count", [21, 15, 30, 0])

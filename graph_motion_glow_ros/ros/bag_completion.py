@@ -248,12 +248,13 @@ class BagCompletion:
         )
         out, fps = tick.outputs, 1e9 / self.period_ns
         samples = conversions.future_samples_cloud(header, out.futures)
-        mean = conversions.future_mean_trajectory(
-            header, out.future_mean, fps, self.completer.skeleton.joints
+        job, joints = tick.job, self.completer.skeleton.joints
+        mean = conversions.serialized_future_mean(
+            job.stamp_ns, job.frame_id, out.future_mean, fps, joints
         )
         return [
             (tick.now_ns, "samples", serialize_message(samples)),
-            (tick.now_ns, "mean", serialize_message(mean)),
+            (tick.now_ns, "mean", mean),
         ]
 
 

@@ -147,14 +147,18 @@ class CompleterPublishers:
             self._publish_completion(job, outputs)
         header = Header(frame_id=job.frame_id, stamp=Time(nanoseconds=job.stamp_ns).to_msg())
         completed = outputs.completed
-        # Futures and RViz markers are built only for subscribers: the mean trajectory alone is 420
-        # message objects (a few ms of the tick).
+        # Futures and RViz markers are built only for subscribers (the mean trajectory is
+        # serialized from a template: as message objects it was 420 of them, 2 ms of the tick).
         if self._samples_pub.get_subscription_count() > 0:
             self._samples_pub.publish(conversions.future_samples_cloud(header, outputs.futures))
         if self._mean_pub.get_subscription_count() > 0:
             self._mean_pub.publish(
-                conversions.future_mean_trajectory(
-                    header, outputs.future_mean, 1.0 / self.session.period_s, self.skeleton.joints
+                conversions.serialized_future_mean(
+                    job.stamp_ns,
+                    job.frame_id,
+                    outputs.future_mean,
+                    1.0 / self.session.period_s,
+                    self.skeleton.joints,
                 )
             )
         if self._vis_pub.get_subscription_count() > 0:

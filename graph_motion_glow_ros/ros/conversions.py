@@ -380,6 +380,40 @@ def future_mean_trajectory(
     return MultiDOFJointTrajectory(header=header, joint_names=list(joint_names), points=points)
 
 
+@functools.lru_cache(maxsize=8)
+def _trajectory_template(
+    frame_id: str, shape: tuple[int, int], fps: float, joint_names: tuple[str, ...]
+) -> tuple[bytes, np.ndarray]:
+    """A serialized :func:`future_mean_trajectory` of ``shape`` (H, V) in ``frame_id`` and the
+    index (H, V, 3) of every translation among the float64s read from byte 4 on (the payload,
+    to which CDR aligns them)."""
+    horizon, joints = shape
+    marks = 1000.0 + np.arange(horizon * joints * 3, dtype=np.float64).reshape(horizon, joints, 3)
+    message = future_mean_trajectory(Header(frame_id=frame_id), marks, fps, joint_names)
+    data = serialize_message(message)
+    payload = np.frombuffer(data, dtype="<f8", offset=4, count=(len(data) - 4) // 8)
+    lookup = {float(value): index for index, value in enumerate(payload)}
+    index = np.array([lookup[float(value)] for value in marks.ravel()]).reshape(marks.shape)
+    template = bytearray(data)
+    np.frombuffer(template, dtype="<f8", offset=4, count=len(payload))[index.ravel()] = 0.0
+    return bytes(template), index
+
+
+def serialized_future_mean(
+    stamp_ns: int, frame_id: str, mean: np.ndarray, fps: float, joint_names: Sequence[str]
+) -> bytes:
+    """:func:`future_mean_trajectory`, CDR-serialized (the same bytes as ``serialize_message`` of
+    it) from a template: only the stamp and the translations change (no 420 message objects)."""
+    mean = finite(mean)
+    template, index = _trajectory_template(frame_id, mean.shape[:2], fps, tuple(joint_names))
+    data = bytearray(template)
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    struct.pack_into("<iI", data, 4, sec, nanosec)
+    payload = np.frombuffer(data, dtype="<f8", offset=4, count=(len(data) - 4) // 8)
+    payload[index.ravel()] = mean.ravel()
+    return bytes(data)
+
+
 OBSERVED_COLOUR = ColorRGBA(r=0.1, g=0.8, b=0.2, a=1.0)
 FILLED_COLOUR = ColorRGBA(r=1.0, g=0.5, b=0.0, a=1.0)
 BONE_COLOUR = ColorRGBA(r=0.8, g=0.8, b=0.8, a=1.0)
