@@ -235,6 +235,12 @@ def test_fuzzed_marker_arrays_never_raise_and_never_leak_nan(
     msg = MarkerArray(markers=[marker(i, p, action) for i, action, p in markers])
     observation = conversions.marker_array_to_joints(msg, mapping)
     assert_well_formed(observation)
+    _, _, serialized = conversions.serialized_marker_array_to_joints(
+        serialize_message(msg), mapping, False, conversions.MAX_ABS_POSITION_M
+    )  # what the node reads: the same observation without message objects
+    assert np.array_equal(serialized.mask, observation.mask)
+    assert np.array_equal(serialized.positions, observation.positions, equal_nan=True)
+    assert serialized.problems == observation.problems
     known = [
         i for i, action, _ in markers if action != Marker.DELETEALL and i not in mapping.id_to_slot
     ]

@@ -128,14 +128,13 @@ class BagCompletion:
             count = min(len(positions), self.mapping.num_slots)
             raw[:count] = positions[:count]
             observation = self.mapping.observe(raw, zero_is_missing, max_abs_m, problems)
-        else:
-            msg = deserialize_message(data, msg_class)
-            header = msg.markers[0].header if msg.markers else None
-            observation = conversions.marker_array_to_joints(
-                msg, self.mapping, zero_is_missing, max_abs_m
+        else:  # as the node reads them: without message objects, a malformed one counted
+            stamp, frame_id, observation = conversions.serialized_marker_array_to_joints(
+                data, self.mapping, zero_is_missing, max_abs_m
             )
-            stamp = Time.from_msg(header.stamp).nanoseconds if header is not None else 0
-            frame_id = header.frame_id if header is not None else ""
+            if InputProblem.MALFORMED in observation.problems:
+                self.session.count(observation.problems)
+                return
         accepted = self.session.observe(
             stamp,
             receipt_ns,

@@ -285,12 +285,16 @@ class CompleterNode(CompleterPublishers, Node):
     def create_subscriptions(self) -> None:
         qos = input_qos(str(self.parameter("input_qos")), int(self.parameter("input_depth")))
         twist_msg = Twist if self.parameter("cmd_vel_type") == "twist" else TwistStamped
-        if self.parameter("marker_type") == "posearray":  # serialized: numpy views of the poses
+        # serialized, read without message objects (numpy views of the poses; the markers' ids,
+        # actions and positions)
+        if self.parameter("marker_type") == "posearray":
             markers = self.create_subscription(
                 PoseArray, "markers", self._on_serialized_poses, qos, raw=True
             )
         else:
-            markers = self.create_subscription(MarkerArray, "markers", self._on_markers, qos)
+            markers = self.create_subscription(
+                MarkerArray, "markers", self._on_serialized_markers, qos, raw=True
+            )
         self._input_subscriptions = [
             markers,
             self.create_subscription(twist_msg, "cmd_vel", self._on_cmd_vel, qos),
@@ -328,23 +332,21 @@ class CompleterNode(CompleterPublishers, Node):
         return self.get_clock().now().nanoseconds
 
     def _on_serialized_poses(self, data: bytes) -> None:
+        self._on_serialized(data, conversions.serialized_pose_array_to_joints)
+
+    def _on_serialized_markers(self, data: bytes) -> None:
+        self._on_serialized(data, conversions.serialized_marker_array_to_joints)
+
+    def _on_serialized(self, data: bytes, parse: Any) -> None:
+        """A serialized marker message parsed by ``parse`` (a ``conversions`` reader)."""
         receipt, arrival = self._now_ns(), time.perf_counter()
-        stamp, frame_id, observation = conversions.serialized_pose_array_to_joints(
+        stamp, frame_id, observation = parse(
             data, self.mapping, self._zero_is_missing, self._max_abs_m
         )
         if InputProblem.MALFORMED in observation.problems:
             self.session.count(observation.problems)
             return
         self._accept(stamp, frame_id, observation, receipt, arrival)
-
-    def _on_markers(self, msg: MarkerArray) -> None:
-        receipt, arrival = self._now_ns(), time.perf_counter()
-        header = msg.markers[0].header if msg.markers else None
-        stamp = Time.from_msg(header.stamp).nanoseconds if header is not None else 0
-        observation = conversions.marker_array_to_joints(
-            msg, self.mapping, self._zero_is_missing, self._max_abs_m
-        )
-        self._accept(stamp, header.frame_id if header else "", observation, receipt, arrival)
 
     def _accept(
         self,

@@ -28,6 +28,7 @@ from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from graph_motion_glow_ros.core.bag_source import decode_pose_array
+from graph_motion_glow_ros.core.cdr_markers import decode_marker_array
 from graph_motion_glow_ros.core.live_session import finite
 from graph_motion_glow_ros.core.marker_mapping import (
     MAX_ABS_POSITION_M,
@@ -93,7 +94,27 @@ def marker_array_to_joints(
     zero_is_missing: bool = False,
     max_abs_m: float = MAX_ABS_POSITION_M,
 ) -> JointObservation:
-    """MarkerArray (marker id -> slot, ``pose.position``) -> joints.
+    """MarkerArray (marker id -> slot, ``pose.position``) -> joints (:func:`markers_to_joints`)."""
+    markers = msg.markers
+    return markers_to_joints(
+        [m.id for m in markers],
+        [m.action for m in markers],
+        [(m.pose.position.x, m.pose.position.y, m.pose.position.z) for m in markers],
+        mapping,
+        zero_is_missing,
+        max_abs_m,
+    )
+
+
+def markers_to_joints(
+    ids: Sequence[int],
+    actions: Sequence[int],
+    positions: Sequence[Sequence[float]] | np.ndarray,
+    mapping: MarkerMapping,
+    zero_is_missing: bool = False,
+    max_abs_m: float = MAX_ABS_POSITION_M,
+) -> JointObservation:
+    """Markers in message order (id, action, position each) -> joints.
 
     DELETE marks its slot missing, DELETEALL all slots seen so far; unknown ids are
     counted and ignored; a repeated id is counted and the last one wins.
@@ -102,24 +123,42 @@ def marker_array_to_joints(
     problems: Counter = Counter()
     raw = np.full((mapping.num_slots, 3), np.nan)
     seen: set[int] = set()
-    for marker in msg.markers:
-        if marker.action == Marker.DELETEALL:
+    for marker_id, action, position in zip(ids, actions, positions, strict=True):
+        if action == Marker.DELETEALL:
             raw[:] = np.nan
             seen.clear()
             continue
-        slot = mapping.id_to_slot.get(marker.id)
+        slot = mapping.id_to_slot.get(int(marker_id))
         if slot is None:
             problems[InputProblem.UNKNOWN_ID] += 1
             continue
         if slot in seen:
             problems[InputProblem.DUPLICATE_ID] += 1
         seen.add(slot)
-        if marker.action == Marker.DELETE:
-            raw[slot] = np.nan
-        else:
-            p = marker.pose.position
-            raw[slot] = (p.x, p.y, p.z)
+        raw[slot] = np.nan if action == Marker.DELETE else position
     return mapping.observe(raw, zero_is_missing, max_abs_m, problems)
+
+
+def serialized_marker_array_to_joints(
+    data: bytes, mapping: MarkerMapping, zero_is_missing: bool, max_abs_m: float
+) -> tuple[int, str, JointObservation]:
+    """(stamp ns, frame_id, joints) of a CDR-serialized MarkerArray, read without message objects
+    (``core.cdr_markers``); a message that cannot be decoded is one ``malformed`` problem."""
+    try:
+        markers = decode_marker_array(data)
+    except (ValueError, IndexError, struct.error):
+        observation = markers_to_joints([], [], [], mapping, zero_is_missing, max_abs_m)
+        observation.problems = Counter({InputProblem.MALFORMED: 1})
+        return 0, "", observation
+    observation = markers_to_joints(
+        markers.ids.tolist(),
+        markers.actions.tolist(),
+        markers.positions,
+        mapping,
+        zero_is_missing,
+        max_abs_m,
+    )
+    return markers.stamp_ns, markers.frame_id, observation
 
 
 def twist_to_control(
