@@ -695,3 +695,64 @@ def test_completer_refuses_a_bad_model_file_with_one_line(
     assert code == 1
     assert len(lines) == 1 and "Traceback" not in lines[0], lines
     assert lines[0].startswith(f"completer: error: {model}: ") and problem in lines[0], lines
+
+
+# ------------------------------------------------------------------------ MarkerArray input
+
+
+def test_marker_array_input_is_completed_and_a_malformed_message_counted(
+    ros_env: dict[str, str],
+    monkeypatch: pytest.MonkeyPatch,
+    tiny_checkpoint: Path,
+    fixture_clips: list[Clip],
+) -> None:
+    """``marker_type: markerarray``: the node reads MarkerArrays from their bytes; every frame is
+    completed with its own stamp and its markers passed through; bytes that cannot be decoded are
+    counted as ``malformed`` and change nothing."""
+    from rclpy.serialization import serialize_message
+    from visualization_msgs.msg import MarkerArray
+
+    from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
+
+    args = completer_args(
+        tiny_checkpoint, marker_type="markerarray", input_qos="reliable", num_futures=2, horizon=4
+    )
+    mapping = MarkerMapping.load("joints21", Skeleton.load())
+    world = to_world(fixture_clips[0])
+    mask = np.ones(21, dtype=bool)
+    mask[[18, 19, 20]] = False  # RA: no marker for those joints
+    with (
+        in_process_ros(ros_env, monkeypatch) as node,
+        RosTool("completer", args, {**ros_env, **COMPLETER_ENV}, installed=True) as tool,
+    ):
+        collectors = {name: Collector(node, *spec) for name, spec in OUTPUTS.items()}
+        markers = node.create_publisher(MarkerArray, "/markers", RELIABLE)
+        wait_for(lambda: markers.get_subscription_count() > 0, 30.0, "the completer")
+        sent: dict[int, np.ndarray] = {}
+        for i in range(80):  # 100 Hz for 0.8 s
+            stamp = node.get_clock().now().nanoseconds
+            header = Header(frame_id="mocap", stamp=Time(nanoseconds=stamp).to_msg())
+            joints = world[(i // 5) % len(world)]
+            markers.publish(conversions.observation_to_marker_array(header, joints, mask, mapping))
+            sent[stamp] = joints
+            if i == 40:  # the same frame claiming 2**31 - 1 markers: malformed
+                message = conversions.observation_to_marker_array(header, joints, mask, mapping)
+                data = serialize_message(message)
+                markers.publish(data[:4] + b"\xff\xff\xff\x7f" + data[8:])
+            time.sleep(0.01)
+        reports = len(collectors["diagnostics"].snapshot())
+        wait_for(
+            lambda: sum(stamp_ns(p.header) in sent for p in collectors["pose"].snapshot()) >= 75
+            and len(collectors["diagnostics"].snapshot()) >= reports + 2,
+            10.0,
+            "completions of the MarkerArrays and diagnostics after them",
+        )
+        outputs = {name: collector.snapshot() for name, collector in collectors.items()}
+        assert tool.stop() == 0, tool.stderr()
+    assert_finite_outputs(outputs)
+    completed = [p for p in outputs["pose"] if stamp_ns(p.header) in sent]
+    assert len(completed) >= 75
+    for pose in completed:
+        assert np.abs(positions(pose)[mask] - sent[stamp_ns(pose.header)][mask]).max() < 1e-6
+    last = status_values(outputs["diagnostics"][-1])
+    assert int(last["malformed"]) == 1 and int(last["tick_errors"]) == 0
