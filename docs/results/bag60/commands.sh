@@ -13,6 +13,10 @@ sleep 3
 $M.replay --clip graph_motion_glow_ros/samples/bandai_samples.npz --clip-name $CLIP --occlusion RA --loop --duration 60 --ground-truth $OUT/truth60.npz --wait-for-subscribers 1 > $OUT/replay1.log 2>&1
 sleep 2; kill -INT $REC; wait $REC
 $M.complete_bag --bag $OUT/markers60 --out $OUT/offline60 --json $OUT/offline60_run.json > $OUT/cb.log 2>&1
+# the same with the per-frame flow (frame_fill: flow)
+sed "s/frame_fill: attached /frame_fill: flow     /" config/completer.yaml > $OUT/flow.yaml
+$M.complete_bag --bag $OUT/markers60 --out $OUT/offline60_flow --params-file $OUT/flow.yaml --json $OUT/offline60_flow_run.json > $OUT/cb_flow.log 2>&1
+$M.evaluate bag --bag $OUT/offline60_flow --ground-truth $OUT/truth60.npz --json $OUT/offline60_flow_eval.json > $OUT/eval_flow.log 2>&1
 $M.completer --ros-args -p use_sim_time:=true > $OUT/node.log 2>&1 &
 NODE=$!
 $M.record --output $OUT/live60 --topics /completer/completed_pose /completer/completed_cloud > $OUT/rec2.log 2>&1 &
