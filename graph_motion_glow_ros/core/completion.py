@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -52,6 +52,7 @@ from graph_motion_glow_ros.core.representation import (
     world_to_local,
 )
 from graph_motion_glow_ros.core.skeleton import Skeleton
+from graph_motion_glow_ros.core.tick_result import TickResult
 
 BUNDLED_MODEL = Path(__file__).resolve().parents[1] / "models" / "stmg_realtime.pt"
 
@@ -93,23 +94,6 @@ class CompletionConfig:
     def from_mapping(cls, values: dict[str, Any]) -> "CompletionConfig":
         reject_unknown_keys(cls, values, "completion config")
         return cls(**values)
-
-
-@dataclass
-class TickResult:
-    """Outputs of one tick; world frame, metres."""
-
-    completed: np.ndarray  # (V, 3)
-    observed: np.ndarray  # (V,) bool
-    uncertainty: np.ndarray  # (V,) metres, 0 for observed joints
-    futures: np.ndarray  # (K, H, V, 3)
-    future_mean: np.ndarray  # (H, V, 3)
-    predicted_only: bool
-    inference_ms: float
-    estimated_control: np.ndarray  # (3,) forward m/s, left m/s, yaw rad/s
-    root: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (x, y, yaw)
-    local: np.ndarray | None = None  # (V, 3) completed pose in the root frame
-    body_scale: float = 1.0  # estimated performer / canonical body scale
 
 
 @dataclass(frozen=True)

@@ -18,8 +18,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from graph_motion_glow_ros.core.tick_result import TickResult
+
 if TYPE_CHECKING:
-    from graph_motion_glow_ros.core.completion import Frame, StreamingCompleter, TickResult
+    from graph_motion_glow_ros.core.completion import Frame, StreamingCompleter
 
 
 def frame_view(completer: StreamingCompleter) -> StreamingCompleter:
@@ -194,8 +196,6 @@ def attached_results(
 ) -> list[TickResult]:
     """``completer.complete_frames`` with ``frame_fill: attached`` (:func:`attached_fill`): the
     filled joints carry the latest tick's uncertainty; no flow call, nothing advanced."""
-    from graph_motion_glow_ros.core.completion import TickResult
-
     fractions = np.ones(len(positions)) if since_tick is None else np.asarray(since_tick, float)
     masks = np.asarray(masks, dtype=bool) & np.isfinite(positions).all(axis=-1)
     completed = attached_fill(
