@@ -296,7 +296,7 @@ class StreamingCompleter:
         held = np.asarray(control, float) if given else self.control
         self.lost_frames = 0 if mask.any() else self.lost_frames + 1
         lost = self.lost_frames > self.config.lost_after_s * self.fps
-        if mask.any() and self.root is not None and self.lost_frames == 0 and self._was_lost:
+        if self.returns_after_loss(mask):
             self.resynchronise()  # markers came back after a total loss: resynchronise on them
         self._was_lost = lost
         root = root_frame(
@@ -318,6 +318,11 @@ class StreamingCompleter:
             estimated=estimated, body=body, canonical_control=body.control_to_canonical(estimated),
             lost=lost,
         )
+
+    def returns_after_loss(self, seen: np.ndarray) -> bool:
+        """Whether a frame with these joints seen (V,) bool, observed and finite, brings markers
+        back after a total loss: the completer resynchronises on it."""
+        return bool(seen.any() and self.root is not None and self._was_lost)
 
     def _sample_futures(self, frame: "Frame", count: int) -> np.ndarray:
         """K futures (count, H, V, 3) in world coordinates: the given control held, else the

@@ -124,6 +124,23 @@ def lane_generator(completer: Any) -> torch.Generator | None:
     return torch.Generator(device=generator.device).manual_seed(generator.initial_seed() + 1)
 
 
+def frame_batch(
+    jobs: list[FrameJob], tick_stamp_ns: int | None, period_ns: float
+) -> tuple[np.ndarray, np.ndarray, list[np.ndarray | None], list[float] | None]:
+    """``complete_frames``' arguments for ``jobs``: positions (N, V, 3), masks (N, V), controls
+    and each frame's time after the tick's frame stamped ``tick_stamp_ns`` in periods of
+    ``period_ns`` (None when that stamp is unknown)."""
+    since = None
+    if tick_stamp_ns is not None:
+        since = [(job.stamp_ns - tick_stamp_ns) / period_ns for job in jobs]
+    return (
+        np.stack([job.positions for job in jobs]),
+        np.stack([job.mask for job in jobs]),
+        [job.control for job in jobs],
+        since,
+    )
+
+
 def complete_frame_jobs(
     completer: Any,
     generation: int,
@@ -142,18 +159,12 @@ def complete_frame_jobs(
     for indices, target in ((current, completer), (later, None)):
         if not indices:
             continue
-        since = None
+        stamp_ns = tick_stamp_ns
         if target is None:
-            target = fork(completer, generator)
+            target, stamp_ns = fork(completer, generator), None
             target.reset()
-        elif tick_stamp_ns is not None:
-            since = [(jobs[i].stamp_ns - tick_stamp_ns) / period_ns for i in indices]
-        completed = target.complete_frames(
-            np.stack([jobs[i].positions for i in indices]),
-            np.stack([jobs[i].mask for i in indices]),
-            [jobs[i].control for i in indices],
-            since,
-        )
+        batch = frame_batch([jobs[i] for i in indices], stamp_ns, period_ns)
+        completed = target.complete_frames(*batch)
         results.update(zip(indices, completed, strict=True))
     return [results[i] for i in range(len(jobs))]
 

@@ -126,7 +126,7 @@ def complete_frames_then_tick(
     num_futures)``, with one flow call for both where the filler can (``complete_with_frames``):
     offline, where the next tick's frame is known when the frames before it are completed."""
     seen = np.asarray(mask, dtype=bool) & np.isfinite(positions).all(axis=1)
-    resynchronises = bool(seen.any() and completer.root is not None and completer._was_lost)
+    resynchronises = completer.returns_after_loss(seen)
     merged = completer.config.frame_fill == "flow" and len(frames[0]) > 0
     merged = merged and hasattr(completer.filler, "complete_with_frames")
     if resynchronises or not merged:

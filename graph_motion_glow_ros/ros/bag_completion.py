@@ -22,7 +22,6 @@ recording).
 
 from __future__ import annotations
 
-from collections import Counter
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
@@ -33,9 +32,9 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.time import Time
 from std_msgs.msg import Header
 
-from graph_motion_glow_ros.core.bag_source import MARKERS, InputBag, decode_pose_array
+from graph_motion_glow_ros.core.bag_source import MARKERS, InputBag
 from graph_motion_glow_ros.core.completion import StreamingCompleter, TickResult
-from graph_motion_glow_ros.core.live_lanes import complete_frame_jobs
+from graph_motion_glow_ros.core.live_lanes import complete_frame_jobs, frame_batch
 from graph_motion_glow_ros.core.live_session import (
     FrameJob,
     LiveSession,
@@ -115,26 +114,20 @@ class BagCompletion:
         self._tick_stamp_ns: int | None = None  # of the frame the latest tick completed
 
     def _observe(self, data: bytes, msg_class: type, receipt_ns: int) -> None:
-        """One marker message, as the node's ``markers`` callback handles it (PoseArray from a view
-        of its bytes, with the node's rules: a wrong length is counted, its common prefix used)."""
+        """One marker message, as the node's ``markers`` callback handles it: read from its bytes
+        by the node's parsers (a wrong length counted, its common prefix used; a message that
+        cannot be decoded counted as malformed and dropped)."""
         zero_is_missing = bool(self.parameters["zero_is_missing"])
         max_abs_m = float(self.parameters["max_abs_position_m"])
-        if msg_class is PoseArray:
-            stamp, frame_id, positions = decode_pose_array(data)
-            problems: Counter = Counter()
-            if len(positions) != self.mapping.num_slots:
-                problems[InputProblem.WRONG_LENGTH] += 1
-            raw = np.full((self.mapping.num_slots, 3), np.nan)
-            count = min(len(positions), self.mapping.num_slots)
-            raw[:count] = positions[:count]
-            observation = self.mapping.observe(raw, zero_is_missing, max_abs_m, problems)
-        else:  # as the node reads them: without message objects, a malformed one counted
-            stamp, frame_id, observation = conversions.serialized_marker_array_to_joints(
-                data, self.mapping, zero_is_missing, max_abs_m
-            )
-            if InputProblem.MALFORMED in observation.problems:
-                self.session.count(observation.problems)
-                return
+        parse = (
+            conversions.serialized_pose_array_to_joints
+            if msg_class is PoseArray
+            else conversions.serialized_marker_array_to_joints
+        )
+        stamp, frame_id, observation = parse(data, self.mapping, zero_is_missing, max_abs_m)
+        if InputProblem.MALFORMED in observation.problems:
+            self.session.count(observation.problems)
+            return
         accepted = self.session.observe(
             stamp,
             receipt_ns,
@@ -178,18 +171,9 @@ class BagCompletion:
             result = self.completer.tick(job.positions, job.mask, job.control, job.num_futures)
         else:
             self._pending = []
-            since = None
-            if self._tick_stamp_ns is not None:
-                since = [(j.stamp_ns - self._tick_stamp_ns) / self.period_ns for j in jobs]
-            frames = (
-                np.stack([j.positions for j in jobs]),
-                np.stack([j.mask for j in jobs]),
-                [j.control for j in jobs],
-                since,
-            )
+            frames = frame_batch(jobs, self._tick_stamp_ns, self.period_ns)
             results, result = complete_frames_then_tick(
-                self.completer,
-                frames, job.positions, job.mask, job.control, job.num_futures
+                self.completer, frames, job.positions, job.mask, job.control, job.num_futures
             )
             self._frames_done(jobs, results)
         self._tick_generation, self._tick_stamp_ns = job.generation, job.stamp_ns
