@@ -36,6 +36,10 @@ completer:
     num_futures: 8              # K
     horizon: 20                 # H frames
     temperature: 1.0
+    foot_lock: true             # futures: standing heels held where they stood (core/foot_lock.py)
+    foot_height_margin_m: 0.03
+    foot_max_speed_m_s: 1.5
+    foot_release: 0.5
     candidate_temperature: 0.5
     agreement_sigma_m: 0.05
     lost_after_s: 0.5

@@ -112,6 +112,10 @@ COMPLETION_PARAMETERS: dict[str, str] = {
     "num_futures": "K sampled futures per tick",
     "horizon": "H future frames",
     "temperature": "sampling temperature of the futures",
+    "foot_lock": "hold the standing heels of every sampled future in place (two-bone leg IK)",
+    "foot_height_margin_m": "a future's heel this close to its lowest heel is low (foot_lock)",
+    "foot_max_speed_m_s": "a low heel moving faster than this is not standing (foot_lock)",
+    "foot_release": "share of a heel's correction kept per frame after its contact (foot_lock)",
     "candidate_temperature": "sampling temperature of the completion candidates",
     "agreement_sigma_m": (
         "distance scale weighting candidates by agreement with the observed markers"

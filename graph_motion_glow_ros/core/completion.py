@@ -43,6 +43,7 @@ from graph_motion_glow_ros.core.body import (
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
 from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_device
 from graph_motion_glow_ros.core.fillers import Filler, FlowFiller, History
+from graph_motion_glow_ros.core.foot_lock import FootLockConfig, legs_of, lock_feet
 from graph_motion_glow_ros.core.pending_frames import PendingFrames, attached_results
 from graph_motion_glow_ros.core.representation import (
     RootFrameEstimator,
@@ -74,6 +75,11 @@ class CompletionConfig:
     num_futures: int = 8  # K
     horizon: int = 20  # H frames (1 s at 20 fps)
     temperature: float = 1.0  # futures
+    # futures: a heel standing in a sample is held where it stood (core.foot_lock; two-bone IK)
+    foot_lock: bool = True
+    foot_height_margin_m: float = 0.03  # a heel this close to the sample's lowest heel is low
+    foot_max_speed_m_s: float = 1.5  # a low heel moving faster is not standing
+    foot_release: float = 0.5  # share of a heel's correction kept per frame after its contact
     candidate_temperature: float = 0.5  # completion candidates (their spread is rescaled by 1/T)
     agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
     lost_after_s: float = 0.5  # all markers missing longer than this: pure prediction, then resync
@@ -94,6 +100,12 @@ class CompletionConfig:
     def from_mapping(cls, values: dict[str, Any]) -> "CompletionConfig":
         reject_unknown_keys(cls, values, "completion config")
         return cls(**values)
+
+    def foot_lock_settings(self) -> FootLockConfig:
+        """The futures' foot contact settings (used when ``foot_lock``)."""
+        return FootLockConfig(
+            self.foot_height_margin_m, self.foot_max_speed_m_s, self.foot_release
+        )
 
 
 @dataclass(frozen=True)
@@ -264,8 +276,8 @@ class StreamingCompleter:
         (V,)), with ``num_futures`` futures sampled from the completer's state."""
         body, mask = frame.body, frame.mask
         completed = np.where(mask[:, None], frame.observed_local, body.to_performer(canonical))
-        futures = self._sample_futures(frame, num_futures)
         world = local_to_world(completed, frame.root)
+        futures = self._sample_futures(frame, num_futures, world)
         return TickResult(
             completed=world,
             observed=mask,
@@ -324,9 +336,9 @@ class StreamingCompleter:
         back after a total loss: the completer resynchronises on it."""
         return bool(seen.any() and self.root is not None and self._was_lost)
 
-    def _sample_futures(self, frame: "Frame", count: int) -> np.ndarray:
-        """K futures (count, H, V, 3) in world coordinates: the given control held, else the
-        estimated one."""
+    def _sample_futures(self, frame: "Frame", count: int, current: np.ndarray) -> np.ndarray:
+        """K futures (count, H, V, 3) in world coordinates after the completed pose ``current``
+        (V, 3): the given control held, else the estimated one; see :func:`held_feet`."""
         if count <= 0:  # a frame between ticks: no draw, nothing to integrate
             return np.zeros((0, self.config.horizon, self.skeleton.num_joints, 3))
         control = frame.held if frame.held_is_given else frame.estimated
@@ -338,7 +350,8 @@ class StreamingCompleter:
                 self.config.horizon,
             )
         )
-        return futures_to_world(local, frame.root, control, self.fps)
+        world = futures_to_world(local, frame.root, control, self.fps)
+        return held_feet(world, current, self.skeleton, self.fps, self.config)
 
     def body_diagnostics(self) -> dict[str, object]:
         """The body estimate for diagnostics: scale, calibrated and uncalibrated bones,
@@ -403,6 +416,20 @@ def futures_to_world(
     horizon = local.shape[1] if local.ndim == 4 else 0
     roots = integrate_controls(np.repeat(control[None], horizon + 1, axis=0), fps, root)[1:]
     return local_to_world(local, np.broadcast_to(roots, (*local.shape[:2], 3)))
+
+
+def held_feet(
+    futures: np.ndarray,
+    current: np.ndarray,
+    skeleton: Skeleton,
+    fps: float,
+    config: CompletionConfig,
+) -> np.ndarray:
+    """World futures (K, H, V, 3) after the pose ``current`` (V, 3) with their standing heels held
+    where they stood (core.foot_lock) when ``config.foot_lock``; else as they are."""
+    if not config.foot_lock:
+        return futures
+    return lock_feet(futures, current, legs_of(skeleton), fps, config.foot_lock_settings())
 
 
 def body_reference_of(loaded: LoadedModel) -> BodyReference | None:

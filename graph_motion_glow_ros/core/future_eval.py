@@ -13,8 +13,8 @@ axes: the pose without the path). Per horizon (0.5 s and 1 s):
   samples.
 
 Feet: the heels' horizontal speed (cm/s) while in contact (heel below the clip's contact height) —
-foot skating — and the paper's footstep statistics of every sampled future, beside the ground
-truth's over the same windows.
+foot skating: its mean, median and 90th percentile — and the paper's footstep statistics of every
+sampled future, beside the ground truth's over the same windows.
 """
 
 from __future__ import annotations
@@ -148,6 +148,12 @@ class FutureScores:
         )
         result: dict[str, Any] = {
             "skating_cm_s": float(in_contact.mean()) if in_contact.size else math.nan,
+            # the distribution: a still stance has a median near 0; touch-down and push-off (fast
+            # heels below the contact height, in the ground truth too) fill the upper tail
+            "skating_p50_cm_s": float(np.median(in_contact)) if in_contact.size else math.nan,
+            "skating_p90_cm_s": float(np.percentile(in_contact, 90))
+            if in_contact.size
+            else math.nan,
             "contact_fraction": float(np.mean([c.mean() for c in contact]))
             if contact
             else math.nan,
