@@ -393,6 +393,13 @@ def test_streamed_baselines_equal_offline_baselines(clips, skeleton: Skeleton) -
     )
     assert scores["hold_last"]["filled_joints"] == truth.shape[0] * 3
     assert scores["linear"]["passthrough_cm_max"] < 1e-9
+    by_joint = scores["linear"]["filled_error_cm_by_joint"]
+    assert sorted(by_joint) == sorted(str(j) for j in missing)
+    for joint in missing:
+        per_joint = np.linalg.norm(
+            ridge.predict(truth, mask)[:, joint] - truth[:, joint], axis=-1
+        ).mean()
+        assert by_joint[str(joint)] == pytest.approx(100 * per_joint, rel=1e-5)
     assert scores["linear"]["future_ticks"] > 0 and scores["linear"]["ade_cm"] > 0
 
 

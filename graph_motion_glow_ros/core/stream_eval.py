@@ -22,6 +22,7 @@ from graph_motion_glow_ros.core.future_eval import FutureScores, contact_height
 from graph_motion_glow_ros.core.input_rate import resample, stream_at_input_rate
 from graph_motion_glow_ros.core.masking import scenario_mask
 from graph_motion_glow_ros.core.metrics import (
+    CM_PER_METRE,
     bone_length_errors,
     calibration,
     calibration_scale,
@@ -121,6 +122,25 @@ def filled_error_scores(errors_cm: np.ndarray) -> dict[str, float]:
     }
 
 
+def filled_error_by_joint(
+    runs: Sequence[StreamRun],
+    worlds: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    warmup: int = 10,
+) -> dict[str, float]:
+    """Mean filled error (cm) of each joint that was ever filled after ``warmup``, keyed by its
+    model index (where the error of a joint set comes from)."""
+    keep = slice(warmup, None)
+    total, count = 0.0, 0
+    for run, world, mask in zip(runs, worlds, masks):
+        missing = ~np.asarray(mask[keep], dtype=bool)
+        errors = CM_PER_METRE * np.linalg.norm(run.completed[keep] - world[keep], axis=-1)
+        total, count = total + (errors * missing).sum(axis=0), count + missing.sum(axis=0)
+    return {
+        str(j): float(total[j] / count[j]) for j in np.flatnonzero(np.asarray(count) > 0)
+    }
+
+
 def pooled_metrics(
     runs: Sequence[StreamRun],
     worlds: Sequence[np.ndarray],
@@ -128,12 +148,12 @@ def pooled_metrics(
     bones: list[tuple[int, int]],
     reference: np.ndarray,
     warmup: int = 10,
-) -> dict[str, float]:
+) -> dict[str, Any]:
     """Several clips' scores, pooled: filled-joint errors (cm) and bone-length RMSE of the
     completed poses against ``reference`` ((n_bones,) or one row per clip) over all frames after
-    ``warmup``, min-of-K ADE/FDE at the full horizon (world, cm) over all future ticks, and the
-    largest error at
-    observed joints (0 when observations pass through unchanged)."""
+    ``warmup``, each filled joint's mean error (:func:`filled_error_by_joint`), min-of-K ADE/FDE
+    at the full horizon (world, cm) over all future ticks, and the largest error at observed
+    joints (0 when observations pass through unchanged)."""
     keep = slice(warmup, None)
     errors = np.concatenate(
         [
@@ -141,8 +161,9 @@ def pooled_metrics(
             for r, w, m in zip(runs, worlds, masks)
         ]
     )
-    result: dict[str, float] = {
+    result: dict[str, Any] = {
         **filled_error_scores(errors),
+        "filled_error_cm_by_joint": filled_error_by_joint(runs, worlds, masks, warmup),
         "bone_rmse_cm": bone_length_errors([r.completed[keep] for r in runs], bones, reference)[
             "rmse_cm"
         ],
