@@ -454,3 +454,45 @@ def test_a_truncated_serialized_message_is_malformed_not_an_exception() -> None:
         data[:40], JOINTS21, False, 1.0
     )
     assert observation.problems == {"malformed": 1} and not observation.mask.any() and stamp == 0
+
+
+@pytest.mark.parametrize("marker_type", ["posearray", "markerarray"])
+@pytest.mark.parametrize("name", ["joints21", "markers39_mm_yup"])
+def test_serialized_source_frames_are_the_source_messages(marker_type: str, name: str) -> None:
+    """replay and bench publish frames serialized without message objects (a template for
+    MarkerArray): the same messages as the builders give, read back by the completer's parsers."""
+    from graph_motion_glow_ros.ros.marker_template import frame_serializer
+
+    mapping = MarkerMapping.load(name, SKELETON)
+    serialize = frame_serializer(marker_type, "mocap", mapping)
+    build, message_type, parse = {
+        "posearray": (
+            conversions.observation_to_pose_array,
+            PoseArray,
+            conversions.serialized_pose_array_to_joints,
+        ),
+        "markerarray": (
+            conversions.observation_to_marker_array,
+            MarkerArray,
+            conversions.serialized_marker_array_to_joints,
+        ),
+    }[marker_type]
+    rng = np.random.default_rng(6)
+    for stamp_ns in (0, 7, 1_700_000_000_123_456_789):
+        joints, mask = rng.normal(size=(21, 3)), rng.random(21) > 0.3
+        header = Header(frame_id="mocap", stamp=Time(nanoseconds=stamp_ns).to_msg())
+        expected = build(header, joints, mask, mapping)
+        serialized = serialize(stamp_ns, joints, mask)
+        received = deserialize_message(serialized, message_type)
+        if marker_type == "posearray":  # NaN != NaN: compare the arrays
+            assert received.header == expected.header
+            np.testing.assert_array_equal(
+                [[p.position.x, p.position.y, p.position.z] for p in received.poses],
+                [[p.position.x, p.position.y, p.position.z] for p in expected.poses],
+            )
+        else:
+            assert received == expected
+        stamp, frame, observation = parse(serialized, mapping, False, 100.0)
+        assert (stamp, frame) == (stamp_ns, "mocap")
+        np.testing.assert_array_equal(observation.mask, mask)
+        np.testing.assert_allclose(observation.positions[mask], joints[mask], atol=1e-9)

@@ -237,6 +237,15 @@ def serialized_pose_array(stamp_ns: int, frame_id: str, joints: np.ndarray) -> b
     return serialized_poses(stamp_ns, frame_id, finite(joints))
 
 
+def serialized_observation_poses(
+    stamp_ns: int, frame_id: str, joints: np.ndarray, mask: np.ndarray, mapping: MarkerMapping
+) -> bytes:
+    """:func:`observation_to_pose_array` serialized without message objects (replay, bench)."""
+    slots = mapping.joints_to_slots(joints)
+    slots[~np.asarray(mask)[np.asarray(mapping.slot_joints)]] = np.nan
+    return serialized_poses(stamp_ns, frame_id, slots)
+
+
 def serialized_poses(stamp_ns: int, frame_id: str, points: np.ndarray) -> bytes:
     """points (N, 3) as they are (NaN too) -> a CDR-serialized PoseArray (little endian), identity
     orientation. Layout as in ``core.bag_source.decode_pose_array``."""

@@ -29,8 +29,6 @@ import rclpy
 from geometry_msgs.msg import PoseArray, Twist
 from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.time import Time
-from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
 from graph_motion_glow_ros.core.clips import (
@@ -42,7 +40,8 @@ from graph_motion_glow_ros.core.clips import (
 )
 from graph_motion_glow_ros.core.marker_mapping import DEFAULT_MAPPING, MarkerMapping
 from graph_motion_glow_ros.core.masking import scenario_mask
-from graph_motion_glow_ros.ros import bag_player, conversions
+from graph_motion_glow_ros.ros import bag_player
+from graph_motion_glow_ros.ros.marker_template import frame_serializer
 from graph_motion_glow_ros.ros.playback import FLUSH_TIMEOUT_S, Playback, play
 from graph_motion_glow_ros.ros.spinning import init_with_stop_event
 
@@ -105,10 +104,9 @@ class Replayer(Playback):
         self.mapping = MarkerMapping.load(args.marker_mapping, clip.skeleton)
         self.rng = np.random.default_rng(args.seed)
         qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        if args.marker_type == "posearray":
-            marker_msg, self._build = PoseArray, conversions.observation_to_pose_array
-        else:
-            marker_msg, self._build = MarkerArray, conversions.observation_to_marker_array
+        # frames serialized without message objects: 39 markers at 240 Hz stay cheap
+        self._frame = frame_serializer(args.marker_type, args.frame_id, self.mapping)
+        marker_msg = MarkerArray if args.marker_type == "markerarray" else PoseArray
         self.markers_pub = self.create_publisher(marker_msg, "markers", qos)
         self.cmd_vel_pub = self.create_publisher(Twist, "cmd_vel", qos)
         self.truth = GroundTruth()
@@ -149,7 +147,6 @@ class Replayer(Playback):
         args, clip = self.args, self.clip
         frames = sample_frames(clip.num_frames, clip.fps, args.rate, args.speed)
         nearest = nearest_frame(frames)
-        header = Header(frame_id=args.frame_id)
         stamp0 = self.get_clock().now().nanoseconds
         started = time.monotonic()
         end = started + args.duration if args.duration > 0 else float("inf")
@@ -175,13 +172,10 @@ class Replayer(Playback):
                     stop.set()
                     break
                 stamp = stamp0 + int(round(sent / args.rate * 1e9))
-                header.stamp = Time(nanoseconds=stamp).to_msg()
                 if nearest[i] != previous_frame:
                     self._publish_control(nearest[i])
                     previous_frame = nearest[i]
-                self.markers_pub.publish(
-                    self._build(header, positions[i], mask[nearest[i]], self.mapping)
-                )
+                self.markers_pub.publish(self._frame(stamp, positions[i], mask[nearest[i]]))
                 self.truth.sample_stamps.append(stamp)
                 self.truth.sample_published.append(self.get_clock().now().nanoseconds)
                 self.truth.sample_frames.append(float(frames[i]))

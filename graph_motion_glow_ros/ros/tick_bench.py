@@ -27,9 +27,7 @@ from geometry_msgs.msg import PoseArray, Twist
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.time import Time
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import Header
 from trajectory_msgs.msg import MultiDOFJointTrajectory
 from visualization_msgs.msg import MarkerArray
 
@@ -50,7 +48,7 @@ from graph_motion_glow_ros.core.masking import scenario_mask
 from graph_motion_glow_ros.core.model import ModelConfig
 from graph_motion_glow_ros.core.processes import ProcessStats, busy_processes, environment, running
 from graph_motion_glow_ros.core.representation import clip_from_world, content_label
-from graph_motion_glow_ros.ros import conversions
+from graph_motion_glow_ros.ros.marker_template import frame_serializer
 
 PACKAGE_PARENT = Path(__file__).resolve().parents[2]
 SAMPLES_DIR = PACKAGE_PARENT / "graph_motion_glow_ros" / "samples"
@@ -162,6 +160,8 @@ class TickProbe(Node):
         self.clip = clip
         self.mapping = MarkerMapping.load(mapping, clip.skeleton)
         self.marker_type = marker_type
+        # source frames serialized without message objects, as a mocap driver in C++ would send
+        self._frame = frame_serializer(marker_type, "world", self.mapping)
         self.mask = scenario_mask(
             occlusion, clip.num_frames, clip.fps, clip.skeleton, np.random.default_rng(0)
         )
@@ -211,14 +211,6 @@ class TickProbe(Node):
     def set_measuring(self, on: bool) -> None:
         with self._lock:
             self.measuring = on
-
-    def _frame(self, stamp: int, joints: np.ndarray, mask: np.ndarray) -> bytes | MarkerArray:
-        if self.marker_type == "posearray":
-            slots = self.mapping.joints_to_slots(joints)
-            slots[~mask[np.asarray(self.mapping.slot_joints)]] = np.nan
-            return conversions.serialized_poses(stamp, "world", slots)
-        header = Header(frame_id="world", stamp=Time(nanoseconds=stamp).to_msg())
-        return conversions.observation_to_marker_array(header, joints, mask, self.mapping)
 
     def _command(self, control: np.ndarray) -> None:
         twist = Twist()
