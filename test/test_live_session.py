@@ -182,6 +182,18 @@ def test_overruns_halve_the_futures_and_slack_grows_them_back_one_by_one() -> No
     assert any(kind == "degraded_ticks" for kind, _ in warnings)
 
 
+def test_a_tick_that_waited_behind_an_overrun_samples_no_futures() -> None:
+    live, warnings = session()
+    futures = live.futures
+    assert futures.after_wait(8, 0.020, live.period_s) == 8  # less than half a period: as asked
+    assert live.counters[WorkProblem.DEGRADED_TICKS] == 0
+    assert futures.after_wait(8, 0.030, live.period_s) == 0  # catches up instead of waiting on
+    assert live.counters[WorkProblem.DEGRADED_TICKS] == 1
+    assert futures.after_wait(0, 0.200, live.period_s) == 0  # nothing asked: nothing counted
+    assert live.counters[WorkProblem.DEGRADED_TICKS] == 1
+    assert any("waited" in message for _, message in warnings)
+
+
 def test_non_finite_output_is_replaced_and_counted() -> None:
     live, _ = session()
     live.observe(START, START, pose(), all_observed())

@@ -213,6 +213,19 @@ class FuturesBudget:
         elif elapsed_s < 0.5 * budget_s and self.current < self.maximum:
             self.current += 1
 
+    def after_wait(self, wanted: int, waited_s: float, period_s: float) -> int:
+        """The futures of a tick that waited ``waited_s`` for an earlier one: none once it waited
+        more than half a period ``period_s`` (counted as a degraded tick), so that the ticks
+        behind an overrun catch up instead of being skipped; else ``wanted``."""
+        if not wanted or waited_s <= 0.5 * period_s:
+            return wanted
+        self._count({WorkProblem.DEGRADED_TICKS: 1})
+        self._warn(
+            WorkProblem.DEGRADED_TICKS,
+            f"a tick waited {1000 * waited_s:.1f} ms for the one before: no futures",
+        )
+        return 0
+
     def reduce(
         self, reason: str, minimum: int, now_s: float | None = None, interval_s: float = 0.0
     ) -> None:

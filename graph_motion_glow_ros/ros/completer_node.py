@@ -375,16 +375,18 @@ class CompleterNode(CompleterPublishers, Node):
             self._now_ns(), len(self._queued), self._futures_wanted(), self._default_frame_id
         )
         if job is not None:
-            self._queued.append(self._pool.submit(self._run_tick, job))
+            self._queued.append(self._pool.submit(self._run_tick, job, time.perf_counter()))
 
     # ----------------------------------------------------------- worker thread
 
-    def _run_tick(self, job: TickJob) -> None:
+    def _run_tick(self, job: TickJob, submitted: float) -> None:
         started = time.perf_counter()
         try:
             if job.reset:
                 self.completer.reset()
-            result = self.completer.tick(job.positions, job.mask, job.control, job.num_futures)
+            waited, period = started - submitted, self.session.period_s
+            futures = self.session.futures.after_wait(job.num_futures, waited, period)
+            result = self.completer.tick(job.positions, job.mask, job.control, futures)
             if self._frames is not None:
                 self._frames.refresh(self.completer, job.generation, job.stamp_ns)
             outputs = self.session.finish(job, result, time.perf_counter() - started)
