@@ -186,9 +186,14 @@ def replayed(tmp_path_factory: pytest.TempPathFactory, tiny_checkpoint: Path) ->
         assert node_tool.stop() == 0, node_tool.stderr()
         time.sleep(0.3)  # the last messages in flight reach the test and record
         assert record_tool.stop() == 0, record_tool.stderr()
+        bag = read_bag(bag_dir)[OUTPUTS["pose"][1]]
+        # on a busy machine the test's own subscriber may still be catching up with the last
+        # ones: up to 5 s for it (test_record_bag_holds_every_completed_pose compares the two)
+        deadline = time.monotonic() + 5.0
+        while len(collectors["pose"].snapshot()) < len(bag) and time.monotonic() < deadline:
+            time.sleep(0.02)
         outputs = {name: collector.snapshot() for name, collector in collectors.items()}
     truth = dict(np.load(truth_file))
-    bag = read_bag(bag_dir)[OUTPUTS["pose"][1]]
     return ReplayedRun(truth, outputs, bag, node_tool.stderr())
 
 
