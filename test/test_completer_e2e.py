@@ -10,6 +10,7 @@ both).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import threading
 import time
@@ -189,9 +190,8 @@ def replayed(tmp_path_factory: pytest.TempPathFactory, tiny_checkpoint: Path) ->
         bag = read_bag(bag_dir)[OUTPUTS["pose"][1]]
         # on a busy machine the test's own subscriber may still be catching up with the last
         # ones: up to 5 s for it (test_record_bag_holds_every_completed_pose compares the two)
-        deadline = time.monotonic() + 5.0
-        while len(collectors["pose"].snapshot()) < len(bag) and time.monotonic() < deadline:
-            time.sleep(0.02)
+        with contextlib.suppress(AssertionError):
+            wait_for(lambda: len(collectors["pose"].snapshot()) >= len(bag), 5.0, "the poses")
         outputs = {name: collector.snapshot() for name, collector in collectors.items()}
     truth = dict(np.load(truth_file))
     return ReplayedRun(truth, outputs, bag, node_tool.stderr())

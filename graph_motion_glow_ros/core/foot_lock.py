@@ -12,10 +12,13 @@ standing in it anchors its contact into the future.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from graph_motion_glow_ros.core.metrics import horizontal_speeds
 from graph_motion_glow_ros.core.skeleton import Skeleton
 
 _EPS = 1e-9
@@ -41,24 +44,28 @@ class FootLockConfig:
     release: float = 0.5  # share of the correction kept per frame after a contact ends
 
 
-def legs_of(skeleton: Skeleton) -> list[Leg]:
-    """One leg per heel of ``skeleton``: its parent is the knee, the knee's parent the hip."""
+def legs_of(skeleton: Skeleton) -> tuple[Leg, ...]:
+    """One leg per heel of ``skeleton``: its parent is the knee, the knee's parent the hip
+    (derived once per skeleton: the completer asks on every tick)."""
+    return _legs(skeleton.name, skeleton.parents, skeleton.heels)
+
+
+@functools.lru_cache(maxsize=8)
+def _legs(name: str, parents: tuple[int, ...], heels: tuple[int, ...]) -> tuple[Leg, ...]:
     legs = []
-    for heel in skeleton.heels:
-        knee = skeleton.parents[heel]
-        hip = skeleton.parents[knee] if knee >= 0 else -1
+    for heel in heels:
+        knee = parents[heel]
+        hip = parents[knee] if knee >= 0 else -1
         if knee < 0 or hip < 0:
-            raise ValueError(f"skeleton {skeleton.name!r}: heel {heel} has no knee and hip")
-        toes = tuple(
-            j for j in range(heel + 1, skeleton.num_joints) if _descends(skeleton, j, heel)
-        )
+            raise ValueError(f"skeleton {name!r}: heel {heel} has no knee and hip")
+        toes = tuple(j for j in range(heel + 1, len(parents)) if _descends(parents, j, heel))
         legs.append(Leg(hip=hip, knee=knee, heel=heel, toes=toes))
-    return legs
+    return tuple(legs)
 
 
-def _descends(skeleton: Skeleton, joint: int, ancestor: int) -> bool:
+def _descends(parents: tuple[int, ...], joint: int, ancestor: int) -> bool:
     while joint > ancestor:
-        joint = skeleton.parents[joint]
+        joint = parents[joint]
     return joint == ancestor
 
 
@@ -68,7 +75,8 @@ def standing(heels: np.ndarray, fps: float, config: FootLockConfig) -> np.ndarra
     ``max_speed_m_s`` (the speed into the frame; frame 0 takes frame 1's)."""
     floor = heels[..., 2].min(axis=(1, 2), keepdims=True)
     low = heels[..., 2] < floor + config.height_margin_m
-    speed = fps * np.linalg.norm(np.diff(heels[..., :2], axis=1), axis=-1)
+    # the horizontal speed as the skating measure takes it (m/s here), time first
+    speed = np.moveaxis(horizontal_speeds(np.moveaxis(heels, 1, 0), fps, scale_to_cm=1.0), 0, 1)
     speed = np.concatenate([speed[:, :1], speed], axis=1)
     return low & (speed < config.max_speed_m_s)
 
@@ -134,7 +142,7 @@ def place_leg(
 def lock_feet(
     futures: np.ndarray,
     current: np.ndarray,
-    legs: list[Leg],
+    legs: Sequence[Leg],
     fps: float,
     config: FootLockConfig = FootLockConfig(),
 ) -> np.ndarray:
