@@ -83,6 +83,8 @@ PARTS: dict[str, Part] = {
             "p99_ms",
             "max_ms",
             "futures_p99_ms",
+            "futures_full_fraction",
+            "futures_full_p99_ms",
             "ticks",
             "skipped",
             "skipped_frames",

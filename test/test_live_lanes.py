@@ -1,6 +1,6 @@
 """The two lanes of the live completer without ROS (core/live_lanes.py, core/live_session.py):
 ``complete_frame`` completes a frame without advancing the completer, a fork keeps the lanes'
-draws apart; the frame lane, its worker and frame jobs.
+draws apart; the frame lane, its worker and frame jobs; the futures lane.
 """
 
 from __future__ import annotations
@@ -15,13 +15,21 @@ from model_fixtures import count_frame_batches
 from test_live_session import result_of
 
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
-from graph_motion_glow_ros.core.live_lanes import BatchWorker, FrameLane, fork, lane_generator
+from graph_motion_glow_ros.core.live_lanes import (
+    BatchWorker,
+    FrameLane,
+    FuturesLane,
+    fork,
+    lane_generator,
+    with_futures,
+)
 from graph_motion_glow_ros.core.live_session import LiveSession, SessionConfig
 from graph_motion_glow_ros.core.pending_frames import attached_fill, complete_frames_then_tick
 from graph_motion_glow_ros.core.problems import WorkProblem
 from graph_motion_glow_ros.core.representation import Clip, to_world
 
 MS = 1_000_000
+ONES = np.ones(21, dtype=bool)
 
 
 @pytest.fixture(scope="module")
@@ -325,3 +333,69 @@ def test_attached_frames_call_no_flow_and_pass_observed_joints_through(
         assert np.array_equal(result.completed[mask], truth[mask])
         assert np.isfinite(result.completed).all() and (result.uncertainty[~mask] >= 0).all()
         assert np.abs(result.completed[~mask] - truth[~mask]).max() < 0.5
+
+
+def test_the_futures_lane_samples_a_tick_s_futures_from_its_fork(
+    tiny_checkpoint: Path, walk: np.ndarray
+) -> None:
+    """The lane's futures are the ones ``tick`` itself would have drawn (same state, same random
+    stream), published with the tick's job; the completer is not advanced by them."""
+    torch.set_num_threads(1)
+    completer, twin = (completer_after(tiny_checkpoint, walk, 12) for _ in range(2))
+    session, published = LiveSession(21, 20.0, 2), []
+    lane = FuturesLane(session, completer, lambda job, outputs: published.append((job, outputs)))
+    lane.generator = completer.filler.generator  # the tick's own stream, as in ``twin``
+    session.observe(1_000 * MS, 1_000 * MS, walk[12], np.ones(21, dtype=bool))
+    job = session.tick(1_000 * MS, 0, True)
+    outputs = session.finish(job, completer.tick(job.positions, job.mask, None, 0), 0.002)
+    lane.submit(job, outputs, completer, 2)
+    lane.close()
+    expected = twin.tick(job.positions, job.mask, None, 2)
+    (published_job, futures), = published
+    assert published_job is job and futures.futures.shape == (2, 3, 21, 3)
+    assert np.allclose(futures.futures, expected.futures)
+    assert np.allclose(futures.future_mean, expected.future_mean)
+    assert np.array_equal(futures.completed, outputs.completed)
+    assert len(completer.history.poses) == len(twin.history.poses)  # nothing advanced twice
+
+
+class GatedCompleter:
+    """Futures that wait for the class's ``gate`` (class attributes: a fork shares them)."""
+
+    gate, started = threading.Event(), threading.Event()
+
+    def sample_futures(self, count: int) -> np.ndarray:
+        type(self).started.set()
+        type(self).gate.wait(5.0)
+        return np.zeros((count, 4, 21, 3))
+
+
+def test_futures_waiting_when_the_next_tick_comes_are_shed_and_counted() -> None:
+    session, published = LiveSession(21, 20.0, 8), []
+    lane = FuturesLane(session, None, lambda job, outputs: published.append(job))
+    completer = GatedCompleter()
+    jobs = []
+    for i in range(3):
+        session.observe((1_000 + 50 * i) * MS, (1_000 + 50 * i) * MS, np.zeros((21, 3)), ONES)
+        jobs.append(session.tick((1_000 + 50 * i) * MS, 0, True))
+        outputs = session.sanitise(jobs[-1].positions, result_of(np.zeros((21, 3)), ONES, 0))
+        lane.submit(jobs[-1], outputs, completer, 8)
+        GatedCompleter.started.wait(5.0)  # the first runs; the second waits, the third replaces it
+    GatedCompleter.gate.set()
+    lane.close()
+    assert published == [jobs[0], jobs[2]]
+    assert session.counters[WorkProblem.DEGRADED_TICKS] == 1
+
+
+def test_slow_futures_halve_k_and_non_finite_futures_are_replaced() -> None:
+    session = LiveSession(21, 20.0, 8, SessionConfig(tick_budget=0.8, min_futures=1))
+    session.futures_done(0.045)  # > 0.8 x 50 ms
+    assert session.num_futures == 4
+    outputs = session.sanitise(np.zeros((21, 3)), result_of(np.ones((21, 3)), ONES, 0))
+    futures = np.full((2, 4, 21, 3), 2.0)
+    futures[1, 2, 3, 0] = np.nan
+    with_outputs, replaced = with_futures(outputs, futures)
+    assert replaced == 1 and with_outputs.futures[1, 2, 3, 0] == 1.0  # the completed pose
+    assert np.isfinite(with_outputs.future_mean).all()
+    held, _ = with_futures(outputs, np.zeros((0, 4, 21, 3)))
+    assert np.array_equal(held.future_mean, np.ones((4, 21, 3)))

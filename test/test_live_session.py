@@ -182,6 +182,24 @@ def test_overruns_halve_the_futures_and_slack_grows_them_back_one_by_one() -> No
     assert any(kind == "degraded_ticks" for kind, _ in warnings)
 
 
+def test_futures_on_their_own_lane_adapt_k_and_k_grows_back_from_zero() -> None:
+    live, _ = session(tick_budget=0.8, min_futures=0)
+    live.observe(START, START, pose(), all_observed())
+    job = live.tick(START, 0, True)
+    live.finish(job, result_of(job.positions, job.mask, 0), 0.002)  # futures left to the lane
+    assert live.num_futures == 8
+    for _ in range(4):
+        live.futures_done(0.045)  # the lane's rollouts overran: 8 -> 4 -> 2 -> 1 -> 0
+    assert live.num_futures == 0 and live.counters[WorkProblem.DEGRADED_TICKS] == 4
+    job = live.tick(START + 50 * MS, 0, True)
+    assert job.num_futures == 0
+    live.finish(job, result_of(job.positions, job.mask, 0), 0.003)  # a tick without: slack
+    assert live.num_futures == 1
+    values = live.diagnostics(1.0, START).values
+    assert values["futures_ms_max"] == pytest.approx(45.0)  # rollouts only, not the tick
+    assert values["futures_ms_mean"] == pytest.approx(45.0)
+
+
 def test_a_tick_that_waited_behind_an_overrun_samples_no_futures() -> None:
     live, warnings = session()
     futures = live.futures

@@ -8,10 +8,13 @@ import time
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Time
+from rclpy.serialization import serialize_message
+from std_msgs.msg import Header
 
 from graph_motion_glow_ros.core.processes import ProcessStats, busy_processes
 from graph_motion_glow_ros.ros import conversions
-from graph_motion_glow_ros.ros.tick_bench import Timings, stamp_of, tick_summary
+from graph_motion_glow_ros.ros.tick_bench import Timings, cloud_height_of, stamp_of, tick_summary
 
 MS = 1_000_000
 
@@ -28,6 +31,8 @@ def diagnostics(skipped_ticks: int, skipped_frames: int, degraded: int) -> dict[
         "completion_rate_hz": "198.0",
         "completion_ms_mean": str(2.0 + degraded),
         "completion_ms_max": str(5.0 * (1 + degraded)),
+        "futures_ms_mean": "18.0",
+        "futures_ms_max": str(30.0 + degraded),
         "model_id": "m",
     }
 
@@ -40,6 +45,7 @@ def test_the_summary_counts_frames_completed_and_work_skipped_during_the_run() -
     seen.completion_ms = list(np.linspace(1.0, 9.0, 199))
     seen.futures_ms = [20.0 + i % 5 for i in range(20)]
     seen.futures_at = [i * 0.05 for i in range(20)]
+    seen.futures_k = [8 if i % 4 else 4 for i in range(20)]  # every 4th tick degraded to K = 4
     seen.diagnostics = [
         (0.5, diagnostics(3, 10, 1)),
         (2.5, diagnostics(3, 12, 2)),
@@ -55,6 +61,10 @@ def test_the_summary_counts_frames_completed_and_work_skipped_during_the_run() -
     assert row["completion_rate_hz"] == 198.0 and row["min_num_futures"] == 8
     # the node's own arrival -> publication times, over the windows inside the run
     assert row["node_completion_ms_mean"] == 4.0 and row["node_completion_ms_max"] == 15.0
+    # the futures that came with all K samples, and the futures lane's own times
+    assert row["futures_full_k"] == 8 and row["futures_full_fraction"] == 0.75
+    assert row["futures_full_max_ms"] == 24.0 and row["futures_full_p50_ms"] == pytest.approx(22.0)
+    assert row["futures_lane_ms_mean"] == 18.0 and row["futures_lane_ms_max"] == 32.0
 
 
 def test_no_diagnostics_during_the_run_is_an_error() -> None:
@@ -78,3 +88,11 @@ def test_busy_processes_burn_cpu_for_the_block_only() -> None:
 def test_the_stamp_of_a_serialized_message_is_read_from_its_header() -> None:
     data = conversions.serialized_pose_array(1_700_000_000_123_456_789, "world", np.zeros((21, 3)))
     assert stamp_of(data) == 1_700_000_000_123_456_789
+
+
+@pytest.mark.parametrize("frame_id", ["", "w", "world", "mocap_frame"])
+def test_the_number_of_futures_is_read_from_a_serialized_samples_cloud(frame_id: str) -> None:
+    header = Header(frame_id=frame_id, stamp=Time(sec=3, nanosec=7))
+    for count in (0, 3, 8):
+        cloud = conversions.future_samples_cloud(header, np.zeros((count, 4, 21, 3)))
+        assert cloud_height_of(serialize_message(cloud)) == count

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -187,6 +187,7 @@ class StreamingCompleter:
         self.latest_world: np.ndarray | None = None
         self.previous_world: np.ndarray | None = None
         self.latest_uncertainty = np.zeros(self.skeleton.num_joints)
+        self.tick_frame: Frame | None = None  # the latest tick's frame: its futures start there
         self.control = np.zeros(3)
         self.lost_frames = 0
         self._was_lost = False
@@ -224,13 +225,19 @@ class StreamingCompleter:
     ) -> TickResult:
         """The end of a tick: its filled frame into the ring buffer, its outputs and futures."""
         self.history.push(canonical, frame.mask, frame.canonical_control)
-        count = self.config.num_futures if num_futures is None else num_futures
-        result = self._result(frame, canonical, uncertainty, count, started)
+        result = self._result(frame, canonical, uncertainty, started)
         self.root, self.last_local = frame.root, result.local
         self.control = frame.estimated if control is None else frame.held
         self.previous_world, self.latest_world = self.latest_world, result.completed
-        self.latest_uncertainty = result.uncertainty
-        return result
+        self.latest_uncertainty, self.tick_frame = result.uncertainty, frame
+        count = self.config.num_futures if num_futures is None else num_futures
+        if count <= 0:
+            return result
+        futures = self.sample_futures(count)
+        elapsed_ms = 1000.0 * (time.perf_counter() - started)
+        return replace(
+            result, futures=futures, future_mean=futures.mean(axis=0), inference_ms=elapsed_ms
+        )
 
     def complete_frame(
         self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None = None
@@ -269,23 +276,19 @@ class StreamingCompleter:
         frame: "Frame",
         canonical: np.ndarray,
         uncertainty: np.ndarray,
-        num_futures: int,
         started: float,
     ) -> TickResult:
-        """The outputs for a frame filled in the model's body (canonical (V, 3), uncertainty
-        (V,)), with ``num_futures`` futures sampled from the completer's state."""
+        """The outputs, without futures, for a frame filled in the model's body (canonical
+        (V, 3), uncertainty (V,))."""
         body, mask = frame.body, frame.mask
         completed = np.where(mask[:, None], frame.observed_local, body.to_performer(canonical))
         world = local_to_world(completed, frame.root)
-        futures = self._sample_futures(frame, num_futures, world)
         return TickResult(
             completed=world,
             observed=mask,
             uncertainty=uncertainty * body.joint_factors * self.config.uncertainty_scale,
-            futures=futures,
-            future_mean=futures.mean(axis=0)
-            if len(futures)
-            else np.repeat(world[None], self.config.horizon, axis=0),
+            futures=np.zeros((0, self.config.horizon, self.skeleton.num_joints, 3)),
+            future_mean=np.repeat(world[None], self.config.horizon, axis=0),
             predicted_only=bool(frame.lost or not mask.any()),
             inference_ms=1000.0 * (time.perf_counter() - started),
             estimated_control=frame.estimated,
@@ -336,10 +339,12 @@ class StreamingCompleter:
         back after a total loss: the completer resynchronises on it."""
         return bool(seen.any() and self.root is not None and self._was_lost)
 
-    def _sample_futures(self, frame: "Frame", count: int, current: np.ndarray) -> np.ndarray:
-        """K futures (count, H, V, 3) in world coordinates after the completed pose ``current``
-        (V, 3): the given control held, else the estimated one; see :func:`held_feet`."""
-        if count <= 0:  # a frame between ticks: no draw, nothing to integrate
+    def sample_futures(self, count: int) -> np.ndarray:
+        """K = ``count`` futures (K, H, V, 3) in world coordinates after the latest tick's pose,
+        from the ring buffer and recurrent state it left: its given control held, else its
+        estimated one; see :func:`held_feet`. Empty before the first tick."""
+        frame, current = self.tick_frame, self.latest_world
+        if count <= 0 or frame is None or current is None:
             return np.zeros((0, self.config.horizon, self.skeleton.num_joints, 3))
         control = frame.held if frame.held_is_given else frame.estimated
         local = frame.body.to_performer(
@@ -354,14 +359,11 @@ class StreamingCompleter:
         return held_feet(world, current, self.skeleton, self.fps, self.config)
 
     def body_diagnostics(self) -> dict[str, object]:
-        """The body estimate for diagnostics: scale, calibrated and uncalibrated bones,
-        rejected samples."""
-        if self.body is None:
-            reason = (
-                "the model has no body reference" if self.config.body_estimation else "disabled"
-            )
-            return {"body_estimation": f"off ({reason})", "body_scale": 1.0}
-        return self.body.diagnostics()
+        """The body estimate for diagnostics: scale, (un)calibrated bones, rejected samples."""
+        if self.body is not None:
+            return self.body.diagnostics()
+        reason = "the model has no body reference" if self.config.body_estimation else "disabled"
+        return {"body_estimation": f"off ({reason})", "body_scale": 1.0}
 
     def _body_map(
         self, observed_local: np.ndarray, mask: np.ndarray, update: bool

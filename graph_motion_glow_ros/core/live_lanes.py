@@ -1,13 +1,15 @@
 """The two lanes of the live completer, ROS-free: frames completed on arrival, futures at the tick.
 
-The **tick lane** owns the completer: at the model rate it advances the ring buffer, the recurrent
-state and the futures (``StreamingCompleter.tick``) and then leaves a :func:`fork` of itself — the
-completer as that tick left it — for the other lane. The **frame lane** completes every input
-frame on arrival against the newest fork: ``base.complete_frame(frame)`` conditions the frame's
-observed markers on the model-rate history, state and body estimate of the latest tick and leaves
-the fork as it was, so the completer itself advances at 20 fps only. The lanes share no mutable
-state (the model and its TorchScript graphs are read-only), so a futures rollout in one never holds
-up a completion in the other beyond Python's lock.
+The **tick lane** owns the completer: at the model rate it advances the ring buffer and the
+recurrent state (``StreamingCompleter.tick``, a few ms) and then leaves a :func:`fork` of itself —
+the completer as that tick left it — for each of the other two lanes. The **frame lane** completes
+every input frame on arrival against the newest fork: ``base.complete_frame(frame)`` conditions the
+frame's observed markers on the model-rate history, state and body estimate of the latest tick and
+leaves the fork as it was, so the completer itself advances at 20 fps only. The **futures lane**
+samples the K futures of each tick from its fork (``sample_futures``: the rollout of K x H flow
+frames, the bulk of a tick's work); a tick whose futures still wait when the next tick's come is
+shed. The lanes share no mutable state (the model and its TorchScript graphs are read-only), so a
+rollout never holds up a tick or a completion beyond Python's lock.
 
 :class:`BatchWorker` runs one lane's jobs on its own thread: the frames that arrive while a batch
 runs are completed together in the next one (one flow call for all of them), so that a burst costs
@@ -20,13 +22,15 @@ import copy
 import threading
 import time
 from collections.abc import Callable
+from dataclasses import dataclass, replace
 from typing import Any, Generic, TypeVar
 
 import numpy as np
 import torch
 
 from graph_motion_glow_ros.core.completion import TickResult
-from graph_motion_glow_ros.core.live_session import FrameJob, LiveSession, Outputs
+from graph_motion_glow_ros.core.live_session import FrameJob, LiveSession, Outputs, TickJob
+from graph_motion_glow_ros.core.problems import WorkProblem
 
 SHARED_ATTRIBUTES = ("skeleton", "config", "filler", "fps", "model_id")  # read-only or replaced
 Job = TypeVar("Job")
@@ -115,13 +119,13 @@ class BatchWorker(Generic[Job]):
         self._thread.join(timeout_s)
 
 
-def lane_generator(completer: Any) -> torch.Generator | None:
-    """A random stream of its own for a second lane, seeded from the completer's (None when the
-    completer draws from no torch generator)."""
+def lane_generator(completer: Any, lane: int = 1) -> torch.Generator | None:
+    """A random stream of its own for lane number ``lane`` (1 frames, 2 futures), seeded from the
+    completer's (None when the completer draws from no torch generator)."""
     generator = getattr(getattr(completer, "filler", None), "generator", None)
     if not isinstance(generator, torch.Generator):
         return None
-    return torch.Generator(device=generator.device).manual_seed(generator.initial_seed() + 1)
+    return torch.Generator(device=generator.device).manual_seed(generator.initial_seed() + lane)
 
 
 def frame_batch(
@@ -211,6 +215,75 @@ class FrameLane:
                 self.session.frame_done(job, time.perf_counter() - job.arrival_s, time.monotonic())
         except Exception as exc:  # noqa: BLE001 - a failing completion must not stop the lane
             self.session.failed(exc)
+
+    def close(self) -> None:
+        self.worker.close()
+
+
+def with_futures(outputs: Outputs, futures: np.ndarray) -> tuple[Outputs, int]:
+    """(``outputs`` with ``futures`` (K, H, V, 3) and their mean, number of replaced values): a
+    non-finite future value is replaced by the completed pose; no futures: the pose held."""
+    futures = np.asarray(futures, dtype=np.float64)
+    bad = ~np.isfinite(futures)
+    futures = np.where(bad, outputs.completed, futures)
+    held = np.repeat(outputs.completed[None], outputs.future_mean.shape[0], axis=0)
+    mean = futures.mean(axis=0) if len(futures) else held
+    return replace(outputs, futures=futures, future_mean=mean), int(bad.sum())
+
+
+@dataclass
+class FuturesJob:
+    """The futures of one tick: its job and outputs, the completer as it left it, K."""
+
+    tick: TickJob
+    outputs: Outputs
+    base: Any  # a fork of the completer after the tick
+    count: int
+
+
+class FuturesLane:
+    """Samples each tick's futures on its own thread and hands them to ``publish``.
+
+    ``submit`` (the tick lane, after a tick) leaves a fork of the completer as the tick left it; a
+    job still waiting when the next one comes is replaced by it (that tick's futures are shed,
+    counted as a degraded tick), so the futures follow the latest tick and never queue up. K adapts
+    to the rollouts' duration (:meth:`~.live_session.LiveSession.futures_done`).
+    """
+
+    def __init__(
+        self,
+        session: LiveSession,
+        completer: Any,
+        publish: Callable[[TickJob, Outputs], None],
+    ) -> None:
+        self.session, self.publish = session, publish
+        self.generator = lane_generator(completer, lane=2)
+        self.worker: BatchWorker[FuturesJob] = BatchWorker(self._run, "completer-futures", 1)
+
+    def submit(self, tick: TickJob, outputs: Outputs, completer: Any, count: int) -> None:
+        """Sample ``count`` futures after ``tick`` (its sanitised ``outputs``) of ``completer``."""
+        job = FuturesJob(tick, outputs, fork(completer, self.generator), count)
+        if not self.worker.submit(job):
+            self.session.count({WorkProblem.DEGRADED_TICKS: 1})
+            self.session.warn(
+                WorkProblem.DEGRADED_TICKS, "futures shed: the next tick came before they ran"
+            )
+
+    def _run(self, jobs: list[FuturesJob]) -> None:
+        job, started = jobs[-1], time.perf_counter()
+        try:
+            outputs, replaced = with_futures(job.outputs, job.base.sample_futures(job.count))
+            if replaced:
+                self.session.count({WorkProblem.NON_FINITE_OUTPUT: replaced})
+                message = f"replaced {replaced} non-finite future values of the completer"
+                self.session.warn(WorkProblem.NON_FINITE_OUTPUT, message)
+            self.publish(job.tick, outputs)
+            self.session.futures_done(time.perf_counter() - started)
+        except Exception as exc:  # noqa: BLE001 - a failing rollout must not stop the lane
+            self.session.failed(exc)
+
+    def idle(self) -> bool:
+        return self.worker.idle()
 
     def close(self) -> None:
         self.worker.close()

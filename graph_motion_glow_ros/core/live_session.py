@@ -8,7 +8,8 @@ A :class:`LiveSession` is fed integer-nanosecond stamps and numpy arrays and han
 - :meth:`LiveSession.tick` (model rate, node clock) snapshots the current frame — joints older than
   ``staleness_s`` are missing, output stamps strictly increase — into a :class:`TickJob`, or skips
   the tick when ``tick_queue`` earlier ones are still running or waiting;
-- :meth:`LiveSession.finish` replaces non-finite model output and adapts the futures budget
+- :meth:`LiveSession.finish` replaces non-finite model output; it and
+  :meth:`LiveSession.futures_done` (futures sampled on their own lane) adapt the futures budget
   (halve K after an overrun, grow it back one by one when there is slack);
 - :meth:`LiveSession.diagnostics` reports the window since its previous call and the problem
   counters (:mod:`~.problems`).
@@ -159,6 +160,7 @@ class _Window:
         self.inference_ms: list[float] = []
         self.observed: list[float] = []
         self.completion_ms: list[float] = []
+        self.futures_ms: list[float] = []
 
     def values(self, now_s: float) -> dict[str, object]:
         """Rates (Hz) and times (ms) of the window, ending at monotonic ``now_s``."""
@@ -175,6 +177,8 @@ class _Window:
             "inference_ms_max": max(self.inference_ms, default=0.0),
             "completion_ms_mean": mean(self.completion_ms),
             "completion_ms_max": max(self.completion_ms, default=0.0),
+            "futures_ms_mean": mean(self.futures_ms),
+            "futures_ms_max": max(self.futures_ms, default=0.0),
             "observed_fraction": mean(self.observed),
         }
 
@@ -338,11 +342,8 @@ class LiveSession:
         self._positions[mask] = positions[mask]
         self._joint_stamps[mask] = stamp_ns
         if self.frame_stamp_ns is None or stamp_ns > self.frame_stamp_ns:
-            self.frame_stamp_ns, self._frame_receipt_ns, self._frame_completed = (
-                stamp_ns,
-                receipt_ns,
-                False,
-            )
+            self.frame_stamp_ns, self._frame_receipt_ns = stamp_ns, receipt_ns
+            self._frame_completed = False
         self._frame_id = frame_id or self._frame_id
         with self._lock:
             self._window.counts["frames"] += 1
@@ -434,15 +435,22 @@ class LiveSession:
         """The publishable outputs of ``result``; records the tick and adapts the futures
         budget."""
         outputs = self.sanitise(job.positions, result)
-        self.futures.after_tick(
-            elapsed_s, self.config.tick_budget * self.period_s, self.config.min_futures
-        )
+        if len(result.futures) or not job.num_futures:  # else the futures lane: futures_done
+            self.futures_done(elapsed_s, sampled=len(result.futures) > 0)
         with self._lock:
             self._window.counts["ticks"] += 1
             self._window.inference_ms.append(float(result.inference_ms))
             self._window.observed.append(float(np.mean(job.mask)))
             self._predicted_only = bool(result.predicted_only)
         return outputs
+
+    def futures_done(self, elapsed_s: float, sampled: bool = True) -> None:
+        """Futures (``sampled``, else a tick without) that took ``elapsed_s``: K adapted to
+        ``tick_budget`` periods (a tick without futures leaves slack: K grows back)."""
+        budget_s, minimum = self.config.tick_budget * self.period_s, self.config.min_futures
+        self.futures.after_tick(elapsed_s, budget_s, minimum)
+        with self._lock:
+            self._window.futures_ms += [1000.0 * elapsed_s] if sampled else []
 
     def failed(self, exc: Exception) -> None:
         """A tick that raised: counted and reported as an error."""

@@ -99,7 +99,7 @@ class PendingFrames:
             )
             filled.update({i: (moved[n], filled[i][1]) for n, i in enumerate(together)})
         return [
-            completer._result(frame, *filled[i], 0, started) for i, frame in enumerate(self.frames)
+            completer._result(frame, *filled[i], started) for i, frame in enumerate(self.frames)
         ]
 
 

@@ -51,7 +51,7 @@ from graph_motion_glow_ros.core.completer_parameters import (
 )
 from graph_motion_glow_ros.core.completion import ModelLoadError, StreamingCompleter
 from graph_motion_glow_ros.core.config_files import resolve_device
-from graph_motion_glow_ros.core.live_lanes import FrameLane
+from graph_motion_glow_ros.core.live_lanes import FrameLane, FuturesLane
 from graph_motion_glow_ros.core.live_session import (
     FrameJob,
     LiveSession,
@@ -140,11 +140,14 @@ class CompleterPublishers:
         )
         self._cloud_pub.publish(cloud)
 
-    def _publish(self, job: TickJob, outputs: Outputs) -> None:
-        """A tick's outputs: its completion (with the frame lane only when no frame came since the
-        previous tick: a prediction), futures and RViz markers."""
+    def _publish_tick(self, job: TickJob, outputs: Outputs) -> None:
+        """A tick's completion: with the frame lane only when no frame came since the previous
+        tick (a prediction)."""
         if self._frames is None or job.extrapolated:  # the frame lane had no frame to complete
             self._publish_completion(job, outputs)
+
+    def _publish_futures(self, job: TickJob, outputs: Outputs) -> None:
+        """A tick's futures and RViz markers, for their subscribers."""
         header = Header(frame_id=job.frame_id, stamp=Time(nanoseconds=job.stamp_ns).to_msg())
         completed = outputs.completed
         # Futures and RViz markers are built only for subscribers (the mean trajectory is
@@ -311,6 +314,7 @@ class CompleterNode(CompleterPublishers, Node):
                 self._publish_completion,
                 self.session.config.frame_batch,
             )
+        self._futures = FuturesLane(self.session, self.completer, self._publish_futures)
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="completer-tick")
         self._queued: list[Future] = []  # submitted ticks not finished yet (running or waiting)
         self._tick_timer = self.create_timer(self.session.period_s, self._on_tick)
@@ -323,6 +327,7 @@ class CompleterNode(CompleterPublishers, Node):
         self.destroy_timer(self._tick_timer)
         self.destroy_timer(self._diagnostics_timer)
         self._pool.shutdown(wait=True)
+        self._futures.close()
         if self._frames is not None:
             self._frames.close()
 
@@ -386,11 +391,15 @@ class CompleterNode(CompleterPublishers, Node):
                 self.completer.reset()
             waited, period = started - submitted, self.session.period_s
             futures = self.session.futures.after_wait(job.num_futures, waited, period)
-            result = self.completer.tick(job.positions, job.mask, job.control, futures)
+            result = self.completer.tick(job.positions, job.mask, job.control, 0)
             if self._frames is not None:
                 self._frames.refresh(self.completer, job.generation, job.stamp_ns)
             outputs = self.session.finish(job, result, time.perf_counter() - started)
-            self._publish(job, outputs)
+            self._publish_tick(job, outputs)
+            if futures > 0:  # sampled and published on the futures lane
+                self._futures.submit(job, outputs, self.completer, futures)
+            else:  # none wanted, or shed: the pose held
+                self._publish_futures(job, outputs)
         except Exception as exc:  # noqa: BLE001 - a failing tick must not take the node down
             self.session.failed(exc)
 

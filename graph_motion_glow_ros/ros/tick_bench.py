@@ -136,6 +136,16 @@ def stamp_of(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+def cloud_height_of(data: bytes) -> int:
+    """The ``height`` of a CDR-serialized sensor_msgs/PointCloud2 (for ``~/future/samples``: K)."""
+    order = "<" if data[1] == 1 else ">"
+    (frame_id_length,) = struct.unpack_from(order + "I", data, 12)
+    offset = 16 + frame_id_length
+    offset += -(offset - 4) % 4  # CDR aligns the uint32 to 4 bytes after the 4-byte encapsulation
+    (height,) = struct.unpack_from(order + "I", data, offset)
+    return int(height)
+
+
 @dataclass
 class Timings:
     """What the probe saw: frames sent and answered, futures, diagnostics."""
@@ -146,6 +156,7 @@ class Timings:
     unmatched: int = 0  # completions stamped by extrapolation (no new frame since the tick)
     futures_ms: list[float] = field(default_factory=list)  # stamp -> futures receipt
     futures_at: list[float] = field(default_factory=list)  # monotonic receipts of futures
+    futures_k: list[int] = field(default_factory=list)  # samples in each futures message
     diagnostics: list[tuple[float, dict[str, str]]] = field(default_factory=list)
 
 
@@ -200,6 +211,7 @@ class TickProbe(Node):
             if self.measuring:
                 self.seen.futures_ms.append((receipt - stamp) / 1e6)
                 self.seen.futures_at.append(time.monotonic())
+                self.seen.futures_k.append(cloud_height_of(data))
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -268,12 +280,20 @@ def tick_summary(seen: Timings, started: float, ended: float) -> Row:
 
     maxima = np.array([float(v["inference_ms_max"]) for v in during])
     intervals = np.diff(seen.futures_at) * 1e3
+    full_k = max(seen.futures_k, default=0)
+    full = [ms for ms, k in zip(seen.futures_ms, seen.futures_k, strict=True) if k == full_k]
     return {
         **percentiles(seen.completion_ms, ""),
         "frames_sent": len(seen.sent),
         "completed_fraction": len(seen.completed & seen.sent) / max(1, len(seen.sent)),
         **percentiles(seen.futures_ms, "futures_"),
         "futures_interval_p99_ms": float(np.percentile(intervals, 99)) if intervals.size else 0.0,
+        # the ticks whose futures came with all K samples, and their latency
+        "futures_full_k": full_k,
+        "futures_full_fraction": len(full) / max(1, len(seen.futures_k)),
+        **percentiles(full, "futures_full_"),
+        "futures_lane_ms_mean": mean("futures_ms_mean"),
+        "futures_lane_ms_max": max(float(v["futures_ms_max"]) for v in during),
         "ticks": len(seen.futures_ms) if seen.futures_ms else len(seen.completion_ms),
         "extrapolated": seen.unmatched,
         "skipped": total("skipped_ticks"),
