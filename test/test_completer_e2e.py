@@ -63,6 +63,8 @@ DIAGNOSTIC_KEYS = {
     "completion_rate_hz",
     "completion_ms_mean",
     "completion_ms_max",
+    "futures_ms_mean",
+    "futures_ms_max",
     "cmd_vel_age_s",
     "predicted_only",
     "model_id",
@@ -330,6 +332,7 @@ def test_diagnostics_report_every_counter_and_no_problem(replayed: ReplayedRun) 
     assert max(float(v["input_rate_hz"]) for v in during) > 150  # 200 Hz markers
     assert max(float(v["tick_rate_hz"]) for v in during) > 10  # 20 Hz less skipped ticks
     assert any(float(v["cmd_vel_age_s"]) < 0.5 for v in during)  # replay's cmd_vel arrives
+    assert any(float(v["futures_ms_mean"]) > 0 for v in during)  # the futures lane's rollouts
     # all but the right arm
     assert any(abs(float(v["observed_fraction"]) - 18 / 21) < 1e-3 for v in during)
     assert all(m.status[0].level != DiagnosticStatus.ERROR for m in messages)

@@ -469,6 +469,8 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
             and 0 <= calibration["all"]["within_1sigma"] <= 1
         )
         assert 0.5 <= calibration["all"]["best_scale"]["factor"] <= 3.0
+        typical = calibration["all"]["group_median_scale"]  # the clips' performance groups
+        assert np.isfinite(typical["factor"]) and len(typical["group_factors"]) >= 1
         # every frame at 60 Hz completed: three times the model-rate frames, as accurate
         for scenario, by_method in entry["input_rate"].items():
             for name, fast in by_method.items():

@@ -206,3 +206,18 @@ def test_calibration_scale_undoes_a_wrong_spread() -> None:
         and fitted["within_2sigma"] > 0.93
     )
     assert math.isnan(metrics.calibration_scale(pred, sigma, truth, np.ones_like(mask))["factor"])
+
+
+def test_the_group_median_scale_calibrates_the_typical_group_not_the_heavy_one() -> None:
+    """Three groups calibrated at factor 1 and one, with most frames, overconfident by 4x: the
+    pooled factor follows the heavy group, the median over groups does not."""
+    parts = [gaussian_predictions(seed, frames) for seed, frames in ((2, 800), (3, 800), (4, 800))]
+    pred, sigma, truth, mask = gaussian_predictions(5, 4000)
+    parts.append((pred, sigma / 4, truth, mask))
+    arrays = [np.concatenate([part[k] for part in parts]) for k in range(4)]
+    groups = np.concatenate([np.full(len(part[0]), f"g{i}") for i, part in enumerate(parts)])
+    pooled = metrics.calibration_scale(*arrays)["factor"]
+    typical = metrics.group_calibration_scale(*arrays, groups)
+    assert pooled > 2.0 and typical["factor"] == pytest.approx(1.0, abs=0.1)
+    assert typical["group_factors"]["g3"] == pytest.approx(4.0, abs=0.2)
+    assert len(typical["group_factors"]) == 4 and 0 < typical["within_1sigma"] < 1

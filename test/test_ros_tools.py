@@ -21,6 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, Twist
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
 from rclpy.time import Time
 from ros_helpers import (
     COMPLETER_OUTPUTS,
@@ -170,9 +171,17 @@ def test_completer_exits_with_one_line_naming_a_bad_model_file(
 # ------------------------------------------------------------- completer node, in-process
 
 
+class SharedList(list):
+    """A list that the futures lane's forks of a completer share instead of copying."""
+
+    def __deepcopy__(self, memo: dict) -> "SharedList":
+        return self
+
+
 class FakeCompleter:
     """Stands in for StreamingCompleter: echoes the observation (NaN included) as the
-    completion."""
+    completion; its futures (the futures lane, on forks) repeat the latest tick's pose and cost
+    ``seconds_per_future`` each. ``calls`` records the ticks, ``futures`` each rollout's K."""
 
     def __init__(
         self, seconds_per_future: float = 0.0, slow_call: int = -1, slow_s: float = 0.0
@@ -182,7 +191,9 @@ class FakeCompleter:
         self.model_id = "fake-model"
         self.seconds_per_future = seconds_per_future
         self.slow_call, self.slow_s = slow_call, slow_s  # one tick (by call index) that overruns
-        self.calls: list[tuple[np.ndarray, np.ndarray, np.ndarray | None, int]] = []
+        self.calls: list[tuple[np.ndarray, np.ndarray, np.ndarray | None, int]] = SharedList()
+        self.futures: list[int] = SharedList()
+        self.latest = np.zeros((self.skeleton.num_joints, 3))
         self.resets = 0
 
     def reset(self) -> None:
@@ -192,21 +203,23 @@ class FakeCompleter:
         self, positions: np.ndarray, mask: np.ndarray, control: np.ndarray | None, num_futures: int
     ) -> TickResult:
         self.calls.append((positions.copy(), mask.copy(), control, num_futures))
-        time.sleep(
-            self.seconds_per_future * num_futures
-            + (self.slow_s if len(self.calls) - 1 == self.slow_call else 0)
-        )
-        futures = np.broadcast_to(positions, (num_futures, 4, *positions.shape)).copy()
+        time.sleep(self.slow_s if len(self.calls) - 1 == self.slow_call else 0)
+        self.latest = positions.copy()
         return TickResult(
             completed=positions.copy(),
             observed=mask.copy(),
             uncertainty=np.where(mask, 0.0, np.nan),
-            futures=futures,
+            futures=self.sample_futures(num_futures) if num_futures else np.zeros((0, 4, 21, 3)),
             future_mean=np.broadcast_to(positions, (4, *positions.shape)).copy(),
             predicted_only=not mask.any(),
             inference_ms=1000.0 * self.seconds_per_future * num_futures,
             estimated_control=np.zeros(3),
         )
+
+    def sample_futures(self, count: int) -> np.ndarray:
+        self.futures.append(count)
+        time.sleep(self.seconds_per_future * count)
+        return np.broadcast_to(self.latest, (count, 4, *self.latest.shape)).copy()
 
     def complete_frames(
         self,
@@ -247,7 +260,10 @@ def completer_setup(
             fake, context=harness_node.context, parameter_overrides=overrides
         )
         harness_node.executor.add_node(completer)
-        yield harness_node, completer
+        try:
+            yield harness_node, completer
+        finally:
+            completer.close()  # its lanes finish while the context is valid
 
 
 def frame(node: Node, positions: np.ndarray, stamp: int) -> PoseArray:
@@ -403,29 +419,57 @@ def test_node_resynchronises_when_stamps_jump_back(
     assert int(diagnostic(last, "resets")) == 1 and int(diagnostic(last, "out_of_order")) == 1
 
 
+def markers_publisher(node: Node, output: Publisher, subscriber: str) -> Publisher:
+    """A ``/markers`` publisher of ``node``, once the completer subscribes to it and ``subscriber``
+    to the completer's ``output`` publisher."""
+    markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
+    wait_for(
+        lambda: markers.get_subscription_count() > 0 and output.get_subscription_count() > 0,
+        10.0,
+        f"the completer's subscription and {subscriber}",
+    )
+    return markers
+
+
+def play_watching_futures(node: Node, completer: CompleterNode, frames: int) -> Collector:
+    """``frames`` marker frames at 100 Hz to ``completer`` while a subscriber (returned) takes its
+    futures (they are sampled for subscribers only)."""
+    samples = Collector(node, *COMPLETER_OUTPUTS["samples"])
+    markers = markers_publisher(node, completer._samples_pub, "the futures subscriber")
+    start = node.get_clock().now().nanoseconds
+    for i in range(frames):
+        markers.publish(frame(node, walking_pose(i / 100), start + i * 10_000_000))
+        time.sleep(0.01)
+    return samples
+
+
 def test_node_degrades_futures_before_skipping_ticks(
     ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     fake = FakeCompleter(seconds_per_future=0.008)  # 8 futures: 64 ms > 0.8 x 50 ms
     with completer_setup(ros_env, monkeypatch, fake, min_futures=1) as (node, completer):
-        Collector(node, *COMPLETER_OUTPUTS["samples"])  # futures are sampled for subscribers only
-        markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
-        wait_for(
-            lambda: (
-                markers.get_subscription_count() > 0
-                and completer._samples_pub.get_subscription_count() > 0
-            ),
-            10.0,
-            "the completer's subscription and the futures subscriber",
-        )
-        start = node.get_clock().now().nanoseconds
-        for i in range(80):
-            markers.publish(frame(node, walking_pose(i / 100), start + i * 10_000_000))
-            time.sleep(0.01)
-    futures = [call[3] for call in fake.calls]
+        play_watching_futures(node, completer, 80)
+    futures = list(fake.futures)  # K of each rollout of the futures lane
     assert futures[0] == 8 and min(futures) < 8
     assert max(futures[-5:]) <= 5  # settled where a tick fits the budget (5 x 8 ms = 40 ms)
     assert completer.session.counters["degraded_ticks"] >= 1
+
+
+def test_futures_slower_than_the_ticks_are_shed_and_no_tick_is_skipped(
+    ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Rollouts of 96 ms (K held at 8, 12 ms each) against a 50 ms period: the futures lane
+    publishes what it can and sheds the rest; the ticks keep the model rate, none skipped."""
+    fake = FakeCompleter(seconds_per_future=0.012)
+    with completer_setup(ros_env, monkeypatch, fake, min_futures=8) as (node, completer):
+        samples = play_watching_futures(node, completer, 100)  # 1 s
+        time.sleep(0.3)
+        counters = dict(completer.session.counters)
+    ticks, rollouts = len(fake.calls), len(fake.futures)
+    assert ticks >= 15 and counters.get("skipped_ticks", 0) == 0
+    assert set(fake.futures) == {8} and 3 <= rollouts <= 0.6 * ticks + 2  # about one in two
+    assert counters["degraded_ticks"] >= ticks - rollouts - 2  # the others were shed
+    assert len(samples.snapshot()) >= rollouts - 1
 
 
 @pytest.mark.parametrize("tick_queue", [0, 1])
@@ -437,15 +481,7 @@ def test_a_tick_that_overruns_delays_the_next_instead_of_skipping_it(
     fake = FakeCompleter(slow_call=5, slow_s=0.07)
     with completer_setup(ros_env, monkeypatch, fake, tick_queue=tick_queue) as (node, completer):
         poses = Collector(node, *COMPLETER_OUTPUTS["pose"])
-        markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
-        wait_for(
-            lambda: (
-                markers.get_subscription_count() > 0
-                and completer._pose_pub.get_subscription_count() > 0
-            ),
-            10.0,
-            "the completer's subscription and the pose subscriber",
-        )
+        markers = markers_publisher(node, completer._pose_pub, "the pose subscriber")
         published = []
         for i in range(100):  # 1 s at 100 Hz
             stamp = node.get_clock().now().nanoseconds
@@ -479,11 +515,13 @@ def test_node_samples_futures_only_while_someone_subscribes_to_them(
         start = node.get_clock().now().nanoseconds
 
         def play(first: int, count: int) -> list[int]:
-            calls = len(fake.calls)
+            """K of every rollout of the futures lane while ``count`` frames are played."""
+            ticks, rollouts = len(fake.calls), len(fake.futures)
             for i in range(first, first + count):
                 markers.publish(frame(node, walking_pose(i / 100), start + i * 10_000_000))
                 time.sleep(0.01)
-            return [call[3] for call in fake.calls[calls:]]
+            assert len(fake.calls) - ticks >= 4  # the ticks ran either way
+            return fake.futures[rollouts:]
 
         alone = play(0, 40)
         mean = Collector(node, *COMPLETER_OUTPUTS["mean"])
@@ -493,8 +531,7 @@ def test_node_samples_futures_only_while_someone_subscribes_to_them(
             "the future mean subscriber",
         )
         watched = play(40, 40)
-    assert len(alone) >= 4 and set(alone) == {0}  # completion only
-    assert len(poses.snapshot()) >= len(alone)
+    assert alone == [] and len(poses.snapshot()) >= 4  # completion only: no rollout
     # (a slow tick
     assert len(watched) >= 4 and min(watched[1:]) > 0 and max(watched) == 8 and mean.snapshot()
     # on a busy machine may halve them for a while)

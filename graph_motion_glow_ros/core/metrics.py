@@ -8,7 +8,7 @@ Definitions and the paper's reference values: docs/evaluation.md.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -17,7 +17,7 @@ CM_PER_METRE = 100.0
 # rise of the footstep count on walking (its maximum lies near 10-30 cm/s on the Bandai walks) and
 # wide enough to pass it on running (near 200 cm/s, where the rolling ankle never stops).
 DEFAULT_TOLERANCES_CM_S = np.arange(0.0, 400.0 + 0.25, 0.5)
-CALIBRATION_SCALES = np.round(np.arange(0.5, 6.0001, 0.05), 2)  # the grid of calibration_scale
+CALIBRATION_SCALES = np.round(np.arange(0.2, 6.0001, 0.05), 2)  # the grid of calibration_scale
 
 ArrayOrSequences = np.ndarray | Sequence[np.ndarray]
 
@@ -251,4 +251,35 @@ def calibration_scale(
         "factor": float(grid[best]),
         "within_1sigma": float(coverage[best, 0]),
         "within_2sigma": float(coverage[best, 1]),
+    }
+
+
+def group_calibration_scale(
+    pred_mean: np.ndarray,
+    pred_std: np.ndarray,
+    truth: np.ndarray,
+    observed_mask: np.ndarray,
+    groups: np.ndarray,
+) -> dict[str, Any]:
+    """The median over performance groups of each group's :func:`calibration_scale` factor.
+
+    Shapes as in :func:`calibration`, ``groups`` (T,) the group of every frame. Pooled over all
+    frames, a few groups with many takes and heavy tails (e.g. one arm gesture) decide the factor;
+    the median calibrates the typical performance. Returns the factor, the per-group factors and
+    the pooled coverage at the factor.
+    """
+    groups = np.asarray(groups)
+    arrays = (pred_mean, pred_std, truth, observed_mask)
+    per_group = {
+        str(g): calibration_scale(*(np.asarray(a)[groups == g] for a in arrays))["factor"]
+        for g in np.unique(groups)
+    }
+    factors = [f for f in per_group.values() if np.isfinite(f)]
+    factor = float(np.median(factors)) if factors else math.nan
+    pooled = calibration(pred_mean, np.asarray(pred_std) * factor, truth, observed_mask)
+    return {
+        "factor": factor,
+        "group_factors": per_group,
+        "within_1sigma": pooled["within_1sigma"],
+        "within_2sigma": pooled["within_2sigma"],
     }

@@ -28,6 +28,7 @@ from graph_motion_glow_ros.core.metrics import (
     calibration_scale,
     error_summary,
     filled_joint_errors,
+    group_calibration_scale,
     min_of_k_ade_fde,
     observed_passthrough_error,
     reference_bone_lengths,
@@ -37,7 +38,7 @@ from graph_motion_glow_ros.core.performer import (
     perform,
     performer_bone_reference,
 )
-from graph_motion_glow_ros.core.representation import Clip, to_world
+from graph_motion_glow_ros.core.representation import Clip, performance_group, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 
 LOG = logging.getLogger(__name__)
@@ -219,11 +220,14 @@ def pooled_calibration(
     masks: Sequence[np.ndarray],
     warmup: int = 10,
     fit_scale: bool = False,
+    groups: Sequence[str] = (),
 ) -> dict[str, Any]:
     """:func:`~graph_motion_glow_ros.core.metrics.calibration` of the published uncertainty at the
     filled joints of several clips (frames after ``warmup``); with ``fit_scale`` also the factor on
     the uncertainty that calibrates it best
-    (:func:`~graph_motion_glow_ros.core.metrics.calibration_scale`)."""
+    (:func:`~graph_motion_glow_ros.core.metrics.calibration_scale`) and, given each run's
+    performance group, the median of the groups' factors
+    (:func:`~graph_motion_glow_ros.core.metrics.group_calibration_scale`)."""
     keep = slice(warmup, None)
     arrays = (
         np.concatenate([r.completed[keep] for r in runs]),
@@ -234,6 +238,9 @@ def pooled_calibration(
     result: dict[str, Any] = calibration(*arrays)
     if fit_scale:
         result["best_scale"] = calibration_scale(*arrays)
+    if fit_scale and groups:
+        frames = [np.full(len(w[keep]), g) for w, g in zip(worlds, groups, strict=True)]
+        result["group_median_scale"] = group_calibration_scale(*arrays, np.concatenate(frames))
     return result
 
 
@@ -285,15 +292,16 @@ def _add_futures(
 
 def _calibrate_all(
     calibrations: dict[str, dict[str, Any]],
-    collected: Mapping[str, list[tuple[StreamRun, np.ndarray, np.ndarray]]],
+    collected: Mapping[str, list[tuple[StreamRun, np.ndarray, np.ndarray, str]]],
     warmup: int,
 ) -> None:
-    """Calibration of each method over all its (run, world, mask) of every scenario, with the
-    best scale, as ``calibrations[method]["all"]``."""
+    """Calibration of each method over all its (run, world, mask, performance group) of every
+    scenario, with the best scales, as ``calibrations[method]["all"]``."""
     for name, items in collected.items():
         if items:
+            runs, worlds, masks, groups = zip(*items)
             calibrations[name]["all"] = pooled_calibration(
-                *zip(*items), warmup=warmup, fit_scale=True
+                runs, worlds, masks, warmup=warmup, fit_scale=True, groups=groups
             )
 
 
@@ -401,9 +409,10 @@ def evaluate_streams(
     all_futures = _future_scores(names, clips[0].fps, skeleton)
     calibrations: dict[str, dict[str, Any]] = {name: {} for name in calibrate}
     result: dict[str, Any] = {"scenarios": {}, "futures": {}, "calibration": calibrations}
-    collected: dict[str, list[tuple[StreamRun, np.ndarray, np.ndarray]]] = {
+    collected: dict[str, list[tuple[StreamRun, np.ndarray, np.ndarray, str]]] = {
         name: [] for name in calibrate
     }
+    groups = [performance_group(c.name) for c in clips]
     for s, scenario in enumerate(scenarios):
         masks = scenario_masks(scenario, s, clips, skeleton, seed)
         runs = _stream_scenario(
@@ -418,7 +427,7 @@ def evaluate_streams(
         result["futures"][scenario] = _future_summaries(futures)
         for name in calibrate:
             calibrations[name][scenario] = pooled_calibration(runs[name], worlds, masks, warmup)
-            collected[name] += list(zip(runs[name], worlds, masks))
+            collected[name] += list(zip(runs[name], worlds, masks, groups))
     _calibrate_all(calibrations, collected, warmup)
     result["futures"]["all"] = _future_summaries(all_futures)
     if input_rate_hz > 0:
