@@ -29,6 +29,7 @@ from graph_motion_glow_ros.core.dataset import (
 )
 from graph_motion_glow_ros.core.masking import joint_set_indices
 from graph_motion_glow_ros.core.metrics import (
+    CALIBRATION_SCALES,
     bone_length_errors,
     bone_lengths,
     footstep_statistics,
@@ -468,7 +469,8 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
             set(calibration) == {"RA", "R4M/bursts", "all"}
             and 0 <= calibration["all"]["within_1sigma"] <= 1
         )
-        assert 0.5 <= calibration["all"]["best_scale"]["factor"] <= 3.0
+        grid = CALIBRATION_SCALES  # the factor lies inside its grid, not at an edge
+        assert grid[0] < calibration["all"]["best_scale"]["factor"] < grid[-1]
         typical = calibration["all"]["group_median_scale"]  # the clips' performance groups
         assert np.isfinite(typical["factor"]) and len(typical["group_factors"]) >= 1
         # every frame at 60 Hz completed: three times the model-rate frames, as accurate
