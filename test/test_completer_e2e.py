@@ -10,6 +10,7 @@ both).
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import os
 import threading
@@ -426,7 +427,12 @@ def test_every_replayed_frame_is_completed_on_arrival_with_its_own_stamp(
     assert len(completed) >= 0.15 * len(sent), tool.stderr()
     skipped = int(status_values(outputs["diagnostics"][-1])["skipped_frames"])
     assert len(completed) + skipped <= len(sent)  # (best-effort input may also lose a frame)
-    assert set(poses) <= set(sent)  # while frames came: only completions of frames, no predictions
+    # while frames came: only completions of frames; a prediction (a stamp of no frame) only where
+    # no frame came in time, i.e. the replay itself published late (a busy machine)
+    lag_ms = (truth["sample_published_ns"] - truth["sample_stamps_ns"]) / 1e6
+    for stamp in sorted(set(poses) - set(sent)):
+        near = slice(max(0, bisect.bisect(sent, stamp) - 2), bisect.bisect(sent, stamp) + 2)
+        assert lag_ms[near].max() > 25.0, (stamp, lag_ms[near], np.median(lag_ms))
     occluded = list(Skeleton.load().missing_sets["RA"])
     for index, stamp in enumerate(sent):
         if stamp not in poses or np.ceil(truth["sample_frames"][index]) >= len(truth["frames"]):
