@@ -8,6 +8,7 @@ completer:
     device: auto                # auto, cpu or cuda[:N]
     torch_threads: 1            # torch CPU threads for inference (1 is fastest for per-tick batches)
     switch_interval_ms: 1.0     # Python thread switch interval (0 = Python's default, 5 ms)
+    futures_nice: 0             # niceness added to the futures lane's thread (Linux)
     # inputs (read-only)
     marker_type: posearray      # 'markers' topic type: posearray or markerarray
     marker_mapping: joints21    # config/markers/<name>.yaml or a YAML path

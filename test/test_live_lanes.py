@@ -5,6 +5,7 @@ draws apart; the frame lane, its worker and frame jobs; the futures lane.
 
 from __future__ import annotations
 
+import os
 import threading
 from pathlib import Path
 
@@ -399,3 +400,19 @@ def test_slow_futures_halve_k_and_non_finite_futures_are_replaced() -> None:
     assert np.isfinite(with_outputs.future_mean).all()
     held, _ = with_futures(outputs, np.zeros((0, 4, 21, 3)))
     assert np.array_equal(held.future_mean, np.ones((4, 21, 3)))
+
+
+@pytest.mark.skipif(not hasattr(os, "setpriority"), reason="thread niceness is a POSIX call")
+def test_a_worker_runs_at_the_niceness_it_was_given() -> None:
+    seen: list[int] = []
+    base = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    worker = BatchWorker(
+        lambda jobs: seen.append(os.getpriority(os.PRIO_PROCESS, threading.get_native_id())),
+        "nice-worker",
+        1,
+        nice=5,
+    )
+    worker.submit(1)
+    worker.close()
+    assert seen == [min(base + 5, 19)]
+    assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == base  # caller unchanged

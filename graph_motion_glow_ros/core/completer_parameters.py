@@ -35,6 +35,12 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, bool]] = {
         "the longest the inference thread waits for the executor's lock",
         True,
     ),
+    "futures_nice": (
+        0,
+        "niceness added to the futures lane's thread (Linux): with the CPU contended the "
+        "completions get it first",
+        True,
+    ),
     "marker_type": (
         "posearray",
         "input message type on 'markers': posearray or markerarray",

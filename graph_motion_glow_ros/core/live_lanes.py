@@ -18,7 +18,9 @@ little more than one frame; beyond a bound the oldest waiting frame is dropped a
 
 from __future__ import annotations
 
+import contextlib
 import copy
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -65,14 +67,18 @@ class BatchWorker(Generic[Job]):
     """A thread that runs ``run(jobs)`` on everything submitted since its previous call.
 
     Jobs that arrive while a batch runs wait and form the next batch together; beyond
-    ``max_waiting`` the oldest waiting job is dropped (``submit`` reports it).
+    ``max_waiting`` the oldest waiting job is dropped (``submit`` reports it). ``nice`` is added to
+    the thread's scheduling niceness where the system allows it (Linux threads).
     """
 
-    def __init__(self, run: Callable[[list[Job]], None], name: str, max_waiting: int) -> None:
+    def __init__(
+        self, run: Callable[[list[Job]], None], name: str, max_waiting: int, nice: int = 0
+    ) -> None:
         if max_waiting < 1:
             raise ValueError("max_waiting must be at least 1")
         self._run = run
         self._max_waiting = max_waiting
+        self._nice = nice
         self._condition = threading.Condition()
         self._waiting: list[Job] = []
         self._busy = False
@@ -96,6 +102,11 @@ class BatchWorker(Generic[Job]):
             return not (self._busy or self._waiting)
 
     def _loop(self) -> None:
+        if self._nice:
+            with contextlib.suppress(AttributeError, OSError):  # not Linux, or not allowed
+                thread = threading.get_native_id()
+                niceness = os.getpriority(os.PRIO_PROCESS, thread) + self._nice
+                os.setpriority(os.PRIO_PROCESS, thread, niceness)
         while True:
             with self._condition:
                 while not (self._waiting or self._closed):
@@ -247,7 +258,8 @@ class FuturesLane:
     ``submit`` (the tick lane, after a tick) leaves a fork of the completer as the tick left it; a
     job still waiting when the next one comes is replaced by it (that tick's futures are shed,
     counted as a degraded tick), so the futures follow the latest tick and never queue up. K adapts
-    to the rollouts' duration (:meth:`~.live_session.LiveSession.futures_done`).
+    to the rollouts' duration (:meth:`~.live_session.LiveSession.futures_done`); ``nice`` lowers
+    the thread's scheduling priority (:class:`BatchWorker`).
     """
 
     def __init__(
@@ -255,10 +267,13 @@ class FuturesLane:
         session: LiveSession,
         completer: Any,
         publish: Callable[[TickJob, Outputs], None],
+        nice: int = 0,
     ) -> None:
         self.session, self.publish = session, publish
         self.generator = lane_generator(completer, lane=2)
-        self.worker: BatchWorker[FuturesJob] = BatchWorker(self._run, "completer-futures", 1)
+        self.worker: BatchWorker[FuturesJob] = BatchWorker(
+            self._run, "completer-futures", 1, nice
+        )
 
     def submit(self, tick: TickJob, outputs: Outputs, completer: Any, count: int) -> None:
         """Sample ``count`` futures after ``tick`` (its sanitised ``outputs``) of ``completer``."""

@@ -314,7 +314,12 @@ class CompleterNode(CompleterPublishers, Node):
                 self._publish_completion,
                 self.session.config.frame_batch,
             )
-        self._futures = FuturesLane(self.session, self.completer, self._publish_futures)
+        self._futures = FuturesLane(
+            self.session,
+            self.completer,
+            self._publish_futures,
+            int(self.parameter("futures_nice")),
+        )
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="completer-tick")
         self._queued: list[Future] = []  # submitted ticks not finished yet (running or waiting)
         self._tick_timer = self.create_timer(self.session.period_s, self._on_tick)
