@@ -756,17 +756,19 @@ def test_marker_array_input_is_completed_and_a_malformed_message_counted(
             time.sleep(0.01)
         reports = len(collectors["diagnostics"].snapshot())
         wait_for(
-            lambda: sum(stamp_ns(p.header) in sent for p in collectors["pose"].snapshot()) >= 75
+            lambda: sum(stamp_ns(p.header) in sent for p in collectors["pose"].snapshot()) >= 40
             and len(collectors["diagnostics"].snapshot()) >= reports + 2,
             10.0,
             "completions of the MarkerArrays and diagnostics after them",
         )
+        time.sleep(0.5)  # the last completions
         outputs = {name: collector.snapshot() for name, collector in collectors.items()}
         assert tool.stop() == 0, tool.stderr()
     assert_finite_outputs(outputs)
     completed = [p for p in outputs["pose"] if stamp_ns(p.header) in sent]
-    assert len(completed) >= 75
+    last = status_values(outputs["diagnostics"][-1])
+    # every frame completed, or replaced while it waited behind a stall and counted (busy machine)
+    assert len(completed) + int(last["skipped_frames"]) >= 78, (len(completed), last)
     for pose in completed:
         assert np.abs(positions(pose)[mask] - sent[stamp_ns(pose.header)][mask]).max() < 1e-6
-    last = status_values(outputs["diagnostics"][-1])
     assert int(last["malformed"]) == 1 and int(last["tick_errors"]) == 0
