@@ -18,6 +18,7 @@ from test_live_session import result_of
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
 from graph_motion_glow_ros.core.live_lanes import (
     BatchWorker,
+    CompletionOrder,
     FrameLane,
     FuturesLane,
     fork,
@@ -416,3 +417,16 @@ def test_a_worker_runs_at_the_niceness_it_was_given() -> None:
     worker.close()
     assert seen == [min(base + 5, 19)]
     assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == base  # caller unchanged
+
+
+def test_completions_stay_in_stamp_order_across_the_lanes_and_a_resync_starts_afresh() -> None:
+    session, warnings = LiveSession(21, 20.0, 8), []
+    session.warn = lambda kind, message: warnings.append(kind)
+    order = CompletionOrder(session)
+    assert order.admit(100 * MS, 0) and order.admit(105 * MS, 0)
+    assert order.admit(160 * MS, 0)  # a prediction: no frame came in time
+    assert not order.admit(110 * MS, 0)  # the late frame stamped before it: not published
+    assert session.counters[WorkProblem.SKIPPED_FRAMES] == 1 and warnings == ["skipped_frames"]
+    assert order.admit(165 * MS, 0)
+    assert order.admit(-5_000 * MS, 1)  # a bag loop resynchronised: back in time, a new order
+    assert not order.admit(-6_000 * MS, 1) and order.admit(-4_990 * MS, 1)

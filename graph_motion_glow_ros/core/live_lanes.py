@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from graph_motion_glow_ros.core.completion import TickResult
-from graph_motion_glow_ros.core.live_session import FrameJob, LiveSession, Outputs, TickJob
+from graph_motion_glow_ros.core.live_session import NEVER, FrameJob, LiveSession, Outputs, TickJob
 from graph_motion_glow_ros.core.problems import WorkProblem
 
 SHARED_ATTRIBUTES = ("skeleton", "config", "filler", "fps", "model_id")  # read-only or replaced
@@ -229,6 +229,35 @@ class FrameLane:
 
     def close(self) -> None:
         self.worker.close()
+
+
+class CompletionOrder:
+    """Keeps the stamps of the completed poses strictly increasing across the lanes.
+
+    The tick lane publishes a prediction (an extrapolated stamp) when no frame came since the
+    previous tick; a frame that was only late, stamped before that prediction, is then not
+    published (counted in ``skipped_frames``). A resynchronisation (a later ``generation``) starts
+    the order afresh: a bag played in a loop goes back in time.
+    """
+
+    def __init__(self, session: LiveSession) -> None:
+        self.session = session
+        self._lock = threading.Lock()
+        self._last = (-1, NEVER)  # (generation, stamp) of the latest published completion
+
+    def admit(self, stamp_ns: int, generation: int) -> bool:
+        """Whether a completion stamped ``stamp_ns`` of ``generation`` may be published now."""
+        with self._lock:
+            last_generation, last_stamp = self._last
+            if generation > last_generation or stamp_ns > last_stamp:
+                self._last = (max(generation, last_generation), stamp_ns)
+                return True
+        self.session.count({WorkProblem.SKIPPED_FRAMES: 1})
+        self.session.warn(
+            WorkProblem.SKIPPED_FRAMES,
+            "a frame came after the prediction for a later time: its completion is not published",
+        )
+        return False
 
 
 def with_futures(outputs: Outputs, futures: np.ndarray) -> tuple[Outputs, int]:

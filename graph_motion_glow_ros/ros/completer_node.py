@@ -51,7 +51,7 @@ from graph_motion_glow_ros.core.completer_parameters import (
 )
 from graph_motion_glow_ros.core.completion import ModelLoadError, StreamingCompleter
 from graph_motion_glow_ros.core.config_files import resolve_device
-from graph_motion_glow_ros.core.live_lanes import FrameLane, FuturesLane
+from graph_motion_glow_ros.core.live_lanes import CompletionOrder, FrameLane, FuturesLane
 from graph_motion_glow_ros.core.live_session import (
     FrameJob,
     LiveSession,
@@ -132,7 +132,10 @@ class CompleterPublishers:
         )
 
     def _publish_completion(self, job: TickJob | FrameJob, outputs: Outputs) -> None:
-        """~/completed_pose and ~/completed_cloud of one completed frame, serialized directly."""
+        """~/completed_pose and ~/completed_cloud of one completed frame, serialized directly; not
+        a frame stamped before a prediction already published (:class:`CompletionOrder`)."""
+        if not self._order.admit(job.stamp_ns, job.generation):
+            return
         pose = conversions.serialized_pose_array(job.stamp_ns, job.frame_id, outputs.completed)
         self._pose_pub.publish(pose)
         cloud = conversions.serialized_completed_cloud(
@@ -304,8 +307,9 @@ class CompleterNode(CompleterPublishers, Node):
         ]
 
     def start(self) -> None:
-        """The lanes (the tick worker; the frame lane with ``completion_rate: input``) and the
-        tick and diagnostics timers."""
+        """The lanes (the tick worker; the frame lane with ``completion_rate: input``; the futures
+        lane), the order of their completions and the tick and diagnostics timers."""
+        self._order = CompletionOrder(self.session)
         self._frames = None
         if self.session.config.per_frame:
             self._frames = FrameLane(
