@@ -31,7 +31,14 @@ import numpy as np
 import torch
 
 from graph_motion_glow_ros.core.completion import TickResult
-from graph_motion_glow_ros.core.live_session import NEVER, FrameJob, LiveSession, Outputs, TickJob
+from graph_motion_glow_ros.core.live_session import (
+    NEVER,
+    FrameJob,
+    LiveSession,
+    Outputs,
+    TickJob,
+    finite,
+)
 from graph_motion_glow_ros.core.problems import WorkProblem
 
 SHARED_ATTRIBUTES = ("skeleton", "config", "filler", "fps", "model_id")  # read-only or replaced
@@ -263,12 +270,11 @@ class CompletionOrder:
 def with_futures(outputs: Outputs, futures: np.ndarray) -> tuple[Outputs, int]:
     """(``outputs`` with ``futures`` (K, H, V, 3) and their mean, number of replaced values): a
     non-finite future value is replaced by the completed pose; no futures: the pose held."""
-    futures = np.asarray(futures, dtype=np.float64)
-    bad = ~np.isfinite(futures)
-    futures = np.where(bad, outputs.completed, futures)
+    replaced = int((~np.isfinite(futures)).sum())
+    futures = finite(futures, outputs.completed)
     held = np.repeat(outputs.completed[None], outputs.future_mean.shape[0], axis=0)
     mean = futures.mean(axis=0) if len(futures) else held
-    return replace(outputs, futures=futures, future_mean=mean), int(bad.sum())
+    return replace(outputs, futures=futures, future_mean=mean), replaced
 
 
 @dataclass
@@ -325,9 +331,6 @@ class FuturesLane:
             self.session.futures_done(time.perf_counter() - started)
         except Exception as exc:  # noqa: BLE001 - a failing rollout must not stop the lane
             self.session.failed(exc)
-
-    def idle(self) -> bool:
-        return self.worker.idle()
 
     def close(self) -> None:
         self.worker.close()

@@ -124,8 +124,8 @@ class Report:
     values: dict[str, object]
 
 
-def finite(values: np.ndarray, fill: float = 0.0) -> np.ndarray:
-    """Float copy of ``values`` with every non-finite entry replaced by ``fill``."""
+def finite(values: np.ndarray, fill: float | np.ndarray = 0.0) -> np.ndarray:
+    """Float copy of ``values`` with every non-finite entry replaced by ``fill`` (broadcast)."""
     values = np.asarray(values, dtype=np.float64)
     return np.where(np.isfinite(values), values, fill)
 
