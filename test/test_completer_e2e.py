@@ -728,8 +728,16 @@ def test_marker_array_input_is_completed_and_a_malformed_message_counted(
 
     from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
 
+    # queues deeper than the 80 frames, so that a stall on a busy machine loses none in DDS:
+    # every frame reaches the node, which completes it or counts it as replaced
     args = completer_args(
-        tiny_checkpoint, marker_type="markerarray", input_qos="reliable", num_futures=2, horizon=4
+        tiny_checkpoint,
+        marker_type="markerarray",
+        input_qos="reliable",
+        input_depth=100,
+        output_depth=100,
+        num_futures=2,
+        horizon=4,
     )
     mapping = MarkerMapping.load("joints21", Skeleton.load())
     world = to_world(fixture_clips[0])
