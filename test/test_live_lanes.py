@@ -430,3 +430,23 @@ def test_completions_stay_in_stamp_order_across_the_lanes_and_a_resync_starts_af
     assert order.admit(165 * MS, 0)
     assert order.admit(-5_000 * MS, 1)  # a bag loop resynchronised: back in time, a new order
     assert not order.admit(-6_000 * MS, 1) and order.admit(-4_990 * MS, 1)
+
+
+def test_the_frame_lane_does_not_publish_or_count_a_frame_stamped_before_a_prediction() -> None:
+    """A frame that waited past the tick lane's prediction for a later time: not published, not
+    in the completion rate, counted in skipped_frames."""
+    session = LiveSession(21, 20.0, 8, SessionConfig(completion_budget_ms=1000.0))
+    order, published, ones = CompletionOrder(session), [], np.ones(21, dtype=bool)
+    lane = FrameLane(
+        session, EchoCompleter(), lambda job, outputs: published.append(job.stamp_ns), order
+    )
+    assert order.admit(1_050 * MS, 0)  # the tick lane's prediction
+    for stamp in (1_010 * MS, 1_060 * MS):  # a late frame, then one after the prediction
+        session.observe(stamp, stamp, np.zeros((21, 3)), ones)
+        lane.submit(session.frame_job(stamp, np.zeros((21, 3)), ones))
+        while not lane.worker.idle():
+            threading.Event().wait(0.001)
+    lane.close()
+    assert published == [1_060 * MS]
+    assert session.counters[WorkProblem.SKIPPED_FRAMES] == 1
+    assert session.diagnostics(1.0, 0).values["completion_rate_hz"] == 1.0

@@ -200,7 +200,8 @@ class FrameLane:
     order. The fork takes each frame as the next model frame (its velocity estimate spans a tick
     period), and its filled joints move toward the tick's pose by the time since the tick's frame
     (``since_tick``, docs/ros.md). At most ``max_batch`` frames wait; an older one is dropped and
-    counted.
+    counted. With an ``order``, a frame stamped before a completion already published is neither
+    published nor counted as completed (:class:`CompletionOrder` counts it as skipped).
     """
 
     def __init__(
@@ -208,9 +209,10 @@ class FrameLane:
         session: LiveSession,
         completer: Any,
         publish: Callable[[FrameJob, Outputs], None],
+        order: CompletionOrder | None = None,
         max_batch: int = 16,
     ) -> None:
-        self.session, self.publish = session, publish
+        self.session, self.publish, self.order = session, publish, order
         self.generator = lane_generator(completer)
         self.refresh(completer, session.generation)
         self.worker: BatchWorker[FrameJob] = BatchWorker(self._run, "completer-frames", max_batch)
@@ -229,6 +231,8 @@ class FrameLane:
         try:
             results = complete_frame_jobs(base, generation, jobs, self.generator, stamp_ns)
             for job, result in zip(jobs, results, strict=True):
+                if self.order is not None and not self.order.admit(job.stamp_ns, job.generation):
+                    continue
                 self.publish(job, self.session.sanitise(job.positions, result))
                 self.session.frame_done(job, time.perf_counter() - job.arrival_s, time.monotonic())
         except Exception as exc:  # noqa: BLE001 - a failing completion must not stop the lane

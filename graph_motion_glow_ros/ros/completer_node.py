@@ -132,10 +132,7 @@ class CompleterPublishers:
         )
 
     def _publish_completion(self, job: TickJob | FrameJob, outputs: Outputs) -> None:
-        """~/completed_pose and ~/completed_cloud of one completed frame, serialized directly; not
-        a frame stamped before a prediction already published (:class:`CompletionOrder`)."""
-        if not self._order.admit(job.stamp_ns, job.generation):
-            return
+        """~/completed_pose and ~/completed_cloud of one completed frame, serialized directly."""
         pose = conversions.serialized_pose_array(job.stamp_ns, job.frame_id, outputs.completed)
         self._pose_pub.publish(pose)
         cloud = conversions.serialized_completed_cloud(
@@ -145,9 +142,11 @@ class CompleterPublishers:
 
     def _publish_tick(self, job: TickJob, outputs: Outputs) -> None:
         """A tick's completion: with the frame lane only when no frame came since the previous
-        tick (a prediction)."""
+        tick (a prediction); never stamped before a completion already published
+        (:class:`CompletionOrder`)."""
         if self._frames is None or job.extrapolated:  # the frame lane had no frame to complete
-            self._publish_completion(job, outputs)
+            if self._order.admit(job.stamp_ns, job.generation):
+                self._publish_completion(job, outputs)
 
     def _publish_futures(self, job: TickJob, outputs: Outputs) -> None:
         """A tick's futures and RViz markers, for their subscribers."""
@@ -316,6 +315,7 @@ class CompleterNode(CompleterPublishers, Node):
                 self.session,
                 self.completer,
                 self._publish_completion,
+                self._order,
                 self.session.config.frame_batch,
             )
         self._futures = FuturesLane(
