@@ -12,6 +12,7 @@ checkpoint_every: 200
 validation_windows: 512   # at most this many validation windows per pass (fixed, seeded)
 target_noise_m: 0.001     # Gaussian dequantisation noise on the poses, metres (the root-local hips x, y are constant)
 prediction_fraction: 0.25  # with --condition-on-current: samples whose current frame is wholly unseen (futures)
+observed_joint_weight: 1.0  # with --condition-on-current: weight of the seen joints' likelihood terms (1 = exact NLL)
 body_fraction: 0.5        # training windows given a random body (the performer is never the training actor)
 body_scale_range: [0.8, 1.25]  # uniform body scale of those windows, log-uniform
 bone_length_jitter: 0.1   # and per-segment lengths 1 ± this (a left segment and its mirror alike)

@@ -126,6 +126,13 @@ def _add_config_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--lr", type=float, default=None, help="override the learning rate")
     parser.add_argument(
+        "--observed-joint-weight",
+        type=float,
+        default=None,
+        help="weight (0-1) of the likelihood terms of the joints the current-frame condition "
+        "sees (with --condition-on-current; 1 = the exact likelihood)",
+    )
+    parser.add_argument(
         "--target-noise-m",
         type=float,
         default=None,
@@ -202,6 +209,7 @@ def main(argv: list[str] | None = None) -> int:
             batch_size=args.batch_size,
             learning_rate=args.lr,
             target_noise_m=args.target_noise_m,
+            observed_joint_weight=args.observed_joint_weight,
             mask_aware=args.mask_aware or args.condition_on_current or None,
             condition_on_current=args.condition_on_current or None,
         )

@@ -229,6 +229,31 @@ def test_log_prob_is_finite_and_has_one_value_per_target_frame(variant: str) -> 
     assert state.h.shape == (3, 2, 2, 8)
 
 
+@pytest.mark.parametrize("variant", ["stmg", "smg"])
+def test_per_joint_log_likelihoods_sum_to_the_frames(variant: str) -> None:
+    """The per-joint split of a frame's log-likelihood is exact: its terms sum to the frame's, and
+    a joint's term moves most when that joint's value does."""
+    model = tiny_model(variant, mask_aware=True, condition_on_current=True)
+    poses, controls, mask = random_inputs(2, HISTORY + 3)
+    current = torch.rand(mask.shape, generator=torch.Generator().manual_seed(5)) > 0.5
+    whole, _ = model.log_prob(poses, controls, mask, current_mask=current)
+    joints, _ = model.log_prob(poses, controls, mask, current_mask=current, per_joint=True)
+    assert joints.shape == (2, 3, SKELETON.num_joints)
+    torch.testing.assert_close(joints.sum(dim=-1), whole, atol=1e-4, rtol=1e-5)
+    moved = poses.clone()
+    moved[:, HISTORY:, 7] += 0.5
+    shifted, _ = model.log_prob(moved, controls, mask, current_mask=current, per_joint=True)
+    change = (shifted - joints).abs().mean(dim=(0, 1))
+    assert int(change.argmax()) == 7
+
+
+def test_per_joint_log_likelihoods_need_a_graph_variant() -> None:
+    model = tiny_model("mg")
+    poses, controls, mask = random_inputs(1, HISTORY + 2)
+    with pytest.raises(ValueError, match="graph variant"):
+        model.log_prob(poses, controls, mask, per_joint=True)
+
+
 @pytest.mark.parametrize("variant", VARIANTS)
 def test_log_prob_does_not_depend_on_batch_composition(variant: str) -> None:
     model = tiny_model(variant, mask_aware=True)

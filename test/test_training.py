@@ -686,3 +686,36 @@ def test_random_bodies_change_training_bones_but_never_validation(
         varied.data.batch(0, "val"),
     )
     torch.testing.assert_close(val_plain.clean_poses, val_bodies.clean_poses)
+
+
+def test_observed_joint_weight_scales_only_the_seen_joints_terms(
+    data_file, train_yaml, tmp_path
+) -> None:
+    """``observed_joint_weight`` w: a frame the condition sees wholly counts w times its
+    log-likelihood, a frame it does not see counts fully; w = 1 is the exact likelihood; MG (no
+    joints in its flow) and weights outside [0, 1] are refused."""
+    from dataclasses import replace
+
+    config = TrainConfig.load(
+        train_yaml, condition_on_current=True, mask_aware=True, observed_joint_weight=0.25
+    )
+    trainer = Trainer(
+        data_file, tmp_path / "weighted", "stmg", "realtime", config, model_overrides=TINY_MODEL
+    )
+    trainer.flow.eval()
+    batch = trainer.data.batch(0)
+    with torch.no_grad():
+        for seen, factor in ((True, 0.25), (False, 1.0)):
+            part = replace(batch, current_mask=torch.full_like(batch.current_mask, seen))
+            weighted = part.log_prob(trainer.flow, 0.25)
+            torch.testing.assert_close(weighted, factor * part.log_prob(trainer.flow))
+        torch.testing.assert_close(
+            trainer.objective(
+                batch.poses, batch.controls, batch.mask, batch.current_mask, batch.clean_poses
+            ),
+            -batch.log_prob(trainer.flow, 0.25).mean(),
+        )
+    with pytest.raises(ValueError, match="graph variant"):
+        Trainer(data_file, tmp_path / "mg", "mg", "realtime", config, model_overrides=TINY_MODEL)
+    with pytest.raises(ValueError, match="observed_joint_weight"):
+        TrainConfig.load(train_yaml, observed_joint_weight=1.5)

@@ -6,8 +6,11 @@ variants, ``C=63, V=1`` (flattened pose features) for MG. Leading dimensions are
 
 Every layer maps forward (data -> latent) and inverse (latent -> data), and both directions
 return the output with the log-determinant of their own map per frame (the inverse's is the
-negated forward one), so one generic check covers them all. The coupling network is recurrent:
-couplings take and return its state explicitly.
+negated forward one), so one generic check covers them all. Forward maps can also return it per
+column (``per_column=True``, ``(..., V)``, summing to the frame's): every layer's Jacobian is
+block-triangular with one block per element or per column, so the log-likelihood of a frame splits
+exactly into per-joint terms (the training objective can weight them). The coupling network is
+recurrent: couplings take and return its state explicitly.
 """
 
 from __future__ import annotations
@@ -67,12 +70,15 @@ class ActNorm(nn.Module):
         self.log_scale.copy_(-torch.log(std + ACTNORM_EPS).view_as(self.log_scale))
         self.initialised.fill_(True)
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """x (..., C * V) -> (y (..., C * V), log-determinant per frame, a scalar)."""
+    def forward(
+        self, x: torch.Tensor, per_column: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """x (..., C * V) -> (y (..., C * V), log-determinant per frame, a scalar, or per column,
+        (V,))."""
         if self.training and not bool(self.initialised):
             self.initialise(x)
         y = (x + self.bias.flatten()) * torch.exp(self.log_scale.flatten())
-        return y, self.log_scale.sum()
+        return y, self.log_scale.sum(dim=0) if per_column else self.log_scale.sum()
 
     def inverse(self, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """y (..., C * V) -> (x (..., C * V), its log-determinant per frame, a scalar)."""
@@ -125,8 +131,13 @@ class InvertibleConv1x1(nn.Module):
     def _mix(self, weight: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
         return (weight @ x.unflatten(-1, (weight.shape[0], self.columns))).flatten(-2)
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """x (..., C * V) -> (W applied to every column, log-determinant per frame)."""
+    def forward(
+        self, x: torch.Tensor, per_column: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """x (..., C * V) -> (W applied to every column, log-determinant per frame, or per column
+        (V,))."""
+        if per_column:
+            return self._mix(self.weight(), x), self.log_abs_diag.sum().expand(self.columns)
         return self._mix(self.weight(), x), self.log_abs_det()
 
     def inverse(self, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -143,29 +154,35 @@ def coupling_shift_scale(raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]
 class AffineCoupling(nn.Module):
     """Channel-split affine coupling ``[x1, x2] -> [x1, (x2 + shift) * scale]``.
 
-    ``x1`` is the first ``conditioning_size`` values of the flat frame (whole channels) and is
-    passed through. The network is called as ``network(x1 (B, T, S1), cond (B, T, D), state) ->
-    (raw (B, T, 2 * S2), state)``, ``raw`` = [shift, raw scale] for ``x2``.
+    ``x1`` is the first ``conditioning_size`` values of the flat frame (whole channels of
+    ``columns`` values each) and is passed through. The network is called as
+    ``network(x1 (B, T, S1), cond (B, T, D), state) -> (raw (B, T, 2 * S2), state)``,
+    ``raw`` = [shift, raw scale] for ``x2``.
     """
 
-    def __init__(self, network: nn.Module, conditioning_size: int) -> None:
+    def __init__(self, network: nn.Module, conditioning_size: int, columns: int = 1) -> None:
         super().__init__()
         self.network = network
         self.conditioning_size = conditioning_size
+        self.columns = columns
 
     def split(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """x (..., F) -> (the passed-through x1 (..., S1), the transformed x2 (..., S2))."""
         return x[..., : self.conditioning_size], x[..., self.conditioning_size :]
 
     def forward(
-        self, x: torch.Tensor, cond: torch.Tensor, state: LSTMState
+        self, x: torch.Tensor, cond: torch.Tensor, state: LSTMState, per_column: bool = False
     ) -> tuple[torch.Tensor, torch.Tensor, LSTMState]:
-        """x (B, T, F), cond (B, T, D) -> (y (B, T, F), log-determinant (B, T), state)."""
+        """x (B, T, F), cond (B, T, D) -> (y (B, T, F), log-determinant (B, T) or per column
+        (B, T, V), state)."""
         x_cond, x_change = self.split(x)
         raw, state = self.network(x_cond, cond, state)
         shift, scale = coupling_shift_scale(raw)
         y = torch.cat([x_cond, (x_change + shift) * scale], dim=-1)
-        return y, torch.log(scale).sum(dim=-1), state
+        log_scale = torch.log(scale)
+        if per_column:
+            return y, log_scale.unflatten(-1, (-1, self.columns)).sum(dim=-2), state
+        return y, log_scale.sum(dim=-1), state
 
     def inverse(
         self, y: torch.Tensor, cond: torch.Tensor, state: LSTMState
@@ -187,15 +204,16 @@ class FlowStep(nn.Module):
         super().__init__()
         self.actnorm = ActNorm(channels, columns)
         self.invconv = InvertibleConv1x1(channels, columns)
-        self.coupling = AffineCoupling(network, conditioning_channels * columns)
+        self.coupling = AffineCoupling(network, conditioning_channels * columns, columns)
 
     def forward(
-        self, x: torch.Tensor, cond: torch.Tensor, state: LSTMState
+        self, x: torch.Tensor, cond: torch.Tensor, state: LSTMState, per_column: bool = False
     ) -> tuple[torch.Tensor, torch.Tensor, LSTMState]:
-        """x (B, T, F), cond (B, T, D) -> (y, log-determinant (B, T), state)."""
-        x, logdet_norm = self.actnorm(x)
-        x, logdet_mix = self.invconv(x)
-        y, logdet_coupling, state = self.coupling(x, cond, state)
+        """x (B, T, F), cond (B, T, D) -> (y, log-determinant (B, T) or per column (B, T, V),
+        state)."""
+        x, logdet_norm = self.actnorm(x, per_column)
+        x, logdet_mix = self.invconv(x, per_column)
+        y, logdet_coupling, state = self.coupling(x, cond, state, per_column)
         return y, logdet_coupling + (logdet_norm + logdet_mix), state
 
     def inverse(

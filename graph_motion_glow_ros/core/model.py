@@ -126,13 +126,15 @@ class MotionFlow(nn.Module):
         return frame_condition(self.config, self.encoder, inputs)
 
     def _flow_forward(
-        self, x: torch.Tensor, cond: torch.Tensor, state: FlowState
+        self, x: torch.Tensor, cond: torch.Tensor, state: FlowState, per_column: bool = False
     ) -> tuple[torch.Tensor, torch.Tensor, FlowState]:
-        """x (B, T, F), cond (B, T, D) -> (z (B, T, F), log-determinant (B, T), state)."""
-        logdet = torch.zeros(x.shape[:-1], dtype=x.dtype, device=x.device)
+        """x (B, T, F), cond (B, T, D) -> (z (B, T, F), log-determinant (B, T) or per column
+        (B, T, V), state)."""
+        shape = (*x.shape[:-1], self.columns) if per_column else x.shape[:-1]
+        logdet = torch.zeros(shape, dtype=x.dtype, device=x.device)
         new_states = []
         for index, step in enumerate(self.steps):
-            x, step_logdet, step_state = step(x, cond, state.step(index))
+            x, step_logdet, step_state = step(x, cond, state.step(index), per_column)
             logdet = logdet + step_logdet
             new_states.append(step_state)
         return x, logdet, FlowState.stack(new_states)
@@ -154,6 +156,7 @@ class MotionFlow(nn.Module):
         state: FlowState | None = None,
         current_mask: torch.Tensor | None = None,
         current_poses: torch.Tensor | None = None,
+        per_joint: bool = False,
     ) -> tuple[torch.Tensor, FlowState]:
         """Teacher-forced log-likelihood of every frame after the first ``history_len``.
 
@@ -162,8 +165,12 @@ class MotionFlow(nn.Module):
         (``condition_on_current`` only), current_poses (B, T, V, 3) the values it sees there
         (default ``poses``; training passes the clean poses when the targets carry
         dequantisation noise) -> (logp (B, T - Th) in nats per frame, state after the last frame).
+        ``per_joint`` (graph variants): logp (B, T - Th, V), each frame's split into the exact
+        per-joint terms of its change of variables (they sum to the frame's log-likelihood).
         All frames are conditioned at once and every coupling LSTM runs over the whole sequence.
         """
+        if per_joint and not self.config.uses_graph:
+            raise ValueError("per-joint log-likelihoods need a graph variant (stmg or smg)")
         th = self.config.history_len
         batch, length = poses.shape[:2]
         targets = length - th
@@ -187,7 +194,11 @@ class MotionFlow(nn.Module):
         cond = frame_condition(self.config, self.encoder, inputs).unflatten(0, (batch, targets))
         state = self.initial_state(batch) if state is None else state
         frames = poses_to_frames(poses[:, th:], self.config.uses_graph)
-        z, logdet, state = self._flow_forward(frames, cond, state)
+        z, logdet, state = self._flow_forward(frames, cond, state, per_joint)
+        if per_joint:
+            by_joint = z.unflatten(-1, (self.channels, self.columns)).transpose(-1, -2)
+            prior = standard_normal_log_prob(by_joint, event_dims=1)  # (B, T', V)
+            return prior + logdet, state
         return standard_normal_log_prob(z, event_dims=1) + logdet, state
 
     def fast_sampler(self) -> FastSampler:

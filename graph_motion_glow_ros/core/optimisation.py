@@ -14,11 +14,14 @@ from graph_motion_glow_ros.core.training_data import Batch
 
 
 class NegativeLogLikelihood(nn.Module):
-    """Wraps the flow so that DistributedDataParallel sees the likelihood as ``forward``."""
+    """Wraps the flow so that DistributedDataParallel sees the likelihood as ``forward``;
+    ``observed_weight`` weights the per-joint terms of the joints the current-frame condition sees
+    (1: the exact likelihood, :meth:`Batch.log_prob`)."""
 
-    def __init__(self, flow: MotionFlow) -> None:
+    def __init__(self, flow: MotionFlow, observed_weight: float = 1.0) -> None:
         super().__init__()
         self.flow = flow
+        self.observed_weight = observed_weight
 
     def forward(
         self,
@@ -30,10 +33,9 @@ class NegativeLogLikelihood(nn.Module):
     ) -> torch.Tensor:
         """Mean negative log-likelihood in nats per frame. poses (B, T, V, 3),
         controls (B, T, 3)."""
-        logp, _ = self.flow.log_prob(
-            poses, controls, mask, current_mask=current_mask, current_poses=clean_poses
-        )
-        return -logp.mean()
+        clean = poses if clean_poses is None else clean_poses
+        batch = Batch(poses, clean, controls, mask, current_mask)
+        return -batch.log_prob(self.flow, self.observed_weight).mean()
 
 
 def learning_rate(config: TrainConfig, step: int, total_steps: int | None) -> float:

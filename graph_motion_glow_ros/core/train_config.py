@@ -33,6 +33,9 @@ class TrainConfig:
     condition_on_current: bool = False
     # samples whose current frame is wholly unseen (the futures' case)
     prediction_fraction: float = 0.25
+    # weight of the joints the current-frame condition sees in the per-joint log-likelihood
+    # (1: the exact likelihood; below 1 the objective puts its weight on the joints to fill)
+    observed_joint_weight: float = 1.0
     # training windows given a random body (bone lengths), the rest canonical
     body_fraction: float = 0.0
     # uniform body scale, log-uniform in this range
@@ -49,4 +52,9 @@ class TrainConfig:
         data.update({k: v for k, v in overrides.items() if v is not None})
         if "body_scale_range" in data:
             data["body_scale_range"] = tuple(float(v) for v in data["body_scale_range"])
-        return cls(**data)
+        config = cls(**data)
+        if not 0.0 <= config.observed_joint_weight <= 1.0:
+            raise ValueError(
+                f"observed_joint_weight must be in [0, 1], got {config.observed_joint_weight}"
+            )
+        return config

@@ -68,6 +68,8 @@ class Trainer:
         payload = self._resume_payload(variant, preset) if resume else None
         if payload is not None:
             model_config = ModelConfig.from_dict(payload["model_config"])
+        if config.observed_joint_weight != 1.0 and not model_config.uses_graph:
+            raise ValueError("observed_joint_weight < 1 needs a graph variant (stmg or smg)")
         self.flow = self._seeded_flow(model_config)
         self.optimiser = make_optimiser(self.flow, config)
         if payload is not None:
@@ -78,7 +80,9 @@ class Trainer:
             self._initialise_actnorm()  # the ActNorms not taken from init_from
         # DDP broadcasts rank 0's parameters (ActNorm already initialised) to every rank.
         self.objective = distributed.wrap(
-            NegativeLogLikelihood(self.flow), self.device, self.world_size
+            NegativeLogLikelihood(self.flow, config.observed_joint_weight),
+            self.device,
+            self.world_size,
         )
 
     @property
@@ -137,12 +141,13 @@ class Trainer:
             batch.log_prob(self.flow)
 
     def validate(self) -> float:
-        """Mean validation NLL in nats per frame over a fixed, seeded set of windows and masks."""
+        """Mean validation NLL in nats per frame over a fixed, seeded set of windows and masks
+        (weighted as the training objective when ``observed_joint_weight`` < 1)."""
         self.flow.eval()
         total, frames = 0.0, 0
         with torch.no_grad():
             for batch in self.data.validation_batches():
-                logp = batch.log_prob(self.flow)
+                logp = batch.log_prob(self.flow, self.config.observed_joint_weight)
                 total -= float(logp.sum())
                 frames += logp.numel()
         self.flow.train()

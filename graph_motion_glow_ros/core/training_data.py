@@ -35,16 +35,23 @@ class Batch:
         parts = (getattr(self, f.name) for f in fields(self))
         return Batch(*(None if part is None else part[rank::world_size] for part in parts))
 
-    def log_prob(self, flow: MotionFlow) -> torch.Tensor:
-        """The flow's log-likelihood of the batch's predicted frames, (B, T - history) nats."""
+    def log_prob(self, flow: MotionFlow, observed_weight: float = 1.0) -> torch.Tensor:
+        """The flow's log-likelihood of the batch's predicted frames, (B, T - history) nats; with
+        ``observed_weight`` < 1 the per-joint terms of the joints the current-frame condition sees
+        count that much (the others 1)."""
+        weighted = observed_weight != 1.0 and self.current_mask is not None
         logp, _ = flow.log_prob(
             self.poses,
             self.controls,
             self.mask,
             current_mask=self.current_mask,
             current_poses=self.clean_poses,
+            per_joint=weighted,
         )
-        return logp
+        if not weighted:
+            return logp
+        seen = self.current_mask[:, flow.config.history_len :]
+        return (logp * torch.where(seen, observed_weight, 1.0)).sum(dim=-1)
 
 
 class TrainingData:
