@@ -199,6 +199,7 @@ def run_stream(args: argparse.Namespace) -> int:
         **cli.values(args, "seed", "futures_every", "warmup"),
         use_controls=not args.no_controls,
         input_rate_hz=args.input_rate,
+        turn_rates=args.turn_rates,
     )
     started = time.perf_counter()
     with tqdm(total=protocol.runs(clips), desc="stream", disable=args.quiet) as bar:
@@ -376,6 +377,15 @@ STREAM_INPUTS = (
         "also score each scale with per-segment bone factors in 1 ± this (seeded per clip)",
         type=float,
         default=0.0,
+    ),
+    option(
+        "--turn-rates",
+        "turn test: per clip, every 20th tick, futures under cmd_vel yaw rates of ± each of these "
+        "(rad/s) against a zero rate; the mean future's heading change at the horizon is "
+        "reported against the commanded one (docs/evaluation.md)",
+        nargs="+",
+        type=float,
+        default=[],
     ),
     option(
         "--futures-without-cmd-vel",

@@ -427,6 +427,8 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
             "--futures-without-cmd-vel",
             "--input-rate",
             "60",
+            "--turn-rates",
+            "0.5",
             "--json",
             str(out),
             "--quiet",
@@ -464,6 +466,10 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
                 block["constant_velocity"]["fde_1s"]
             )
         assert np.isfinite(futures["model"]["feet"]["ground_truth"]["skating_cm_s"])
+        turns = entry["turns"]  # every method with futures, both signs of the yaw-rate step
+        assert {"model", "mg", "hold_last", "linear"} <= set(turns)
+        assert turns["hold_last"]["+0.5"]["turn_ratio_mean"] == pytest.approx(1.0, abs=1e-6)
+        assert turns["model"]["-0.5"]["ticks"] == 2 and turns["model"]["-0.5"]["expected_rad"] < 0
         calibration = entry["calibration"]["model"]
         assert (
             set(calibration) == {"RA", "R4M/bursts", "all"}
@@ -487,7 +493,7 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
     )
     report = out.with_suffix(".md").read_text()
     assert "model vs linear per performer" in report and "futures, root_relative" in report
-    assert "60 Hz, every frame" in report
+    assert "60 Hz, every frame" in report and "turn test" in report
 
 
 def test_performer_bones_are_scored_against_the_performers_own(clips, skeleton: Skeleton) -> None:

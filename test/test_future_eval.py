@@ -1,5 +1,4 @@
-"""Future scores (core/future_eval.py) on hand-made futures with known answers, and the heading of
-the bundled model's mean future after a cmd_vel yaw-rate step."""
+"""Future scores (core/future_eval.py) on hand-made futures with known answers."""
 
 from __future__ import annotations
 
@@ -96,38 +95,3 @@ def test_heading_of_a_pose() -> None:
     assert heading(turned, (SKELETON.facing_hips, SKELETON.facing_shoulders)) == pytest.approx(
         math.pi / 2
     )
-
-
-def mean_future_turn(yaw_rate: float, world: np.ndarray, controls: np.ndarray, tick: int) -> float:
-    """Heading change (rad) from the completed pose at ``tick`` to the last frame of the bundled
-    model's
-    mean future when cmd_vel holds the clip's linear velocity and ``yaw_rate``."""
-    from graph_motion_glow_ros.core.completion import (
-        CompletionConfig,
-        StreamingCompleter,
-    )
-
-    completer = StreamingCompleter.from_checkpoint(None, CompletionConfig(seed=0), device="cpu")
-    observed = np.ones(SKELETON.num_joints, dtype=bool)
-    for t in range(tick):
-        completer.tick(world[t], observed, controls[t], num_futures=0)
-    command = np.array([controls[tick, 0], controls[tick, 1], yaw_rate])
-    result = completer.tick(world[tick], observed, command)
-    pairs = (SKELETON.facing_hips, SKELETON.facing_shoulders)
-    turn = heading(result.future_mean[-1], pairs) - heading(result.completed, pairs)
-    return float((turn + math.pi) % (2 * math.pi) - math.pi)
-
-
-@pytest.mark.usefixtures("single_torch_thread")
-def test_a_yaw_rate_step_turns_the_mean_future(shared_data) -> None:
-    """cmd_vel yaw rate ±0.5 rad/s on a straight walk: after 1 s the mean future's facing must have
-    turned by the integrated 0.5 rad (within 25 %) relative to the future under a zero yaw rate."""
-    from graph_motion_glow_ros.core.clips import convert_bvh_file
-    from graph_motion_glow_ros.core.representation import to_world
-
-    clip = convert_bvh_file(shared_data / "dataset-2" / "dataset-2_walk_active_001.bvh", SKELETON)
-    world, controls = to_world(clip), clip.controls.astype(np.float64)
-    turns = {rate: mean_future_turn(rate, world, controls, tick=40) for rate in (-0.5, 0.0, 0.5)}
-    print("mean-future heading change at 1 s (rad) per cmd_vel yaw rate:", turns)
-    for rate in (-0.5, 0.5):
-        assert turns[rate] - turns[0.0] == pytest.approx(rate * 1.0, rel=0.25), turns

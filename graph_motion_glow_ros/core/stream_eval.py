@@ -40,6 +40,7 @@ from graph_motion_glow_ros.core.performer import (
 )
 from graph_motion_glow_ros.core.representation import Clip, performance_group, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
+from graph_motion_glow_ros.core.turn_eval import turn_section
 
 LOG = logging.getLogger(__name__)
 
@@ -443,9 +444,12 @@ def evaluate_performers(
     skeleton: Skeleton,
     bodies: Sequence[Performer],
     seed: int = 0,
+    turn_rates: Sequence[float] = (),
     **options: Any,
 ) -> dict[str, Any]:
-    """:func:`evaluate_streams` once per performer (core.performer), every other setting equal.
+    """:func:`evaluate_streams` once per performer (core.performer), every other setting equal,
+    and with ``turn_rates`` the turn test of every method's futures (``"turns"``,
+    core.turn_eval.turn_section: yaw rates ``±turn_rates``, every joint observed).
 
     Bone lengths are scored against each performer's own bones (the clips' median bone lengths
     times its bone factors). Returns ``{"performers": {name: {"scale", "jitter",
@@ -460,5 +464,8 @@ def evaluate_performers(
         scores = evaluate_streams(
             methods, performed, scenarios, skeleton, seed=seed, references=references, **options
         )
+        if turn_rates:
+            warmup = options.get("warmup", 10)
+            scores["turns"] = turn_section(methods, performed, turn_rates, skeleton, warmup=warmup)
         result["performers"][body.name] = {"scale": body.scale, "jitter": body.jitter, **scores}
     return result

@@ -45,7 +45,7 @@ def stream_defaults(quick: bool = False) -> dict[str, Any]:
 class StreamProtocol:
     """How clips are streamed and scored: occlusion scenarios, performer bodies, seed, futures
     every n-th tick, warm-up frames, the clips' controls as cmd_vel or none, the input rate of the
-    frame lane (0 = off)."""
+    frame lane (0 = off), the yaw-rate steps of the turn test (core.turn_eval; none = off)."""
 
     scenarios: Sequence[str]
     bodies: Sequence[Performer]
@@ -54,6 +54,7 @@ class StreamProtocol:
     warmup: int = 10
     use_controls: bool = True
     input_rate_hz: float = 0.0
+    turn_rates: Sequence[float] = ()
 
     def runs(self, clips: Sequence[Clip]) -> int:
         """The clip runs of one method: every body, scenario and clip."""
@@ -83,6 +84,7 @@ class StreamProtocol:
             progress=progress,
             futures_without_cmd_vel=futures_without_cmd_vel,
             input_rate_hz=self.input_rate_hz,
+            turn_rates=self.turn_rates,
         )
 
     def description(self) -> dict[str, Any]:
@@ -93,6 +95,7 @@ class StreamProtocol:
             "futures_every": self.futures_every,
             "warmup_frames": self.warmup,
             "input_rate_hz": self.input_rate_hz,
+            "turn_rates_rad_s": list(self.turn_rates),
             "controls": "clip controls as cmd_vel" if self.use_controls else "none",
             "performers": [
                 {"name": b.name, "scale": b.scale, "jitter": b.jitter} for b in self.bodies

@@ -195,6 +195,25 @@ def input_rate_table(entry: dict[str, Any], rate_hz: float) -> str:
     return "\n".join(lines)
 
 
+def turn_table(performers: dict[str, Any]) -> str:
+    """The turn test: the mean future's heading change at the horizon per commanded yaw rate."""
+    lines = [
+        "| performer | method | yaw rate rad/s | commanded rad | turn rad | ratio mean / median "
+        "| within 25 % | the pose's own rad | ticks |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, entry in performers.items():
+        for method, by_rate in entry.get("turns", {}).items():
+            for rate, t in by_rate.items():
+                lines.append(
+                    f"| {name} | {method} | {rate} | {cell(t['expected_rad'], 2)} | "
+                    f"{cell(t['turn_rad_mean'], 3)} | {cell(t['turn_ratio_mean'], 2)} / "
+                    f"{cell(t['turn_ratio_median'], 2)} | {cell(t['within_25pct_fraction'], 2)} "
+                    f"| {cell(t['body_rad_mean'], 3)} | {t['ticks']} |"
+                )
+    return "\n".join(lines)
+
+
 def stream_report(result: dict[str, Any]) -> str:
     """Every table of an ``evaluate stream`` result."""
     performers = result["performers"]
@@ -217,6 +236,9 @@ def stream_report(result: dict[str, Any]) -> str:
                 f"### futures, {coordinates} (cm)\n\n" + futures_table(performers, coordinates)
             )
         parts.append("### feet of the sampled futures\n\n" + feet_table(performers))
+    if any(entry.get("turns") for entry in performers.values()):
+        title = "### turn test (mean future, cmd_vel yaw-rate step)"
+        parts.append(f"{title}\n\n" + turn_table(performers))
     rate = result.get("settings", {}).get("input_rate_hz", 0.0)
     for name, entry in performers.items():
         if "input_rate" in entry:
