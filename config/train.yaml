@@ -9,6 +9,7 @@ grad_clip_value: 5.0      # as MoGlow: clip by value, then by norm
 grad_clip_norm: 100.0
 validate_every: 200       # optimisation steps between validation passes
 checkpoint_every: 200
+snapshot_every: 0         # also keep OUT/step<N>.pt every this many steps, e.g. to average them at export (0: never)
 validation_windows: 512   # at most this many validation windows per pass (fixed, seeded)
 target_noise_m: 0.001     # Gaussian dequantisation noise on the poses, metres (the root-local hips x, y are constant)
 prediction_fraction: 0.25  # with --condition-on-current: samples whose current frame is wholly unseen (futures)

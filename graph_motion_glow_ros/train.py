@@ -50,10 +50,12 @@ def _add_data_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--export-from",
+        nargs="+",
         default=None,
         metavar="CKPT",
         help="do not train: export CKPT (e.g. OUT/best.pt) for inference to --export-to, with the "
-        "linear baseline fitted on the train split of --data stored beside the weights",
+        "linear baseline fitted on the train split of --data stored beside the weights; several "
+        "CKPTs (snapshots of one run, --snapshot-every) are exported with their weights averaged",
     )
     parser.add_argument(
         "--export-to", default=None, metavar="FILE", help="target of --export-from"
@@ -126,6 +128,12 @@ def _add_config_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--lr", type=float, default=None, help="override the learning rate")
     parser.add_argument(
+        "--snapshot-every",
+        type=int,
+        default=None,
+        help="also keep OUT/step<N>.pt every this many steps (to average at export)",
+    )
+    parser.add_argument(
         "--observed-joint-weight",
         type=float,
         default=None,
@@ -163,26 +171,28 @@ def parse_overrides(items: list[str]) -> dict[str, object]:
     return overrides
 
 
-def export(source: str | None, target: str | None, data_path: str) -> int:
-    """Inference-only copy of a checkpoint with the ridge baseline of the training split."""
+def export(sources: list[str] | None, target: str | None, data_path: str) -> int:
+    """Inference-only copy of a checkpoint (or the average of several) with the ridge baseline of
+    the training split."""
     from graph_motion_glow_ros.core.checkpoint import export_inference_checkpoint, read_payload
     from graph_motion_glow_ros.core.dataset import load_prepared
     from graph_motion_glow_ros.core.stream_setup import fit_ridge
 
-    if not source or not target:
+    if not sources or not target:
         print("train: error: --export-from and --export-to go together", file=sys.stderr)
         return 2
     try:
-        if read_payload(source).get("data_hash") != file_sha256(data_path):
-            raise ValueError(f"{source}: was not trained on {data_path} (data hash mismatch)")
+        for source in sources:
+            if read_payload(source).get("data_hash") != file_sha256(data_path):
+                raise ValueError(f"{source}: was not trained on {data_path} (data hash mismatch)")
         ridge = fit_ridge(load_prepared(data_path))
-        exported = export_inference_checkpoint(source, target, {"ridge": ridge.to_dict()})
+        exported = export_inference_checkpoint(sources, target, {"ridge": ridge.to_dict()})
     except (CheckpointError, ValueError, FileNotFoundError) as exc:
         print(f"train: error: {exc}", file=sys.stderr)
         return 2
     logging.info(
         "exported %s (%s/%s, step %s) to %s",
-        source,
+        " + ".join(sources),
         exported["variant"],
         exported["preset"],
         exported.get("step"),
@@ -210,6 +220,7 @@ def main(argv: list[str] | None = None) -> int:
             learning_rate=args.lr,
             target_noise_m=args.target_noise_m,
             observed_joint_weight=args.observed_joint_weight,
+            snapshot_every=args.snapshot_every,
             mask_aware=args.mask_aware or args.condition_on_current or None,
             condition_on_current=args.condition_on_current or None,
         )

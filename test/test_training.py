@@ -625,6 +625,29 @@ def test_export_is_small_and_inference_only(stmg_run, data_file, tmp_path) -> No
     assert exported_path.stat().st_size < (stmg_run / "latest.pt").stat().st_size
 
 
+def test_snapshots_exported_with_their_weights_averaged(
+    data_file, train_yaml, tmp_path
+) -> None:
+    """--snapshot-every keeps OUT/step<N>.pt; exporting several averages their weights (and
+    refuses checkpoints of another model)."""
+    out = tmp_path / "run"
+    assert run_train(data_file, out, train_yaml, "--steps", "2", "--snapshot-every", "1") == 0
+    first, second = out / "step1.pt", out / "step2.pt"
+    assert first.is_file() and second.is_file()
+    target = tmp_path / "averaged.pt"
+    args = ["--data", str(data_file), "--export-to", str(target), "--export-from"]
+    assert train.main([*args, str(first), str(second)]) == 0
+    payload = load_model(target).payload
+    states = [read_payload(path)["model_state"] for path in (first, second)]
+    for name, value in payload["model_state"].items():
+        if value.is_floating_point():
+            torch.testing.assert_close(value, (states[0][name] + states[1][name]) / 2)
+    assert [entry["step"] for entry in payload["averaged_from"]] == [1, 2]
+    mg = tmp_path / "mg"
+    assert run_train(data_file, mg, train_yaml, "--steps", "1", "--variant", "mg") == 0
+    assert train.main([*args, str(first), str(mg / "latest.pt")]) == 2
+
+
 def test_export_refuses_other_data(stmg_run, other_data_file, tmp_path, capsys) -> None:
     target = tmp_path / "exported.pt"
     assert (

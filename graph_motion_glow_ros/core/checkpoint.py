@@ -233,17 +233,43 @@ def untrained_checkpoint(
 TRAINER_KEYS = ("optimiser", "history")
 
 
+AVERAGED_MUST_MATCH = ("model_config", "skeleton", "standardiser", "data_hash", "variant")
+
+
+def averaged_weights(payloads: Sequence[dict[str, Any]]) -> dict[str, torch.Tensor]:
+    """The uniform average of the floating-point weights of checkpoints of one model (the same
+    config, skeleton, standardiser and training data; other tensors from the last)."""
+    for key in AVERAGED_MUST_MATCH:
+        if any(p.get(key) != payloads[0].get(key) for p in payloads[1:]):
+            raise ValueError(f"checkpoints to average differ in {key!r}")
+    last = payloads[-1]["model_state"]
+    return {
+        name: torch.stack([p["model_state"][name] for p in payloads]).mean(dim=0)
+        if value.is_floating_point()
+        else value
+        for name, value in last.items()
+    }
+
+
 def export_inference_checkpoint(
-    source: str | Path, target: str | Path, extra: dict[str, Any]
+    sources: str | Path | Sequence[str | Path], target: str | Path, extra: dict[str, Any]
 ) -> dict[str, Any]:
-    """Copy ``source`` without trainer state (optimiser, history) plus ``extra`` (e.g. a fitted
-    baseline).
+    """Copy a checkpoint without trainer state (optimiser, history) plus ``extra`` (e.g. a fitted
+    baseline); with several ``sources`` (snapshots of one run), the last one with the weights of
+    all of them averaged (``averaged_from`` names them).
 
     The result is what ships as the node's default model: small, self-contained, atomically
     written.
     """
-    payload = read_payload(source)
+    paths = [sources] if isinstance(sources, (str, Path)) else list(sources)
+    payloads = [read_payload(path) for path in paths]
+    payload = payloads[-1]
     exported = {k: v for k, v in payload.items() if k not in TRAINER_KEYS}
+    if len(payloads) > 1:
+        exported["model_state"] = averaged_weights(payloads)
+        exported["averaged_from"] = [
+            {"file": Path(path).name, "step": p.get("step")} for path, p in zip(paths, payloads)
+        ]
     exported["val_nll_history"] = [
         {"step": e["step"], "val_nll": e["val_nll"], "minutes": e["minutes"]}
         for e in payload.get("history", [])

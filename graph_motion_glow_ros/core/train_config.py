@@ -25,6 +25,7 @@ class TrainConfig:
     grad_clip_norm: float = 100.0
     validate_every: int = 200
     checkpoint_every: int = 200
+    snapshot_every: int = 0  # also keep OUT/step<N>.pt every this many steps (0: never)
     validation_windows: int = 512
     target_noise_m: float = 0.001
     mirror: bool = True

@@ -209,6 +209,9 @@ class Trainer:
                 self._record_validation(loss_value, elapsed)
             if self.is_main and self.step % self.config.checkpoint_every == 0:
                 self.save()
+            every = self.config.snapshot_every
+            if self.is_main and every and self.step % every == 0:
+                self.save(f"step{self.step}.pt")
         bar.close()
         elapsed = time.monotonic() - start
         if not self.history or self.history[-1]["step"] != self.step:
