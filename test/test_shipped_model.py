@@ -32,22 +32,22 @@ from graph_motion_glow_ros.evaluate import completion_config
 SAMPLES = Path(graph_motion_glow_ros.__file__).resolve().parent / "samples" / "bandai_samples.npz"
 SCENARIOS = ("RA", "LL")
 
-# Measured on 2026-12-15 with the model of this hash and config/completer.yaml, seed 0, one torch
+# Measured on 2026-12-18 with the model of this hash and config/completer.yaml, seed 0, one torch
 # thread, 10 warm-up frames per clip, 1773 filled joint-frames per scenario:
-#   RA  model 9.34 cm, linear 8.96 cm (1.04x), bone RMSE 0.69 cm (linear 1.75)
-#   LL  model 4.17 cm, linear 7.12 cm (0.59x), bone RMSE 0.21 cm (linear 0.51)
-#   uncertainty coverage of the filled joints' axis errors (RA and LL; measured 2026-12-18 with
-#   uncertainty_scale 2.16, the median over val groups): 65.4 % within 1σ, 85.4 % within 2σ
+#   RA  model 9.24 cm, linear 8.95 cm (1.03x), bone RMSE 0.60 cm (linear 1.75)
+#   LL  model 3.93 cm, linear 7.12 cm (0.55x), bone RMSE 0.19 cm (linear 0.51)
+#   uncertainty coverage of the filled joints' axis errors (RA and LL, uncertainty_scale 1.94, the
+#   median over val groups): 65.2 % within 1σ, 85.0 % within 2σ
 #   (nominal 68.3 / 95.4 %; the two-hand wave's arm has heavier tails than the test split's)
 # The bounds leave about 5-10 % for numerical differences between machines and library versions.
 # The sample clips are test-split performances (docs/data.md); one is a two-hand wave, whose right
 # arm the ridge predicts better than the model: on RA the model does not beat the ridge on these
 # five clips (docs/results.md §2 has the 10-clip test figures).
-SHIPPED_MODEL_SHA256 = "d5e53dfb6269ef64800e66e0f7217aaa54aa3e195251b724558519426b2cafc4"
+SHIPPED_MODEL_SHA256 = "724464cee268fb002e8fa8272f62bf6d24878da0e1769fac71925de3c676a653"
 BOUNDS: dict[str, dict[str, Any]] = {
-    "RA": {"filled_error_cm": 9.9, "ratio_to_linear": 1.1, "bone_rmse_cm": 0.76,
+    "RA": {"filled_error_cm": 9.8, "ratio_to_linear": 1.09, "bone_rmse_cm": 0.66,
            "linear_filled_error_cm": (8.5, 9.4)},
-    "LL": {"filled_error_cm": 4.5, "ratio_to_linear": 0.65, "bone_rmse_cm": 0.25,
+    "LL": {"filled_error_cm": 4.25, "ratio_to_linear": 0.6, "bone_rmse_cm": 0.21,
            "linear_filled_error_cm": (6.8, 7.5)},
     "coverage": {"within_1sigma": (0.61, 0.70), "within_2sigma": (0.81, 0.90)},
 }
