@@ -579,3 +579,17 @@ def test_stored_ridge_alphas_replace_the_sweep(tmp_path: Path, prepared: Path) -
         "RA+LL",
         "R4M",
     }
+
+
+def test_the_baselines_futures_hold_their_pose_without_the_foot_lock(prepared: Path) -> None:
+    """The lock is made for walking samples: on a held pose carried along the commanded path it
+    would hold the heels while the root moves on, a weaker baseline than the held pose."""
+    from graph_motion_glow_ros.core.completion import CompletionConfig
+    from graph_motion_glow_ros.core.dataset import load_prepared
+    from graph_motion_glow_ros.core.stream_setup import build_stream_methods
+
+    methods, _ = build_stream_methods(
+        load_prepared(prepared), CompletionConfig(foot_lock=True), {}, sweep_clips=1
+    )
+    assert {"hold_last", "const_velocity", "linear"} <= set(methods)
+    assert not any(method.config.foot_lock for method in methods.values())

@@ -9,6 +9,7 @@ the filler (core.stream_eval).
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -214,7 +215,9 @@ def build_stream_methods(
     """The flow completer of every model and (``baselines``) hold-last, constant velocity and the
     linear baseline (:func:`fit_ridge`), each in its own StreamingCompleter, all with one body
     reference for the online body estimate: the first model's stored one, else the train split's.
-    Returns the completers and a plain-data description of them."""
+    The baselines' futures hold a pose along the commanded path, so they run without the foot lock
+    (it would hold their heels while the root moves on: it is made for walking samples). Returns
+    the completers and a plain-data description of them."""
     stored = [body_reference_of(loaded) for loaded in models.values()]
     train = data.clips_of("train")
     body = next((b for b in stored if b is not None), None)
@@ -250,9 +253,10 @@ def build_stream_methods(
         "const_velocity": ConstantVelocityFiller(mean_pose),
         "linear": LinearFiller(ridge, mean_pose),
     }
+    unlocked = replace(config, foot_lock=False)
     for name, filler in fillers.items():
         methods[name] = StreamingCompleter(
-            data.skeleton, data.fps, filler, config, body_reference=body
+            data.skeleton, data.fps, filler, unlocked, body_reference=body
         )
     described["linear"] = {
         "alphas": ridge.alphas,
