@@ -213,11 +213,9 @@ def build_stream_methods(
     stored_alphas: Mapping[str, Any] | None = None,
 ) -> tuple[dict[str, StreamingCompleter], dict[str, Any]]:
     """The flow completer of every model and (``baselines``) hold-last, constant velocity and the
-    linear baseline (:func:`fit_ridge`), each in its own StreamingCompleter, all with one body
-    reference for the online body estimate: the first model's stored one, else the train split's.
-    The baselines' futures hold a pose along the commanded path, so they run without the foot lock
-    (it would hold their heels while the root moves on: it is made for walking samples). Returns
-    the completers and a plain-data description of them."""
+    linear baseline (:func:`fit_ridge`; their futures, a held pose, without the foot lock), each
+    in its own StreamingCompleter, all with one body reference for the online body estimate: the
+    first model's stored one, else the train split's. Returns them and their description."""
     stored = [body_reference_of(loaded) for loaded in models.values()]
     train = data.clips_of("train")
     body = next((b for b in stored if b is not None), None)
@@ -253,7 +251,7 @@ def build_stream_methods(
         "const_velocity": ConstantVelocityFiller(mean_pose),
         "linear": LinearFiller(ridge, mean_pose),
     }
-    unlocked = replace(config, foot_lock=False)
+    unlocked = replace(config, foot_lock=False)  # the lock is made for walking samples
     for name, filler in fillers.items():
         methods[name] = StreamingCompleter(
             data.skeleton, data.fps, filler, unlocked, body_reference=body
