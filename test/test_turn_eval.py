@@ -9,9 +9,9 @@ import pytest
 
 from graph_motion_glow_ros.core.baseline_fillers import HoldLastFiller
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
-from graph_motion_glow_ros.core.representation import Clip
+from graph_motion_glow_ros.core.representation import Clip, wrap_angle
 from graph_motion_glow_ros.core.skeleton import Skeleton
-from graph_motion_glow_ros.core.turn_eval import turn_section, wrapped
+from graph_motion_glow_ros.core.turn_eval import turn_section
 
 SKELETON = Skeleton.load("bandai21")
 
@@ -27,8 +27,8 @@ def straight_walk(shared_data) -> Clip:
 
 
 def test_wrapped_angles() -> None:
-    assert wrapped(3 * np.pi / 2) == pytest.approx(-np.pi / 2)
-    assert wrapped(-0.25) == pytest.approx(-0.25)
+    assert wrap_angle(3 * np.pi / 2) == pytest.approx(-np.pi / 2)
+    assert wrap_angle(-0.25) == pytest.approx(-0.25)
 
 
 def test_a_held_pose_on_the_commanded_path_turns_exactly(straight_walk) -> None:

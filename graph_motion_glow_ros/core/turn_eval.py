@@ -13,20 +13,14 @@ method that holds the pose).
 
 from __future__ import annotations
 
-import math
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from graph_motion_glow_ros.core.future_eval import heading
 from graph_motion_glow_ros.core.live_lanes import fork, lane_generator
-from graph_motion_glow_ros.core.representation import Clip, to_world
+from graph_motion_glow_ros.core.representation import Clip, to_world, wrap_angle
 from graph_motion_glow_ros.core.skeleton import Skeleton
-
-
-def wrapped(angle: float) -> float:
-    """``angle`` in [-pi, pi)."""
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def clip_turns(
@@ -55,7 +49,7 @@ def clip_turns(
                     result.completed, pairs
                 )
             for rate in rates:
-                turns[rate].append(wrapped(facing[rate] - facing[0.0]))
+                turns[rate].append(float(wrap_angle(facing[rate] - facing[0.0])))
         completer.tick(world[t], observed, controls[t], num_futures=0)
     return turns
 
