@@ -420,13 +420,12 @@ def test_a_worker_runs_at_the_niceness_it_was_given() -> None:
 
 
 def test_completions_stay_in_stamp_order_across_the_lanes_and_a_resync_starts_afresh() -> None:
-    session, warnings = LiveSession(21, 20.0, 8), []
-    session.warn = lambda kind, message: warnings.append(kind)
+    session = LiveSession(21, 20.0, 8)
     order = CompletionOrder(session)
     assert order.admit(100 * MS, 0) and order.admit(105 * MS, 0)
     assert order.admit(160 * MS, 0)  # a prediction: no frame came in time
     assert not order.admit(110 * MS, 0)  # the late frame stamped before it: not published
-    assert session.counters[WorkProblem.SKIPPED_FRAMES] == 1 and warnings == ["skipped_frames"]
+    assert session.counters[WorkProblem.SKIPPED_FRAMES] == 0  # the lane that asked counts it
     assert order.admit(165 * MS, 0)
     assert order.admit(-5_000 * MS, 1)  # a bag loop resynchronised: back in time, a new order
     assert not order.admit(-6_000 * MS, 1) and order.admit(-4_990 * MS, 1)
@@ -437,6 +436,8 @@ def test_the_frame_lane_does_not_publish_or_count_a_frame_stamped_before_a_predi
     in the completion rate, counted in skipped_frames."""
     session = LiveSession(21, 20.0, 8, SessionConfig(completion_budget_ms=1000.0))
     order, published, ones = CompletionOrder(session), [], np.ones(21, dtype=bool)
+    warnings: list[str] = []
+    session.warn = lambda kind, message: warnings.append(kind)
     lane = FrameLane(
         session, EchoCompleter(), lambda job, outputs: published.append(job.stamp_ns), order
     )
@@ -448,5 +449,5 @@ def test_the_frame_lane_does_not_publish_or_count_a_frame_stamped_before_a_predi
             threading.Event().wait(0.001)
     lane.close()
     assert published == [1_060 * MS]
-    assert session.counters[WorkProblem.SKIPPED_FRAMES] == 1
+    assert session.counters[WorkProblem.SKIPPED_FRAMES] == 1 and warnings == ["skipped_frames"]
     assert session.diagnostics(1.0, 0).values["completion_rate_hz"] == 1.0

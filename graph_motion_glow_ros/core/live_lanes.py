@@ -232,11 +232,20 @@ class FrameLane:
             results = complete_frame_jobs(base, generation, jobs, self.generator, stamp_ns)
             for job, result in zip(jobs, results, strict=True):
                 if self.order is not None and not self.order.admit(job.stamp_ns, job.generation):
+                    self._skip_late()
                     continue
                 self.publish(job, self.session.sanitise(job.positions, result))
                 self.session.frame_done(job, time.perf_counter() - job.arrival_s, time.monotonic())
         except Exception as exc:  # noqa: BLE001 - a failing completion must not stop the lane
             self.session.failed(exc)
+
+    def _skip_late(self) -> None:
+        """Count a frame stamped before a completion already published."""
+        self.session.count({WorkProblem.SKIPPED_FRAMES: 1})
+        self.session.warn(
+            WorkProblem.SKIPPED_FRAMES,
+            "a frame came after the prediction for a later time: its completion is not published",
+        )
 
     def close(self) -> None:
         self.worker.close()
@@ -247,7 +256,9 @@ class CompletionOrder:
 
     The tick lane publishes a prediction (an extrapolated stamp) when no frame came since the
     previous tick; a frame that was only late, stamped before that prediction, is then not
-    published (counted in ``skipped_frames``). A resynchronisation (a later ``generation``) starts
+    published (the frame lane counts it in ``skipped_frames``), and a prediction stamped before a
+    frame completion already published is superseded by it (not published, not a lost frame).
+    The order counts nothing itself. A resynchronisation (a later ``generation``) starts
     the order afresh: a bag played in a loop goes back in time.
     """
 
@@ -263,11 +274,6 @@ class CompletionOrder:
             if generation > last_generation or stamp_ns > last_stamp:
                 self._last = (max(generation, last_generation), stamp_ns)
                 return True
-        self.session.count({WorkProblem.SKIPPED_FRAMES: 1})
-        self.session.warn(
-            WorkProblem.SKIPPED_FRAMES,
-            "a frame came after the prediction for a later time: its completion is not published",
-        )
         return False
 
 
