@@ -13,8 +13,10 @@ from graph_motion_glow_ros.core.body import (
     BodyMap,
     BodyReference,
     bone_lengths,
+    fit_bone_lengths,
     random_body_factors,
     rescale_bones,
+    subtrees,
 )
 from graph_motion_glow_ros.core.representation import Clip
 from graph_motion_glow_ros.core.skeleton import Skeleton
@@ -187,8 +189,69 @@ def test_body_map_reduces_the_error_of_other_proportions(
     assert mapped < 0.35 * raw
 
 
+@pytest.mark.parametrize(
+    "missing",
+    [RIGHT_ARM, (2, 3, 4), (2, 19, 14, 7), (19,), (0, 1, 9)],
+    ids=["right arm", "left leg", "four random", "an elbow between seen joints", "hips"],
+)
+def test_fitted_bones_take_their_lengths_and_the_seen_joints_stay(
+    clip: Clip, bandai21: Skeleton, missing: tuple[int, ...]
+) -> None:
+    """Filled joints 2 cm off (a random direction per joint): after the fit every bone has its
+    length (exactly, or to RMS 1 mm where a free joint has several seen neighbours, as the hips),
+    the seen joints are where they were, and the filled joints are no farther
+    from the truth than before on average; a free branch keeps its bone directions."""
+    joints = clip.joints[:50].astype(np.float64)
+    lengths = bone_lengths(joints, bandai21).mean(axis=0)  # every frame given exactly these
+    joints = rescale_bones(
+        joints, lengths / np.maximum(bone_lengths(joints, bandai21), 1e-9), bandai21
+    )
+    fixed = np.ones(21, dtype=bool)
+    fixed[list(missing)] = False
+    rng = np.random.default_rng(1)
+    noise = rng.normal(size=joints.shape)
+    noisy = joints + np.where(
+        fixed[:, None], 0.0, 0.02 * noise / np.linalg.norm(noise, axis=-1)[..., None]
+    )
+    fitted = fit_bone_lengths(noisy, fixed, lengths, bandai21.bones, subtrees(bandai21))
+    free_bones = [
+        child for child, parent in bandai21.bones if not (fixed[child] and fixed[parent])
+    ]
+    residual = np.abs(bone_lengths(fitted, bandai21) - lengths)[:, free_bones]
+    assert np.sqrt((residual**2).mean()) < 1e-3 and residual.max() < 5e-3  # from 1-2 cm
+    np.testing.assert_array_equal(fitted[:, fixed], noisy[:, fixed])
+    before = np.linalg.norm(noisy - joints, axis=-1)[:, ~fixed].mean()
+    assert np.linalg.norm(fitted - joints, axis=-1)[:, ~fixed].mean() < 1.1 * before
+    if missing == RIGHT_ARM:  # hangs from the seen shoulder: every direction kept
+        for child, parent in bandai21.bones[-3:]:
+            before_dir = noisy[:, child] - noisy[:, parent]
+            after_dir = fitted[:, child] - fitted[:, parent]
+            cosine = (before_dir * after_dir).sum(-1) / (
+                np.linalg.norm(before_dir, axis=-1) * np.linalg.norm(after_dir, axis=-1)
+            )
+            np.testing.assert_allclose(cosine, 1.0, atol=1e-9)
+
+
+def test_a_body_map_fits_the_filled_bones_to_the_estimated_body(
+    clip: Clip, bandai21: Skeleton, reference: BodyReference
+) -> None:
+    body = BodyMap(reference, bandai21)
+    body.set_bone_factors(np.full(21, 1.15))
+    joints = 1.15 * clip.joints[:5].astype(np.float64)
+    seen = np.ones(21, dtype=bool)
+    seen[list(RIGHT_ARM)] = False
+    stretched = joints.copy()
+    stretched[:, list(RIGHT_ARM)] += 0.03
+    fitted = body.fit_bones(stretched, seen)
+    np.testing.assert_allclose(
+        bone_lengths(fitted, bandai21)[:, list(RIGHT_ARM)],
+        np.broadcast_to(1.15 * reference.bone_lengths[list(RIGHT_ARM)], (5, 3)),
+        atol=1e-9,
+    )
+
+
 def _linear_completer(
-    train: list[Clip], bandai21: Skeleton, body: BodyReference | None
+    train: list[Clip], bandai21: Skeleton, body: BodyReference | None, bone_fit: bool = False
 ) -> "StreamingCompleter":
     from graph_motion_glow_ros.core.baseline_fillers import LinearFiller
     from graph_motion_glow_ros.core.baselines import RidgeCompletion
@@ -196,7 +259,7 @@ def _linear_completer(
 
     frames = np.concatenate([c.joints for c in train]).astype(np.float64)
     ridge = RidgeCompletion.fit(frames, {"RA": RIGHT_ARM}, alpha=1e-2)
-    config = CompletionConfig(num_futures=0)
+    config = CompletionConfig(num_futures=0, bone_fit=bone_fit)
     return StreamingCompleter(
         bandai21, 20.0, LinearFiller(ridge, frames.mean(axis=0)), config, body_reference=body
     )
@@ -207,7 +270,7 @@ def test_the_completer_maps_a_taller_performer_into_the_training_body(
 ) -> None:
     """A performer 15 % taller with the right arm occluded: with the online body estimate the
     ridge's filled-joint error stays near its error on the training body; without, it grows
-    several-fold."""
+    several-fold. Fitting the filled bones to the estimated lengths lowers it further."""
     from graph_motion_glow_ros.core.representation import to_world
 
     held_out = next(c for c in bandai_sample_clips if c.label == "walk")
@@ -239,6 +302,7 @@ def test_the_completer_maps_a_taller_performer_into_the_training_body(
     assert without_body.body_diagnostics()["body_estimation"].startswith("off")
     assert taller_with < 1.3 * 1.15 * canonical  # errors grow with the body, little more
     assert taller_without > 2.0 * taller_with
+    assert error(_linear_completer(train, bandai21, reference, bone_fit=True), 1.15) < taller_with
 
 
 def test_frames_between_ticks_use_the_body_the_ticks_estimated(
@@ -270,3 +334,32 @@ def test_frames_between_ticks_use_the_body_the_ticks_estimated(
             tick_errors.append(np.linalg.norm(completed - world[t], axis=-1)[~seen].mean())
     assert completer.body.scale == pytest.approx(1.15, rel=0.01)
     assert np.mean(frame_errors) == pytest.approx(np.mean(tick_errors), rel=0.1)
+
+
+def test_the_flow_fillers_candidates_take_the_training_bones(clip: Clip) -> None:
+    """A missing elbow between a seen shoulder and hand (bundled model, the same draws with and
+    without ``bone_fit``): each fitted candidate lies on the circle where both arm bones have the
+    training body's lengths, so the spread is much smaller and the estimate no worse."""
+    from graph_motion_glow_ros.core.completion import CompletionConfig, load_checkpoint
+    from graph_motion_glow_ros.core.fillers import FlowFiller, History
+
+    loaded = load_checkpoint(None, "cpu")
+    truth = clip.joints.astype(np.float64)
+    seen = np.ones(21, dtype=bool)
+    seen[19] = False  # LowerArm_R: between UpperArm_R and Hand_R
+
+    def complete(bone_fit: bool) -> tuple[np.ndarray, np.ndarray]:
+        filler = FlowFiller(loaded, CompletionConfig(traced=False, bone_fit=bone_fit))
+        history = History(10)
+        for t in range(10, 20):
+            history.push(truth[t], np.ones(21, dtype=bool), clip.controls[t].astype(float))
+        observed = np.where(seen[:, None], truth[20], 0.0)
+        return filler.complete(history, observed, seen, clip.controls[20].astype(float))
+
+    (fitted, fitted_spread), (plain, plain_spread) = complete(True), complete(False)
+    assert fitted_spread[19] < 0.7 * plain_spread[19]
+    assert (
+        np.linalg.norm(fitted[19] - truth[20, 19])
+        <= np.linalg.norm(plain[19] - truth[20, 19]) + 0.005
+    )
+    np.testing.assert_array_equal(fitted[seen], truth[20, seen])

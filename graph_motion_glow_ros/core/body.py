@@ -33,6 +33,91 @@ def bone_lengths(joints: np.ndarray, skeleton: Skeleton) -> np.ndarray:
     return lengths
 
 
+def subtrees(skeleton: Skeleton) -> list[np.ndarray]:
+    """Per joint, the joints of its subtree (itself first, then its descendants)."""
+    members: list[list[int]] = [[j] for j in range(skeleton.num_joints)]
+    for child, parent in reversed(list(skeleton.bones)):  # children before parents
+        members[parent] += members[child]
+    return [np.array(m) for m in members]
+
+
+def fit_bone_lengths(
+    joints: np.ndarray,
+    fixed: np.ndarray,
+    lengths: np.ndarray,
+    bones: list[tuple[int, int]],
+    trees: list[np.ndarray],
+    iterations: int = 6,
+    branches: bool = True,
+) -> np.ndarray:
+    """Move the free joints of poses so that their bones take the given lengths.
+
+    joints (..., V, 3); fixed (V,) bool, joints that stay where they are (the observed ones);
+    lengths (V,) length of the bone ending at each joint; bones (child, parent), parents first;
+    trees: :func:`subtrees`. Only bones with a free end change, in three kinds:
+
+    - a free joint whose parent and only child are fixed (an elbow, a knee) goes to the nearest
+      point of the circle where both its bones have their lengths (on the line when none);
+    - a free branch with no fixed joint below moves as a whole along its first bone, parents
+      first: every bone direction of the branch is kept and its lengths are exact (only when
+      ``branches``);
+    - the other bones (free joints with several fixed neighbours) get ``iterations`` passes that
+      stretch or shrink each bone along itself, moving its free ends (half each when both are).
+
+    Returns the fitted poses (a copy).
+    """
+    out = np.array(joints, dtype=np.float64, copy=True)
+    hanging = np.array([not fixed[tree].any() for tree in trees])
+    children: dict[int, list[int]] = {}
+    for child, parent in bones:
+        children.setdefault(parent, []).append(child)
+    hinges = {
+        c: (p, children[c][0])
+        for c, p in bones
+        if not fixed[c] and fixed[p] and len(children.get(c, ())) == 1 and fixed[children[c][0]]
+    }
+    constrained = [(c, p) for c, p in bones if not hanging[c] and not (fixed[c] and fixed[p])]
+    between = [(c, p) for c, p in constrained if c not in hinges and p not in hinges]
+    shares = [1.0 if fixed[p] else 0.0 if fixed[c] else 0.5 for c, p in between]
+    for _ in range(iterations if between else 0):
+        for (child, parent), child_share in zip(between, shares, strict=True):
+            change = _stretch(out, child, parent, lengths[child])
+            out[..., child, :] += child_share * change
+            out[..., parent, :] -= (1.0 - child_share) * change
+    for joint, (parent, child) in hinges.items():
+        ends = out[..., joint, :], out[..., parent, :], out[..., child, :]
+        out[..., joint, :] = _on_hinge_circle(*ends, lengths[joint], lengths[child])
+    for child, parent in bones if branches else ():
+        if hanging[child]:
+            out[..., trees[child], :] += _stretch(out, child, parent, lengths[child])[..., None, :]
+    return out
+
+
+def _stretch(joints: np.ndarray, child: int, parent: int, length: float) -> np.ndarray:
+    """(..., 3) the move of ``child`` along its bone that gives the bone ``length``."""
+    bone = joints[..., child, :] - joints[..., parent, :]
+    norm = np.linalg.norm(bone, axis=-1, keepdims=True)
+    return bone * (length / np.maximum(norm, 1e-9) - 1.0)
+
+
+def _on_hinge_circle(
+    estimate: np.ndarray, parent: np.ndarray, child: np.ndarray, upper: float, lower: float
+) -> np.ndarray:
+    """(..., 3) the point nearest ``estimate`` at ``upper`` from ``parent`` and ``lower`` from
+    ``child`` (all (..., 3)); where the two spheres do not meet, the point on the line between
+    them that splits the misfit."""
+    axis = child - parent
+    span = np.maximum(np.linalg.norm(axis, axis=-1, keepdims=True), 1e-9)
+    axis = axis / span
+    along = np.clip((upper**2 - lower**2 + span**2) / (2.0 * span), -upper, upper)
+    radius = np.sqrt(np.maximum(upper**2 - along**2, 0.0))
+    centre = parent + along * axis
+    offset = estimate - centre
+    offset = offset - (offset * axis).sum(axis=-1, keepdims=True) * axis
+    norm = np.linalg.norm(offset, axis=-1, keepdims=True)
+    return centre + radius * offset / np.maximum(norm, 1e-9)
+
+
 def path_matrix(skeleton: Skeleton) -> np.ndarray:
     """(V, V) 0/1 matrix: ``P[j, b] = 1`` when the bone ending at joint b lies on the path
     hips → j.
@@ -274,13 +359,14 @@ class BodyMap:
     def __init__(self, reference: BodyReference, skeleton: Skeleton) -> None:
         self.reference = reference
         self._paths = path_matrix(skeleton)
+        self._bones, self._trees = list(skeleton.bones), subtrees(skeleton)
         self.set_bone_factors(np.ones(skeleton.num_joints))
 
     def set_bone_factors(self, bone_factors: np.ndarray) -> None:
         """Bone factors (V,) from :class:`BodyEstimator`."""
-        self.joint_factors = joint_factors(
-            np.asarray(bone_factors, float), self.reference.bone_lengths, self._paths
-        )
+        bone_factors = np.asarray(bone_factors, float)
+        self.bone_lengths = bone_factors * self.reference.bone_lengths  # the performer's (V,)
+        self.joint_factors = joint_factors(bone_factors, self.reference.bone_lengths, self._paths)
         self.leg_factor = float(self.joint_factors[0])
         self._canonical_hips = np.array([0.0, 0.0, self.reference.hips_height])
         self._performer_hips = self._canonical_hips * self.leg_factor
@@ -294,6 +380,12 @@ class BodyMap:
         return (
             self._performer_hips + (canonical - self._canonical_hips) * self.joint_factors[:, None]
         )
+
+    def fit_bones(self, local: np.ndarray, observed: np.ndarray) -> np.ndarray:
+        """Performer poses (..., V, 3) whose filled joints (``observed`` (V,) False) are moved so
+        that every bone has the performer's estimated length (:func:`fit_bone_lengths`); the
+        first-order map leaves them up to a few millimetres off."""
+        return fit_bone_lengths(local, observed, self.bone_lengths, self._bones, self._trees)
 
     def control_to_canonical(self, control: np.ndarray) -> np.ndarray:
         """(..., 3) forward, left m/s and yaw rad/s of the performer → of the canonical body."""
@@ -312,6 +404,10 @@ class IdentityBodyMap:
     @staticmethod
     def to_canonical(local: np.ndarray) -> np.ndarray:
         return local
+
+    @staticmethod
+    def fit_bones(local: np.ndarray, observed: np.ndarray) -> np.ndarray:
+        return local  # no estimated bones to fit
 
     to_performer = to_canonical
     control_to_canonical = to_canonical
@@ -367,4 +463,3 @@ class PerformerBody:
             "body_uncalibrated": " ".join(summary["uncalibrated_bones"]),
             "body_rejected_samples": summary["rejected_samples"],
         }
-

@@ -21,6 +21,7 @@ import numpy as np
 import torch
 
 from graph_motion_glow_ros import __version__
+from graph_motion_glow_ros.core.body import BodyReference
 from graph_motion_glow_ros.core.dataset import Standardiser, WindowDataset, augment
 from graph_motion_glow_ros.core.model import ModelConfig, MotionFlow
 from graph_motion_glow_ros.core.representation import Clip
@@ -154,6 +155,13 @@ class LoadedModel:
         return (
             f"{payload.get('variant')}-{payload.get('preset')}@{payload.get('code_version', '?')}"
         )
+
+    @property
+    def body_reference(self) -> BodyReference | None:
+        """The training body stored in the checkpoint (None for checkpoints written before it
+        was stored)."""
+        data = self.payload.get("body_reference")
+        return BodyReference.from_dict(data) if data is not None else None
 
 
 def load_model(path: str | Path, device: str | torch.device = "cpu") -> LoadedModel:

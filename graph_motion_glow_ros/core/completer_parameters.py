@@ -138,6 +138,7 @@ COMPLETION_PARAMETERS: dict[str, str] = {
     "body_window": "bone-length samples per bone in the running median",
     "body_min_samples": "samples before a bone is calibrated and outliers are rejected",
     "body_outlier_ratio": "relative distance from a calibrated bone length that rejects a sample",
+    "bone_fit": "move the filled joints so that their bones have the estimated lengths",
 }
 CHOICES = {
     "frame_fill": ("flow", "attached"),

@@ -95,6 +95,8 @@ class CompletionConfig:
     body_min_samples: int = 5
     # a sample this far (relative) from a calibrated estimate is rejected
     body_outlier_ratio: float = 0.25
+    # filled joints moved so that their bones have the estimated lengths (core.body)
+    bone_fit: bool = True
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any]) -> "CompletionConfig":
@@ -167,7 +169,7 @@ class StreamingCompleter:
             config,
             history_length=loaded.model.config.history_len,
             model_id=loaded.model_id,
-            body_reference=body_reference_of(loaded),
+            body_reference=loaded.body_reference,
         )
 
     def reset(self) -> None:
@@ -282,6 +284,7 @@ class StreamingCompleter:
         (V, 3), uncertainty (V,))."""
         body, mask = frame.body, frame.mask
         completed = np.where(mask[:, None], frame.observed_local, body.to_performer(canonical))
+        completed = body.fit_bones(completed, mask) if self.config.bone_fit else completed
         world = local_to_world(completed, frame.root)
         return TickResult(
             completed=world,
@@ -368,8 +371,7 @@ class StreamingCompleter:
     def _body_map(
         self, observed_local: np.ndarray, mask: np.ndarray, update: bool
     ) -> BodyMap | IdentityBodyMap:
-        """The performer ↔ canonical map, after adding this frame's bones to the body estimate
-        when ``update``."""
+        """The performer ↔ canonical map, with this frame's bones added when ``update``."""
         if self.body is None:
             return IDENTITY_BODY
         return self.body.update(observed_local, mask) if update else self.body.map
@@ -432,13 +434,6 @@ def held_feet(
     if not config.foot_lock:
         return futures
     return lock_feet(futures, current, legs_of(skeleton), fps, config.foot_lock_settings())
-
-
-def body_reference_of(loaded: LoadedModel) -> BodyReference | None:
-    """The training body stored in a checkpoint (None for checkpoints written before it was
-    stored)."""
-    data = loaded.payload.get("body_reference")
-    return BodyReference.from_dict(data) if data is not None else None
 
 
 def align_ground_plane(

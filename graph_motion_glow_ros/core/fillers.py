@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 import torch
 
+from graph_motion_glow_ros.core.body import fit_bone_lengths, subtrees
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
 from graph_motion_glow_ros.core.model import FlowState
 from graph_motion_glow_ros.core.traced import TracedSampleStep, eager_rollout
@@ -86,6 +87,13 @@ class FlowFiller:
         self.generator = torch.Generator(device=self.device).manual_seed(config.seed)
         self.conditioned = bool(getattr(self.model.config, "condition_on_current", False))
         self.traced = TracedSampleStep(self.model) if config.traced else None
+        reference = loaded.body_reference if config.bone_fit else None
+        # the candidates' filled bones fitted to the training body's lengths (core.body)
+        self.bone_fit = (
+            None
+            if reference is None
+            else (reference.bone_lengths, list(loaded.skeleton.bones), subtrees(loaded.skeleton))
+        )
         self.reset()
 
     def reset(self) -> None:
@@ -172,8 +180,15 @@ class FlowFiller:
     def _estimate(
         self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """candidates (C, V, 3) of one frame -> completed (V, 3), uncertainty (V,)."""
+        """candidates (C, V, 3) of one frame -> completed (V, 3), uncertainty (V,). With
+        ``bone_fit``, each candidate's filled joints between observed ones (an elbow, a knee, the
+        hips) first take the training body's bone lengths (the input is in that body's
+        proportions): their mean and spread are those of the poses the body allows. Free
+        branches (a whole arm) are left as drawn: fitted one by one, their mean moved away."""
         weights = self._agreement_weights(candidates, observed, mask)
+        if self.bone_fit is not None:
+            candidates = np.where(mask[:, None], observed, candidates)
+            candidates = fit_bone_lengths(candidates, mask, *self.bone_fit, branches=False)
         mean = np.einsum("n,nvc->vc", weights, candidates)
         # Draws at temperature T < 1 concentrate around the posterior's centre, which lowers the
         # Monte Carlo error of the mean; their spread scaled by 1/T estimates the spread at T = 1

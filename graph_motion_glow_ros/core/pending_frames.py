@@ -194,8 +194,9 @@ def attached_results(
     since_tick: Sequence[float] | None,
     started: float,
 ) -> list[TickResult]:
-    """``completer.complete_frames`` with ``frame_fill: attached`` (:func:`attached_fill`): the
-    filled joints carry the latest tick's uncertainty; no flow call, nothing advanced."""
+    """``completer.complete_frames`` with ``frame_fill: attached`` (:func:`attached_fill`, then
+    the filled bones fitted to the body estimate as a tick's are): the filled joints carry the
+    latest tick's uncertainty; no flow call, nothing advanced."""
     fractions = np.ones(len(positions)) if since_tick is None else np.asarray(since_tick, float)
     masks = np.asarray(masks, dtype=bool) & np.isfinite(positions).all(axis=-1)
     completed = attached_fill(
@@ -206,6 +207,9 @@ def attached_results(
         positions,
         masks,
     )
+    if completer.body is not None and completer.config.bone_fit:
+        body = completer.body.map  # bone lengths do not change with the root frame
+        completed = np.stack([body.fit_bones(pose, mask) for pose, mask in zip(completed, masks)])
     horizon, elapsed = completer.config.horizon, 1000.0 * (time.perf_counter() - started)
     empty = np.zeros((0, horizon, completer.skeleton.num_joints, 3))
     return [

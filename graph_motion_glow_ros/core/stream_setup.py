@@ -26,7 +26,6 @@ from graph_motion_glow_ros.core.completion import (
     CompletionConfig,
     FlowFiller,
     StreamingCompleter,
-    body_reference_of,
 )
 from graph_motion_glow_ros.core.dataset import PreparedData
 from graph_motion_glow_ros.core.masking import joint_set_indices, parse_scenario
@@ -216,7 +215,7 @@ def build_stream_methods(
     linear baseline (:func:`fit_ridge`; their futures, a held pose, without the foot lock), each
     in its own StreamingCompleter, all with one body reference for the online body estimate: the
     first model's stored one, else the train split's. Returns them and their description."""
-    stored = [body_reference_of(loaded) for loaded in models.values()]
+    stored = [loaded.body_reference for loaded in models.values()]
     train = data.clips_of("train")
     body = next((b for b in stored if b is not None), None)
     if body is None and train:
