@@ -22,7 +22,7 @@ DEFAULT_ALPHAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
 # Ridge strengths swept on validation streams (core.stream_eval.sweep_ridge_alphas): wide enough
 # that
 # the optimum of every joint set, random ones included, lies inside.
-ALPHA_GRID = tuple(10.0**k for k in range(-6, 3))
+ALPHA_GRID = tuple(10.0**k for k in range(-9, 3))
 
 
 def _last_observed_frame(mask: np.ndarray) -> np.ndarray:

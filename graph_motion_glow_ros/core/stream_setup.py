@@ -163,8 +163,9 @@ def fit_ridge(
 ) -> RidgeCompletion:
     """The linear baseline: ridge statistics of the train split (root-local joints) with alphas
     swept on ``sweep_clips`` clips of the val split (:func:`sweep_ridge_alphas` for the joint sets
-    of :func:`scenario_joint_sets`, random ones included) at the data's own body, where the online
-    body estimate is the identity (``body_reference`` None skips it; the sweep is then 3x faster).
+    of :func:`scenario_joint_sets`, random ones included) at the data's own body, streamed with the
+    online body estimate and the bone fit the evaluation gives it (``body_reference``; None skips
+    both, 3x faster).
 
     ``stored``: alphas chosen before (``{"alphas": {set: alpha}, "default_alpha": a,
     "sweep": ...}``, e.g. config/ridge_alphas.yaml) instead of a sweep. Without a val split the
@@ -212,9 +213,9 @@ def build_stream_methods(
     stored_alphas: Mapping[str, Any] | None = None,
 ) -> tuple[dict[str, StreamingCompleter], dict[str, Any]]:
     """The flow completer of every model and (``baselines``) hold-last, constant velocity and the
-    linear baseline (:func:`fit_ridge`; their futures, a held pose, without the foot lock), each
-    in its own StreamingCompleter, all with one body reference for the online body estimate: the
-    first model's stored one, else the train split's. Returns them and their description."""
+    linear baseline (:func:`fit_ridge`; futures: a held pose, no foot lock), each in its own
+    StreamingCompleter, all (the ridge's sweep too) with one body reference: the first model's
+    stored one, else the train split's. Returns them and their description."""
     stored = [loaded.body_reference for loaded in models.values()]
     train = data.clips_of("train")
     body = next((b for b in stored if b is not None), None)
@@ -243,7 +244,7 @@ def build_stream_methods(
     )
     if not baselines:
         return methods, described
-    ridge = fit_ridge(data, scenarios, sweep_clips=sweep_clips, seed=seed, stored=stored_alphas)
+    ridge = fit_ridge(data, scenarios, body, sweep_clips, seed, stored_alphas)
     mean_pose = ridge.mean.reshape(data.skeleton.num_joints, 3)
     fillers = {
         "hold_last": HoldLastFiller(mean_pose),
