@@ -557,6 +557,21 @@ def test_ridge_alphas_are_swept_on_val_streams_inside_the_grid(prepared: Path) -
     assert RidgeCompletion.from_dict(json.loads(json.dumps(ridge.to_dict()))).sweep == sweep
 
 
+def test_with_a_body_reference_the_alphas_are_swept_on_every_scored_body(prepared: Path) -> None:
+    """With the body estimate on, each val clip is streamed by every body of ``SWEEP_BODIES``
+    (other sizes and proportions), so the alphas are not tuned to the data's own body only; the
+    bodies' errors differ from the data's own."""
+    from graph_motion_glow_ros.core.body import BodyReference
+    from graph_motion_glow_ros.core.stream_setup import SWEEP_BODIES
+
+    data = load_prepared(prepared)
+    train = np.concatenate([c.joints for c in data.clips_of("train")])
+    reference = BodyReference.from_poses(train, data.skeleton)
+    own, bodies = (fit_ridge(data, ["RA"], ref, sweep_clips=0) for ref in (None, reference))
+    assert own.sweep["clips"] == 1 and bodies.sweep["clips"] == len(SWEEP_BODIES)
+    assert bodies.sweep["errors_cm"]["RA"] != own.sweep["errors_cm"]["RA"]
+
+
 def test_stored_ridge_alphas_replace_the_sweep(tmp_path: Path, prepared: Path) -> None:
     stored = tmp_path / "alphas.yaml"
     stored.write_text("alphas: {RA: 0.1, LL: 0.001}\ndefault_alpha: 0.01\n")

@@ -30,11 +30,15 @@ from graph_motion_glow_ros.core.completion import (
 from graph_motion_glow_ros.core.dataset import PreparedData
 from graph_motion_glow_ros.core.masking import joint_set_indices, parse_scenario
 from graph_motion_glow_ros.core.metrics import filled_joint_errors
+from graph_motion_glow_ros.core.performer import Performer, perform
 from graph_motion_glow_ros.core.representation import Clip, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.stream_eval import scenario_masks, stream_clip
 
 LOG = logging.getLogger(__name__)
+
+# the bodies the ridge's alphas are swept on (with a body reference): those it is scored on
+SWEEP_BODIES = (Performer(1.0), Performer(0.85), Performer(1.15), Performer(1.0, 0.1))
 
 
 def _mean_filled_error(
@@ -163,9 +167,9 @@ def fit_ridge(
 ) -> RidgeCompletion:
     """The linear baseline: ridge statistics of the train split (root-local joints) with alphas
     swept on ``sweep_clips`` clips of the val split (:func:`sweep_ridge_alphas` for the joint sets
-    of :func:`scenario_joint_sets`, random ones included) at the data's own body, streamed with the
-    online body estimate and the bone fit the evaluation gives it (``body_reference``; None skips
-    both, 3x faster).
+    of :func:`scenario_joint_sets`, random ones included), streamed with the online body estimate
+    and the bone fit the evaluation gives it, each clip played by every body of ``SWEEP_BODIES``
+    (``body_reference``; None: at the data's own body only, without either, about 12x faster).
 
     ``stored``: alphas chosen before (``{"alphas": {set: alpha}, "default_alpha": a,
     "sweep": ...}``, e.g. config/ridge_alphas.yaml) instead of a sweep. Without a val split the
@@ -196,6 +200,13 @@ def fit_ridge(
         return RidgeCompletion.fit(frames, fixed)
     order = np.random.default_rng(seed).permutation(len(val))
     chosen = [val[i] for i in sorted(order[:sweep_clips])] if sweep_clips else val
+    if body_reference is not None:  # tuned for every body it is scored on, not only the data's
+        skeleton = data.skeleton
+        chosen = [
+            perform(clip, body, body.bone_factors(skeleton, seed, i), skeleton)
+            for body in SWEEP_BODIES
+            for i, clip in enumerate(chosen)
+        ]
     statistics = RidgeCompletion.fit(frames, {}, alpha=1.0)
     return sweep_ridge_alphas(
         statistics, chosen, joint_sets, data.skeleton, seed=seed, body_reference=body_reference
