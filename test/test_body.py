@@ -232,6 +232,25 @@ def test_fitted_bones_take_their_lengths_and_the_seen_joints_stay(
             np.testing.assert_allclose(cosine, 1.0, atol=1e-9)
 
 
+def test_a_pose_with_a_non_finite_joint_is_left_unfitted_and_the_others_fitted(
+    clip: Clip, bandai21: Skeleton
+) -> None:
+    joints = clip.joints[:3].astype(np.float64)
+    lengths = 1.1 * bone_lengths(joints, bandai21).mean(axis=0)
+    fixed = np.ones(21, dtype=bool)
+    fixed[list(RIGHT_ARM)] = False
+    broken = joints.copy()
+    broken[1, 19] = np.nan
+    fitted = fit_bone_lengths(broken, fixed, lengths, bandai21.bones, subtrees(bandai21))
+    np.testing.assert_array_equal(fitted[1], broken[1])  # NaN where it was, nowhere else
+    for pose in (0, 2):
+        np.testing.assert_allclose(
+            bone_lengths(fitted[pose], bandai21)[list(RIGHT_ARM)], lengths[list(RIGHT_ARM)]
+        )
+    single = fit_bone_lengths(broken[1], fixed, lengths, bandai21.bones, subtrees(bandai21))
+    np.testing.assert_array_equal(single, broken[1])
+
+
 def test_a_body_map_fits_the_filled_bones_to_the_estimated_body(
     clip: Clip, bandai21: Skeleton, reference: BodyReference
 ) -> None:

@@ -64,9 +64,16 @@ def fit_bone_lengths(
     - the other bones (free joints with several fixed neighbours) get ``iterations`` passes that
       stretch or shrink each bone along itself, moving its free ends (half each when both are).
 
-    Returns the fitted poses (a copy).
+    Returns the fitted poses (a copy); a pose with a non-finite value is returned unfitted (the
+    fit would spread it to the joints around it).
     """
     out = np.array(joints, dtype=np.float64, copy=True)
+    finite = np.isfinite(out).all(axis=(-2, -1))
+    if not np.all(finite):
+        out[finite] = fit_bone_lengths(
+            out[finite], fixed, lengths, bones, trees, iterations, branches
+        )
+        return out
     hanging = np.array([not fixed[tree].any() for tree in trees])
     children: dict[int, list[int]] = {}
     for child, parent in bones:
