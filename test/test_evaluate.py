@@ -570,6 +570,11 @@ def test_with_a_body_reference_the_alphas_are_swept_on_every_scored_body(prepare
     own, bodies = (fit_ridge(data, ["RA"], ref, sweep_clips=0) for ref in (None, reference))
     assert own.sweep["clips"] == 1 and bodies.sweep["clips"] == len(SWEEP_BODIES)
     assert bodies.sweep["errors_cm"]["RA"] != own.sweep["errors_cm"]["RA"]
+    # the sweep streams with the evaluation's completion settings, not the defaults
+    unfitted = fit_ridge(
+        data, ["RA"], reference, sweep_clips=0, completion=CompletionConfig(bone_fit=False)
+    )
+    assert unfitted.sweep["errors_cm"]["RA"] != bodies.sweep["errors_cm"]["RA"]
 
 
 def test_stored_ridge_alphas_replace_the_sweep(tmp_path: Path, prepared: Path) -> None:

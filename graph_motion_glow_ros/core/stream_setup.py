@@ -67,12 +67,14 @@ def _sweep_errors(
     seed: int,
     body_reference: BodyReference | None,
     warmup: int,
+    completion: CompletionConfig,
 ) -> np.ndarray:
     """Mean filled-joint errors (cm) ``(len(joint_sets), len(grid))`` of the linear filler with
-    every alpha of ``grid`` for every joint set, streamed over ``clips``."""
+    every alpha of ``grid`` for every joint set, streamed over ``clips`` with the ``completion``
+    settings (no futures)."""
     worlds = [to_world(c) for c in clips]
     mean_pose = ridge.mean.reshape(skeleton.num_joints, 3)
-    config = CompletionConfig(num_futures=0)
+    config = replace(completion, num_futures=0)
     errors = np.zeros((len(joint_sets), len(grid)))
     for row, joint_set in enumerate(joint_sets):
         masks = scenario_masks(joint_set, 1000 + row, clips, skeleton, seed)
@@ -105,17 +107,22 @@ def sweep_ridge_alphas(
     seed: int = 0,
     body_reference: BodyReference | None = None,
     warmup: int = 10,
+    completion: CompletionConfig | None = None,
 ) -> RidgeCompletion:
     """Ridge strengths chosen on validation streams: for every joint set (a skeleton set, a union,
     or ``R<k>M``: k random joints per clip) the alpha of ``grid`` with the lowest mean filled-joint
     error of the linear filler streamed through the completer (estimated root frame and body, as in
-    the evaluation) over ``clips``, which must not be the scored ones. Fixed sets keep their alpha;
+    the evaluation, with the ``completion`` settings, default: the defaults) over ``clips``, which
+    must not be the scored ones. Fixed sets keep their alpha;
     every other set (random ones) takes the alpha of the random sets (or the best on average).
 
     Returns the ridge with these alphas and its ``sweep``: grid, errors (cm) per set, the choice,
     and the sets whose optimum lies at an edge of the grid (the grid then needs widening).
     """
-    errors = _sweep_errors(ridge, clips, joint_sets, skeleton, grid, seed, body_reference, warmup)
+    completion = completion or CompletionConfig()
+    errors = _sweep_errors(
+        ridge, clips, joint_sets, skeleton, grid, seed, body_reference, warmup, completion
+    )
     best = errors.argmin(axis=1)
     chosen = {joint_set: float(grid[b]) for joint_set, b in zip(joint_sets, best)}
     fixed = _fixed_joint_sets(joint_sets, skeleton)
@@ -164,12 +171,14 @@ def fit_ridge(
     sweep_clips: int = 12,
     seed: int = 0,
     stored: Mapping[str, Any] | None = None,
+    completion: CompletionConfig | None = None,
 ) -> RidgeCompletion:
     """The linear baseline: ridge statistics of the train split (root-local joints) with alphas
     swept on ``sweep_clips`` clips of the val split (:func:`sweep_ridge_alphas` for the joint sets
     of :func:`scenario_joint_sets`, random ones included), streamed with the online body estimate
     and the bone fit the evaluation gives it, each clip played by every body of ``SWEEP_BODIES``
-    (``body_reference``; None: at the data's own body only, without either, about 12x faster).
+    (``body_reference``; None: at the data's own body only, without either, about 12x faster), with
+    the ``completion`` settings of the evaluation (default: the defaults, the bone fit included).
 
     ``stored``: alphas chosen before (``{"alphas": {set: alpha}, "default_alpha": a,
     "sweep": ...}``, e.g. config/ridge_alphas.yaml) instead of a sweep. Without a val split the
@@ -209,7 +218,8 @@ def fit_ridge(
         ]
     statistics = RidgeCompletion.fit(frames, {}, alpha=1.0)
     return sweep_ridge_alphas(
-        statistics, chosen, joint_sets, data.skeleton, seed=seed, body_reference=body_reference
+        statistics, chosen, joint_sets, data.skeleton, seed=seed, body_reference=body_reference,
+        completion=completion,
     )
 
 
@@ -255,7 +265,7 @@ def build_stream_methods(
     )
     if not baselines:
         return methods, described
-    ridge = fit_ridge(data, scenarios, body, sweep_clips, seed, stored_alphas)
+    ridge = fit_ridge(data, scenarios, body, sweep_clips, seed, stored_alphas, config)
     mean_pose = ridge.mean.reshape(data.skeleton.num_joints, 3)
     fillers = {
         "hold_last": HoldLastFiller(mean_pose),
