@@ -388,11 +388,16 @@ class BodyMap:
             self._performer_hips + (canonical - self._canonical_hips) * self.joint_factors[:, None]
         )
 
-    def fit_bones(self, local: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    def fit_bones(
+        self, local: np.ndarray, observed: np.ndarray, branches: bool = True
+    ) -> np.ndarray:
         """Performer poses (..., V, 3) whose filled joints (``observed`` (V,) False) are moved so
-        that every bone has the performer's estimated length (:func:`fit_bone_lengths`); the
-        first-order map leaves them up to a few millimetres off."""
-        return fit_bone_lengths(local, observed, self.bone_lengths, self._bones, self._trees)
+        that every bone has the performer's estimated length (:func:`fit_bone_lengths`, free
+        branches too when ``branches``); the first-order map leaves them up to a few millimetres
+        off."""
+        return fit_bone_lengths(
+            local, observed, self.bone_lengths, self._bones, self._trees, branches=branches
+        )
 
     def control_to_canonical(self, control: np.ndarray) -> np.ndarray:
         """(..., 3) forward, left m/s and yaw rad/s of the performer → of the canonical body."""
@@ -413,7 +418,7 @@ class IdentityBodyMap:
         return local
 
     @staticmethod
-    def fit_bones(local: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    def fit_bones(local: np.ndarray, observed: np.ndarray, branches: bool = True) -> np.ndarray:
         return local  # no estimated bones to fit
 
     to_performer = to_canonical

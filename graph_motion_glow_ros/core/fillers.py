@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 import torch
 
-from graph_motion_glow_ros.core.body import fit_bone_lengths, subtrees
+from graph_motion_glow_ros.core.body import BodyMap
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
 from graph_motion_glow_ros.core.model import FlowState
 from graph_motion_glow_ros.core.traced import TracedSampleStep, eager_rollout
@@ -88,12 +88,8 @@ class FlowFiller:
         self.conditioned = bool(getattr(self.model.config, "condition_on_current", False))
         self.traced = TracedSampleStep(self.model) if config.traced else None
         reference = loaded.body_reference if config.bone_fit else None
-        # the candidates' filled bones fitted to the training body's lengths (core.body)
-        self.bone_fit = (
-            None
-            if reference is None
-            else (reference.bone_lengths, list(loaded.skeleton.bones), subtrees(loaded.skeleton))
-        )
+        # the training body, whose bone lengths the candidates' filled joints are fitted to
+        self.training_body = None if reference is None else BodyMap(reference, loaded.skeleton)
         self.reset()
 
     def reset(self) -> None:
@@ -186,9 +182,9 @@ class FlowFiller:
         proportions): their mean and spread are those of the poses the body allows. Free
         branches (a whole arm) are left as drawn: fitted one by one, their mean moved away."""
         weights = self._agreement_weights(candidates, observed, mask)
-        if self.bone_fit is not None:
+        if self.training_body is not None:
             candidates = np.where(mask[:, None], observed, candidates)
-            candidates = fit_bone_lengths(candidates, mask, *self.bone_fit, branches=False)
+            candidates = self.training_body.fit_bones(candidates, mask, branches=False)
         mean = np.einsum("n,nvc->vc", weights, candidates)
         # Draws at temperature T < 1 concentrate around the posterior's centre, which lowers the
         # Monte Carlo error of the mean; their spread scaled by 1/T estimates the spread at T = 1
