@@ -14,6 +14,7 @@ from graph_motion_glow_ros.core.baselines import (
     constant_velocity_future,
     hold_last_observed,
 )
+from graph_motion_glow_ros.core.fillers import fuse_estimates
 
 NAN = np.nan
 
@@ -130,3 +131,58 @@ def test_ridge_fixed_alpha_and_round_trip() -> None:
         model.predict(test[:, :5], mask[:, :5])
     with pytest.raises(ValueError, match="too few"):
         RidgeCompletion.fit(test[:2], SETS)
+
+
+def test_ridge_conditional_of_a_frame_and_its_residual_variance() -> None:
+    """One frame's completion equals ``predict``; the residual variance predicts the held-out
+    squared error of each filled joint (noisy linear world: the error is the noise plus the
+    shrinkage), and a constant coordinate has none."""
+    rng = np.random.default_rng(3)
+    train = linear_world(4000, rng, noise=0.05)
+    train[:, 0, 2] = 0.25  # a constant coordinate (the hips' height, say)
+    model = RidgeCompletion.fit(train, {}, alpha=1e-3)
+    test = linear_world(2000, rng, noise=0.05)
+    test[:, 0, 2] = 0.25
+    mask = np.ones(21, dtype=bool)
+    mask[[0, 18, 19, 20]] = False
+    filled, variance = model.conditional(test[0], mask)
+    np.testing.assert_allclose(filled, model.predict(test[:1], mask[None])[0], atol=1e-12)
+    assert np.array_equal(filled[mask], test[0][mask]) and (variance[mask] == 0).all()
+    predicted = model.predict(test, np.broadcast_to(mask, test.shape[:2]))
+    squared = ((predicted - test) ** 2)[:, ~mask]  # (N, 4, 3)
+    measured = squared.mean(axis=(0, 2))
+    measured[0] = squared[:, 0, :2].mean() * 2 / 3  # the constant z contributes nothing
+    np.testing.assert_allclose(variance[~mask], measured, rtol=0.15)
+
+
+def test_fusing_two_estimates_weights_them_by_precision() -> None:
+    flow, linear = np.zeros((3, 3)), np.ones((3, 3))
+    mean, sigma = fuse_estimates(
+        flow, np.array([0.1, 0.1, 0.0]), linear, np.array([0.01, 0.03, 0.0])
+    )
+    np.testing.assert_allclose(mean[:, 0], [0.5, 0.25, 0.0])  # equal; flow 3x as precise; seen
+    np.testing.assert_allclose(sigma, [np.sqrt(0.005), np.sqrt(0.0075), 0.0])
+
+
+def test_the_cache_of_missing_sets_is_bounded(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A live stream meets many occlusion patterns: the solved sets are kept up to a bound."""
+    from graph_motion_glow_ros.core import baselines
+
+    monkeypatch.setattr(baselines, "CACHED_SETS", 4)
+    rng = np.random.default_rng(4)
+    model = RidgeCompletion.fit(linear_world(200, rng, noise=0.01), {}, alpha=0.1)
+    pose = linear_world(1, rng)[0]
+    for joint in range(1, 11):
+        mask = np.ones(21, dtype=bool)
+        mask[joint] = False
+        model.conditional(pose, mask)
+    assert len(model._weights) == len(model._variances) == 4
+    assert frozenset({10}) in model._weights and frozenset({1}) not in model._weights
+
+
+def test_a_factor_of_zero_keeps_the_flow_and_larger_ones_trust_it_less() -> None:
+    flow, linear = np.zeros((2, 3)), np.ones((2, 3))
+    sigma, variance = np.array([0.1, 0.1]), np.array([0.01, 0.01])
+    mean, fused = fuse_estimates(flow, sigma, linear, variance, np.array([0.0, 3.0]))
+    np.testing.assert_allclose(mean[:, 0], [0.0, 0.75])
+    np.testing.assert_allclose(fused, [0.1, np.sqrt(0.25**2 * 0.01 + 0.75**2 * 0.01)])

@@ -29,6 +29,7 @@ import pytest
 import torch
 from torch import nn
 
+from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
 from graph_motion_glow_ros.core.completion import (
     CompletionConfig,
@@ -177,9 +178,18 @@ class GaussianPoses:
         gain = s[np.ix_(m, o)] @ np.linalg.inv(s[np.ix_(o, o)] + sigma**2 * np.eye(int(o.sum())))
         return self._posterior(gain, s[np.ix_(m, m)] - gain @ s[np.ix_(o, m)])
 
-    def filler(self, conditioned: bool, config: CompletionConfig) -> FlowFiller:
+    def ridge(self) -> RidgeCompletion:
+        """The exact linear regression of this Gaussian (no ridge), in metres."""
+        scale = np.sqrt(np.diag(self.covariance))
+        correlation = self.covariance / np.outer(scale, scale)
+        return RidgeCompletion(self.mean, scale, correlation, {}, {}, 0.0)
+
+    def filler(
+        self, conditioned: bool, config: CompletionConfig, linear: bool = False
+    ) -> FlowFiller:
         model = LinearGaussianFlow(self.standard_mean, self.standard_covariance, conditioned)
-        loaded = LoadedModel(model, SKELETON, self.standardiser, {}, Path("linear-gaussian"))
+        payload = {"ridge": self.ridge().to_dict()} if linear else {}
+        loaded = LoadedModel(model, SKELETON, self.standardiser, payload, Path("linear-gaussian"))
         return FlowFiller(loaded, config)
 
 
@@ -279,3 +289,43 @@ def test_the_published_uncertainty_of_a_tick_is_the_exact_conditional_spread() -
     np.testing.assert_allclose(
         result.uncertainty[RA], exact.joint_std[RA], rtol=UNCERTAINTY_TOLERANCE
     )
+
+
+def test_the_linear_expert_is_the_exact_conditional_and_fuses_by_precision() -> None:
+    """The stored regression of a Gaussian is its exact conditional (mean and per-axis variance);
+    fused with a flow that samples the same conditional, the estimate stays the conditional mean
+    and, with factor 1 at every joint, the published spread is that of two independent estimates,
+    1/√2 of either (the fusion counts the experts' errors as independent)."""
+    poses = gaussian_poses(seed=4, factors=4, noise=0.3, mask=right_arm_missing())
+    exact = poses.conditional()
+    linear_mean, linear_variance = poses.ridge().conditional(poses.truth, poses.mask)
+    np.testing.assert_allclose(linear_mean, exact.mean, atol=1e-9)
+    np.testing.assert_allclose(np.sqrt(linear_variance[RA]), exact.joint_std[RA], rtol=1e-9)
+    assert (linear_variance[poses.mask] == 0).all()
+    config = CompletionConfig(
+        num_candidates=CONDITIONED_CANDIDATES, traced=False, uncertainty_scale=1.0,
+        linear_expert_factors=(1.0,) * V,
+    )  # fmt: skip
+    completed, uncertainty = complete(poses.filler(True, config, linear=True), poses)
+    assert np.array_equal(completed[poses.mask], poses.truth[poses.mask])
+    assert (uncertainty[poses.mask] == 0).all()
+    np.testing.assert_allclose(
+        uncertainty[RA], exact.joint_std[RA] / np.sqrt(2.0), rtol=UNCERTAINTY_TOLERANCE
+    )
+    error = np.abs(completed[RA] - exact.mean[RA]) / exact.joint_std[RA, None]
+    assert error.max() < 0.1
+    off = CompletionConfig(
+        num_candidates=CONDITIONED_CANDIDATES, traced=False, uncertainty_scale=1.0,
+        linear_expert=False,
+    )  # fmt: skip
+    _, alone = complete(poses.filler(True, off, linear=True), poses)
+    np.testing.assert_allclose(alone[RA], exact.joint_std[RA], rtol=UNCERTAINTY_TOLERANCE)
+
+
+
+def test_linear_expert_factors_are_checked() -> None:
+    poses = gaussian_poses(seed=5, factors=4, noise=0.3, mask=right_arm_missing())
+    for bad in ((1.0,) * 5, (1.0,) * (V - 1) + (-1.0,), (1.0,) * (V - 1) + (np.nan,)):
+        config = CompletionConfig(traced=False, linear_expert_factors=bad)
+        with pytest.raises(ValueError, match="21 numbers >= 0"):
+            poses.filler(True, config, linear=True)

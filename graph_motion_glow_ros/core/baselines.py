@@ -25,6 +25,16 @@ DEFAULT_ALPHAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
 ALPHA_GRID = tuple(10.0**k for k in range(-9, 3))
 
 
+CACHED_SETS = 4096  # missing sets whose weights are kept (a live stream's occlusions vary)
+
+
+def _bounded_insert(cache: dict, key: Any, value: Any) -> None:
+    """``cache[key] = value``, dropping the oldest entries beyond ``CACHED_SETS``."""
+    cache[key] = value
+    while len(cache) > CACHED_SETS:
+        del cache[next(iter(cache))]
+
+
 def _last_observed_frame(mask: np.ndarray) -> np.ndarray:
     """``(T, V)``: index of the last frame ``<= t`` in which the joint was observed, or -1."""
     frames = np.arange(mask.shape[0])[:, None]
@@ -147,6 +157,7 @@ class RidgeCompletion:
             frozenset(self.missing_sets[name]): a for name, a in self.alphas.items()
         }
         self._weights: dict[frozenset[int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._variances: dict[frozenset[int], np.ndarray] = {}
 
     @property
     def num_joints(self) -> int:
@@ -238,8 +249,36 @@ class RidgeCompletion:
             alpha = self._alpha_by_set.get(missing, self.default_alpha)
             c_oo = self.correlation[np.ix_(obs, obs)] + alpha * np.eye(len(obs))
             weights = np.linalg.solve(c_oo, self.correlation[np.ix_(obs, miss)])
-            self._weights[missing] = (obs, miss, weights)
+            _bounded_insert(self._weights, missing, (obs, miss, weights))
         return self._weights[missing]
+
+    def residual_variance(self, missing: frozenset[int]) -> np.ndarray:
+        """(V,) per-axis variance (m²) of the regression's error at each joint of ``missing``,
+        0 elsewhere: the mean over x, y, z of its error variance on the training coordinates,
+        ``diag(C_MM - C_MO W - α WᵀW)`` for the weights ``W = (C_OO + α I)^-1 C_OM``, in metres
+        (the Gaussian conditional variance when α = 0)."""
+        if missing not in self._variances:
+            obs, miss, weights = self._weights_for(missing)
+            alpha = self._alpha_by_set.get(missing, self.default_alpha)
+            explained = np.einsum("om,om->m", self.correlation[np.ix_(obs, miss)], weights)
+            explained += alpha * (weights**2).sum(axis=0)
+            variance = np.zeros(3 * self.num_joints)
+            own = np.diag(self.correlation)[miss]  # 1, or 0 for a constant coordinate
+            variance[miss] = np.maximum(own - explained, 0.0) * self.scale[miss] ** 2
+            _bounded_insert(self._variances, missing, variance.reshape(-1, 3).mean(axis=1))
+        return self._variances[missing]
+
+    def conditional(self, pose: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One frame: ``pose (V, 3)`` with ``mask (V,)`` observed -> the regression's completion
+        (V, 3) (observed joints passed through) and :meth:`residual_variance` (V,)."""
+        missing = frozenset(np.flatnonzero(~mask).tolist())
+        if not missing:
+            return pose.copy(), np.zeros(len(mask))
+        obs, miss, weights = self._weights_for(missing)
+        flat = np.asarray(pose, dtype=np.float64).reshape(-1).copy()
+        z_obs = (flat[obs] - self.mean[obs]) / self.scale[obs]
+        flat[miss] = self.mean[miss] + self.scale[miss] * (z_obs @ weights)
+        return flat.reshape(-1, 3), self.residual_variance(missing)
 
     def predict(self, joints: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Complete ``joints (T, V, 3)`` where ``mask (T, V)`` is False;

@@ -139,6 +139,14 @@ COMPLETION_PARAMETERS: dict[str, str] = {
     "body_min_samples": "samples before a bone is calibrated and outliers are rejected",
     "body_outlier_ratio": "relative distance from a calibrated bone length that rejects a sample",
     "bone_fit": "move the filled joints so that their bones have the estimated lengths",
+    "linear_expert": (
+        "fuse the flow's filled joints with the model file's linear regression from the observed "
+        "joints, each weighted by its precision"
+    ),
+    "linear_expert_factors": (
+        "per joint (21, model order): factor of the flow's variance in the linear expert's "
+        "weighting (0: the flow alone at that joint; chosen on val)"
+    ),
 }
 CHOICES = {
     "frame_fill": ("flow", "attached"),
@@ -149,6 +157,10 @@ CHOICES = {
 }
 
 
+def _as_parameter(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
 def parameter_table() -> list[tuple[str, Any, str, bool]]:
     """(name, default, description, read_only) of every declared parameter."""
     completion = CompletionConfig()
@@ -156,8 +168,8 @@ def parameter_table() -> list[tuple[str, Any, str, bool]]:
         (name, default, description, read_only)
         for name, (default, description, read_only) in NODE_PARAMETERS.items()
     ]
-    table += [
-        (name, getattr(completion, name), description, True)
+    table += [  # a tuple as the list that YAML and ROS parameters give
+        (name, _as_parameter(getattr(completion, name)), description, True)
         for name, description in COMPLETION_PARAMETERS.items()
     ]
     return table

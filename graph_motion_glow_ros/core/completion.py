@@ -97,6 +97,23 @@ class CompletionConfig:
     body_outlier_ratio: float = 0.25
     # filled joints moved so that their bones have the estimated lengths (core.body)
     bone_fit: bool = True
+    # the flow's estimate of the filled joints fused with the checkpoint's per-frame linear
+    # regression from the observed joints (its stored "ridge"), each weighted by its precision
+    linear_expert: bool = True
+    # per joint (model order), the factor of the flow's variance in that weighting (0: the flow
+    # alone); the bundled model's chosen on val streams
+    linear_expert_factors: tuple[float, ...] = (
+        8.0,  # hips
+        *(0.0, 0.5, 0.0, 0.0),  # left leg: upper leg, lower leg, foot, toes
+        *(0.0, 0.5, 0.0, 0.0),  # right leg
+        *(8.0, 0.0, 0.5, 0.5),  # spine, chest, neck, head
+        *(2.0, 2.0, 2.0, 0.5),  # left arm: shoulder, upper arm, lower arm, hand
+        *(2.0, 2.0, 2.0, 0.5),  # right arm
+    )
+
+    def __post_init__(self) -> None:
+        # a YAML or ROS list (or array) of factors, as the tuple of the default
+        self.linear_expert_factors = tuple(float(f) for f in self.linear_expert_factors)
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any]) -> "CompletionConfig":

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 import torch
 
+from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.body import BodyMap
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
 from graph_motion_glow_ros.core.model import FlowState
@@ -76,6 +77,58 @@ class Filler(Protocol):
         """Forget any recurrent state."""
 
 
+Estimate = tuple[np.ndarray, np.ndarray]  # a frame's completed (V, 3) and spread (V,)
+
+
+def fuse_estimates(
+    flow_mean: np.ndarray,
+    flow_sigma: np.ndarray,
+    linear_mean: np.ndarray,
+    linear_variance: np.ndarray,
+    factors: np.ndarray | float = 1.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Two Gaussian estimates of every joint, weighted by precision: the flow's ``flow_mean (V,
+    3)`` with per-axis σ ``flow_sigma (V,)`` (m) and the linear regression's ``linear_mean (V, 3)``
+    with per-axis variance ``linear_variance (V,)`` (m²), the flow's weight ``v_lin / (v_lin +
+    factor v_flow)`` with ``factors`` (V,) or one (1: the independent experts' optimum; 0: the
+    flow alone) -> mean (V, 3) and σ (V,) (m) of the weighted sum of independent errors. A joint
+    with no variance on either side (an observed one) keeps the flow's value and σ 0."""
+    flow_variance = flow_sigma**2
+    total = factors * flow_variance + linear_variance
+    weight = np.divide(linear_variance, total, out=np.ones_like(total), where=total > 0)
+    mean = weight[:, None] * flow_mean + (1.0 - weight[:, None]) * linear_mean
+    variance = weight**2 * flow_variance + (1.0 - weight) ** 2 * linear_variance
+    return mean, np.sqrt(variance)
+
+
+def linear_expert_factors(config: CompletionConfig, num_joints: int) -> np.ndarray:
+    """``linear_expert_factors`` as a (V,) array; ValueError unless V numbers >= 0."""
+    factors = np.asarray(config.linear_expert_factors, dtype=np.float64).reshape(-1)
+    if factors.shape != (num_joints,) or not (np.isfinite(factors) & (factors >= 0)).all():
+        raise ValueError(
+            f"linear_expert_factors: expected {num_joints} numbers >= 0 (one per joint of the "
+            f"model), got {list(config.linear_expert_factors)}"
+        )
+    return factors
+
+
+def with_linear_expert(
+    estimate: Estimate,
+    mask: np.ndarray,
+    linear: RidgeCompletion | None,
+    scale: float,
+    factors: np.ndarray | float = 1.0,
+) -> Estimate:
+    """A flow's estimate (V, 3) and spread (V,) of a frame with ``mask`` (V,) observed, fused with
+    the ``linear`` expert (:func:`fuse_estimates` with ``factors``, σ = spread x ``scale``, the
+    published σ; the fused σ is returned as a spread again). Without ``linear``: ``estimate``."""
+    if linear is None or mask.all() or not mask.any():
+        return estimate
+    mean, spread = estimate
+    fused, sigma = fuse_estimates(mean, spread * scale, *linear.conditional(mean, mask), factors)
+    return fused, sigma / scale
+
+
 class FlowFiller:
     """Completion and futures from a trained flow, with explicit recurrent state."""
 
@@ -90,6 +143,9 @@ class FlowFiller:
         reference = loaded.body_reference if config.bone_fit else None
         # the training body, whose bone lengths the candidates' filled joints are fitted to
         self.training_body = None if reference is None else BodyMap(reference, loaded.skeleton)
+        stored = loaded.payload.get("ridge") if config.linear_expert else None
+        self.linear = None if stored is None else RidgeCompletion.from_dict(stored)
+        self.linear_factors = linear_expert_factors(config, self.model.config.num_joints)
         self.reset()
 
     def reset(self) -> None:
@@ -193,6 +249,10 @@ class FlowFiller:
         spread = spread / max(self.config.candidate_temperature, 1e-6)
         return np.where(mask[:, None], observed, mean), np.where(mask, 0.0, spread)
 
+    def _with_linear_expert(self, estimate: Estimate, mask: np.ndarray) -> Estimate:
+        scale = self.config.uncertainty_scale
+        return with_linear_expert(estimate, mask, self.linear, scale, self.linear_factors)
+
     @torch.inference_mode()
     def complete(
         self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
@@ -215,13 +275,16 @@ class FlowFiller:
         completed, uncertainty = self._estimate(candidates, observed, mask)
         nearest = int(((candidates - completed) ** 2).sum(axis=(1, 2)).argmin())
         self.state = states.select(nearest)
-        return completed, uncertainty
+        return self._with_linear_expert((completed, uncertainty), mask)
 
     def _estimates(
         self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`_estimate` of N frames: candidates (N, C, V, 3) -> (N, V, 3), (N, V)."""
-        estimates = [self._estimate(c, o, m) for c, o, m in zip(candidates, observed, mask)]
+        estimates = [
+            self._with_linear_expert(self._estimate(c, o, m), m)
+            for c, o, m in zip(candidates, observed, mask)
+        ]
         return np.stack([e[0] for e in estimates]), np.stack([e[1] for e in estimates])
 
     @torch.inference_mode()
