@@ -40,9 +40,10 @@ from visualization_msgs.msg import MarkerArray
 from graph_motion_glow_ros.core.completer_parameters import parameter_defaults
 from graph_motion_glow_ros.core.completion import TickResult
 from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
+from graph_motion_glow_ros.core.problems import WorkProblem
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.ros import conversions
-from graph_motion_glow_ros.ros.completer_node import CompleterNode, StartupError
+from graph_motion_glow_ros.ros.completer_node import CompleterNode, StartupError, ThrottledLog
 
 JOINTS21 = MarkerMapping.load()
 CLIP = (
@@ -627,3 +628,13 @@ def test_node_ticks_on_sim_time(ros_env: dict[str, str], monkeypatch: pytest.Mon
         resets_before_loop == 0 and completer.session.counters["resets"] == 1 and fake.resets == 1
     )
     assert len(fake.calls) > ticks_after_pause and stamps[-1] < sim_start + 300_000_000
+
+
+def test_the_throttled_log_warns_and_errs_through_rclpy_in_any_order() -> None:
+    """rclpy refuses a call site whose severity changes; a failed tick after a warning (or the
+    other way round) must still be logged, not raise inside the node's callback."""
+    import rclpy.logging
+
+    log = ThrottledLog(rclpy.logging.get_logger("throttled_log_test"), period_s=0.0)
+    for kind in (WorkProblem.DEGRADED_TICKS, WorkProblem.TICK_ERRORS, WorkProblem.DEGRADED_TICKS):
+        log(kind, f"{kind}: a message")

@@ -104,8 +104,11 @@ class ThrottledLog:
         now = time.monotonic()
         if now - self._last.get(kind, -self.period_s) >= self.period_s:
             self._last[kind] = now
-            error = kind == WorkProblem.TICK_ERRORS
-            (self.logger.error if error else self.logger.warning)(message)
+            # one call site per severity: rclpy refuses a call site whose severity changes
+            if kind == WorkProblem.TICK_ERRORS:
+                self.logger.error(message)
+            else:
+                self.logger.warning(message)
 
 
 class CompleterPublishers:
