@@ -12,6 +12,7 @@ import argparse
 import json
 import logging
 import sys
+from pathlib import Path
 
 import torch
 import yaml
@@ -54,11 +55,21 @@ def _add_data_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="CKPT",
         help="do not train: export CKPT (e.g. OUT/best.pt) for inference to --export-to, with the "
-        "linear baseline fitted on the train split of --data stored beside the weights; several "
-        "CKPTs (snapshots of one run, --snapshot-every) are exported with their weights averaged",
+        "linear regression fitted on the train split of --data stored beside the weights (the "
+        "completer's linear expert and evaluate bag's baseline); several CKPTs (snapshots of one "
+        "run, --snapshot-every) are exported with their weights averaged",
     )
     parser.add_argument(
         "--export-to", default=None, metavar="FILE", help="target of --export-from"
+    )
+    parser.add_argument(
+        "--ridge-alphas",
+        default=None,
+        metavar="FILE",
+        help="ridge strengths of the exported regression (evaluate stream's --ridge-alphas "
+        "format), e.g. config/ridge_alphas.yaml, swept over the scored bodies (what the bundled "
+        "model carries); default: a quick sweep on the val split of --data at its own body, whose "
+        "strengths can be too weak for other bodies (docs/evaluation.md §2)",
     )
 
 
@@ -171,11 +182,14 @@ def parse_overrides(items: list[str]) -> dict[str, object]:
     return overrides
 
 
-def export(sources: list[str] | None, target: str | None, data_path: str) -> int:
-    """Inference-only copy of a checkpoint (or the average of several) with the ridge baseline of
-    the training split."""
+def export(
+    sources: list[str] | None, target: str | None, data_path: str, alphas_path: str | None = None
+) -> int:
+    """Inference-only copy of a checkpoint (or the average of several) with the ridge regression
+    of the training split (alphas from ``alphas_path``, else swept at the data's own body)."""
     from graph_motion_glow_ros.core.checkpoint import export_inference_checkpoint, read_payload
     from graph_motion_glow_ros.core.dataset import load_prepared
+    from graph_motion_glow_ros.core.evaluation_inputs import read_stored_alphas
     from graph_motion_glow_ros.core.stream_setup import fit_ridge
 
     if not sources or not target:
@@ -185,7 +199,8 @@ def export(sources: list[str] | None, target: str | None, data_path: str) -> int
         for source in sources:
             if read_payload(source).get("data_hash") != file_sha256(data_path):
                 raise ValueError(f"{source}: was not trained on {data_path} (data hash mismatch)")
-        ridge = fit_ridge(load_prepared(data_path))
+        stored = None if alphas_path is None else read_stored_alphas(Path(alphas_path))
+        ridge = fit_ridge(load_prepared(data_path), stored=stored)
         exported = export_inference_checkpoint(sources, target, {"ridge": ridge.to_dict()})
     except (CheckpointError, ValueError, FileNotFoundError) as exc:
         print(f"train: error: {exc}", file=sys.stderr)
@@ -206,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[train] %(message)s")
     if args.export_from or args.export_to:
-        return export(args.export_from, args.export_to, args.data)
+        return export(args.export_from, args.export_to, args.data, args.ridge_alphas)
     if not args.out:
         print("train: error: --out is required when training", file=sys.stderr)
         return 2

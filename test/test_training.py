@@ -742,3 +742,20 @@ def test_observed_joint_weight_scales_only_the_seen_joints_terms(
         Trainer(data_file, tmp_path / "mg", "mg", "realtime", config, model_overrides=TINY_MODEL)
     with pytest.raises(ValueError, match="observed_joint_weight"):
         TrainConfig.load(train_yaml, observed_joint_weight=1.5)
+
+
+def test_export_with_stored_ridge_strengths_and_a_re_export_keeps_the_history(
+    stmg_run, data_file, tmp_path
+) -> None:
+    alphas = tmp_path / "alphas.yaml"
+    alphas.write_text("alphas: {RA: 0.001, LL: 0.01}\ndefault_alpha: 0.1\n")
+    first, second = tmp_path / "first.pt", tmp_path / "second.pt"
+    common = ["--data", str(data_file), "--ridge-alphas", str(alphas)]
+    assert train.main([*common, "--export-from", str(stmg_run / "latest.pt"),
+                       "--export-to", str(first)]) == 0  # fmt: skip
+    assert train.main([*common, "--export-from", str(first), "--export-to", str(second)]) == 0
+    exported, again = read_payload(first), read_payload(second)
+    ridge = RidgeCompletion.from_dict(again["ridge"])
+    assert ridge.alphas == {"RA": 0.001, "LL": 0.01} and ridge.default_alpha == 0.1
+    assert again["val_nll_history"] == exported["val_nll_history"] != []
+    assert_same_tensors(again["model_state"], exported["model_state"])

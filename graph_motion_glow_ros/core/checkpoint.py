@@ -278,10 +278,11 @@ def export_inference_checkpoint(
         exported["averaged_from"] = [
             {"file": Path(path).name, "step": p.get("step")} for path, p in zip(paths, payloads)
         ]
-    exported["val_nll_history"] = [
-        {"step": e["step"], "val_nll": e["val_nll"], "minutes": e["minutes"]}
-        for e in payload.get("history", [])
-    ]
+    if "history" in payload or "val_nll_history" not in payload:  # kept when re-exported
+        exported["val_nll_history"] = [
+            {"step": e["step"], "val_nll": e["val_nll"], "minutes": e["minutes"]}
+            for e in payload.get("history", [])
+        ]
     exported.update(extra)
     save_atomic(exported, target)
     return exported
