@@ -242,12 +242,16 @@ def test_completed_poses_have_21_finite_joints_and_input_stamps(replayed: Replay
     )
     for stamp in extrapolated:
         assert sample_index(replayed, stamp) >= 0  # later than a published frame, not garbage
-    # every output of a tick carries the stamp of its pose
+    # every output of a tick carries the stamp of its pose; a tick whose futures were shed on a
+    # busy machine (counted in degraded_ticks) publishes its pose and cloud without them
+    degraded = int(status_values(replayed.outputs["diagnostics"][-1])["degraded_ticks"])
     for name in ("cloud", "samples", "mean"):
         topic_stamps = [stamp_ns(m.header) for m in replayed.outputs[name]]
-        assert (
-            topic_stamps == stamps[: len(topic_stamps)] and len(topic_stamps) >= len(stamps) - 1
-        ), name
+        if name == "cloud":
+            assert topic_stamps == stamps[: len(topic_stamps)], name
+        assert set(topic_stamps) <= set(stamps) and topic_stamps == sorted(topic_stamps), name
+        shed = 0 if name == "cloud" else degraded
+        assert len(topic_stamps) >= len(stamps) - 1 - shed, (name, len(topic_stamps), shed)
 
 
 def test_observed_joints_pass_through_and_filled_joints_stay_on_the_body(

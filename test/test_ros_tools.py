@@ -354,8 +354,12 @@ def test_node_outputs_every_tick_with_the_input_stamp_and_never_nan(
         ticks = len(fake.calls)
     poses = outputs["pose"].snapshot()
     assert ticks >= 10 and abs(len(poses) - ticks) <= 1  # one completed pose per tick
+    # on a busy machine a tick's futures can be shed (counted as degraded): its futures are not
+    # published once a later tick's are out (docs/ros.md, Stamps)
+    shed = int(diagnostic(outputs["diagnostics"].snapshot()[-1], "degraded_ticks"))
     for name in ("cloud", "samples", "mean", "vis"):
-        assert len(outputs[name].snapshot()) >= len(poses) - 1, name
+        allowed = 1 if name == "cloud" else 1 + shed
+        assert len(outputs[name].snapshot()) >= len(poses) - allowed, name
     stamps = [stamp_ns(p.header) for p in poses]
     during = [s for s in stamps if s <= published[-1]]
     on_input = [s for s in during if s in set(published)]  # the newest input frame's stamp

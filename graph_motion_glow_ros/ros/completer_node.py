@@ -152,7 +152,11 @@ class CompleterPublishers:
                 self._publish_completion(job, outputs)
 
     def _publish_futures(self, job: TickJob, outputs: Outputs) -> None:
-        """A tick's futures and RViz markers, for their subscribers."""
+        """A tick's futures and RViz markers, for their subscribers; not once a later tick's are
+        out (a tick whose futures were shed publishes the pose held from the tick lane while the
+        futures lane may still sample an earlier tick's)."""
+        if not self._futures_order.admit(job.stamp_ns, job.generation):
+            return
         header = Header(frame_id=job.frame_id, stamp=Time(nanoseconds=job.stamp_ns).to_msg())
         completed = outputs.completed
         # Futures and RViz markers are built only for subscribers (the mean trajectory is
@@ -312,6 +316,7 @@ class CompleterNode(CompleterPublishers, Node):
         """The lanes (the tick worker; the frame lane with ``completion_rate: input``; the futures
         lane), the order of their completions and the tick and diagnostics timers."""
         self._order = CompletionOrder(self.session)
+        self._futures_order = CompletionOrder(self.session)  # the futures' own, across two lanes
         self._frames = None
         if self.session.config.per_frame:
             self._frames = FrameLane(
