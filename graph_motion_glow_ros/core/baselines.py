@@ -14,6 +14,7 @@ Observed joints are passed through unchanged and values at missing entries are n
 
 from __future__ import annotations
 
+import threading
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -28,11 +29,15 @@ ALPHA_GRID = tuple(10.0**k for k in range(-9, 3))
 CACHED_SETS = 4096  # missing sets whose weights are kept (a live stream's occlusions vary)
 
 
+_CACHE_LOCK = threading.Lock()  # the node's lanes share one regression
+
+
 def _bounded_insert(cache: dict, key: Any, value: Any) -> None:
     """``cache[key] = value``, dropping the oldest entries beyond ``CACHED_SETS``."""
-    cache[key] = value
-    while len(cache) > CACHED_SETS:
-        del cache[next(iter(cache))]
+    with _CACHE_LOCK:
+        cache[key] = value
+        while len(cache) > CACHED_SETS:
+            del cache[next(iter(cache))]
 
 
 def _last_observed_frame(mask: np.ndarray) -> np.ndarray:
@@ -242,22 +247,25 @@ class RidgeCompletion:
 
     def _weights_for(self, missing: frozenset[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Observed coordinate indices, missing coordinate indices and the weights between them."""
-        if missing not in self._weights:
+        cached = self._weights.get(missing)
+        if cached is None:
             missing_joints = np.array(sorted(missing))
             miss = _coordinates(missing_joints)
             obs = _coordinates(np.setdiff1d(np.arange(self.num_joints), missing_joints))
             alpha = self._alpha_by_set.get(missing, self.default_alpha)
             c_oo = self.correlation[np.ix_(obs, obs)] + alpha * np.eye(len(obs))
             weights = np.linalg.solve(c_oo, self.correlation[np.ix_(obs, miss)])
-            _bounded_insert(self._weights, missing, (obs, miss, weights))
-        return self._weights[missing]
+            cached = (obs, miss, weights)
+            _bounded_insert(self._weights, missing, cached)
+        return cached
 
     def residual_variance(self, missing: frozenset[int]) -> np.ndarray:
         """(V,) per-axis variance (m²) of the regression's error at each joint of ``missing``,
         0 elsewhere: the mean over x, y, z of its error variance on the training coordinates,
         ``diag(C_MM - C_MO W - α WᵀW)`` for the weights ``W = (C_OO + α I)^-1 C_OM``, in metres
         (the Gaussian conditional variance when α = 0)."""
-        if missing not in self._variances:
+        cached = self._variances.get(missing)
+        if cached is None:
             obs, miss, weights = self._weights_for(missing)
             alpha = self._alpha_by_set.get(missing, self.default_alpha)
             explained = np.einsum("om,om->m", self.correlation[np.ix_(obs, miss)], weights)
@@ -265,8 +273,9 @@ class RidgeCompletion:
             variance = np.zeros(3 * self.num_joints)
             own = np.diag(self.correlation)[miss]  # 1, or 0 for a constant coordinate
             variance[miss] = np.maximum(own - explained, 0.0) * self.scale[miss] ** 2
-            _bounded_insert(self._variances, missing, variance.reshape(-1, 3).mean(axis=1))
-        return self._variances[missing]
+            cached = variance.reshape(-1, 3).mean(axis=1)
+            _bounded_insert(self._variances, missing, cached)
+        return cached
 
     def conditional(self, pose: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One frame: ``pose (V, 3)`` with ``mask (V,)`` observed -> the regression's completion
