@@ -176,7 +176,7 @@ def test_the_cache_of_missing_sets_is_bounded(monkeypatch: pytest.MonkeyPatch) -
         mask = np.ones(21, dtype=bool)
         mask[joint] = False
         model.conditional(pose, mask)
-    assert len(model._weights) == len(model._variances) == 4
+    assert len(model._weights) == 4  # one cache: weights and error variances of each set
     assert frozenset({10}) in model._weights and frozenset({1}) not in model._weights
 
 

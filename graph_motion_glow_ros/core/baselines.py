@@ -26,6 +26,8 @@ DEFAULT_ALPHAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
 ALPHA_GRID = tuple(10.0**k for k in range(-9, 3))
 
 
+# (observed coordinates, missing coordinates, weights (|O|, |M|), per-axis error variance (V,))
+_SolvedSet = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 CACHED_SETS = 4096  # missing sets whose weights are kept (a live stream's occlusions vary)
 
 
@@ -161,8 +163,7 @@ class RidgeCompletion:
         self._alpha_by_set = {
             frozenset(self.missing_sets[name]): a for name, a in self.alphas.items()
         }
-        self._weights: dict[frozenset[int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-        self._variances: dict[frozenset[int], np.ndarray] = {}
+        self._weights: dict[frozenset[int], _SolvedSet] = {}  # missing set -> its regression
 
     @property
     def num_joints(self) -> int:
@@ -245,37 +246,39 @@ class RidgeCompletion:
             self.mean, self.scale, self.correlation, sets, alphas, default_alpha, sweep
         )
 
-    def _weights_for(self, missing: frozenset[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Observed coordinate indices, missing coordinate indices and the weights between them."""
+    def _solved(self, missing: frozenset[int]) -> _SolvedSet:
+        """The regression of one missing set: observed and missing coordinate indices, the weights
+        between them and the per-axis error variance of each joint (:meth:`residual_variance`),
+        solved on first use and cached."""
         cached = self._weights.get(missing)
         if cached is None:
             missing_joints = np.array(sorted(missing))
             miss = _coordinates(missing_joints)
             obs = _coordinates(np.setdiff1d(np.arange(self.num_joints), missing_joints))
             alpha = self._alpha_by_set.get(missing, self.default_alpha)
+            c_om = self.correlation[np.ix_(obs, miss)]
             c_oo = self.correlation[np.ix_(obs, obs)] + alpha * np.eye(len(obs))
-            weights = np.linalg.solve(c_oo, self.correlation[np.ix_(obs, miss)])
-            cached = (obs, miss, weights)
+            weights = np.linalg.solve(c_oo, c_om)
+            explained = np.einsum("om,om->m", c_om, weights) + alpha * (weights**2).sum(axis=0)
+            own = np.diag(self.correlation)[miss]  # 1, or 0 for a constant coordinate
+            variance = np.zeros(3 * self.num_joints)
+            variance[miss] = np.maximum(own - explained, 0.0) * self.scale[miss] ** 2
+            cached = (obs, miss, weights, variance.reshape(-1, 3).mean(axis=1))
             _bounded_insert(self._weights, missing, cached)
         return cached
+
+    def _regress(self, observed: np.ndarray, solved: _SolvedSet) -> np.ndarray:
+        """The missing coordinates ``(N, |M|)`` from the observed ones ``(N, |O|)``."""
+        obs, miss, weights, _ = solved
+        z_obs = (observed - self.mean[obs]) / self.scale[obs]
+        return self.mean[miss] + self.scale[miss] * (z_obs @ weights)
 
     def residual_variance(self, missing: frozenset[int]) -> np.ndarray:
         """(V,) per-axis variance (m²) of the regression's error at each joint of ``missing``,
         0 elsewhere: the mean over x, y, z of its error variance on the training coordinates,
         ``diag(C_MM - C_MO W - α WᵀW)`` for the weights ``W = (C_OO + α I)^-1 C_OM``, in metres
         (the Gaussian conditional variance when α = 0)."""
-        cached = self._variances.get(missing)
-        if cached is None:
-            obs, miss, weights = self._weights_for(missing)
-            alpha = self._alpha_by_set.get(missing, self.default_alpha)
-            explained = np.einsum("om,om->m", self.correlation[np.ix_(obs, miss)], weights)
-            explained += alpha * (weights**2).sum(axis=0)
-            variance = np.zeros(3 * self.num_joints)
-            own = np.diag(self.correlation)[miss]  # 1, or 0 for a constant coordinate
-            variance[miss] = np.maximum(own - explained, 0.0) * self.scale[miss] ** 2
-            cached = variance.reshape(-1, 3).mean(axis=1)
-            _bounded_insert(self._variances, missing, cached)
-        return cached
+        return self._solved(missing)[3]
 
     def conditional(self, pose: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One frame: ``pose (V, 3)`` with ``mask (V,)`` observed -> the regression's completion
@@ -283,11 +286,11 @@ class RidgeCompletion:
         missing = frozenset(np.flatnonzero(~mask).tolist())
         if not missing:
             return pose.copy(), np.zeros(len(mask))
-        obs, miss, weights = self._weights_for(missing)
+        solved = self._solved(missing)
+        obs, miss = solved[0], solved[1]
         flat = np.asarray(pose, dtype=np.float64).reshape(-1).copy()
-        z_obs = (flat[obs] - self.mean[obs]) / self.scale[obs]
-        flat[miss] = self.mean[miss] + self.scale[miss] * (z_obs @ weights)
-        return flat.reshape(-1, 3), self.residual_variance(missing)
+        flat[miss] = self._regress(flat[obs][None], solved)[0]
+        return flat.reshape(-1, 3), solved[3]
 
     def predict(self, joints: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """Complete ``joints (T, V, 3)`` where ``mask (T, V)`` is False;
@@ -303,9 +306,9 @@ class RidgeCompletion:
             if observed.all():
                 continue
             frames = np.nonzero(inverse.ravel() == row)[0]
-            obs, miss, weights = self._weights_for(frozenset(np.nonzero(~observed)[0].tolist()))
-            z_obs = (out[np.ix_(frames, obs)] - self.mean[obs]) / self.scale[obs]
-            out[np.ix_(frames, miss)] = self.mean[miss] + self.scale[miss] * (z_obs @ weights)
+            solved = self._solved(frozenset(np.nonzero(~observed)[0].tolist()))
+            obs, miss = solved[0], solved[1]
+            out[np.ix_(frames, miss)] = self._regress(out[np.ix_(frames, obs)], solved)
         return out.reshape(joints.shape)
 
     def to_dict(self) -> dict[str, Any]:
