@@ -167,8 +167,9 @@ def test_tick_part_times_the_installed_completer_node(
     assert tick["node_parameters"] == ["seed:=3"] and tick["node_command"].endswith("-p seed:=3")
     assert 0 < tick["p50_ms"] <= tick["p99_ms"] <= tick["max_ms"] < 1000
     assert tick["ticks"] + tick["skipped"] >= 0.7 * 4 * 20
-    # at 200 Hz nearly every tick has a new frame
-    assert tick["extrapolated"] <= 0.1 * tick["ticks"]
+    # at 200 Hz most ticks have a new frame (a broken input path extrapolates every one; a slow,
+    # busy machine that delays the publisher's frames past a tick extrapolates a few: 9 of 68 seen)
+    assert tick["extrapolated"] <= 0.3 * tick["ticks"]
     assert 0 < tick["cpu_percent"] < 250 and 50 < tick["rss_mb"] < 4000
     assert 0 < tick["inference_mean_ms"] <= tick["inference_p99_ms"] <= tick["inference_max_ms"]
     assert tick["input_rate_hz"] > 100
