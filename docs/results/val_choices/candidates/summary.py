@@ -10,6 +10,7 @@ import numpy as np
 
 
 def main(paths: list[str]) -> None:
+    """Print the markdown table of the runs in ``paths``."""
     runs = [json.load(open(p)) for p in paths]
     scenarios = runs[0]["scenarios"]
     print("| setting | " + " | ".join(scenarios) + " | mean | 1σ / 2σ % |")

@@ -23,7 +23,8 @@ from graph_motion_glow_ros.core.stream_eval import scenario_masks, stream_clip
 from graph_motion_glow_ros.evaluate import completion_config
 
 SCENARIOS = (
-    "RA LL RA+LL R4M RA/bursts LL/bursts RA+LL/bursts R4M/bursts RA/long LL/long RA+LL/long R4M/long"
+    "RA LL RA+LL R4M RA/bursts LL/bursts RA+LL/bursts R4M/bursts "
+    "RA/long LL/long RA+LL/long R4M/long"
 ).split()
 WARMUP = 10
 DEFAULTS = CompletionConfig()
@@ -39,6 +40,7 @@ def parsed(setting: str) -> dict[str, object]:
 
 
 def main(scale: float, jitter: float, out: str, settings: list[str]) -> None:
+    """Stream the val clips through one completer per setting; write ``out``."""
     torch.set_num_threads(1)
     data = load_prepared("data/bandai_all.npz")
     clips = sample_clips(data.clips_of("val"), 10, 0, 0)
