@@ -38,7 +38,12 @@ from graph_motion_glow_ros.core.metrics import (
 )
 from graph_motion_glow_ros.core.model import ModelConfig, MotionFlow
 from graph_motion_glow_ros.core.performer import Performer, perform, performers
-from graph_motion_glow_ros.core.representation import Clip, controls_from_root, to_world
+from graph_motion_glow_ros.core.representation import (
+    Clip,
+    controls_from_root,
+    performance_content,
+    to_world,
+)
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.stream_eval import (
     evaluate_performers,
@@ -401,6 +406,15 @@ def test_streamed_baselines_equal_offline_baselines(clips, skeleton: Skeleton) -
             ridge.predict(truth, mask)[:, joint] - truth[:, joint], axis=-1
         ).mean()
         assert by_joint[str(joint)] == pytest.approx(100 * per_joint, rel=1e-5)
+    by_content = scores["linear"]["filled_error_cm_by_content"]  # one clip of each content here
+    assert sorted(by_content) == ["walk", "walk-turn-left"]
+    for clip in test_clips:
+        own = clip.joints[10:].astype(np.float64)
+        own_mask = mask[: len(own)]
+        error = np.linalg.norm(ridge.predict(own, own_mask) - own, axis=-1)[:, missing] * 100
+        entry = by_content[performance_content(clip.name)]
+        assert entry["clips"] == 1 and entry["filled_joints"] == error.size
+        assert entry["filled_error_cm_mean"] == pytest.approx(error.mean(), rel=1e-5)
     assert scores["linear"]["future_ticks"] > 0 and scores["linear"]["ade_cm"] > 0
 
 
@@ -494,6 +508,11 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
     report = out.with_suffix(".md").read_text()
     assert "model vs linear per performer" in report and "futures, root_relative" in report
     assert "60 Hz, every frame" in report and "turn test" in report
+    content = performance_content(result["settings"]["clips"][0])  # its table: "| <content> (1) |"
+    assert "by content of the clips" in report and f"| {content} (1) |" in report
+    for entry in result["performers"].values():
+        for scores in entry["scenarios"].values():
+            assert list(scores["model"]["filled_error_cm_by_content"]) == [content]
 
 
 def test_performer_bones_are_scored_against_the_performers_own(clips, skeleton: Skeleton) -> None:

@@ -38,7 +38,12 @@ from graph_motion_glow_ros.core.performer import (
     perform,
     performer_bone_reference,
 )
-from graph_motion_glow_ros.core.representation import Clip, performance_group, to_world
+from graph_motion_glow_ros.core.representation import (
+    Clip,
+    performance_content,
+    performance_group,
+    to_world,
+)
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.turn_eval import turn_section
 
@@ -124,6 +129,24 @@ def filled_error_scores(errors_cm: np.ndarray) -> dict[str, float]:
     }
 
 
+def _filled_error_sums(
+    runs: Sequence[StreamRun],
+    worlds: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    warmup: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per clip and joint, the summed filled error (cm) after ``warmup`` and the count of filled
+    frames: two (clips, V) arrays."""
+    keep = slice(warmup, None)
+    totals, counts = [], []
+    for run, world, mask in zip(runs, worlds, masks):
+        missing = ~np.asarray(mask[keep], dtype=bool)
+        errors = CM_PER_METRE * np.linalg.norm(run.completed[keep] - world[keep], axis=-1)
+        totals.append((errors * missing).sum(axis=0))
+        counts.append(missing.sum(axis=0))
+    return np.array(totals), np.array(counts)
+
+
 def filled_error_by_joint(
     runs: Sequence[StreamRun],
     worlds: Sequence[np.ndarray],
@@ -132,15 +155,30 @@ def filled_error_by_joint(
 ) -> dict[str, float]:
     """Mean filled error (cm) of each joint that was ever filled after ``warmup``, keyed by its
     model index (where the error of a joint set comes from)."""
-    keep = slice(warmup, None)
-    total, count = 0.0, 0
-    for run, world, mask in zip(runs, worlds, masks):
-        missing = ~np.asarray(mask[keep], dtype=bool)
-        errors = CM_PER_METRE * np.linalg.norm(run.completed[keep] - world[keep], axis=-1)
-        total, count = total + (errors * missing).sum(axis=0), count + missing.sum(axis=0)
-    return {
-        str(j): float(total[j] / count[j]) for j in np.flatnonzero(np.asarray(count) > 0)
-    }
+    totals, counts = _filled_error_sums(runs, worlds, masks, warmup)
+    total, count = totals.sum(axis=0), counts.sum(axis=0)
+    return {str(j): float(total[j] / count[j]) for j in np.flatnonzero(count > 0)}
+
+
+def filled_error_by_content(
+    runs: Sequence[StreamRun],
+    worlds: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    contents: Sequence[str],
+    warmup: int = 10,
+) -> dict[str, dict[str, float]]:
+    """Mean filled error (cm), count of filled joint-frames and clips per content of the clips
+    (``contents``, one per clip, e.g. ``walk``): which motions the error comes from."""
+    totals, counts = _filled_error_sums(runs, worlds, masks, warmup)
+    result: dict[str, dict[str, float]] = {}
+    for content in sorted(set(contents)):
+        rows = [i for i, c in enumerate(contents) if c == content]
+        count = int(counts[rows].sum())
+        if count:
+            mean = float(totals[rows].sum() / count)
+            result[content] = {"filled_error_cm_mean": mean, "filled_joints": count,
+                               "clips": len(rows)}  # fmt: skip
+    return result
 
 
 def pooled_metrics(
@@ -150,10 +188,12 @@ def pooled_metrics(
     bones: list[tuple[int, int]],
     reference: np.ndarray,
     warmup: int = 10,
+    contents: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Several clips' scores, pooled: filled-joint errors (cm) and bone-length RMSE of the
     completed poses against ``reference`` ((n_bones,) or one row per clip) over all frames after
-    ``warmup``, each filled joint's mean error (:func:`filled_error_by_joint`), min-of-K ADE/FDE
+    ``warmup``, each filled joint's mean error (:func:`filled_error_by_joint`) and, with the clips'
+    ``contents``, each content's (:func:`filled_error_by_content`), min-of-K ADE/FDE
     at the full horizon (world, cm) over all future ticks, and the largest error at observed
     joints (0 when observations pass through unchanged)."""
     keep = slice(warmup, None)
@@ -174,6 +214,10 @@ def pooled_metrics(
             for r, w, m in zip(runs, worlds, masks)
         ),
     }
+    if contents is not None:
+        result["filled_error_cm_by_content"] = filled_error_by_content(
+            runs, worlds, masks, contents, warmup
+        )
     pairs = [
         min_of_k_ade_fde(run.futures[t], world[t + 1 : t + 1 + run.futures.shape[2]])
         for run, world in zip(runs, worlds)
@@ -414,13 +458,16 @@ def evaluate_streams(
         name: [] for name in calibrate
     }
     groups = [performance_group(c.name) for c in clips]
+    contents = [performance_content(c.name) for c in clips]
     for s, scenario in enumerate(scenarios):
         masks = scenario_masks(scenario, s, clips, skeleton, seed)
         runs = _stream_scenario(
             methods, clips, worlds, masks, bare, use_controls, futures_every, progress
         )
         result["scenarios"][scenario] = {
-            name: pooled_metrics(runs[name], worlds, masks, skeleton.bones, references, warmup)
+            name: pooled_metrics(
+                runs[name], worlds, masks, skeleton.bones, references, warmup, contents
+            )
             for name in methods
         }
         futures = _future_scores(names, clips[0].fps, skeleton)

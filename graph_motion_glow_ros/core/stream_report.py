@@ -84,6 +84,32 @@ def body_table(performers: dict[str, Any], reference: str = "x1") -> str:
     return "\n".join(lines)
 
 
+def content_table(scenarios: dict[str, Any]) -> str:
+    """Per scenario and content of the clips (walk, wave, ...): model and linear error and their
+    ratio, with the clips of each content."""
+    by_content = {
+        scenario: {m: scores[m].get("filled_error_cm_by_content", {}) for m in ("model", "linear")}
+        for scenario, scores in scenarios.items()
+    }
+    contents = sorted({c for entry in by_content.values() for c in entry["model"]})
+    clips = {
+        c: next(e["model"][c]["clips"] for e in by_content.values() if c in e["model"])
+        for c in contents
+    }
+    lines = [
+        "| scenario | " + " | ".join(f"{c} ({clips[c]})" for c in contents) + " |",
+        "|" + "---|" * (len(contents) + 1),
+    ]
+    for scenario, entry in by_content.items():
+        cells = []
+        for content in contents:
+            model = entry["model"].get(content, {}).get("filled_error_cm_mean")
+            linear = entry["linear"].get(content, {}).get("filled_error_cm_mean")
+            cells.append(f"{cell(model)} / {cell(linear)} ({cell(_ratio(model, linear), 2)})")
+        lines.append(f"| {scenario} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def bones_and_calibration_table(performers: dict[str, Any]) -> str:
     """Per performer: bone-length RMSE of completed poses (mean over scenarios) of the model and
     the
@@ -226,6 +252,13 @@ def stream_report(result: dict[str, Any]) -> str:
     methods = next(iter(next(iter(performers.values()))["scenarios"].values()))
     if "model" in methods and "linear" in methods:
         parts.append("### model vs linear per performer (cm)\n\n" + body_table(performers))
+        for name, entry in performers.items():
+            scores = next(iter(entry["scenarios"].values()))
+            if "filled_error_cm_by_content" in scores["model"]:
+                parts.append(
+                    f"### performer {name}: model / linear by content of the clips (cm; ratio)"
+                    "\n\n" + content_table(entry["scenarios"])
+                )
         parts.append(
             "### bone-length RMSE (cm) and calibration of filled joints\n\n"
             + bones_and_calibration_table(performers)
