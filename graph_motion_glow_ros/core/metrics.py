@@ -283,3 +283,57 @@ def group_calibration_scale(
         "within_1sigma": pooled["within_1sigma"],
         "within_2sigma": pooled["within_2sigma"],
     }
+
+
+def _filled_error_sums(
+    completed: Sequence[np.ndarray],
+    worlds: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    warmup: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per clip and joint, the summed filled error (cm) after ``warmup`` and the count of filled
+    frames: two (clips, V) arrays."""
+    keep = slice(warmup, None)
+    totals, counts = [], []
+    for poses, world, mask in zip(completed, worlds, masks):
+        missing = ~np.asarray(mask[keep], dtype=bool)
+        errors = CM_PER_METRE * np.linalg.norm(poses[keep] - world[keep], axis=-1)
+        totals.append((errors * missing).sum(axis=0))
+        counts.append(missing.sum(axis=0))
+    return np.array(totals), np.array(counts)
+
+
+def filled_error_by_joint(
+    completed: Sequence[np.ndarray],
+    worlds: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    warmup: int = 10,
+) -> dict[str, float]:
+    """Mean filled error (cm) of each joint that was ever filled after ``warmup``, keyed by its
+    model index (where the error of a joint set comes from); per clip: ``completed`` and
+    ``worlds`` (T, V, 3), ``masks`` (T, V)."""
+    totals, counts = _filled_error_sums(completed, worlds, masks, warmup)
+    total, count = totals.sum(axis=0), counts.sum(axis=0)
+    return {str(j): float(total[j] / count[j]) for j in np.flatnonzero(count > 0)}
+
+
+def filled_error_by_content(
+    completed: Sequence[np.ndarray],
+    worlds: Sequence[np.ndarray],
+    masks: Sequence[np.ndarray],
+    contents: Sequence[str],
+    warmup: int = 10,
+) -> dict[str, dict[str, float]]:
+    """Mean filled error (cm), count of filled joint-frames and clips per content of the clips
+    (``contents``, one per clip, e.g. ``walk``; the arrays as in :func:`filled_error_by_joint`):
+    which motions the error comes from."""
+    totals, counts = _filled_error_sums(completed, worlds, masks, warmup)
+    result: dict[str, dict[str, float]] = {}
+    for content in sorted(set(contents)):
+        rows = [i for i, c in enumerate(contents) if c == content]
+        count = int(counts[rows].sum())
+        if count:
+            mean = float(totals[rows].sum() / count)
+            result[content] = {"filled_error_cm_mean": mean, "filled_joints": count,
+                               "clips": len(rows)}  # fmt: skip
+    return result

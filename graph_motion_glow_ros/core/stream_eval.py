@@ -22,11 +22,12 @@ from graph_motion_glow_ros.core.future_eval import FutureScores, contact_height
 from graph_motion_glow_ros.core.input_rate import resample, stream_at_input_rate
 from graph_motion_glow_ros.core.masking import scenario_mask
 from graph_motion_glow_ros.core.metrics import (
-    CM_PER_METRE,
     bone_length_errors,
     calibration,
     calibration_scale,
     error_summary,
+    filled_error_by_content,
+    filled_error_by_joint,
     filled_joint_errors,
     group_calibration_scale,
     min_of_k_ade_fde,
@@ -129,58 +130,6 @@ def filled_error_scores(errors_cm: np.ndarray) -> dict[str, float]:
     }
 
 
-def _filled_error_sums(
-    runs: Sequence[StreamRun],
-    worlds: Sequence[np.ndarray],
-    masks: Sequence[np.ndarray],
-    warmup: int,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Per clip and joint, the summed filled error (cm) after ``warmup`` and the count of filled
-    frames: two (clips, V) arrays."""
-    keep = slice(warmup, None)
-    totals, counts = [], []
-    for run, world, mask in zip(runs, worlds, masks):
-        missing = ~np.asarray(mask[keep], dtype=bool)
-        errors = CM_PER_METRE * np.linalg.norm(run.completed[keep] - world[keep], axis=-1)
-        totals.append((errors * missing).sum(axis=0))
-        counts.append(missing.sum(axis=0))
-    return np.array(totals), np.array(counts)
-
-
-def filled_error_by_joint(
-    runs: Sequence[StreamRun],
-    worlds: Sequence[np.ndarray],
-    masks: Sequence[np.ndarray],
-    warmup: int = 10,
-) -> dict[str, float]:
-    """Mean filled error (cm) of each joint that was ever filled after ``warmup``, keyed by its
-    model index (where the error of a joint set comes from)."""
-    totals, counts = _filled_error_sums(runs, worlds, masks, warmup)
-    total, count = totals.sum(axis=0), counts.sum(axis=0)
-    return {str(j): float(total[j] / count[j]) for j in np.flatnonzero(count > 0)}
-
-
-def filled_error_by_content(
-    runs: Sequence[StreamRun],
-    worlds: Sequence[np.ndarray],
-    masks: Sequence[np.ndarray],
-    contents: Sequence[str],
-    warmup: int = 10,
-) -> dict[str, dict[str, float]]:
-    """Mean filled error (cm), count of filled joint-frames and clips per content of the clips
-    (``contents``, one per clip, e.g. ``walk``): which motions the error comes from."""
-    totals, counts = _filled_error_sums(runs, worlds, masks, warmup)
-    result: dict[str, dict[str, float]] = {}
-    for content in sorted(set(contents)):
-        rows = [i for i, c in enumerate(contents) if c == content]
-        count = int(counts[rows].sum())
-        if count:
-            mean = float(totals[rows].sum() / count)
-            result[content] = {"filled_error_cm_mean": mean, "filled_joints": count,
-                               "clips": len(rows)}  # fmt: skip
-    return result
-
-
 def pooled_metrics(
     runs: Sequence[StreamRun],
     worlds: Sequence[np.ndarray],
@@ -197,6 +146,7 @@ def pooled_metrics(
     at the full horizon (world, cm) over all future ticks, and the largest error at observed
     joints (0 when observations pass through unchanged)."""
     keep = slice(warmup, None)
+    completed = [r.completed for r in runs]
     errors = np.concatenate(
         [
             filled_joint_errors(r.completed[keep], w[keep], m[keep])
@@ -205,7 +155,7 @@ def pooled_metrics(
     )
     result: dict[str, Any] = {
         **filled_error_scores(errors),
-        "filled_error_cm_by_joint": filled_error_by_joint(runs, worlds, masks, warmup),
+        "filled_error_cm_by_joint": filled_error_by_joint(completed, worlds, masks, warmup),
         "bone_rmse_cm": bone_length_errors([r.completed[keep] for r in runs], bones, reference)[
             "rmse_cm"
         ],
@@ -216,7 +166,7 @@ def pooled_metrics(
     }
     if contents is not None:
         result["filled_error_cm_by_content"] = filled_error_by_content(
-            runs, worlds, masks, contents, warmup
+            completed, worlds, masks, contents, warmup
         )
     pairs = [
         min_of_k_ade_fde(run.futures[t], world[t + 1 : t + 1 + run.futures.shape[2]])
@@ -458,17 +408,14 @@ def evaluate_streams(
         name: [] for name in calibrate
     }
     groups = [performance_group(c.name) for c in clips]
-    contents = [performance_content(c.name) for c in clips]
+    scoring = (skeleton.bones, references, warmup, [performance_content(c.name) for c in clips])
     for s, scenario in enumerate(scenarios):
         masks = scenario_masks(scenario, s, clips, skeleton, seed)
         runs = _stream_scenario(
             methods, clips, worlds, masks, bare, use_controls, futures_every, progress
         )
         result["scenarios"][scenario] = {
-            name: pooled_metrics(
-                runs[name], worlds, masks, skeleton.bones, references, warmup, contents
-            )
-            for name in methods
+            name: pooled_metrics(runs[name], worlds, masks, *scoring) for name in methods
         }
         futures = _future_scores(names, clips[0].fps, skeleton)
         _add_futures(futures, all_futures, runs, worlds, skeleton, warmup)
