@@ -419,6 +419,32 @@ def test_a_worker_runs_at_the_niceness_it_was_given() -> None:
     assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == base  # caller unchanged
 
 
+def test_a_publication_holds_the_order_from_its_check_to_its_send() -> None:
+    """Two lanes: one admitted an earlier stamp and is still sending it, the other admits a later
+    one meanwhile; the later one's send waits, so the subscribers see the stamps in order."""
+    order = CompletionOrder(LiveSession(21, 20.0, 8))
+    sent: list[int] = []
+    sending, release = threading.Event(), threading.Event()
+
+    def slow_send() -> None:
+        sending.set()
+        release.wait(5.0)
+        sent.append(100)
+
+    early = threading.Thread(target=order.publish, args=(100 * MS, 0, slow_send))
+    early.start()
+    assert sending.wait(5.0)
+    late = threading.Thread(target=order.publish, args=(200 * MS, 0, lambda: sent.append(200)))
+    late.start()
+    late.join(0.2)
+    assert late.is_alive() and sent == []  # waits for the earlier send
+    release.set()
+    early.join(5.0)
+    late.join(5.0)
+    assert sent == [100, 200]
+    assert not order.publish(150 * MS, 0, lambda: sent.append(150)) and sent == [100, 200]
+
+
 def test_completions_stay_in_stamp_order_across_the_lanes_and_a_resync_starts_afresh() -> None:
     session = LiveSession(21, 20.0, 8)
     order = CompletionOrder(session)

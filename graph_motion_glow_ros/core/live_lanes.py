@@ -25,6 +25,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from functools import partial
 from typing import Any, Generic, TypeVar
 
 import numpy as np
@@ -231,10 +232,12 @@ class FrameLane:
         try:
             results = complete_frame_jobs(base, generation, jobs, self.generator, stamp_ns)
             for job, result in zip(jobs, results, strict=True):
-                if self.order is not None and not self.order.admit(job.stamp_ns, job.generation):
+                send = partial(self.publish, job, self.session.sanitise(job.positions, result))
+                if self.order is None:
+                    send()
+                elif not self.order.publish(job.stamp_ns, job.generation, send):
                     self._skip_late()
                     continue
-                self.publish(job, self.session.sanitise(job.positions, result))
                 self.session.frame_done(job, time.perf_counter() - job.arrival_s, time.monotonic())
         except Exception as exc:  # noqa: BLE001 - a failing completion must not stop the lane
             self.session.failed(exc)
@@ -264,7 +267,7 @@ class CompletionOrder:
 
     def __init__(self, session: LiveSession) -> None:
         self.session = session
-        self._lock = threading.Lock()
+        self._lock = threading.RLock()  # also held by publish across the check and the send
         self._last = (-1, NEVER)  # (generation, stamp) of the latest published completion
 
     def admit(self, stamp_ns: int, generation: int) -> bool:
@@ -275,6 +278,15 @@ class CompletionOrder:
                 self._last = (max(generation, last_generation), stamp_ns)
                 return True
         return False
+
+    def publish(self, stamp_ns: int, generation: int, send: Callable[[], None]) -> bool:
+        """:meth:`admit`, and ``send`` it when admitted, under one lock: another lane cannot
+        admit and send a later stamp between this one's check and its send."""
+        with self._lock:
+            admitted = self.admit(stamp_ns, generation)
+            if admitted:
+                send()
+            return admitted
 
 
 def with_futures(outputs: Outputs, futures: np.ndarray) -> tuple[Outputs, int]:

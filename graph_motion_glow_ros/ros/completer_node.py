@@ -23,6 +23,7 @@ import gc
 import sys
 import time
 from concurrent.futures import Future, ThreadPoolExecutor
+from functools import partial
 from typing import Any
 
 import rclpy
@@ -148,15 +149,17 @@ class CompleterPublishers:
         tick (a prediction); never stamped before a completion already published
         (:class:`CompletionOrder`)."""
         if self._frames is None or job.extrapolated:  # the frame lane had no frame to complete
-            if self._order.admit(job.stamp_ns, job.generation):
-                self._publish_completion(job, outputs)
+            send = partial(self._publish_completion, job, outputs)
+            self._order.publish(job.stamp_ns, job.generation, send)
 
     def _publish_futures(self, job: TickJob, outputs: Outputs) -> None:
         """A tick's futures and RViz markers, for their subscribers; not once a later tick's are
         out (a tick whose futures were shed publishes the pose held from the tick lane while the
         futures lane may still sample an earlier tick's)."""
-        if not self._futures_order.admit(job.stamp_ns, job.generation):
-            return
+        send = partial(self._send_futures, job, outputs)
+        self._futures_order.publish(job.stamp_ns, job.generation, send)
+
+    def _send_futures(self, job: TickJob, outputs: Outputs) -> None:
         header = Header(frame_id=job.frame_id, stamp=Time(nanoseconds=job.stamp_ns).to_msg())
         completed = outputs.completed
         # Futures and RViz markers are built only for subscribers (the mean trajectory is
