@@ -75,7 +75,7 @@ def test_split_is_deterministic_by_name() -> None:
 
 
 def test_group_split_keeps_every_take_of_a_performance_on_one_side() -> None:
-    from graph_motion_glow_ros.core.representation import performance_content, performance_group
+    from graph_motion_glow_ros.core.representation import performance_group
 
     assert (
         performance_group("dataset-2_walk-turn-left_active_041")
@@ -86,8 +86,6 @@ def test_group_split_keeps_every_take_of_a_performance_on_one_side() -> None:
         == "dataset-1_raise-up-both-hands_normal"
     )
     assert performance_group("my_take_07") == "my_take"
-    assert performance_content("dataset-2_walk-turn-left_active_041") == "walk-turn-left"
-    assert performance_content("my_take_07") == "my_take"
     groups = [
         f"dataset-{d}_{c}_{s}"
         for d in (1, 2)

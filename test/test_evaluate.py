@@ -40,8 +40,8 @@ from graph_motion_glow_ros.core.model import ModelConfig, MotionFlow
 from graph_motion_glow_ros.core.performer import Performer, perform, performers
 from graph_motion_glow_ros.core.representation import (
     Clip,
+    content_label,
     controls_from_root,
-    performance_content,
     to_world,
 )
 from graph_motion_glow_ros.core.skeleton import Skeleton
@@ -412,7 +412,7 @@ def test_streamed_baselines_equal_offline_baselines(clips, skeleton: Skeleton) -
         own = clip.joints[10:].astype(np.float64)
         own_mask = mask[: len(own)]
         error = np.linalg.norm(ridge.predict(own, own_mask) - own, axis=-1)[:, missing] * 100
-        entry = by_content[performance_content(clip.name)]
+        entry = by_content[clip.label]
         assert entry["clips"] == 1 and entry["filled_joints"] == error.size
         assert entry["filled_error_cm_mean"] == pytest.approx(error.mean(), rel=1e-5)
     assert scores["linear"]["future_ticks"] > 0 and scores["linear"]["ade_cm"] > 0
@@ -508,7 +508,7 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
     report = out.with_suffix(".md").read_text()
     assert "model vs linear per performer" in report and "futures, root_relative" in report
     assert "60 Hz, every frame" in report and "turn test" in report
-    content = performance_content(result["settings"]["clips"][0])  # its table: "| <content> (1) |"
+    content = content_label(result["settings"]["clips"][0])  # its table: "| <content> (1) |"
     assert "by content of the clips" in report and f"| {content} (1) |" in report
     for entry in result["performers"].values():
         for scores in entry["scenarios"].values():

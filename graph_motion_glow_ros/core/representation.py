@@ -249,13 +249,6 @@ def content_label(file_name: str | Path) -> str:
     return match.group("content") if match else stem
 
 
-def performance_content(name: str | Path) -> str:
-    """What a take shows: ``dataset-2_walk_active_041`` → ``walk``; names outside the Bandai
-    pattern: their :func:`performance_group`."""
-    match = _BANDAI_NAME.match(Path(name).stem)
-    return match.group("content") if match else performance_group(name)
-
-
 def performance_group(name: str | Path) -> str:
     """The performance a take belongs to: ``dataset-2_walk_active_041`` →
     ``dataset-2_walk_active``.

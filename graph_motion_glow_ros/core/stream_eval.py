@@ -39,12 +39,7 @@ from graph_motion_glow_ros.core.performer import (
     perform,
     performer_bone_reference,
 )
-from graph_motion_glow_ros.core.representation import (
-    Clip,
-    performance_content,
-    performance_group,
-    to_world,
-)
+from graph_motion_glow_ros.core.representation import Clip, performance_group, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.turn_eval import turn_section
 
@@ -408,7 +403,7 @@ def evaluate_streams(
         name: [] for name in calibrate
     }
     groups = [performance_group(c.name) for c in clips]
-    scoring = (skeleton.bones, references, warmup, [performance_content(c.name) for c in clips])
+    scoring = (skeleton.bones, references, warmup, [c.label for c in clips])  # content labels
     for s, scenario in enumerate(scenarios):
         masks = scenario_masks(scenario, s, clips, skeleton, seed)
         runs = _stream_scenario(
