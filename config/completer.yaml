@@ -41,12 +41,12 @@ completer:
     foot_height_margin_m: 0.03
     foot_max_speed_m_s: 1.5
     foot_release: 0.5
-    candidate_temperature: 0.5
+    candidate_temperature: 1.0   # the particles follow the flow's own distribution (chosen on val: docs/results/val_choices/particles/)
     agreement_sigma_m: 0.05
     lost_after_s: 0.5
     seed: 0
     traced: true                # the flow step as one TorchScript call (false: eager, same numbers)
-    uncertainty_scale: 1.94     # published uncertainty = candidate spread x this (the median over val groups: docs/results.md)
+    uncertainty_scale: 2.04     # published uncertainty = candidate spread x this (the median over val groups: docs/results.md)
     # the performer's body (read-only; docs/model.md): bone lengths estimated online, mapped to the model's
     body_estimation: true
     body_window: 200            # samples per bone in the running median (10 s at 20 Hz)

@@ -35,6 +35,7 @@ from graph_motion_glow_ros.core.stream_eval import (
     pooled_metrics,
     stream_clip,
 )
+from graph_motion_glow_ros.core.traced import eager_rollout
 
 SKELETON = Skeleton.load()
 RA = list(SKELETON.missing_sets["RA"])
@@ -153,6 +154,45 @@ def test_state_and_ring_buffer_advance(
         # with what was observed, not what was filled
         assert np.array_equal(completer.history.masks[-1], mask)
     assert all(not torch.equal(a, b) for a, b in zip(states, states[1:]))
+
+
+def test_every_candidate_goes_on_from_its_own_recurrent_state(
+    completer: StreamingCompleter, walk: tuple[Clip, np.ndarray], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Particles: a tick draws candidate i from particle i's state and keeps every draw's state
+    (none is chosen), and the futures go on from distinct particles."""
+    _, world = walk
+    filler, particles = completer.filler, completer.config.num_candidates
+    assert filler.state.batch_size == particles and not filler.state.h.any()
+    calls = []
+    draw = filler._sample
+
+    def recorded(inputs, state, temperature, draws):
+        samples, states = draw(inputs, state, temperature, draws)
+        calls.append((state, states))
+        return samples, states
+
+    monkeypatch.setattr(filler, "_sample", recorded)
+    mask = np.ones(21, dtype=bool)
+    mask[RA] = False
+    for t in range(6):
+        before = filler.state
+        completer.tick(observe(world[t], mask), mask, num_futures=0)
+        drawn_from, drawn = calls[-1]
+        assert torch.equal(drawn_from.h, before.h) and torch.equal(drawn_from.c, before.c)
+        assert torch.equal(filler.state.h, drawn.h) and filler.state.batch_size == particles
+    flat = filler.state.h.permute(2, 0, 1, 3).reshape(particles, -1)
+    assert (torch.cdist(flat, flat) + torch.eye(particles)).min() > 0  # no two alike
+
+    rollouts = []
+    monkeypatch.setattr(completer.filler, "traced", None)
+    monkeypatch.setattr(
+        "graph_motion_glow_ros.core.fillers.eager_rollout",
+        lambda model, *inputs: rollouts.append(inputs[3]) or eager_rollout(model, *inputs),
+    )
+    completer.filler.futures(completer.history, np.zeros(3), particles + 2, 2)
+    expected = filler.state.select(torch.arange(particles + 2) % particles)
+    assert torch.equal(rollouts[0].h, expected.h)
 
 
 @pytest.mark.parametrize("count", [0, 1, 5])

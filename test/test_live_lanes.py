@@ -40,7 +40,10 @@ def walk(fixture_clips: list[Clip]) -> np.ndarray:
 
 
 def completer_after(tiny_checkpoint: Path, walk: np.ndarray, frames: int) -> StreamingCompleter:
-    config = CompletionConfig(num_candidates=4, num_futures=2, horizon=3, frame_fill="flow")
+    # the tiny model's draws stray far at temperature 1: half of it keeps the fills near the body
+    config = CompletionConfig(
+        num_candidates=4, num_futures=2, horizon=3, frame_fill="flow", candidate_temperature=0.5
+    )
     completer = StreamingCompleter.from_checkpoint(tiny_checkpoint, config, device="cpu")
     mask = np.ones(21, dtype=bool)
     mask[[18, 19, 20]] = False

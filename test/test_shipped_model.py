@@ -32,27 +32,26 @@ from graph_motion_glow_ros.evaluate import completion_config
 SAMPLES = Path(graph_motion_glow_ros.__file__).resolve().parent / "samples" / "bandai_samples.npz"
 SCENARIOS = ("RA", "LL")
 
-# Measured on 2026-12-23 with the model of this hash and config/completer.yaml (bone_fit and
-# linear_expert on), seed 0, one torch thread, 10 warm-up frames per clip, 1773 filled joint-frames
-# per scenario:
-#   RA  model 9.23 cm, linear 8.76 cm (1.05x), bone RMSE 0.0001 cm (linear 0.0001)
-#   LL  model 4.15 cm, linear 7.07 cm (0.59x), bone RMSE 0.0000 cm (linear 0.0000)
-#   (without the linear expert: RA 9.33 cm, LL 3.96 cm; without the bone fit as well: RA 9.24 /
-#   8.95 cm, bone RMSE 0.60 / 1.75; LL 3.93 / 7.12, 0.19 / 0.51)
-#   uncertainty coverage of the filled joints' axis errors (RA and LL, uncertainty_scale 1.94, the
-#   median over val groups, fused with the linear expert's): 61.9 % within 1σ, 83.5 % within 2σ
+# Measured on 2026-12-24 with the model of this hash and config/completer.yaml (bone_fit and
+# linear_expert on, one recurrent state per candidate at temperature 1), seed 0, one torch thread,
+# 10 warm-up frames per clip, 1773 filled joint-frames per scenario:
+#   RA  model 9.16 cm, linear 8.76 cm (1.05x), bone RMSE 0.0001 cm (linear 0.0001)
+#   LL  model 4.17 cm, linear 7.07 cm (0.59x), bone RMSE 0.0000 cm (linear 0.0000)
+#   (with one recurrent state at temperature 0.5, the code before: RA 9.23, LL 4.15 cm)
+#   uncertainty coverage of the filled joints' axis errors (RA and LL, uncertainty_scale 2.04, the
+#   median over val groups, fused with the linear expert's): 70.1 % within 1σ, 88.6 % within 2σ
 #   (nominal 68.3 / 95.4 %; the two-hand wave's arm has heavier tails than the test split's)
 # The bounds leave about 5-10 % for numerical differences between machines and library versions.
 # The sample clips are test-split performances (docs/data.md); one is a two-hand wave, whose right
 # arm the ridge predicts better than the model: on RA the model does not beat the ridge on these
-# five clips (docs/results.md §2 has the 10-clip test figures).
+# five clips (docs/results.md §2 has the 100-clip test figures).
 SHIPPED_MODEL_SHA256 = "5c4e27656117c905438b473ef0712155fe10eb8aaa29971f8075ea367668de19"
 BOUNDS: dict[str, dict[str, Any]] = {
     "RA": {"filled_error_cm": 9.8, "ratio_to_linear": 1.12, "bone_rmse_cm": 0.05,
            "linear_filled_error_cm": (8.4, 9.3)},
     "LL": {"filled_error_cm": 4.45, "ratio_to_linear": 0.63, "bone_rmse_cm": 0.05,
            "linear_filled_error_cm": (6.7, 7.5)},
-    "coverage": {"within_1sigma": (0.57, 0.67), "within_2sigma": (0.79, 0.88)},
+    "coverage": {"within_1sigma": (0.65, 0.75), "within_2sigma": (0.84, 0.93)},
 }
 
 

@@ -80,14 +80,14 @@ class CompletionConfig:
     foot_height_margin_m: float = 0.03  # a heel this close to the sample's lowest heel is low
     foot_max_speed_m_s: float = 1.5  # a low heel moving faster is not standing
     foot_release: float = 0.5  # share of a heel's correction kept per frame after its contact
-    candidate_temperature: float = 0.5  # completion candidates (their spread is rescaled by 1/T)
+    candidate_temperature: float = 1.0  # completion candidates (their spread is rescaled by 1/T)
     agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
     lost_after_s: float = 0.5  # all markers missing longer than this: pure prediction, then resync
     seed: int = 0
     # run the flow's sampling step as one TorchScript call (core.traced); False: eager
     traced: bool = True
     # published spread = candidate spread x this (for the bundled model, chosen on val streams)
-    uncertainty_scale: float = 1.94
+    uncertainty_scale: float = 2.04
     # estimate the performer's bones online and map them to the model's
     body_estimation: bool = True
     body_window: int = 200  # length samples per bone in the running median (10 s at 20 fps)

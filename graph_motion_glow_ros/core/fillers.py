@@ -146,10 +146,18 @@ class FlowFiller:
         stored = loaded.payload.get("ridge") if config.linear_expert else None
         self.linear = None if stored is None else RidgeCompletion.from_dict(stored)
         self.linear_factors = linear_expert_factors(config, self.model.config.num_joints)
+        # one recurrent state per completion candidate of a tick (a particle): each tick's
+        # candidate of a particle is drawn from that particle's state, which goes on from it
+        self.particles = max(1, config.num_candidates)
         self.reset()
 
     def reset(self) -> None:
-        self.state = self.model.initial_state(1, self.device)
+        """Every particle back to the initial state."""
+        self.state = self.model.initial_state(1, self.device).repeat_interleave(self.particles)
+
+    def _particles(self, count: int) -> FlowState:
+        """The states of ``count`` draws: particles 0, 1, … in turn (batch ``count``)."""
+        return self.state.select(torch.arange(count, device=self.device) % self.particles)
 
     def _tensors(self, history: History, controls: np.ndarray) -> tuple[torch.Tensor, ...]:
         """Standardised model inputs for N frames after ``history``.
@@ -209,25 +217,21 @@ class FlowFiller:
         observed: np.ndarray,
         mask: np.ndarray,
         controls: np.ndarray,
+        state: FlowState,
         count: int,
     ) -> tuple[np.ndarray, FlowState]:
-        """``count`` draws of each of N frames after ``history``, from the current state.
+        """``count`` draws of each of N frames after ``history``, draw c of frame n from entry
+        n·C + c of ``state`` (batch N·C).
 
         observed (N, V, 3), mask (N, V), controls (N, 3) -> candidates (N, C, V, 3) metres and the
         state after each draw (batch N·C).
         """
-        count, frames = max(1, count), len(observed)
         inputs = self._tensors(history, controls)
         if self.conditioned:
             inputs += self._current(observed, mask)
-        samples, states = self._sample(
-            inputs,
-            self.state.repeat_interleave(frames * count),
-            self.config.candidate_temperature,
-            count,
-        )
+        samples, states = self._sample(inputs, state, self.config.candidate_temperature, count)
         candidates = self.standardiser.denormalise_poses(samples.double().cpu().numpy())
-        return candidates.reshape(frames, count, *candidates.shape[1:]), states
+        return candidates.reshape(len(observed), count, *candidates.shape[1:]), states
 
     def _estimate(
         self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray
@@ -257,25 +261,18 @@ class FlowFiller:
     def complete(
         self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        candidates, states = self._candidates(
+        """The tick's frame: one candidate per particle, drawn from its state; every particle goes
+        on from its own draw (sampling a frame leaves the state of encoding it), so the
+        candidates of later ticks keep the modes of the past ones (an arm raised or not)."""
+        candidates, self.state = self._candidates(
             history,
             observed[None],
             mask[None],
             np.asarray(control, float)[None],
-            self.config.num_candidates,
+            self.state,
+            self.particles,
         )
-        return self._continue_from(candidates[0], states, observed, mask)
-
-    def _continue_from(
-        self, candidates: np.ndarray, states: FlowState, observed: np.ndarray, mask: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """The estimate from a frame's candidates (C, V, 3) and their states; the recurrent state
-        goes on from the candidate nearest the estimate: sampling a frame leaves the same state
-        as encoding it, so this saves a second pass through the flow on every tick."""
-        completed, uncertainty = self._estimate(candidates, observed, mask)
-        nearest = int(((candidates - completed) ** 2).sum(axis=(1, 2)).argmin())
-        self.state = states.select(nearest)
-        return self._with_linear_expert((completed, uncertainty), mask)
+        return self._with_linear_expert(self._estimate(candidates[0], observed, mask), mask)
 
     def _estimates(
         self, candidates: np.ndarray, observed: np.ndarray, mask: np.ndarray
@@ -297,9 +294,9 @@ class FlowFiller:
         observed (N, V, 3), mask (N, V), controls (N, 3) -> completed (N, V, 3),
         uncertainty (N, V).
         """
-        candidates, _ = self._candidates(
-            history, observed, mask, controls, self.config.frame_candidates
-        )
+        count = max(1, self.config.frame_candidates)
+        state = self._particles(len(observed) * count)
+        candidates, _ = self._candidates(history, observed, mask, controls, state, count)
         return self._estimates(candidates, observed, mask)
 
     @torch.inference_mode()
@@ -319,7 +316,7 @@ class FlowFiller:
         as rows of ``frame_candidates`` draws (when they divide it; else two calls).
         """
         per_row = max(1, self.config.frame_candidates)
-        rows, left = divmod(max(1, self.config.num_candidates), per_row)
+        rows, left = divmod(self.particles, per_row)
         if left:
             return (
                 self.complete(history, observed, mask, control),
@@ -331,11 +328,13 @@ class FlowFiller:
             repeat([np.repeat(observed[None], rows, axis=0), frames_observed]),
             repeat([np.repeat(mask[None], rows, axis=0), frames_mask]),
             repeat([np.repeat(np.asarray(control, float)[None], rows, axis=0), frames_controls]),
+            self._particles(self.particles + len(frames_observed) * per_row),  # the tick's first
             per_row,
         )
-        own = candidates[:rows].reshape(rows * per_row, *candidates.shape[2:])
+        own = candidates[:rows].reshape(self.particles, *candidates.shape[2:])
+        self.state = states.select(slice(0, self.particles))
         return (
-            self._continue_from(own, states, observed, mask),
+            self._with_linear_expert(self._estimate(own, observed, mask), mask),
             self._estimates(candidates[rows:], frames_observed, frames_mask),
         )
 
@@ -365,7 +364,7 @@ class FlowFiller:
             t.repeat_interleave(count, 0)
             for t in self._tensors(history, np.asarray(control, float)[None])
         )
-        state = self.state.repeat_interleave(count)
+        state = self._particles(count)  # each future goes on from a particle of its own
         z = torch.randn(
             (horizon, count, num_joints, 3), generator=self.generator, device=self.device
         )
