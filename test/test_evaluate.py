@@ -37,7 +37,7 @@ from graph_motion_glow_ros.core.metrics import (
     reference_bone_lengths,
 )
 from graph_motion_glow_ros.core.model import ModelConfig, MotionFlow
-from graph_motion_glow_ros.core.performer import Performer, perform, performers
+from graph_motion_glow_ros.core.performer import Performer, perform, performers, play
 from graph_motion_glow_ros.core.representation import (
     Clip,
     content_label,
@@ -555,6 +555,10 @@ def test_performer_scales_positions_and_controls(clips, skeleton: Skeleton) -> N
     bones = bone_lengths(perform(clip, jittered, factors, skeleton).joints, skeleton.bones)
     expected = bone_lengths(clip.joints, skeleton.bones) * factors[[c for c, _ in skeleton.bones]]
     np.testing.assert_allclose(bones, expected, atol=1e-5)
+    played = play([c for c, _ in clips[:3]], jittered, skeleton, seed=2)  # clip i: factors (2, i)
+    for i, (original, _) in enumerate(clips[:3]):
+        again = perform(original, jittered, jittered.bone_factors(skeleton, 2, i), skeleton)
+        np.testing.assert_array_equal(played[i].joints, again.joints)
 
 
 def test_ridge_alphas_are_swept_on_val_streams_inside_the_grid(prepared: Path) -> None:

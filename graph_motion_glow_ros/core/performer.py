@@ -81,6 +81,15 @@ def perform(clip: Clip, performer: Performer, factors: np.ndarray, skeleton: Ske
     )
 
 
+def play(clips: Sequence[Clip], performer: Performer, skeleton: Skeleton, seed: int) -> list[Clip]:
+    """Every clip of ``clips`` played by ``performer``, clip i with its bone factors of
+    ``(seed, i)`` (:meth:`Performer.bone_factors`)."""
+    return [
+        perform(clip, performer, performer.bone_factors(skeleton, seed, i), skeleton)
+        for i, clip in enumerate(clips)
+    ]
+
+
 def performer_bone_reference(
     reference: np.ndarray, factors: np.ndarray, skeleton: Skeleton
 ) -> np.ndarray:

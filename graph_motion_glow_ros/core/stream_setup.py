@@ -30,7 +30,7 @@ from graph_motion_glow_ros.core.completion import (
 from graph_motion_glow_ros.core.dataset import PreparedData
 from graph_motion_glow_ros.core.masking import joint_set_indices, parse_scenario
 from graph_motion_glow_ros.core.metrics import filled_joint_errors
-from graph_motion_glow_ros.core.performer import Performer, perform
+from graph_motion_glow_ros.core.performer import Performer, play
 from graph_motion_glow_ros.core.representation import Clip, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.stream_eval import scenario_masks, stream_clip
@@ -211,11 +211,7 @@ def fit_ridge(
     chosen = [val[i] for i in sorted(order[:sweep_clips])] if sweep_clips else val
     if body_reference is not None:  # tuned for every body it is scored on, not only the data's
         skeleton = data.skeleton
-        chosen = [
-            perform(clip, body, body.bone_factors(skeleton, seed, i), skeleton)
-            for body in SWEEP_BODIES
-            for i, clip in enumerate(chosen)
-        ]
+        chosen = [clip for body in SWEEP_BODIES for clip in play(chosen, body, skeleton, seed)]
     statistics = RidgeCompletion.fit(frames, {}, alpha=1.0)
     return sweep_ridge_alphas(
         statistics, chosen, joint_sets, data.skeleton, seed=seed, body_reference=body_reference,
