@@ -109,7 +109,9 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, bool]] = {
 }
 # CompletionConfig fields exposed as parameters (defaults come from the dataclass).
 COMPLETION_PARAMETERS: dict[str, str] = {
-    "num_candidates": "flow draws per tick for the completion estimate",
+    "num_candidates": (
+        "flow draws per tick for the completion estimate, each from its own recurrent state"
+    ),
     "frame_candidates": "flow draws per input frame completed between ticks (the frame lane)",
     "frame_fill": (
         "frames between ticks: flow (frame_candidates draws) or attached (the latest ticks' "
