@@ -358,7 +358,10 @@ def test_frames_between_ticks_use_the_body_the_ticks_estimated(
 def test_the_flow_fillers_candidates_take_the_training_bones(clip: Clip) -> None:
     """A missing elbow between a seen shoulder and hand (bundled model, the same draws with and
     without ``bone_fit``): each fitted candidate lies on the circle where both arm bones have the
-    training body's lengths, so the spread is much smaller and the estimate no worse."""
+    training body's lengths, so the spread is much smaller and the estimate no worse. The flow's
+    candidates alone (the linear expert's σ is not fitted), 64 of them: at temperature 1 the
+    spread of 16 draws varies by more than the margin (0.68-0.81 of the plain one over seeds,
+    with the expert)."""
     from graph_motion_glow_ros.core.completion import CompletionConfig, load_checkpoint
     from graph_motion_glow_ros.core.fillers import FlowFiller, History
 
@@ -368,7 +371,10 @@ def test_the_flow_fillers_candidates_take_the_training_bones(clip: Clip) -> None
     seen[19] = False  # LowerArm_R: between UpperArm_R and Hand_R
 
     def complete(bone_fit: bool) -> tuple[np.ndarray, np.ndarray]:
-        filler = FlowFiller(loaded, CompletionConfig(traced=False, bone_fit=bone_fit))
+        config = CompletionConfig(
+            traced=False, bone_fit=bone_fit, linear_expert=False, num_candidates=64
+        )
+        filler = FlowFiller(loaded, config)
         history = History(10)
         for t in range(10, 20):
             history.push(truth[t], np.ones(21, dtype=bool), clip.controls[t].astype(float))
