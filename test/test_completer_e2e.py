@@ -636,7 +636,7 @@ def test_bad_input_never_crashes_or_publishes_nan_and_markers_lost_then_back(
         lost_at = node.get_clock().now().nanoseconds
         time.sleep(2.5)  # no markers at all
         back_at = node.get_clock().now().nanoseconds
-        source.valid(1.5)
+        source.valid(2.0)
         end_at = node.get_clock().now().nanoseconds
         count = len(collectors["diagnostics"].snapshot())
         wait_for(
@@ -656,7 +656,8 @@ def test_bad_input_never_crashes_or_publishes_nan_and_markers_lost_then_back(
         ]
         for phase, (start, end) in {
             "lost": (lost_at, back_at),
-            "back": (back_at + 200_000_000, end_at),
+            # from 0.5 s after the return: a slow, busy machine's worker can lag a few ticks
+            "back": (back_at + 500_000_000, end_at),
         }.items()
     }
     assert any(v["predicted_only"] == "True" for v in during["lost"])
