@@ -305,6 +305,9 @@ def test_node_completes_every_input_frame_on_arrival_with_its_own_stamp(
             time.sleep(0.01)
         wait_for(lambda: len(outputs["diagnostics"].snapshot()) > 1, 3.0, "diagnostics")
         time.sleep(0.2)
+        # the futures before the tick count: a tick's futures follow its call, so none is counted
+        # whose tick is not (the node keeps ticking until it stops)
+        tick_stamps = [stamp_ns(m.header) for m in outputs["samples"].snapshot()]
         ticks, elapsed = len(fake.calls), time.monotonic() - started
     poses = outputs["pose"].snapshot()
     stamps = [stamp_ns(p.header) for p in poses]
@@ -320,8 +323,7 @@ def test_node_completes_every_input_frame_on_arrival_with_its_own_stamp(
     cloud_stamps = [stamp_ns(c.header) for c in outputs["cloud"].snapshot()]
     assert cloud_stamps == stamps[: len(cloud_stamps)] and len(cloud_stamps) >= len(stamps) - 1
     assert 0.5 * 20 * elapsed <= ticks <= 1.2 * 20 * elapsed + 2  # the completer: model rate
-    tick_stamps = [stamp_ns(m.header) for m in outputs["samples"].snapshot()]  # futures per tick
-    assert 0.5 * ticks <= len(tick_stamps) <= ticks
+    assert 0.5 * ticks <= len(tick_stamps) <= ticks  # futures per tick
     for pose in poses:
         assert np.isfinite([(q.position.x, q.position.y, q.position.z) for q in pose.poses]).all()
     windows = outputs["diagnostics"].snapshot()
