@@ -232,7 +232,7 @@ class FrameLane:
         try:
             results = complete_frame_jobs(base, generation, jobs, self.generator, stamp_ns)
             for job, result in zip(jobs, results, strict=True):
-                send = partial(self.publish, job, self.session.sanitise(job.positions, result))
+                send = partial(self._send, job, result)
                 if self.order is None:
                     send()
                 elif not self.order.publish(job.stamp_ns, job.generation, send):
@@ -241,6 +241,10 @@ class FrameLane:
                 self.session.frame_done(job, time.perf_counter() - job.arrival_s, time.monotonic())
         except Exception as exc:  # noqa: BLE001 - a failing completion must not stop the lane
             self.session.failed(exc)
+
+    def _send(self, job: FrameJob, result: TickResult) -> None:
+        """Publish a frame's completion, sanitised (and counted) only when it is sent."""
+        self.publish(job, self.session.sanitise(job.positions, result))
 
     def _skip_late(self) -> None:
         """Count a frame stamped before a completion already published."""
