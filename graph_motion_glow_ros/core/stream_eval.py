@@ -36,8 +36,8 @@ from graph_motion_glow_ros.core.metrics import (
 )
 from graph_motion_glow_ros.core.performer import (
     Performer,
+    perform,
     performer_bone_reference,
-    play,
 )
 from graph_motion_glow_ros.core.representation import Clip, performance_group, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
@@ -448,7 +448,7 @@ def evaluate_performers(
     result: dict[str, Any] = {"performers": {}}
     for body in bodies:
         factors = [body.bone_factors(skeleton, seed, i) for i in range(len(clips))]
-        performed = play(clips, body, skeleton, seed)
+        performed = [perform(c, body, f, skeleton) for c, f in zip(clips, factors)]
         references = np.stack([performer_bone_reference(reference, f, skeleton) for f in factors])
         scores = evaluate_streams(
             methods, performed, scenarios, skeleton, seed=seed, references=references, **options
