@@ -185,12 +185,12 @@ def test_every_candidate_goes_on_from_its_own_recurrent_state(
     assert (torch.cdist(flat, flat) + torch.eye(particles)).min() > 0  # no two alike
 
     rollouts = []
-    monkeypatch.setattr(completer.filler, "traced", None)
+    monkeypatch.setattr(filler, "traced", None)
     monkeypatch.setattr(
         "graph_motion_glow_ros.core.fillers.eager_rollout",
         lambda model, *inputs: rollouts.append(inputs[3]) or eager_rollout(model, *inputs),
     )
-    completer.filler.futures(completer.history, np.zeros(3), particles + 2, 2)
+    filler.futures(completer.history, np.zeros(3), particles + 2, 2)
     expected = filler.state.select(torch.arange(particles + 2) % particles)
     assert torch.equal(rollouts[0].h, expected.h)
 

@@ -328,7 +328,8 @@ class FlowFiller:
             repeat([np.repeat(observed[None], rows, axis=0), frames_observed]),
             repeat([np.repeat(mask[None], rows, axis=0), frames_mask]),
             repeat([np.repeat(np.asarray(control, float)[None], rows, axis=0), frames_controls]),
-            self._particles(self.particles + len(frames_observed) * per_row),  # the tick's first
+            # the tick's rows: particles 0 … P-1 in order; then each frame's from particle 0 on
+            self._particles(self.particles + len(frames_observed) * per_row),
             per_row,
         )
         own = candidates[:rows].reshape(self.particles, *candidates.shape[2:])
