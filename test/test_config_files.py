@@ -16,6 +16,7 @@ from graph_motion_glow_ros.core.completer_parameters import (
 )
 from graph_motion_glow_ros.core.completion import CompletionConfig
 from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
+from graph_motion_glow_ros.core.masking import MaskConfig, joint_set_indices, random_training_mask
 from graph_motion_glow_ros.core.model import ModelConfig
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.training import TrainConfig
@@ -106,3 +107,35 @@ def test_one_device_resolver() -> None:
     assert config_files.resolve_device("cuda:1") == torch.device("cuda", 1)
     with pytest.raises(ValueError, match="gpu"):
         config_files.resolve_device("gpu")
+
+
+def _arm_unseen_throughout(mask_config: MaskConfig, skeleton: Skeleton) -> float:
+    """Share of 4000 seeded 40-frame training windows in which one arm is never observed."""
+    generator = torch.Generator().manual_seed(0)
+    observed = random_training_mask(4000, 40, skeleton, generator, mask_config)
+    arms = [torch.from_numpy(joint_set_indices(a, skeleton)) for a in ("RA", "LA")]
+    hidden = [~observed[:, :, arm].any(dim=2).any(dim=1) for arm in arms]
+    return float((hidden[0] | hidden[1]).float().mean())
+
+
+@pytest.mark.parametrize(
+    "path", sorted((REPO / "config").glob("train*.yaml")), ids=lambda path: path.name
+)
+def test_every_training_config_loads_with_a_valid_occlusion_mixture(path: Path) -> None:
+    config = TrainConfig.load(path)
+    mask_config = MaskConfig.from_dict(config.mask)
+    skeleton = Skeleton.load()
+    for limb_set in mask_config.limb_sets:
+        assert joint_set_indices(limb_set, skeleton).size > 0, limb_set
+
+
+def test_the_arm_focus_configs_hide_an_arm_for_whole_windows_more_often() -> None:
+    skeleton = Skeleton.load()
+    shares = [
+        _arm_unseen_throughout(MaskConfig.from_dict(TrainConfig.load(REPO / name).mask), skeleton)
+        for name in ("config/train.yaml", "config/train_arm_focus.yaml",
+                     "config/train_arm_focus_strong.yaml")
+    ]
+    # 12.9 %, 22.2 % and 33.0 % of the windows (docs/results/val_choices/arm_focus/): a limb or
+    # every joint hidden for the whole window, or a long gap that covers it
+    assert shares[0] < 0.18 < shares[1] < 0.28 < shares[2], shares
