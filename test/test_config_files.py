@@ -127,6 +127,10 @@ def test_every_training_config_loads_with_a_valid_occlusion_mixture(path: Path) 
     skeleton = Skeleton.load()
     for limb_set in mask_config.limb_sets:
         assert joint_set_indices(limb_set, skeleton).size > 0, limb_set
+    if path.name.startswith("train_arm_focus"):  # "every other key as config/train.yaml"
+        reference = yaml.safe_load((REPO / "config" / "train.yaml").read_text())
+        own = yaml.safe_load(path.read_text())
+        assert {k: v for k, v in own.items() if k != "mask"} == reference
 
 
 def test_the_arm_focus_configs_hide_an_arm_for_whole_windows_more_often() -> None:
