@@ -12,26 +12,25 @@ Usage: python horizon.py OUT.json OUT.png
 
 import json
 import sys
-from dataclasses import replace
 
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import torch  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
 
-from graph_motion_glow_ros.core.completion import StreamingCompleter  # noqa: E402
-from graph_motion_glow_ros.core.dataset import load_prepared  # noqa: E402
-from graph_motion_glow_ros.core.evaluation_inputs import sample_clips  # noqa: E402
-from graph_motion_glow_ros.core.performer import perform, performers  # noqa: E402
-from graph_motion_glow_ros.core.representation import to_world  # noqa: E402
-from graph_motion_glow_ros.core.stream_eval import (  # noqa: E402
+from graph_motion_glow_ros.core.completion import StreamingCompleter
+from graph_motion_glow_ros.core.dataset import load_prepared
+from graph_motion_glow_ros.core.evaluation_inputs import sample_clips
+from graph_motion_glow_ros.core.performer import perform, performers
+from graph_motion_glow_ros.core.representation import to_world
+from graph_motion_glow_ros.core.stream_eval import (
     future_ticks,
     scenario_masks,
     stream_clip,
 )
-from graph_motion_glow_ros.evaluate import completion_config  # noqa: E402
+from graph_motion_glow_ros.evaluate import completion_config
 
 SCENARIOS = ("RA", "LL", "RA+LL", "R4M")
 WARMUP, EVERY, LONG = 10, 10, 40
@@ -104,14 +103,19 @@ def main(out_json: str, out_png: str) -> None:
     ax.plot(seconds, long_curve, "k--", label="zero velocity, every test clip")
     short = seconds[: len(result["root_relative/min_of_8"])]
     for key, style in (("zero_velocity", "k-"), ("mean_trajectory", "C1-"), ("min_of_8", "C0-")):
-        ax.plot(short, result[f"root_relative/{key}"], style,
-                label=f"{key.replace('_', ' ')}, 10 clips × 4 scenarios")
+        ax.plot(
+            short,
+            result[f"root_relative/{key}"],
+            style,
+            label=f"{key.replace('_', ' ')}, 10 clips × 4 scenarios",
+        )
     ax.set_xlabel("horizon (s)")
     ax.set_ylabel("root-relative FDE (cm)")
     ax.set_title("Futures by horizon, test split, ×1.0")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.text(0.01, 0.01, "Bandai Namco Research Motion Dataset, CC BY-NC 4.0, modified", fontsize=6)
+    credit = "Bandai Namco Research Motion Dataset, CC BY-NC 4.0, modified"
+    fig.text(0.01, 0.01, credit, fontsize=6)
     fig.tight_layout()
     fig.savefig(out_png, dpi=120)
 
