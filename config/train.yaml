@@ -13,6 +13,7 @@ snapshot_every: 0         # also keep OUT/step<N>.pt every this many steps, e.g.
 validation_windows: 512   # at most this many validation windows per pass (fixed, seeded)
 target_noise_m: 0.001     # Gaussian dequantisation noise on the poses, metres (the root-local hips x, y are constant)
 prediction_fraction: 0.25  # with --condition-on-current: samples whose current frame is wholly unseen (futures)
+held_control_fraction: 0.0  # of those (else of all windows): controls held from a random frame on, as a future holds its command
 observed_joint_weight: 1.0  # with --condition-on-current: weight of the seen joints' likelihood terms (1 = exact NLL)
 body_fraction: 0.5        # training windows given a random body (the performer is never the training actor)
 body_scale_range: [0.8, 1.25]  # uniform body scale of those windows, log-uniform

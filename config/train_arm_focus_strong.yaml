@@ -15,6 +15,7 @@ snapshot_every: 0
 validation_windows: 512
 target_noise_m: 0.001
 prediction_fraction: 0.25
+held_control_fraction: 0.0
 observed_joint_weight: 1.0
 body_fraction: 0.5
 body_scale_range: [0.8, 1.25]

@@ -625,9 +625,7 @@ def test_export_is_small_and_inference_only(stmg_run, data_file, tmp_path) -> No
     assert exported_path.stat().st_size < (stmg_run / "latest.pt").stat().st_size
 
 
-def test_snapshots_exported_with_their_weights_averaged(
-    data_file, train_yaml, tmp_path
-) -> None:
+def test_snapshots_exported_with_their_weights_averaged(data_file, train_yaml, tmp_path) -> None:
     """--snapshot-every keeps OUT/step<N>.pt; exporting several averages their weights (and
     refuses checkpoints of another model)."""
     out = tmp_path / "run"
@@ -709,6 +707,55 @@ def test_random_bodies_change_training_bones_but_never_validation(
         varied.data.batch(0, "val"),
     )
     torch.testing.assert_close(val_plain.clean_poses, val_bodies.clean_poses)
+
+
+def test_held_controls_hold_a_command_in_prediction_windows_only(
+    data_file, train_yaml, tmp_path
+) -> None:
+    """``held_control_fraction`` 1: every training window whose current frame is unseen (the
+    futures' case) holds its control from some frame on, as a future holds its tick's command;
+    the other windows, the validation windows and a fraction of 0 keep the clip's controls;
+    fractions outside [0, 1] are refused."""
+
+    def trainer(fraction: float) -> Trainer:
+        config = TrainConfig.load(
+            train_yaml,
+            condition_on_current=True,
+            mask_aware=True,
+            prediction_fraction=0.5,
+            held_control_fraction=fraction,
+        )
+        return Trainer(
+            data_file,
+            tmp_path / f"held{fraction}",
+            "stmg",
+            "realtime",
+            config,
+            model_overrides=dict(TINY_MODEL),
+        )
+
+    plain, held = trainer(0.0), trainer(1.0)
+    original, changed = plain.data.batch(2), held.data.batch(2)
+    torch.testing.assert_close(original.poses, changed.poses)  # only the controls differ
+    predicting = ~changed.current_mask.any(dim=(1, 2))
+    assert 0 < predicting.sum() < len(predicting)
+    same = (changed.controls == original.controls).all(dim=-1)  # (B, T)
+    torch.testing.assert_close(changed.controls[~predicting], original.controls[~predicting])
+    for window in torch.nonzero(predicting)[:, 0]:
+        start = int(torch.nonzero(~same[window])[0]) if not same[window].all() else None
+        if start is None:  # the clip's control happened to be constant from the start frame on
+            continue
+        assert same[window, :start].all()
+        torch.testing.assert_close(
+            changed.controls[window, start:],
+            original.controls[window, start - 1].expand(len(same[window]) - start, 3),
+        )
+    assert not same[predicting].all()
+    torch.testing.assert_close(
+        plain.data.batch(0, "val").controls, held.data.batch(0, "val").controls
+    )
+    with pytest.raises(ValueError, match="held_control_fraction"):
+        TrainConfig.load(train_yaml, held_control_fraction=1.5)
 
 
 def test_observed_joint_weight_scales_only_the_seen_joints_terms(

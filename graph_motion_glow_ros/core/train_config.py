@@ -34,6 +34,9 @@ class TrainConfig:
     condition_on_current: bool = False
     # samples whose current frame is wholly unseen (the futures' case)
     prediction_fraction: float = 0.25
+    # of those (without condition_on_current: of all windows), the share whose controls are held
+    # from a random frame on, as a future holds one command (0: the clip's controls throughout)
+    held_control_fraction: float = 0.0
     # weight of the joints the current-frame condition sees in the per-joint log-likelihood
     # (1: the exact likelihood; below 1 the objective puts its weight on the joints to fill)
     observed_joint_weight: float = 1.0
@@ -54,6 +57,10 @@ class TrainConfig:
         if "body_scale_range" in data:
             data["body_scale_range"] = tuple(float(v) for v in data["body_scale_range"])
         config = cls(**data)
+        if not 0.0 <= config.held_control_fraction <= 1.0:
+            raise ValueError(
+                f"held_control_fraction must be in [0, 1], got {config.held_control_fraction}"
+            )
         if not 0.0 <= config.observed_joint_weight <= 1.0:
             raise ValueError(
                 f"observed_joint_weight must be in [0, 1], got {config.observed_joint_weight}"

@@ -137,21 +137,41 @@ class TrainingData:
             )
             poses = poses + scale * torch.randn(poses.shape, generator=generator)
         mask = current = None
+        predicting = torch.ones(poses.shape[0], 1, 1, dtype=torch.bool)
         if self.config.mask_aware or self.config.condition_on_current:
             mask = random_training_mask(
                 poses.shape[0], poses.shape[1], self.skeleton, generator, self.mask_config
             )
             if self.config.condition_on_current:
-                unseen = (
+                predicting = (
                     torch.rand(poses.shape[0], 1, 1, generator=generator)
                     < self.config.prediction_fraction
                 )
-                current = mask & ~unseen
+                current = mask & ~predicting
+        if random_bodies and self.config.held_control_fraction > 0:
+            controls = self._held_controls(controls, predicting[:, 0, 0], generator)
 
         def move(t: torch.Tensor | None) -> torch.Tensor | None:
             return None if t is None else t.to(self.device)
 
         return Batch(move(poses), move(clean), move(controls), move(mask), move(current))
+
+    def _held_controls(
+        self, controls: torch.Tensor, candidates: torch.Tensor, generator: torch.Generator
+    ) -> torch.Tensor:
+        """``held_control_fraction`` of the ``candidates`` (B,) windows hold their control from a
+        random frame k in 1..T-1 on (frames k.. take frame k-1's), as a sampled future holds the
+        command of its tick. controls (B, T, 3) -> (B, T, 3)."""
+        count, frames = controls.shape[:2]
+        held = candidates & (
+            torch.rand(count, generator=generator) < self.config.held_control_fraction
+        )
+        start = torch.randint(1, frames, (count,), generator=generator)
+        source = torch.arange(frames).expand(count, frames)
+        source = torch.where(
+            held[:, None] & (source >= start[:, None]), start[:, None] - 1, source
+        )
+        return torch.gather(controls, 1, source[..., None].expand(-1, -1, controls.shape[-1]))
 
     def _random_bodies(
         self, poses: torch.Tensor, controls: torch.Tensor, generator: torch.Generator
