@@ -127,18 +127,35 @@ def test_every_training_config_loads_with_a_valid_occlusion_mixture(path: Path) 
     skeleton = Skeleton.load()
     for limb_set in mask_config.limb_sets:
         assert joint_set_indices(limb_set, skeleton).size > 0, limb_set
-    if path.name.startswith("train_arm_focus"):  # "every other key as config/train.yaml"
+    # the fine-tuning configs: "every other key as config/train.yaml" (the held-controls one also
+    # sets its prediction windows)
+    own_keys = {
+        "train_arm_focus.yaml": {"mask"},
+        "train_arm_focus_strong.yaml": {"mask"},
+        "train_held_controls.yaml": {"mask", "prediction_fraction", "held_control_fraction"},
+    }.get(path.name)
+    if own_keys is not None:
         reference = yaml.safe_load((REPO / "config" / "train.yaml").read_text())
         own = yaml.safe_load(path.read_text())
-        assert {k: v for k, v in own.items() if k != "mask"} == reference
+        assert {k: v for k, v in own.items() if k not in own_keys} == {
+            k: v for k, v in reference.items() if k not in own_keys
+        }
+    if path.name == "train_held_controls.yaml":
+        assert (
+            yaml.safe_load((REPO / "config" / "train_arm_focus_strong.yaml").read_text())["mask"]
+            == yaml.safe_load(path.read_text())["mask"]
+        )
 
 
 def test_the_arm_focus_configs_hide_an_arm_for_whole_windows_more_often() -> None:
     skeleton = Skeleton.load()
     shares = [
         _arm_unseen_throughout(MaskConfig.from_dict(TrainConfig.load(REPO / name).mask), skeleton)
-        for name in ("config/train.yaml", "config/train_arm_focus.yaml",
-                     "config/train_arm_focus_strong.yaml")
+        for name in (
+            "config/train.yaml",
+            "config/train_arm_focus.yaml",
+            "config/train_arm_focus_strong.yaml",
+        )
     ]
     # 12.9 %, 22.2 % and 33.0 % of the windows (docs/results/val_choices/arm_focus/): a limb or
     # every joint hidden for the whole window, or a long gap that covers it
