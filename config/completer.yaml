@@ -46,7 +46,7 @@ completer:
     lost_after_s: 0.5
     seed: 0
     traced: true                # the flow step as one TorchScript call (false: eager, same numbers)
-    uncertainty_scale: 2.14     # published uncertainty = candidate spread x this (the median over val groups: docs/results.md)
+    uncertainty_scale: 2.25     # published uncertainty = candidate spread x this (the median over val groups: docs/results.md)
     # the performer's body (read-only; docs/model.md): bone lengths estimated online, mapped to the model's
     body_estimation: true
     body_window: 200            # samples per bone in the running median (10 s at 20 Hz)

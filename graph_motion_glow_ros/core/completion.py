@@ -87,7 +87,7 @@ class CompletionConfig:
     # run the flow's sampling step as one TorchScript call (core.traced); False: eager
     traced: bool = True
     # published spread = candidate spread x this (for the bundled model, chosen on val streams)
-    uncertainty_scale: float = 2.14
+    uncertainty_scale: float = 2.25
     # estimate the performer's bones online and map them to the model's
     body_estimation: bool = True
     body_window: int = 200  # length samples per bone in the running median (10 s at 20 fps)
