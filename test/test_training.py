@@ -116,6 +116,11 @@ def train_yaml(workdir: Path) -> Path:
     return path
 
 
+def tiny_stmg(data_file: Path, out: Path, config: TrainConfig) -> Trainer:
+    """A trainer of the tiny STMG on ``data_file`` writing to ``out``."""
+    return Trainer(data_file, out, "stmg", "realtime", config, model_overrides=dict(TINY_MODEL))
+
+
 @pytest.fixture(autouse=True)
 def keep_torch_threads():
     """``train --threads 1`` sets the process-wide thread count;
@@ -675,14 +680,7 @@ def test_random_bodies_change_training_bones_but_never_validation(
 
     def trainer(fraction: float) -> Trainer:
         config = TrainConfig.load(train_yaml, body_fraction=fraction, target_noise_m=0.0)
-        return Trainer(
-            data_file,
-            tmp_path / f"bodies{fraction}",
-            "stmg",
-            "realtime",
-            config,
-            model_overrides=dict(TINY_MODEL),
-        )
+        return tiny_stmg(data_file, tmp_path / f"bodies{fraction}", config)
 
     canonical, varied = trainer(0.0), trainer(1.0)
     plain, bodies = canonical.data.batch(3), varied.data.batch(3)
@@ -725,14 +723,7 @@ def test_held_controls_hold_a_command_in_prediction_windows_only(
             prediction_fraction=0.5,
             held_control_fraction=fraction,
         )
-        return Trainer(
-            data_file,
-            tmp_path / f"held{fraction}",
-            "stmg",
-            "realtime",
-            config,
-            model_overrides=dict(TINY_MODEL),
-        )
+        return tiny_stmg(data_file, tmp_path / f"held{fraction}", config)
 
     plain, held = trainer(0.0), trainer(1.0)
     original, changed = plain.data.batch(2), held.data.batch(2)
@@ -769,9 +760,7 @@ def test_observed_joint_weight_scales_only_the_seen_joints_terms(
     config = TrainConfig.load(
         train_yaml, condition_on_current=True, mask_aware=True, observed_joint_weight=0.25
     )
-    trainer = Trainer(
-        data_file, tmp_path / "weighted", "stmg", "realtime", config, model_overrides=TINY_MODEL
-    )
+    trainer = tiny_stmg(data_file, tmp_path / "weighted", config)
     trainer.flow.eval()
     batch = trainer.data.batch(0)
     with torch.no_grad():

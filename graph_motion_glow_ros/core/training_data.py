@@ -102,7 +102,7 @@ class TrainingData:
         chosen = indices[offset : offset + size]
         generator = torch.Generator().manual_seed(self.seed * 1_000_003 + step)
         return self._make_batch(
-            [dataset[int(i)] for i in chosen], generator, random_bodies=split == "train"
+            [dataset[int(i)] for i in chosen], generator, training=split == "train"
         )
 
     def validation_batches(self) -> Iterator[Batch]:
@@ -120,12 +120,13 @@ class TrainingData:
         self,
         items: list[tuple[torch.Tensor, torch.Tensor]],
         generator: torch.Generator,
-        random_bodies: bool = False,
+        training: bool = False,
     ) -> Batch:
-        """Stack (poses (T, V, 3), controls (T, 3)) windows into a batch on the device."""
+        """Stack (poses (T, V, 3), controls (T, 3)) windows into a batch on the device; a
+        ``training`` batch also gets random bodies and held controls where configured."""
         clean = poses = torch.stack([p for p, _ in items])
         controls = torch.stack([c for _, c in items])
-        if random_bodies and self.config.body_fraction > 0:
+        if training and self.config.body_fraction > 0:
             clean, controls = self._random_bodies(clean, controls, generator)
             poses = clean
         if self.config.target_noise_m > 0:
@@ -148,7 +149,7 @@ class TrainingData:
                     < self.config.prediction_fraction
                 )
                 current = mask & ~predicting
-        if random_bodies and self.config.held_control_fraction > 0:
+        if training and self.config.held_control_fraction > 0:
             controls = self._held_controls(controls, predicting[:, 0, 0], generator)
 
         def move(t: torch.Tensor | None) -> torch.Tensor | None:
