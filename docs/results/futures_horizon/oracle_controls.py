@@ -29,6 +29,13 @@ from graph_motion_glow_ros.evaluate import completion_config
 WARMUP, EVERY, CM = 10, 10, 100.0
 FUTURE: dict[str, np.ndarray | None] = {"normalised": None, "raw": None}
 HELD_TO_WORLD = completion.futures_to_world
+# mode -> (the true controls in the rollout, the true controls in the root path)
+MODES = {
+    "held": (False, False),
+    "true path": (False, True),
+    "true rollout": (True, False),
+    "true controls": (True, True),
+}
 
 
 def rollout(model, history, history_mask, controls, state, z):  # noqa: ANN001, ANN201
@@ -94,10 +101,10 @@ def main(num_clips: int, checkpoint: str | None) -> None:
                     continue
                 truth = world[t + 1 : t + 1 + horizon]
                 raw = clip.controls[t + 1 : t + 1 + horizon]
-                for mode in ("held", "true controls"):
-                    FUTURE["raw"] = None if mode == "held" else raw
+                for mode, (true_rollout, true_path) in MODES.items():
+                    FUTURE["raw"] = raw if true_path else None
                     FUTURE["normalised"] = (
-                        None if mode == "held" else standardiser.normalise_controls(raw)
+                        standardiser.normalise_controls(raw) if true_rollout else None
                     )
                     futures = model.sample_futures(8)
                     for frame, convert in (
