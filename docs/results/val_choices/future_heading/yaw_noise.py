@@ -30,9 +30,8 @@ def spread_headings(sigma: float, seed: int = 0):  # noqa: ANN201
         count, horizon = local.shape[:2]
         controls = np.repeat(np.asarray(control, float)[None], count, axis=0)
         controls[:, 2] += generator.normal(0.0, sigma, count)
-        roots = np.stack(
-            [integrate_controls(np.repeat(c[None], horizon + 1, 0), fps, root)[1:] for c in controls]
-        )
+        held = [np.repeat(c[None], horizon + 1, axis=0) for c in controls]
+        roots = np.stack([integrate_controls(c, fps, root)[1:] for c in held])
         return local_to_world(local, roots)
 
     return to_world
