@@ -43,7 +43,8 @@ def contact_height(world: np.ndarray, heels: Sequence[int]) -> float:
     return float(np.percentile(world[:, list(heels), 2], 5) + CONTACT_MARGIN_M)
 
 
-def _root_relative(joints: np.ndarray, hips: int) -> np.ndarray:
+def root_relative(joints: np.ndarray, hips: int) -> np.ndarray:
+    """Poses (..., V, 3) -> every joint minus the ``hips`` joint of its pose (world axes kept)."""
     return joints - joints[..., hips : hips + 1, :]
 
 
@@ -114,7 +115,7 @@ class FutureScores:
             convert = (
                 (lambda x: x)
                 if coordinates == "world"
-                else (lambda x: _root_relative(x, self.hips))
+                else (lambda x: root_relative(x, self.hips))
             )
             sampled, target = convert(samples), convert(truth)
             self._add(f"{coordinates}/apd_cm", average_pairwise_distance(sampled))

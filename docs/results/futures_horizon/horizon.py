@@ -23,6 +23,7 @@ import torch
 from graph_motion_glow_ros.core.completion import StreamingCompleter
 from graph_motion_glow_ros.core.dataset import load_prepared
 from graph_motion_glow_ros.core.evaluation_inputs import sample_clips
+from graph_motion_glow_ros.core.future_eval import root_relative
 from graph_motion_glow_ros.core.performer import perform, performers
 from graph_motion_glow_ros.core.representation import to_world
 from graph_motion_glow_ros.core.stream_eval import (
@@ -37,21 +38,16 @@ WARMUP, EVERY, LONG = 10, 10, 40
 CM = 100.0
 
 
-def root_relative(joints: np.ndarray) -> np.ndarray:
-    """(..., V, 3) -> every pose minus its hips (joint 0)."""
-    return joints - joints[..., :1, :]
-
-
 def final_errors(prediction: np.ndarray, truth: np.ndarray) -> np.ndarray:
     """Mean per-joint distance (cm) at every step: (..., H, V, 3) against (H, V, 3) -> (..., H)."""
     return CM * np.linalg.norm(prediction - truth, axis=-1).mean(axis=-1)
 
 
-def zero_velocity_curve(worlds: list[np.ndarray]) -> np.ndarray:
+def zero_velocity_curve(worlds: list[np.ndarray], hips: int) -> np.ndarray:
     """Root-relative zero-velocity FDE (cm) for horizons 1..LONG frames, over every 10th tick."""
     rows = []
     for world in worlds:
-        local = root_relative(world)
+        local = root_relative(world, hips)
         for t in range(WARMUP, len(world) - LONG, EVERY):
             rows.append(final_errors(local[t][None], local[t + 1 : t + 1 + LONG]))
     return np.mean(rows, axis=0)
@@ -63,7 +59,7 @@ def main(out_json: str, out_png: str) -> None:
     data = load_prepared("data/bandai_all.npz")
     body = next(b for b in performers([1.0], 0.0))
     every_clip = data.clips_of("test")
-    long_curve = zero_velocity_curve([to_world(c) for c in every_clip])
+    long_curve = zero_velocity_curve([to_world(c) for c in every_clip], data.skeleton.hips)
     clips = sample_clips(every_clip, 10, 0, 0)
     played = [
         perform(c, body, body.bone_factors(data.skeleton, 0, i), data.skeleton)
@@ -80,7 +76,10 @@ def main(out_json: str, out_png: str) -> None:
             for t in future_ticks(run, len(world), WARMUP):
                 truth = world[t + 1 : t + 1 + horizon]
                 held = np.broadcast_to(world[t], truth.shape)
-                for frame, convert in (("world", lambda x: x), ("root_relative", root_relative)):
+                for frame, convert in (
+                    ("world", lambda x: x),
+                    ("root_relative", lambda x: root_relative(x, data.skeleton.hips)),
+                ):
                     samples, target = convert(run.futures[t]), convert(truth)
                     rows = {
                         "min_of_8": final_errors(samples, target).min(axis=0),

@@ -20,6 +20,7 @@ from graph_motion_glow_ros.core import completion, fillers, traced
 from graph_motion_glow_ros.core.completion import StreamingCompleter
 from graph_motion_glow_ros.core.dataset import load_prepared
 from graph_motion_glow_ros.core.evaluation_inputs import sample_clips
+from graph_motion_glow_ros.core.future_eval import root_relative
 from graph_motion_glow_ros.core.model import FlowState
 from graph_motion_glow_ros.core.performer import perform, performers
 from graph_motion_glow_ros.core.representation import integrate_controls, local_to_world, to_world
@@ -109,7 +110,7 @@ def main(num_clips: int, checkpoint: str | None) -> None:
                     futures = model.sample_futures(8)
                     for frame, convert in (
                         ("world", lambda x: x),
-                        ("root_relative", lambda x: x - x[..., :1, :]),
+                        ("root_relative", lambda x: root_relative(x, data.skeleton.hips)),
                     ):
                         f, g = convert(futures), convert(truth)
                         held = convert(np.broadcast_to(world[t], truth.shape))

@@ -13,24 +13,23 @@ import numpy as np
 
 from graph_motion_glow_ros.core.dataset import load_prepared
 from graph_motion_glow_ros.core.evaluation_inputs import sample_clips
+from graph_motion_glow_ros.core.future_eval import root_relative
 from graph_motion_glow_ros.core.representation import integrate_controls, local_to_world, to_world
 
 WARMUP, EVERY, HORIZON, CM = 10, 10, 20, 100.0
 
 
-def root_relative(joints: np.ndarray) -> np.ndarray:
-    """(..., V, 3) -> every joint minus the hips (joint 0)."""
-    return joints - joints[..., :1, :]
-
-
-def distance(a: np.ndarray, b: np.ndarray) -> float:
+def distance(a: np.ndarray, b: np.ndarray, hips: int) -> float:
     """Mean per-joint root-relative distance (cm) of two poses (V, 3)."""
-    return float(CM * np.linalg.norm(root_relative(a) - root_relative(b), axis=-1).mean())
+    return float(
+        CM * np.linalg.norm(root_relative(a, hips) - root_relative(b, hips), axis=-1).mean()
+    )
 
 
 def main() -> None:
     """Both splits, printed."""
     data = load_prepared("data/bandai_all.npz")
+    hips = data.skeleton.hips
     for split, count in (("val", 30), ("val", 0), ("test", 10), ("test", 0)):
         clips = data.clips_of(split)
         clips = sample_clips(clips, count, 0, 0) if count else clips
@@ -43,8 +42,10 @@ def main() -> None:
                     control = np.array([*clip.controls[t, :2], yaw_rate])
                     path = np.repeat(control[None], HORIZON + 1, axis=0)
                     end = integrate_controls(path, clip.fps, clip.root[t])[-1]
-                    out.append(distance(local_to_world(clip.joints[t + HORIZON], end), truth))
-                zero.append(distance(world[t], truth))
+                    out.append(
+                        distance(local_to_world(clip.joints[t + HORIZON], end), truth, hips)
+                    )
+                zero.append(distance(world[t], truth, hips))
                 turn = clip.root[t + HORIZON, 2] - clip.root[t, 2]
                 residual.append(turn - clip.controls[t, 2] * HORIZON / clip.fps)
         base = np.mean(zero)
