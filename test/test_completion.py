@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from graph_motion_glow_ros.core import completion
+from graph_motion_glow_ros.core import completion, representation
 from graph_motion_glow_ros.core.baseline_fillers import (
     ConstantVelocityFiller,
     HoldLastFiller,
@@ -238,6 +238,35 @@ def test_futures_follow_the_commanded_control(
     steps = 0.05 * np.arange(1, completer.config.horizon + 1)[:, None]  # metres after h + 1 frames
     expected = np.array([x, y]) + steps * (forward * heading + left * leftward)
     assert np.abs(result.futures[:, :, HIPS, :2] - expected[None]).max() < 0.02
+
+
+def test_futures_without_a_control_hold_the_roots_mean_motion(
+    tiny_checkpoint: Path, walk: tuple[Clip, np.ndarray]
+) -> None:
+    """Without a given control the futures hold the root's mean motion over the latest
+    ``estimated_control_window_s`` (here 5 ticks), its yaw rate scaled: their hips follow the
+    root path dead-reckoned from that control."""
+    config = CompletionConfig(
+        num_candidates=4,
+        num_futures=3,
+        horizon=4,
+        estimated_control_window_s=0.25,
+        estimated_yaw_rate_factor=0.5,
+    )
+    completer = StreamingCompleter.from_checkpoint(tiny_checkpoint, config, device="cpu")
+    _, world = walk
+    results = [completer.tick(world[t], np.ones(21, dtype=bool)) for t in range(12)]
+    motion = np.mean([r.estimated_control for r in results[-5:]], axis=0)
+    assert not np.allclose(motion, results[-1].estimated_control)  # the window is not one tick
+    expected = motion * np.array([1.0, 1.0, 0.5])
+    assert np.allclose(completer.estimated_future_control(), expected)
+    path = representation.integrate_controls(
+        np.repeat(expected[None], 5, axis=0), 20.0, results[-1].root
+    )
+    hips = results[-1].futures[:, :, HIPS, :2]
+    assert np.abs(hips - path[None, 1:, :2]).max() < 0.02
+    completer.resynchronise()
+    assert not completer.recent_motion  # a resynchronised completer forgets the motion
 
 
 # ------------------------------------------------------------------- marker loss and return

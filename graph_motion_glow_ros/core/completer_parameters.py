@@ -124,6 +124,12 @@ COMPLETION_PARAMETERS: dict[str, str] = {
     "foot_height_margin_m": "a future's heel this close to its lowest heel is low (foot_lock)",
     "foot_max_speed_m_s": "a low heel moving faster than this is not standing (foot_lock)",
     "foot_release": "share of a heel's correction kept per frame after its contact (foot_lock)",
+    "estimated_control_window_s": (
+        "futures without cmd_vel hold the root's mean motion over this window (s)"
+    ),
+    "estimated_yaw_rate_factor": (
+        "that motion's yaw rate times this in futures without cmd_vel (chosen on val)"
+    ),
     "candidate_temperature": "sampling temperature of the completion candidates",
     "agreement_sigma_m": (
         "distance scale weighting candidates by agreement with the observed markers"

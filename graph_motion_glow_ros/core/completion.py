@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -80,6 +81,11 @@ class CompletionConfig:
     foot_height_margin_m: float = 0.03  # a heel this close to the sample's lowest heel is low
     foot_max_speed_m_s: float = 1.5  # a low heel moving faster is not standing
     foot_release: float = 0.5  # share of a heel's correction kept per frame after its contact
+    # futures without a given control hold the root's mean motion over this window (s), its yaw
+    # rate times estimated_yaw_rate_factor (a performer's heading wanders more than it keeps
+    # turning; both chosen on val: docs/results/val_choices/estimated_control/)
+    estimated_control_window_s: float = 1.0
+    estimated_yaw_rate_factor: float = 0.25
     candidate_temperature: float = 1.0  # completion candidates (their spread is rescaled by 1/T)
     agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
     lost_after_s: float = 0.5  # all markers missing longer than this: pure prediction, then resync
@@ -208,6 +214,9 @@ class StreamingCompleter:
         self.latest_uncertainty = np.zeros(self.skeleton.num_joints)
         self.tick_frame: Frame | None = None  # the latest tick's frame: its futures start there
         self.control = np.zeros(3)
+        # the root's motion (3,) of the latest ticks, for the futures' estimated control
+        window = max(1, round(self.config.estimated_control_window_s * self.fps))
+        self.recent_motion: deque[np.ndarray] = deque(maxlen=window)
         self.lost_frames = 0
         self._was_lost = False
 
@@ -247,6 +256,7 @@ class StreamingCompleter:
         result = self._result(frame, canonical, uncertainty, started)
         self.root, self.last_local = frame.root, result.local
         self.control = frame.estimated if control is None else frame.held
+        self.recent_motion.append(frame.estimated)
         self.previous_world, self.latest_world = self.latest_world, result.completed
         self.latest_uncertainty, self.tick_frame = result.uncertainty, frame
         count = self.config.num_futures if num_futures is None else num_futures
@@ -361,12 +371,12 @@ class StreamingCompleter:
 
     def sample_futures(self, count: int) -> np.ndarray:
         """K = ``count`` futures (K, H, V, 3) in world coordinates after the latest tick's pose,
-        from the ring buffer and recurrent state it left: its given control held, else its
-        estimated one; see :func:`held_feet`. Empty before the first tick."""
+        from the ring buffer and recurrent state it left: its given control held, else
+        :meth:`estimated_future_control`; see :func:`held_feet`. Empty before the first tick."""
         frame, current = self.tick_frame, self.latest_world
         if count <= 0 or frame is None or current is None:
             return np.zeros((0, self.config.horizon, self.skeleton.num_joints, 3))
-        control = frame.held if frame.held_is_given else frame.estimated
+        control = frame.held if frame.held_is_given else self.estimated_future_control()
         local = frame.body.to_performer(
             self.filler.futures(
                 self.history,
@@ -377,6 +387,12 @@ class StreamingCompleter:
         )
         world = futures_to_world(local, frame.root, control, self.fps)
         return held_feet(world, current, self.skeleton, self.fps, self.config)
+
+    def estimated_future_control(self) -> np.ndarray:
+        """The control (3,) a future holds when none is given: the root's mean motion over the
+        latest ``estimated_control_window_s``, its yaw rate times ``estimated_yaw_rate_factor``."""
+        motion = np.mean(self.recent_motion, axis=0) if self.recent_motion else self.control
+        return motion * np.array([1.0, 1.0, self.config.estimated_yaw_rate_factor])
 
     def body_diagnostics(self) -> dict[str, object]:
         """The body estimate for diagnostics: scale, (un)calibrated bones, rejected samples."""
