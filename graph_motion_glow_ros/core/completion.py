@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -44,7 +43,8 @@ from graph_motion_glow_ros.core.body import (
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
 from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_device
 from graph_motion_glow_ros.core.fillers import Filler, FlowFiller, History
-from graph_motion_glow_ros.core.foot_lock import FootLockConfig, legs_of, lock_feet
+from graph_motion_glow_ros.core.foot_lock import FootLockConfig
+from graph_motion_glow_ros.core.future_paths import RecentMotion, futures_to_world, held_feet
 from graph_motion_glow_ros.core.pending_frames import PendingFrames, attached_results
 from graph_motion_glow_ros.core.representation import (
     RootFrameEstimator,
@@ -126,11 +126,18 @@ class CompletionConfig:
         reject_unknown_keys(cls, values, "completion config")
         return cls(**values)
 
-    def foot_lock_settings(self) -> FootLockConfig:
-        """The futures' foot contact settings (used when ``foot_lock``)."""
+    def foot_lock_settings(self) -> FootLockConfig | None:
+        """The futures' foot contact settings; None with ``foot_lock`` off."""
+        if not self.foot_lock:
+            return None
         return FootLockConfig(
             self.foot_height_margin_m, self.foot_max_speed_m_s, self.foot_release
         )
+
+    def recent_motion(self, fps: float) -> RecentMotion:
+        """An empty window of the root's motion for the futures' control without ``cmd_vel``."""
+        frames = round(self.estimated_control_window_s * fps)
+        return RecentMotion(frames, self.estimated_yaw_rate_factor)
 
 
 @dataclass(frozen=True)
@@ -168,15 +175,7 @@ class StreamingCompleter:
         self.model_id = model_id
         self.history = History(history_length)
         self.estimator = RootFrameEstimator(skeleton, fps)
-        self.body: PerformerBody | None = None
-        if body_reference is not None and self.config.body_estimation:
-            self.body = PerformerBody(
-                body_reference,
-                skeleton,
-                self.config.body_window,
-                self.config.body_min_samples,
-                self.config.body_outlier_ratio,
-            )
+        self.body = performer_body(body_reference, skeleton, self.config)
         self.reset()
 
     @classmethod
@@ -214,9 +213,7 @@ class StreamingCompleter:
         self.latest_uncertainty = np.zeros(self.skeleton.num_joints)
         self.tick_frame: Frame | None = None  # the latest tick's frame: its futures start there
         self.control = np.zeros(3)
-        # the root's motion (3,) of the latest ticks, for the futures' estimated control
-        window = max(1, round(self.config.estimated_control_window_s * self.fps))
-        self.recent_motion: deque[np.ndarray] = deque(maxlen=window)
+        self.recent_motion = self.config.recent_motion(self.fps)
         self.lost_frames = 0
         self._was_lost = False
 
@@ -359,8 +356,14 @@ class StreamingCompleter:
         )
         body = self._body_map(observed_local, mask, update_body)
         return Frame(
-            mask=mask, root=root, observed_local=observed_local, held=held, held_is_given=given,
-            estimated=estimated, body=body, canonical_control=body.control_to_canonical(estimated),
+            mask=mask,
+            root=root,
+            observed_local=observed_local,
+            held=held,
+            held_is_given=given,
+            estimated=estimated,
+            body=body,
+            canonical_control=body.control_to_canonical(estimated),
             lost=lost,
         )
 
@@ -371,12 +374,12 @@ class StreamingCompleter:
 
     def sample_futures(self, count: int) -> np.ndarray:
         """K = ``count`` futures (K, H, V, 3) in world coordinates after the latest tick's pose,
-        from the ring buffer and recurrent state it left: its given control held, else
-        :meth:`estimated_future_control`; see :func:`held_feet`. Empty before the first tick."""
+        from the ring buffer and recurrent state it left: its given control held, else the
+        ``recent_motion``'s; see :func:`held_feet`. Empty before the first tick."""
         frame, current = self.tick_frame, self.latest_world
         if count <= 0 or frame is None or current is None:
             return np.zeros((0, self.config.horizon, self.skeleton.num_joints, 3))
-        control = frame.held if frame.held_is_given else self.estimated_future_control()
+        control = frame.held if frame.held_is_given else self.recent_motion.control(self.control)
         local = frame.body.to_performer(
             self.filler.futures(
                 self.history,
@@ -386,13 +389,7 @@ class StreamingCompleter:
             )
         )
         world = futures_to_world(local, frame.root, control, self.fps)
-        return held_feet(world, current, self.skeleton, self.fps, self.config)
-
-    def estimated_future_control(self) -> np.ndarray:
-        """The control (3,) a future holds when none is given: the root's mean motion over the
-        latest ``estimated_control_window_s``, its yaw rate times ``estimated_yaw_rate_factor``."""
-        motion = np.mean(self.recent_motion, axis=0) if self.recent_motion else self.control
-        return motion * np.array([1.0, 1.0, self.config.estimated_yaw_rate_factor])
+        return held_feet(world, current, self.skeleton, self.fps, self.config.foot_lock_settings())
 
     def body_diagnostics(self) -> dict[str, object]:
         """The body estimate for diagnostics: scale, (un)calibrated bones, rejected samples."""
@@ -408,6 +405,18 @@ class StreamingCompleter:
         if self.body is None:
             return IDENTITY_BODY
         return self.body.update(observed_local, mask) if update else self.body.map
+
+
+def performer_body(
+    reference: BodyReference | None, skeleton: Skeleton, config: CompletionConfig
+) -> PerformerBody | None:
+    """The online estimate of the performer's bones that ``config`` asks for; None without the
+    model's reference body or with ``body_estimation`` off."""
+    if reference is None or not config.body_estimation:
+        return None
+    return PerformerBody(
+        reference, skeleton, config.body_window, config.body_min_samples, config.body_outlier_ratio
+    )
 
 
 def load_checkpoint(path: str | Path | None, device: str = "auto") -> LoadedModel:
@@ -443,30 +452,6 @@ def root_frame(
     if last_local is not None and mask.sum() >= 2:
         return align_ground_plane(last_local[mask], positions[mask], predicted)
     return predicted
-
-
-def futures_to_world(
-    local: np.ndarray, root: np.ndarray, control: np.ndarray, fps: float
-) -> np.ndarray:
-    """Futures ``(K, H, V, 3)`` in their own root frames -> world, the root dead-reckoned from
-    ``root`` with ``control`` held."""
-    horizon = local.shape[1] if local.ndim == 4 else 0
-    roots = integrate_controls(np.repeat(control[None], horizon + 1, axis=0), fps, root)[1:]
-    return local_to_world(local, np.broadcast_to(roots, (*local.shape[:2], 3)))
-
-
-def held_feet(
-    futures: np.ndarray,
-    current: np.ndarray,
-    skeleton: Skeleton,
-    fps: float,
-    config: CompletionConfig,
-) -> np.ndarray:
-    """World futures (K, H, V, 3) after the pose ``current`` (V, 3) with their standing heels held
-    where they stood (core.foot_lock) when ``config.foot_lock``; else as they are."""
-    if not config.foot_lock:
-        return futures
-    return lock_feet(futures, current, legs_of(skeleton), fps, config.foot_lock_settings())
 
 
 def align_ground_plane(

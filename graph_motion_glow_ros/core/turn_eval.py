@@ -6,7 +6,7 @@ commanded yaw rate ``r``, every fork of a tick drawing the same random numbers; 
 facing change (hips and shoulders) from the completed pose to the last frame of the mean future
 (``H / fps`` seconds later), taken relative to the zero-rate future. A future that follows the
 command turns by ``r · H / fps``. The futures' root is dead-reckoned along the held command
-(core.completion.futures_to_world), so that part of the turn is exact by construction;
+(core.future_paths.futures_to_world), so that part of the turn is exact by construction;
 ``body_rad`` is the rest, the turn of the pose the model samples in its own root frame (0 for a
 method that holds the pose).
 """
