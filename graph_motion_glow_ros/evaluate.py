@@ -41,6 +41,7 @@ from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCom
 from graph_motion_glow_ros.core.dataset import PreparedData, load_prepared
 from graph_motion_glow_ros.core.evaluation_inputs import (
     attribution_note,
+    commanded,
     future_clips,
     labelled_models,
     load_checked_models,
@@ -190,6 +191,7 @@ def run_stream(args: argparse.Namespace) -> int:
     stream_settings(args)
     data = _load_data(args.data)
     clips = sample_clips(_clips(args, data), args.clips, args.seed, args.max_frames)
+    clips = [commanded(c, args.cmd_vel_window) for c in clips]
     config = stream_config(args)
     methods, described = stream_methods(args, data, config)
     flows = [m for m in ("model", "mg") if m in methods]
@@ -218,6 +220,7 @@ def run_stream(args: argparse.Namespace) -> int:
         "clips": [c.name for c in clips],
         "frames": int(sum(c.num_frames for c in clips)),
         "max_frames": args.max_frames,
+        "cmd_vel_window_s": args.cmd_vel_window,
         **protocol.description(),
         "completion": vars(config),
         "methods": described,
@@ -429,6 +432,13 @@ STREAM_PROTOCOL = (
         default=0.0,
     ),
     option("--no-controls", "do not pass the clip's controls as cmd_vel", action="store_true"),
+    option(
+        "--cmd-vel-window",
+        "cmd_vel of each frame = the clip's controls averaged over the latest this many seconds, "
+        "a command without the stride's sway (0 = each frame's own control)",
+        type=float,
+        default=0.0,
+    ),
     COMPLETER_CONFIG,
     cli.SEED,
     cli.DEVICE,

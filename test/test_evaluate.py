@@ -27,6 +27,7 @@ from graph_motion_glow_ros.core.dataset import (
     load_prepared,
     save_prepared,
 )
+from graph_motion_glow_ros.core.evaluation_inputs import commanded
 from graph_motion_glow_ros.core.masking import joint_set_indices
 from graph_motion_glow_ros.core.metrics import (
     CALIBRATION_SCALES,
@@ -443,6 +444,8 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
             "60",
             "--turn-rates",
             "0.5",
+            "--cmd-vel-window",
+            "0.5",
             "--json",
             str(out),
             "--quiet",
@@ -452,6 +455,7 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
     result = json.loads(out.read_text())
     assert list(result["performers"]) == ["x1.15", "x1.15~0.1"]
     assert result["settings"]["input_rate_hz"] == 60.0
+    assert result["settings"]["cmd_vel_window_s"] == 0.5
     assert result["settings"]["split"] == "test" and len(result["settings"]["clips"]) == 1
     for entry in result["performers"].values():
         assert list(entry["scenarios"]) == ["RA", "R4M/bursts"]
@@ -534,6 +538,19 @@ def test_performer_bones_are_scored_against_the_performers_own(clips, skeleton: 
     canonical = reference_bone_lengths([c.joints for c in test_clips], skeleton.bones)
     taller = perform(test_clips[0], bodies[0], bodies[0].bone_factors(skeleton, 0, 0), skeleton)
     assert bone_length_errors(to_world(taller), skeleton.bones, canonical)["rmse_cm"] > 2.0
+
+
+def test_a_commanded_clip_has_the_causal_mean_of_its_controls(clips) -> None:
+    """``--cmd-vel-window``: each frame's control is the mean of the latest window's controls
+    (the frame and the ones before, fewer at the start); poses and root are the clip's."""
+    clip = clips[5][0]
+    command = commanded(clip, 0.25)  # 5 frames at 20 fps
+    np.testing.assert_allclose(command.controls[10], clip.controls[6:11].mean(axis=0), rtol=1e-6)
+    np.testing.assert_allclose(command.controls[2], clip.controls[:3].mean(axis=0), rtol=1e-6)
+    np.testing.assert_array_equal(command.joints, clip.joints)
+    np.testing.assert_array_equal(command.root, clip.root)
+    assert np.std(np.diff(command.controls, axis=0)) < np.std(np.diff(clip.controls, axis=0))
+    assert commanded(clip, 0.0) is clip
 
 
 def test_performer_scales_positions_and_controls(clips, skeleton: Skeleton) -> None:

@@ -5,7 +5,7 @@ alphas, a recorded completion bag with what it is scored against (``evaluate``).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -85,6 +85,20 @@ def sample_clips(clips: Sequence[Clip], count: int, seed: int, max_frames: int) 
     order = np.random.default_rng(seed).permutation(len(clips))
     chosen = [clips[i] for i in sorted(order[:count])] if count else list(clips)
     return [first_frames(c, max_frames) for c in chosen]
+
+
+def commanded(clip: Clip, window_s: float) -> Clip:
+    """``clip`` with each frame's control (T, 3) the causal mean of its controls over the latest
+    ``window_s`` (the frame and those before it): a velocity command as a user publishes one,
+    without the stride's sway of a control measured on one frame. 0 = the clip as it is."""
+    frames = round(window_s * clip.fps)
+    if frames <= 1:
+        return clip
+    totals = np.cumsum(np.concatenate([np.zeros((1, 3)), clip.controls]), axis=0)
+    end = np.arange(1, clip.num_frames + 1)
+    start = np.maximum(end - frames, 0)
+    means = (totals[end] - totals[start]) / (end - start)[:, None]
+    return replace(clip, controls=means.astype(clip.controls.dtype))
 
 
 def future_clips(
