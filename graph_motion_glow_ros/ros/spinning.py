@@ -52,7 +52,7 @@ def serve(
     """The node of an initialised rclpy, spun until Ctrl-C or a shutdown; the exit status.
 
     An error of ``errors`` while ``make_node()`` builds it is one line ``<name>: error: ...`` and
-    exit status 1. At the end ``close(node)``, then the node is destroyed and rclpy shut down.
+    exit status 1. At the end ``close(node)``, then the executor, the node and rclpy are shut down.
     """
     try:
         node = make_node()
@@ -66,6 +66,7 @@ def serve(
         spin_until_shutdown(executor)
     finally:
         close(node)
+        executor.shutdown(timeout_sec=1.0)  # its guard conditions go before the node and context
         node.destroy_node()
         rclpy.try_shutdown()
     return 0
