@@ -259,7 +259,7 @@ def test_futures_without_a_control_hold_the_roots_mean_motion(
     motion = np.mean([r.estimated_control for r in results[-5:]], axis=0)
     assert not np.allclose(motion, results[-1].estimated_control)  # the window is not one tick
     expected = motion * np.array([1.0, 1.0, 0.5])
-    assert np.allclose(completer.recent_motion.control(np.zeros(3)), expected)
+    assert np.allclose(completer.recent_motion.control(), expected)
     path = representation.integrate_controls(
         np.repeat(expected[None], 5, axis=0), 20.0, results[-1].root
     )

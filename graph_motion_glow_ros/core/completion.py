@@ -379,7 +379,7 @@ class StreamingCompleter:
         frame, current = self.tick_frame, self.latest_world
         if count <= 0 or frame is None or current is None:
             return np.zeros((0, self.config.horizon, self.skeleton.num_joints, 3))
-        control = frame.held if frame.held_is_given else self.recent_motion.control(self.control)
+        control = frame.held if frame.held_is_given else self.recent_motion.control()
         local = frame.body.to_performer(
             self.filler.futures(
                 self.history,

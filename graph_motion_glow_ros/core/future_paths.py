@@ -29,10 +29,9 @@ class RecentMotion:
     def append(self, motion: np.ndarray) -> None:
         self.motions.append(motion)
 
-    def control(self, fallback: np.ndarray) -> np.ndarray:
-        """The held control (3,); ``fallback``'s motion before any tick."""
-        motion = np.mean(self.motions, axis=0) if self.motions else fallback
-        return motion * self.factors
+    def control(self) -> np.ndarray:
+        """The held control (3,), once a motion has been appended."""
+        return np.mean(self.motions, axis=0) * self.factors
 
 
 def futures_to_world(
