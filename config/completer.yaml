@@ -56,5 +56,6 @@ completer:
     body_outlier_ratio: 0.25
     bone_fit: true              # filled joints moved so that their bones have the estimated lengths
     linear_expert: true         # filled joints: the flow's estimate fused with the model file's linear regression
+    expert_correction: true     # ... refined by the model file's learned correction, where it has one
     # per joint (model order): factor of the flow's variance in that fusion, 0 = the flow alone (chosen on val: docs/model.md)
     linear_expert_factors: [8.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 8.0, 0.0, 0.5, 0.5, 2.0, 2.0, 2.0, 0.5, 2.0, 2.0, 2.0, 0.5]

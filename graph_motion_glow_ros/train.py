@@ -14,10 +14,13 @@ import logging
 import sys
 from pathlib import Path
 
+import numpy as np
 import torch
 import yaml
 
+from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, file_sha256
+from graph_motion_glow_ros.core.dataset import PreparedData
 from graph_motion_glow_ros.core.train_config import TrainConfig
 from graph_motion_glow_ros.core.training import Trainer
 
@@ -70,6 +73,14 @@ def _add_data_arguments(parser: argparse.ArgumentParser) -> None:
         "format), e.g. config/ridge_alphas.yaml, swept over the scored bodies (what the bundled "
         "model carries); default: a quick sweep on the val split of --data at its own body, whose "
         "strengths can be too weak for other bodies (docs/evaluation.md §2)",
+    )
+    parser.add_argument(
+        "--expert-correction",
+        default=None,
+        metavar="FILE",
+        help="with --export-from: also fit the linear expert's learned correction on the train "
+        "split (settings in FILE, e.g. config/expert_correction.yaml; a few minutes on 2 cores) "
+        "and store it in the exported file (docs/model.md §14)",
     )
 
 
@@ -183,10 +194,15 @@ def parse_overrides(items: list[str]) -> dict[str, object]:
 
 
 def export(
-    sources: list[str] | None, target: str | None, data_path: str, alphas_path: str | None = None
+    sources: list[str] | None,
+    target: str | None,
+    data_path: str,
+    alphas_path: str | None = None,
+    correction_path: str | None = None,
 ) -> int:
     """Inference-only copy of a checkpoint (or the average of several) with the ridge regression
-    of the training split (alphas from ``alphas_path``, else swept at the data's own body)."""
+    of the training split (alphas from ``alphas_path``, else swept at the data's own body) and,
+    with ``correction_path`` (its settings), the ridge's learned correction."""
     from graph_motion_glow_ros.core.checkpoint import export_inference_checkpoint, read_payload
     from graph_motion_glow_ros.core.dataset import load_prepared
     from graph_motion_glow_ros.core.evaluation_inputs import read_stored_alphas
@@ -200,8 +216,12 @@ def export(
             if read_payload(source).get("data_hash") != file_sha256(data_path):
                 raise ValueError(f"{source}: was not trained on {data_path} (data hash mismatch)")
         stored = None if alphas_path is None else read_stored_alphas(Path(alphas_path))
-        ridge = fit_ridge(load_prepared(data_path), stored=stored)
-        exported = export_inference_checkpoint(sources, target, {"ridge": ridge.to_dict()})
+        data = load_prepared(data_path)
+        ridge = fit_ridge(data, stored=stored)
+        extra: dict = {"ridge": ridge.to_dict()}
+        if correction_path is not None:
+            extra["expert_correction"] = _fitted_correction(ridge, data, Path(correction_path))
+        exported = export_inference_checkpoint(sources, target, extra)
     except (CheckpointError, ValueError, FileNotFoundError) as exc:
         print(f"train: error: {exc}", file=sys.stderr)
         return 2
@@ -216,12 +236,38 @@ def export(
     return 0
 
 
+def _fitted_correction(ridge: RidgeCompletion, data: PreparedData, settings: Path) -> dict:
+    """The linear expert's correction fitted on the train split of ``data`` with the settings
+    of the YAML file ``settings``, as the model file stores it."""
+    from tqdm import tqdm
+
+    from graph_motion_glow_ros.core.expert_correction import (
+        CorrectionConfig,
+        correction_to_dict,
+        fit_correction,
+    )
+
+    config = CorrectionConfig.from_mapping(yaml.safe_load(settings.read_text()) or {})
+    frames = np.concatenate([c.joints for c in data.clips_of("train")])
+    with tqdm(total=config.steps, desc="expert correction", unit="step") as bar:
+
+        def progress(step: int, loss: float) -> None:
+            bar.update(1)
+            if step % 100 == 0:
+                bar.set_postfix(loss=f"{loss:.4f}")
+
+        correction = fit_correction(ridge, frames, data.skeleton, config, progress)
+    return correction_to_dict(correction, config)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Train, resume or export as ``argv`` says; the exit status."""
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[train] %(message)s")
     if args.export_from or args.export_to:
-        return export(args.export_from, args.export_to, args.data, args.ridge_alphas)
+        return export(
+            args.export_from, args.export_to, args.data, args.ridge_alphas, args.expert_correction
+        )
     if not args.out:
         print("train: error: --out is required when training", file=sys.stderr)
         return 2

@@ -29,6 +29,10 @@ from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import load_model, read_payload, save_atomic
 from graph_motion_glow_ros.core.clips import convert_bvh_file
 from graph_motion_glow_ros.core.dataset import Standardiser, augment, load_prepared, save_prepared
+from graph_motion_glow_ros.core.expert_correction import (
+    CorrectedLinearExpert,
+    stored_linear_expert,
+)
 from graph_motion_glow_ros.core.optimisation import learning_rate
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.train_config import TrainConfig
@@ -628,6 +632,20 @@ def test_export_is_small_and_inference_only(stmg_run, data_file, tmp_path) -> No
     assert payload["data_hash"] == source["data_hash"] and payload["variant"] == "stmg"
     assert_same_tensors(payload["model_state"], source["model_state"])
     assert exported_path.stat().st_size < (stmg_run / "latest.pt").stat().st_size
+
+
+def test_export_fits_and_stores_the_expert_correction(stmg_run, data_file, tmp_path) -> None:
+    """--expert-correction FILE fits the linear expert's correction with FILE's settings."""
+    settings = tmp_path / "correction.yaml"
+    settings.write_text(yaml.safe_dump({"hidden": 16, "layers": 1, "steps": 5}))
+    target = tmp_path / "exported.pt"
+    argv = ["--data", str(data_file), "--export-from", str(stmg_run / "latest.pt")]
+    argv += ["--export-to", str(target), "--expert-correction", str(settings)]
+    assert train.main(argv) == 0
+    stored = read_payload(target)["expert_correction"]
+    assert stored["config"]["hidden"] == 16 and stored["config"]["steps"] == 5
+    expert = stored_linear_expert(read_payload(target), linear=True, corrected=True)
+    assert isinstance(expert, CorrectedLinearExpert)
 
 
 def test_snapshots_exported_with_their_weights_averaged(data_file, train_yaml, tmp_path) -> None:

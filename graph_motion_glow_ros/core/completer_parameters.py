@@ -151,6 +151,9 @@ COMPLETION_PARAMETERS: dict[str, str] = {
         "fuse the flow's filled joints with the model file's linear regression from the observed "
         "joints, each weighted by its precision"
     ),
+    "expert_correction": (
+        "refine the linear expert with the model file's learned correction (where it has one)"
+    ),
     "linear_expert_factors": (
         "per joint (21, model order): factor of the flow's variance in the linear expert's "
         "weighting (0: the flow alone at that joint; chosen on val)"

@@ -106,6 +106,9 @@ class CompletionConfig:
     # the flow's estimate of the filled joints fused with the checkpoint's per-frame linear
     # regression from the observed joints (its stored "ridge"), each weighted by its precision
     linear_expert: bool = True
+    # the linear expert refined by the model file's learned correction ("expert_correction",
+    # core.expert_correction), where the file has one
+    expert_correction: bool = True
     # per joint (model order), the factor of the flow's variance in that weighting (0: the flow
     # alone); the bundled model's chosen on val streams
     linear_expert_factors: tuple[float, ...] = (

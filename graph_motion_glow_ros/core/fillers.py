@@ -15,9 +15,9 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 import torch
 
-from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.body import BodyMap
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
+from graph_motion_glow_ros.core.expert_correction import FrameExpert, stored_linear_expert
 from graph_motion_glow_ros.core.model import FlowState
 from graph_motion_glow_ros.core.traced import TracedSampleStep, eager_rollout
 
@@ -115,7 +115,7 @@ def linear_expert_factors(config: CompletionConfig, num_joints: int) -> np.ndarr
 def with_linear_expert(
     estimate: Estimate,
     mask: np.ndarray,
-    linear: RidgeCompletion | None,
+    linear: FrameExpert | None,
     scale: float,
     factors: np.ndarray | float = 1.0,
 ) -> Estimate:
@@ -143,8 +143,9 @@ class FlowFiller:
         reference = loaded.body_reference if config.bone_fit else None
         # the training body, whose bone lengths the candidates' filled joints are fitted to
         self.training_body = None if reference is None else BodyMap(reference, loaded.skeleton)
-        stored = loaded.payload.get("ridge") if config.linear_expert else None
-        self.linear = None if stored is None else RidgeCompletion.from_dict(stored)
+        self.linear = stored_linear_expert(
+            loaded.payload, config.linear_expert, config.expert_correction
+        )
         self.linear_factors = linear_expert_factors(config, self.model.config.num_joints)
         # one recurrent state per completion candidate of a tick (a particle): each tick's
         # candidate of a particle is drawn from that particle's state, which goes on from it

@@ -1,12 +1,14 @@
 """Per-joint filled errors on val for uniform ``linear_expert_factors``, one completer per factor.
 
 Usage: python per_joint_errors.py SCALE JITTER FACTORS OUT.json [CLIPS [SCENARIO ...]]
-(e.g. 1.0 0.0 0,0.5,2,8 out.json; CLIPS 10 and the 12 scenarios below by default).
+(e.g. 1.0 0.0 0,0.5,2,8 out.json; CLIPS 10 and the 12 scenarios below by default; the environment
+variable MODEL names another model file than the bundled one).
 Stores, per scenario and joint, the summed filled error (cm) of every factor and the count, also
 for the frames where the joint is *bracketed*: filled with its parent and every child observed.
 """
 
 import json
+import os
 import sys
 from dataclasses import replace
 
@@ -49,7 +51,7 @@ def main(
     base = replace(completion_config(None), num_futures=0)
     models = {
         a: StreamingCompleter.from_checkpoint(
-            None, replace(base, linear_expert_factors=(a,) * 21), device="cpu"
+            os.environ.get("MODEL"), replace(base, linear_expert_factors=(a,) * 21), device="cpu"
         )
         for a in grid
     }
