@@ -57,5 +57,6 @@ completer:
     bone_fit: true              # filled joints moved so that their bones have the estimated lengths
     linear_expert: true         # filled joints: the flow's estimate fused with the model file's linear regression
     expert_correction: true     # ... refined by the model file's learned correction, where it has one
-    # per joint (model order): factor of the flow's variance in that fusion, 0 = the flow alone (chosen on val: docs/model.md)
-    linear_expert_factors: [8.0, 0.0, 0.5, 0.0, 0.0, 0.0, 0.5, 0.0, 0.0, 8.0, 0.0, 0.5, 0.5, 2.0, 2.0, 2.0, 0.5, 2.0, 2.0, 2.0, 0.5]
+    # per joint (model order): factor of the flow's variance in that fusion, 0 = the flow alone, 1000 = the expert
+    # alone (chosen on val with the correction: docs/results/val_choices/expert_correction/)
+    linear_expert_factors: [0.5, 8.0, 0.5, 0.5, 0.5, 8.0, 0.5, 0.5, 0.5, 1000.0, 1000.0, 1000.0, 8.0, 1000.0, 1000.0, 1.0, 0.5, 1000.0, 1000.0, 1.0, 0.5]

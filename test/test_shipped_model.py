@@ -32,27 +32,27 @@ from graph_motion_glow_ros.evaluate import completion_config
 SAMPLES = Path(graph_motion_glow_ros.__file__).resolve().parent / "samples" / "bandai_samples.npz"
 SCENARIOS = ("RA", "LL")
 
-# Measured on 2026-12-24 with the model of this hash (the held-controls fine-tune) and
-# config/completer.yaml (bone_fit and linear_expert on, one recurrent state per candidate at
-# temperature 1), seed 0, one torch thread, 10 warm-up frames per clip, 1773 filled joint-frames
-# per scenario:
-#   RA  model 9.10 cm, linear 8.76 cm (1.04x), bone RMSE 0.0001 cm (linear 0.0001)
-#   LL  model 4.17 cm, linear 7.07 cm (0.59x), bone RMSE 0.0000 cm (linear 0.0000)
-#   (the model bundled before, 0be3d621...: RA 9.09, LL 4.23 cm)
-#   uncertainty coverage of the filled joints' axis errors (RA and LL, uncertainty_scale 2.25, the
-#   median over val groups, fused with the linear expert's): 67.8 % within 1σ, 87.2 % within 2σ
-#   (nominal 68.3 / 95.4 %; the two-hand wave's arm has heavier tails than the test split's)
+# Measured on 2026-12-24 with the model of this hash (the held-controls fine-tune with the linear
+# expert's learned correction, docs/model.md §14) and config/completer.yaml (bone_fit, linear_expert
+# and expert_correction on, one recurrent state per candidate at temperature 1), seed 0, one torch
+# thread, 10 warm-up frames per clip, 1773 filled joint-frames per scenario:
+#   RA  model 8.16 cm, linear 8.76 cm (0.93x), bone RMSE 0.0001 cm (linear 0.0001)
+#   LL  model 3.63 cm, linear 7.07 cm (0.51x), bone RMSE 0.0000 cm (linear 0.0000)
+#   (the same flow without the correction, 1a7e18ad...: RA 9.10, LL 4.17 cm)
+#   uncertainty coverage of the filled joints' axis errors (RA and LL, uncertainty_scale 2.25, fused
+#   with the corrected expert's predicted variance): 63.7 % within 1σ, 81.2 % within 2σ (nominal
+#   68.3 / 95.4 %; the two-hand wave's arm has heavier tails than the test split's)
 # The bounds leave about 5-10 % for numerical differences between machines and library versions.
 # The sample clips are test-split performances (docs/data.md); one is a two-hand wave, whose right
-# arm the ridge predicts better than the model: on RA the model does not beat the ridge on these
-# five clips (docs/results.md §2 has the 100-clip test figures).
-SHIPPED_MODEL_SHA256 = "1a7e18ad9be2ac9d5a15deb359f6a8e94b97f7c3cd5024514197e530dc511062"
+# arm the ridge predicts better than the model (18.9 against 13.4 cm): on RA the model beats the
+# ridge on these five clips only by the walks (docs/results.md §2 has the 100-clip test figures).
+SHIPPED_MODEL_SHA256 = "76e356940f7cf44da14ea70bedf48779e37e050a8f3019296b5783e66f3d2e1f"
 BOUNDS: dict[str, dict[str, Any]] = {
-    "RA": {"filled_error_cm": 9.8, "ratio_to_linear": 1.12, "bone_rmse_cm": 0.05,
+    "RA": {"filled_error_cm": 8.8, "ratio_to_linear": 1.0, "bone_rmse_cm": 0.05,
            "linear_filled_error_cm": (8.4, 9.3)},
-    "LL": {"filled_error_cm": 4.45, "ratio_to_linear": 0.63, "bone_rmse_cm": 0.05,
+    "LL": {"filled_error_cm": 3.9, "ratio_to_linear": 0.55, "bone_rmse_cm": 0.05,
            "linear_filled_error_cm": (6.7, 7.5)},
-    "coverage": {"within_1sigma": (0.65, 0.75), "within_2sigma": (0.84, 0.93)},
+    "coverage": {"within_1sigma": (0.58, 0.70), "within_2sigma": (0.76, 0.87)},
 }
 
 

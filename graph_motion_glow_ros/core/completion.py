@@ -112,12 +112,12 @@ class CompletionConfig:
     # per joint (model order), the factor of the flow's variance in that weighting (0: the flow
     # alone); the bundled model's chosen on val streams
     linear_expert_factors: tuple[float, ...] = (
-        8.0,  # hips
-        *(0.0, 0.5, 0.0, 0.0),  # left leg: upper leg, lower leg, foot, toes
-        *(0.0, 0.5, 0.0, 0.0),  # right leg
-        *(8.0, 0.0, 0.5, 0.5),  # spine, chest, neck, head
-        *(2.0, 2.0, 2.0, 0.5),  # left arm: shoulder, upper arm, lower arm, hand
-        *(2.0, 2.0, 2.0, 0.5),  # right arm
+        0.5,  # hips
+        *(8.0, 0.5, 0.5, 0.5),  # left leg: upper leg, lower leg, foot, toes
+        *(8.0, 0.5, 0.5, 0.5),  # right leg
+        *(1000.0, 1000.0, 1000.0, 8.0),  # spine, chest, neck, head
+        *(1000.0, 1000.0, 1.0, 0.5),  # left arm: shoulder, upper arm, lower arm, hand
+        *(1000.0, 1000.0, 1.0, 0.5),  # right arm
     )
 
     def __post_init__(self) -> None:
