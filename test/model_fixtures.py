@@ -96,4 +96,3 @@ def count_frame_batches(filler: Any) -> list[int]:
 
     filler.complete_frames = counted
     return batches
-

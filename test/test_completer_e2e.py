@@ -769,8 +769,10 @@ def test_marker_array_input_is_completed_and_a_malformed_message_counted(
             time.sleep(0.01)
         reports = len(collectors["diagnostics"].snapshot())
         wait_for(
-            lambda: sum(stamp_ns(p.header) in sent for p in collectors["pose"].snapshot()) >= 40
-            and len(collectors["diagnostics"].snapshot()) >= reports + 2,
+            lambda: (
+                sum(stamp_ns(p.header) in sent for p in collectors["pose"].snapshot()) >= 40
+                and len(collectors["diagnostics"].snapshot()) >= reports + 2
+            ),
             10.0,
             "completions of the MarkerArrays and diagnostics after them",
         )

@@ -111,13 +111,13 @@ def test_tests_take_from_a_tool_only_what_the_tool_defines(path: Path) -> None:
     for module, names in imported_modules(path):
         if not is_tool(module) or module.count(".") != 1:
             continue
-        assert path.name.startswith(
-            "test_"
-        ), f"{path.name}: a fixture module imports the tool {module}"
+        assert path.name.startswith("test_"), (
+            f"{path.name}: a fixture module imports the tool {module}"
+        )
         reexported = sorted(set(names) - defined_names(SOURCE / f"{module.split('.')[1]}.py"))
-        assert (
-            not reexported
-        ), f"{path.name} takes {reexported} from {module}: import them from core"
+        assert not reexported, (
+            f"{path.name} takes {reexported} from {module}: import them from core"
+        )
 
 
 def test_the_checker_sees_a_wrong_import(tmp_path: Path) -> None:

@@ -13,6 +13,11 @@ import torch
 import yaml
 
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
+from graph_motion_glow_ros.core.completion import (
+    CompletionConfig,
+    ModelLoadError,
+    StreamingCompleter,
+)
 from graph_motion_glow_ros.core.expert_correction import (
     CorrectedLinearExpert,
     CorrectionConfig,
@@ -117,3 +122,15 @@ def test_the_bundled_settings_load_and_unknown_keys_are_refused() -> None:
     assert config.body_scale_range == (0.95, 1.05) and "RA" in config.limb_sets
     with pytest.raises(ValueError, match="unknown keys"):
         CorrectionConfig.from_mapping({"hiden": 3})
+
+
+def test_a_model_file_with_a_broken_correction_is_refused_naming_the_file(
+    tiny_checkpoint, ridge, tmp_path
+) -> None:
+    payload = torch.load(tiny_checkpoint, map_location="cpu", weights_only=False)
+    payload["ridge"] = ridge.to_dict()
+    payload["expert_correction"] = {"config": {"hidden": 8}, "state": {"nonsense": torch.zeros(2)}}
+    broken = tmp_path / "broken_correction.pt"
+    torch.save(payload, broken)
+    with pytest.raises(ModelLoadError, match="broken_correction.pt: expert_correction"):
+        StreamingCompleter.from_checkpoint(broken, CompletionConfig(traced=False), device="cpu")

@@ -291,7 +291,6 @@ def test_frames_just_after_a_tick_stay_near_its_pose_and_move_on_in_time(
     assert np.allclose(at[1].local[mask], at[0].local[mask])  # observed joints pass through
 
 
-
 # ------------------------------------------------------------ frame_fill: attached
 
 
@@ -356,7 +355,7 @@ def test_the_futures_lane_samples_a_tick_s_futures_from_its_fork(
     lane.submit(job, outputs, completer, 2)
     lane.close()
     expected = twin.tick(job.positions, job.mask, None, 2)
-    (published_job, futures), = published
+    ((published_job, futures),) = published
     assert published_job is job and futures.futures.shape == (2, 3, 21, 3)
     assert np.allclose(futures.futures, expected.futures)
     assert np.allclose(futures.future_mean, expected.future_mean)

@@ -32,26 +32,34 @@ from graph_motion_glow_ros.evaluate import completion_config
 SAMPLES = Path(graph_motion_glow_ros.__file__).resolve().parent / "samples" / "bandai_samples.npz"
 SCENARIOS = ("RA", "LL")
 
-# Measured on 2026-12-24 with the model of this hash (the held-controls fine-tune with the linear
-# expert's learned correction, docs/model.md §14) and config/completer.yaml (bone_fit, linear_expert
-# and expert_correction on, one recurrent state per candidate at temperature 1), seed 0, one torch
-# thread, 10 warm-up frames per clip, 1773 filled joint-frames per scenario:
+# Measured on 2026-12-24 with the model of this hash (the held-controls fine-tune with the
+# linear expert's learned correction, docs/model.md §14) and config/completer.yaml (bone_fit,
+# linear_expert and expert_correction on, one recurrent state per candidate at temperature 1),
+# seed 0, one torch thread, 10 warm-up frames per clip, 1773 filled joint-frames per scenario:
 #   RA  model 8.16 cm, linear 8.76 cm (0.93x), bone RMSE 0.0001 cm (linear 0.0001)
 #   LL  model 3.63 cm, linear 7.07 cm (0.51x), bone RMSE 0.0000 cm (linear 0.0000)
 #   (the same flow without the correction, 1a7e18ad...: RA 9.10, LL 4.17 cm)
-#   uncertainty coverage of the filled joints' axis errors (RA and LL, uncertainty_scale 2.25, fused
-#   with the corrected expert's predicted variance): 63.7 % within 1σ, 81.2 % within 2σ (nominal
-#   68.3 / 95.4 %; the two-hand wave's arm has heavier tails than the test split's)
+#   uncertainty coverage of the filled joints' axis errors (RA and LL, uncertainty_scale 2.25,
+#   fused with the corrected expert's predicted variance): 63.7 % within 1σ, 81.2 % within 2σ
+#   (nominal 68.3 / 95.4 %; the two-hand wave's arm has heavier tails than the test split's)
 # The bounds leave about 5-10 % for numerical differences between machines and library versions.
 # The sample clips are test-split performances (docs/data.md); one is a two-hand wave, whose right
 # arm the ridge predicts better than the model (18.9 against 13.4 cm): on RA the model beats the
 # ridge on these five clips only by the walks (docs/results.md §2 has the 100-clip test figures).
 SHIPPED_MODEL_SHA256 = "76e356940f7cf44da14ea70bedf48779e37e050a8f3019296b5783e66f3d2e1f"
 BOUNDS: dict[str, dict[str, Any]] = {
-    "RA": {"filled_error_cm": 8.8, "ratio_to_linear": 1.0, "bone_rmse_cm": 0.05,
-           "linear_filled_error_cm": (8.4, 9.3)},
-    "LL": {"filled_error_cm": 3.9, "ratio_to_linear": 0.55, "bone_rmse_cm": 0.05,
-           "linear_filled_error_cm": (6.7, 7.5)},
+    "RA": {
+        "filled_error_cm": 8.8,
+        "ratio_to_linear": 1.0,
+        "bone_rmse_cm": 0.05,
+        "linear_filled_error_cm": (8.4, 9.3),
+    },
+    "LL": {
+        "filled_error_cm": 3.9,
+        "ratio_to_linear": 0.55,
+        "bone_rmse_cm": 0.05,
+        "linear_filled_error_cm": (6.7, 7.5),
+    },
     "coverage": {"within_1sigma": (0.58, 0.70), "within_2sigma": (0.76, 0.87)},
 }
 
@@ -68,8 +76,9 @@ def measure() -> dict[str, Any]:
         data.skeleton, data.fps, linear_filler, config, body_reference=body
     )
     methods = {"model": model, "linear": linear}
-    return evaluate_streams(methods, data.clips, SCENARIOS, data.skeleton, futures_every=0,
-                            calibrate=["model"])
+    return evaluate_streams(
+        methods, data.clips, SCENARIOS, data.skeleton, futures_every=0, calibrate=["model"]
+    )
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +94,8 @@ def shipped() -> dict[str, Any]:
 def test_the_bounds_were_measured_on_the_bundled_model() -> None:
     assert file_sha256(BUNDLED_MODEL) == SHIPPED_MODEL_SHA256, (
         "the bundled model changed: measure it (python test/test_shipped_model.py) and update "
-        "SHIPPED_MODEL_SHA256, the figures and BOUNDS in test/test_shipped_model.py")
+        "SHIPPED_MODEL_SHA256, the figures and BOUNDS in test/test_shipped_model.py"
+    )
 
 
 @pytest.mark.parametrize("scenario", SCENARIOS)
@@ -132,5 +142,13 @@ def test_uncertainty_coverage_within_its_band(shipped: dict[str, Any]) -> None:
 if __name__ == "__main__":
     torch.set_num_threads(1)
     figures = measure()
-    print(json.dumps({"sha256": file_sha256(BUNDLED_MODEL), "scenarios": figures["scenarios"],
-                      "calibration": figures["calibration"]}, indent=2))
+    print(
+        json.dumps(
+            {
+                "sha256": file_sha256(BUNDLED_MODEL),
+                "scenarios": figures["scenarios"],
+                "calibration": figures["calibration"],
+            },
+            indent=2,
+        )
+    )

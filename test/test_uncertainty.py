@@ -278,7 +278,8 @@ def test_the_published_uncertainty_of_a_tick_is_the_exact_conditional_spread() -
     assert (result.uncertainty[poses.mask] == 0).all()
     # the published value is the spread times the factor chosen on val (docs/results.md)
     np.testing.assert_allclose(
-        result.uncertainty[RA] / config.uncertainty_scale, exact.joint_std[RA],
+        result.uncertainty[RA] / config.uncertainty_scale,
+        exact.joint_std[RA],
         rtol=UNCERTAINTY_TOLERANCE,
     )
     unscaled = CompletionConfig(
@@ -320,7 +321,6 @@ def test_the_linear_expert_is_the_exact_conditional_and_fuses_by_precision() -> 
     )  # fmt: skip
     _, alone = complete(poses.filler(True, off, linear=True), poses)
     np.testing.assert_allclose(alone[RA], exact.joint_std[RA], rtol=UNCERTAINTY_TOLERANCE)
-
 
 
 def test_linear_expert_factors_are_checked() -> None:

@@ -42,6 +42,7 @@ from graph_motion_glow_ros.core.body import (
 )
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
 from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_device
+from graph_motion_glow_ros.core.expert_correction import stored_linear_expert
 from graph_motion_glow_ros.core.fillers import Filler, FlowFiller, History
 from graph_motion_glow_ros.core.foot_lock import FootLockConfig
 from graph_motion_glow_ros.core.future_paths import RecentMotion, futures_to_world, held_feet
@@ -427,11 +428,15 @@ def load_checkpoint(path: str | Path | None, device: str = "auto") -> LoadedMode
     path = Path(path) if path else BUNDLED_MODEL
     device = str(resolve_device(device))
     try:
-        return load_model(path, device)
+        loaded = load_model(path, device)
+        stored_linear_expert(loaded.payload, linear=True, corrected=True)  # stored parts readable
     except CheckpointError as exc:
         raise ModelLoadError(str(exc)) from exc
     except (RuntimeError, OSError) as exc:
         raise ModelLoadError(f"{path}: cannot load model on {device} ({exc})") from exc
+    except ValueError as exc:
+        raise ModelLoadError(f"{path}: {exc}") from exc
+    return loaded
 
 
 def root_frame(

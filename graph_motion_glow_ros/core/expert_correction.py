@@ -139,11 +139,11 @@ def correction_to_dict(correction: ExpertCorrection, config: CorrectionConfig) -
 
 def correction_from_dict(data: dict[str, Any], num_joints: int) -> ExpertCorrection:
     """The stored correction (:func:`correction_to_dict`); ValueError if it does not fit."""
-    config = CorrectionConfig.from_mapping(dict(data["config"]))
-    correction = ExpertCorrection(num_joints, config.hidden, config.layers)
     try:
+        config = CorrectionConfig.from_mapping(dict(data["config"]))
+        correction = ExpertCorrection(num_joints, config.hidden, config.layers)
         correction.load_state_dict(data["state"])
-    except RuntimeError as exc:
+    except (KeyError, TypeError, RuntimeError, ValueError) as exc:
         raise ValueError(f"expert_correction does not fit {num_joints} joints: {exc}") from exc
     return correction
 

@@ -332,9 +332,7 @@ class FuturesLane:
     ) -> None:
         self.session, self.publish = session, publish
         self.generator = lane_generator(completer, lane=2)
-        self.worker: BatchWorker[FuturesJob] = BatchWorker(
-            self._run, "completer-futures", 1, nice
-        )
+        self.worker: BatchWorker[FuturesJob] = BatchWorker(self._run, "completer-futures", 1, nice)
 
     def submit(self, tick: TickJob, outputs: Outputs, completer: Any, count: int) -> None:
         """Sample ``count`` futures after ``tick`` (its sanitised ``outputs``) of ``completer``."""

@@ -227,4 +227,3 @@ def attached_results(
         )
         for pose, mask in zip(completed, masks, strict=True)
     ]
-

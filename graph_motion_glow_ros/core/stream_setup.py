@@ -214,7 +214,12 @@ def fit_ridge(
         chosen = [clip for body in SWEEP_BODIES for clip in play(chosen, body, skeleton, seed)]
     statistics = RidgeCompletion.fit(frames, {}, alpha=1.0)
     return sweep_ridge_alphas(
-        statistics, chosen, joint_sets, data.skeleton, seed=seed, body_reference=body_reference,
+        statistics,
+        chosen,
+        joint_sets,
+        data.skeleton,
+        seed=seed,
+        body_reference=body_reference,
         completion=completion,
     )
 
