@@ -13,16 +13,18 @@ import json
 import logging
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
 import torch
 import yaml
 
-from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, file_sha256
-from graph_motion_glow_ros.core.dataset import PreparedData
 from graph_motion_glow_ros.core.train_config import TrainConfig
 from graph_motion_glow_ros.core.training import Trainer
+
+if TYPE_CHECKING:
+    from graph_motion_glow_ros.core.baselines import RidgeCompletion
+    from graph_motion_glow_ros.core.dataset import PreparedData
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -239,6 +241,7 @@ def export(
 def _fitted_correction(ridge: RidgeCompletion, data: PreparedData, settings: Path) -> dict:
     """The linear expert's correction fitted on the train split of ``data`` with the settings
     of the YAML file ``settings``, as the model file stores it."""
+    import numpy as np
     from tqdm import tqdm
 
     from graph_motion_glow_ros.core.expert_correction import (
