@@ -39,7 +39,7 @@ completer:
     temperature: 1.0
     foot_lock: true             # futures: standing heels held where they stood (core/foot_lock.py)
     foot_height_margin_m: 0.03
-    foot_max_speed_m_s: 1.5
+    foot_max_speed_m_s: 2.0
     foot_release: 0.5
     estimated_control_window_s: 1.0   # futures without cmd_vel: the root's mean motion over this long,
     estimated_yaw_rate_factor: 0.25   # its yaw rate times this (chosen on val: docs/results/val_choices/estimated_control/)

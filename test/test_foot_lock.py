@@ -90,7 +90,7 @@ def test_raised_and_fast_heels_are_not_held() -> None:
     locked = lock_feet(raised, standing_pose(), LEGS, FPS)
     np.testing.assert_array_equal(locked[:, :, [2, 3, 4]], raised[:, :, [2, 3, 4]])
     assert not np.array_equal(locked[:, :, 7], raised[:, :, 7])
-    fast = sliding_futures(speed=2.0)  # faster than max_speed_m_s: a slide, not a stance
+    fast = sliding_futures(speed=3.0)  # faster than max_speed_m_s: a slide, not a stance
     np.testing.assert_array_equal(lock_feet(fast, standing_pose(), LEGS, FPS), fast)
 
 

@@ -80,7 +80,7 @@ class CompletionConfig:
     # futures: a heel standing in a sample is held where it stood (core.foot_lock; two-bone IK)
     foot_lock: bool = True
     foot_height_margin_m: float = 0.03  # a heel this close to the sample's lowest heel is low
-    foot_max_speed_m_s: float = 1.5  # a low heel moving faster is not standing
+    foot_max_speed_m_s: float = 2.0  # a low heel moving faster is not standing
     foot_release: float = 0.5  # share of a heel's correction kept per frame after its contact
     # futures without a given control hold the root's mean motion over this window (s), its yaw
     # rate times estimated_yaw_rate_factor (a performer's heading wanders more than it keeps

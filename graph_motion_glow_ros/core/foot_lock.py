@@ -40,7 +40,7 @@ class FootLockConfig:
     """When a heel counts as standing and how fast a released heel returns to the sample."""
 
     height_margin_m: float = 0.03  # a heel this close to the sample's lowest heel is low
-    max_speed_m_s: float = 1.5  # a low heel moving faster is not standing (a sweep, a slide-in)
+    max_speed_m_s: float = 2.0  # a low heel moving faster is not standing (a sweep, a slide-in)
     release: float = 0.5  # share of the correction kept per frame after a contact ends
 
 
