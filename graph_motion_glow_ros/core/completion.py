@@ -111,7 +111,7 @@ class CompletionConfig:
     # core.expert_correction), where the file has one
     expert_correction: bool = True
     # per joint (model order), the factor of the flow's variance in that weighting (0: the flow
-    # alone); the bundled model's chosen on val streams
+    # alone, 1000: the expert alone); the bundled model's chosen on val streams
     linear_expert_factors: tuple[float, ...] = (
         0.5,  # hips
         *(8.0, 0.5, 0.5, 0.5),  # left leg: upper leg, lower leg, foot, toes
