@@ -193,7 +193,7 @@ def _with_bodies(
     frames: np.ndarray, skeleton: Skeleton, config: CorrectionConfig, generator: torch.Generator
 ) -> np.ndarray:
     """``body_fraction`` of ``frames (B, V, 3)`` rescaled to random bodies."""
-    scale, factors = random_body_factors(
+    _, factors = random_body_factors(  # the bone factors carry the body's scale
         (len(frames),), skeleton, config.body_scale_range, config.bone_length_jitter, generator
     )
     keep = torch.rand(len(frames), generator=generator) >= config.body_fraction
