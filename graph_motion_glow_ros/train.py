@@ -241,7 +241,6 @@ def export(
 def _fitted_correction(ridge: RidgeCompletion, data: PreparedData, settings: Path) -> dict:
     """The linear expert's correction fitted on the train split of ``data`` with the settings
     of the YAML file ``settings``, as the model file stores it."""
-    import numpy as np
     from tqdm import tqdm
 
     from graph_motion_glow_ros.core.expert_correction import (
@@ -251,7 +250,6 @@ def _fitted_correction(ridge: RidgeCompletion, data: PreparedData, settings: Pat
     )
 
     config = CorrectionConfig.from_mapping(yaml.safe_load(settings.read_text()) or {})
-    frames = np.concatenate([c.joints for c in data.clips_of("train")])
     with tqdm(total=config.steps, desc="expert correction", unit="step") as bar:
 
         def progress(step: int, loss: float) -> None:
@@ -259,7 +257,7 @@ def _fitted_correction(ridge: RidgeCompletion, data: PreparedData, settings: Pat
             if step % 100 == 0:
                 bar.set_postfix(loss=f"{loss:.4f}")
 
-        correction = fit_correction(ridge, frames, data.skeleton, config, progress)
+        correction = fit_correction(ridge, data.clips_of("train"), data.skeleton, config, progress)
     return correction_to_dict(correction, config)
 
 

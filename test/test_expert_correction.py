@@ -29,6 +29,7 @@ from graph_motion_glow_ros.core.expert_correction import (
     stored_linear_expert,
 )
 from graph_motion_glow_ros.core.masking import joint_set_indices
+from graph_motion_glow_ros.core.representation import Clip
 
 REPO = Path(__file__).resolve().parents[1]
 SMALL = CorrectionConfig(hidden=128, layers=2, steps=800, masks_per_batch=4, frames_per_mask=32)
@@ -66,10 +67,19 @@ def test_an_untrained_correction_is_the_ridge(ridge, frames, bandai21) -> None:
         assert (variance[mask] == 0.0).all()
 
 
-def test_a_fitted_correction_beats_the_ridge_on_real_frames(ridge, frames, bandai21) -> None:
+def _without_every_tenth_frame(clip: Clip) -> Clip:
+    kept = np.delete(np.arange(clip.num_frames), np.s_[1::10])
+    return replace(
+        clip, joints=clip.joints[kept], controls=clip.controls[kept], root=clip.root[kept]
+    )
+
+
+def test_a_fitted_correction_beats_the_ridge_on_real_frames(
+    ridge, bandai_sample_clips, bandai21
+) -> None:
     torch.set_num_threads(1)
-    held_out = frames[1::10]
-    fitted = np.delete(frames, np.s_[1::10], axis=0)
+    held_out = np.concatenate([c.joints[1::10] for c in bandai_sample_clips]).astype(np.float64)
+    fitted = [_without_every_tenth_frame(c) for c in bandai_sample_clips]
     expert = CorrectedLinearExpert(ridge, fit_correction(ridge, fitted, bandai21, SMALL))
     for name in ("RA", "LL"):
         mask = np.ones(bandai21.num_joints, dtype=bool)

@@ -12,8 +12,8 @@ completer fuses with the flow (``core/fillers.py``): the ridge, then the correct
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import asdict, dataclass, fields
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -22,7 +22,9 @@ from torch import nn
 
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.body import random_body_factors, rescale_bones
+from graph_motion_glow_ros.core.config_files import reject_unknown_keys
 from graph_motion_glow_ros.core.masking import joint_set_indices
+from graph_motion_glow_ros.core.representation import Clip, mirror
 from graph_motion_glow_ros.core.skeleton import Skeleton
 
 _MIN_LOG_VARIANCE = -20.0
@@ -52,10 +54,7 @@ class CorrectionConfig:
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any]) -> "CorrectionConfig":
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(set(values) - known)
-        if unknown:
-            raise ValueError(f"expert correction config: unknown keys {unknown}")
+        reject_unknown_keys(cls, values, "expert correction config")
         values = dict(values)
         if "body_scale_range" in values:
             values["body_scale_range"] = tuple(float(v) for v in values["body_scale_range"])
@@ -179,14 +178,13 @@ def random_missing_set(
 
 
 def _training_frames(
-    frames: np.ndarray, skeleton: Skeleton, config: CorrectionConfig
+    clips: Sequence[Clip], skeleton: Skeleton, config: CorrectionConfig
 ) -> np.ndarray:
-    """``frames (N, V, 3)`` root-local, with their mirror images when ``config.mirror``."""
-    if not config.mirror:
-        return frames
-    mirrored = frames[:, list(skeleton.mirror_permutation)].copy()
-    mirrored[..., 1] *= -1.0
-    return np.concatenate([frames, mirrored])
+    """The root-local frames (N, V, 3) of ``clips``, then those of their mirror images
+    (core.representation.mirror) when ``config.mirror``."""
+    if config.mirror:
+        clips = [*clips, *(mirror(c, skeleton) for c in clips)]
+    return np.concatenate([c.joints for c in clips]).astype(np.float64)
 
 
 def _with_bodies(
@@ -203,19 +201,19 @@ def _with_bodies(
 
 def fit_correction(
     ridge: RidgeCompletion,
-    frames: np.ndarray,
+    clips: Sequence[Clip],
     skeleton: Skeleton,
     config: CorrectionConfig,
     progress: Callable[[int, float], None] | None = None,
 ) -> ExpertCorrection:
-    """Fit a correction of ``ridge`` on training ``frames (N, V, 3)`` (root-local metres): the
+    """Fit a correction of ``ridge`` on the frames of training ``clips`` (root-local metres): the
     mean Euclidean error of the missing joints, and the Gaussian likelihood of that error under
     the predicted variance (the correction held fixed in that term). ``progress(step, loss)``
     after every step."""
     rng = np.random.default_rng(config.seed)
     generator = torch.Generator().manual_seed(config.seed)
     torch.manual_seed(config.seed)
-    frames = _training_frames(np.asarray(frames, dtype=np.float64), skeleton, config)
+    frames = _training_frames(clips, skeleton, config)
     limbs = [joint_set_indices(name, skeleton) for name in config.limb_sets]
     num_joints = skeleton.num_joints
     correction = ExpertCorrection(num_joints, config.hidden, config.layers)
