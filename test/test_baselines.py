@@ -14,7 +14,7 @@ from graph_motion_glow_ros.core.baselines import (
     constant_velocity_future,
     hold_last_observed,
 )
-from graph_motion_glow_ros.core.fillers import fuse_estimates
+from graph_motion_glow_ros.core.fillers import SigmaParts, fuse_estimates
 
 NAN = np.nan
 
@@ -178,6 +178,30 @@ def test_the_cache_of_missing_sets_is_bounded(monkeypatch: pytest.MonkeyPatch) -
         model.conditional(pose, mask)
     assert len(model._weights) == 4  # one cache: weights and error variances of each set
     assert frozenset({10}) in model._weights and frozenset({1}) not in model._weights
+
+
+def test_the_sigma_parts_weight_each_share_and_the_experts_distance() -> None:
+    """σ² = (k_f w σ_flow)² + (k_l (1 - w) σ_lin)² + k_d² d² per joint; the mean is untouched
+    and an observed joint (no variance on either side) keeps σ 0 however far the experts are."""
+    flow, linear = np.zeros((3, 3)), np.array([[0.3] * 3, [0.3] * 3, [0.3] * 3])
+    sigma, variance = np.array([0.1, 0.1, 0.0]), np.array([0.01, 0.01, 0.0])
+    parts = np.array([[1.0, 1.0, 0.0], [2.0, 0.5, 1.0], [2.0, 0.5, 1.0]])
+    plain_mean, plain = fuse_estimates(flow, sigma, linear, variance)
+    mean, fused = fuse_estimates(flow, sigma, linear, variance, sigma_parts=parts)
+    np.testing.assert_array_equal(mean, plain_mean)
+    assert fused[0] == plain[0] and fused[2] == 0.0
+    expected = np.sqrt((2.0 * 0.5 * 0.1) ** 2 + (0.5 * 0.5 * 0.1) ** 2 + 0.3**2)
+    np.testing.assert_allclose(fused[1], expected)
+
+
+def test_sigma_parts_count_the_observed_neighbours_of_each_joint() -> None:
+    """A chain 0-1-2-3 and a branch 1-4: each joint's row of the table is that of its observed
+    neighbours, 2 or more sharing the last row."""
+    table = np.array([[0.0] * 3, [1.0] * 3, [2.0] * 3])
+    parts = SigmaParts(table, (-1, 0, 1, 2, 1))
+    mask = np.array([True, False, True, False, True])
+    np.testing.assert_array_equal(parts(mask)[:, 0], [0.0, 2.0, 0.0, 1.0, 0.0])
+    np.testing.assert_array_equal(parts(np.zeros(5, dtype=bool))[:, 0], 0.0)
 
 
 def test_a_factor_of_zero_keeps_the_flow_and_larger_ones_trust_it_less() -> None:

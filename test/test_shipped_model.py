@@ -40,8 +40,9 @@ SCENARIOS = ("RA", "LL")
 #   LL  model 3.63 cm, linear 7.07 cm (0.51x), bone RMSE 0.0000 cm (linear 0.0000)
 #   (the same flow without the correction, 1a7e18ad...: RA 9.10, LL 4.17 cm)
 #   uncertainty coverage of the filled joints' axis errors (RA and LL, uncertainty_scale 2.25,
-#   fused with the corrected expert's predicted variance): 63.7 % within 1σ, 81.2 % within 2σ
-#   (nominal 68.3 / 95.4 %; the two-hand wave's arm has heavier tails than the test split's)
+#   fused with the corrected expert's predicted variance, the σ's parts of uncertainty_factors):
+#   71.2 % within 1σ, 86.2 % within 2σ (63.7 / 81.2 % with the σ of independent errors; nominal
+#   68.3 / 95.4 %; the two-hand wave's arm has heavier tails than the test split's)
 # The bounds leave about 5-10 % for numerical differences between machines and library versions.
 # The sample clips are test-split performances (docs/data.md); one is a two-hand wave, whose right
 # arm the ridge predicts better than the model (18.9 against 13.4 cm): on RA the model beats the
@@ -60,7 +61,7 @@ BOUNDS: dict[str, dict[str, Any]] = {
         "bone_rmse_cm": 0.05,
         "linear_filled_error_cm": (6.7, 7.5),
     },
-    "coverage": {"within_1sigma": (0.58, 0.70), "within_2sigma": (0.76, 0.87)},
+    "coverage": {"within_1sigma": (0.66, 0.77), "within_2sigma": (0.81, 0.91)},
 }
 
 

@@ -295,8 +295,9 @@ def test_the_published_uncertainty_of_a_tick_is_the_exact_conditional_spread() -
 def test_the_linear_expert_is_the_exact_conditional_and_fuses_by_precision() -> None:
     """The stored regression of a Gaussian is its exact conditional (mean and per-axis variance);
     fused with a flow that samples the same conditional, the estimate stays the conditional mean
-    and, with factor 1 at every joint, the published spread is that of two independent estimates,
-    1/√2 of either (the fusion counts the experts' errors as independent)."""
+    and, with factor 1 at every joint and the σ's parts (1, 1, 0), the published spread is that of
+    two independent estimates, 1/√2 of either (the fusion counts the experts' errors as
+    independent)."""
     poses = gaussian_poses(seed=4, factors=4, noise=0.3, mask=right_arm_missing())
     exact = poses.conditional()
     linear_mean, linear_variance = poses.ridge().conditional(poses.truth, poses.mask)
@@ -305,7 +306,7 @@ def test_the_linear_expert_is_the_exact_conditional_and_fuses_by_precision() -> 
     assert (linear_variance[poses.mask] == 0).all()
     config = CompletionConfig(
         num_candidates=CONDITIONED_CANDIDATES, traced=False, uncertainty_scale=1.0,
-        linear_expert_factors=(1.0,) * V,
+        linear_expert_factors=(1.0,) * V, uncertainty_factors=(1.0, 1.0, 0.0) * 3,
     )  # fmt: skip
     completed, uncertainty = complete(poses.filler(True, config, linear=True), poses)
     assert np.array_equal(completed[poses.mask], poses.truth[poses.mask])
@@ -321,6 +322,14 @@ def test_the_linear_expert_is_the_exact_conditional_and_fuses_by_precision() -> 
     )  # fmt: skip
     _, alone = complete(poses.filler(True, off, linear=True), poses)
     np.testing.assert_allclose(alone[RA], exact.joint_std[RA], rtol=UNCERTAINTY_TOLERANCE)
+
+
+def test_uncertainty_factors_are_checked() -> None:
+    poses = gaussian_poses(seed=5, factors=4, noise=0.3, mask=right_arm_missing())
+    for bad in ((1.0,) * 3, (1.0,) * 8 + (-1.0,), (1.0,) * 8 + (np.inf,)):
+        config = CompletionConfig(traced=False, uncertainty_factors=bad)
+        with pytest.raises(ValueError, match="uncertainty_factors: expected 9 numbers >= 0"):
+            poses.filler(True, config, linear=True)
 
 
 def test_linear_expert_factors_are_checked() -> None:

@@ -158,6 +158,11 @@ COMPLETION_PARAMETERS: dict[str, str] = {
         "per joint (21, model order): factor of the flow's variance in the linear expert's "
         "weighting (0: the flow alone at that joint; chosen on val)"
     ),
+    "uncertainty_factors": (
+        "published uncertainty of a fused joint: factors of the flow's share, the expert's share "
+        "and the two estimates' distance (3 numbers) for a filled joint with 0, then 1, then 2 or "
+        "more observed neighbours (9 numbers; chosen on val)"
+    ),
 }
 CHOICES = {
     "frame_fill": ("flow", "attached"),

@@ -121,9 +121,20 @@ class CompletionConfig:
         *(1000.0, 1000.0, 1.0, 0.5),  # right arm
     )
 
+    # the published σ of a joint the linear expert fused: factors of the flow's share, the
+    # expert's share and the two estimates' distance (core.fillers.fuse_estimates), for a filled
+    # joint with 0, 1, 2 or more observed skeleton neighbours; the bundled model's chosen on val
+    # streams (docs/results/val_choices/sigma_parts/)
+    uncertainty_factors: tuple[float, ...] = (
+        *(0.4, 2.0, 0.5),  # no observed neighbour (an occluded limb's elbow or hand)
+        *(0.6, 0.4, 1.0),  # one (an occluded chain's first joint, a hand whose elbow is seen)
+        *(1.2, 0.1, 0.25),  # two or more (a joint between observed ones)
+    )
+
     def __post_init__(self) -> None:
         # a YAML or ROS list (or array) of factors, as the tuple of the default
         self.linear_expert_factors = tuple(float(f) for f in self.linear_expert_factors)
+        self.uncertainty_factors = tuple(float(f) for f in self.uncertainty_factors)
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any]) -> "CompletionConfig":

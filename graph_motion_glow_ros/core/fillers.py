@@ -18,6 +18,7 @@ import torch
 from graph_motion_glow_ros.core.body import BodyMap
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
 from graph_motion_glow_ros.core.expert_correction import FrameExpert, stored_linear_expert
+from graph_motion_glow_ros.core.graph import hop_distances
 from graph_motion_glow_ros.core.model import FlowState
 from graph_motion_glow_ros.core.traced import TracedSampleStep, eager_rollout
 
@@ -86,19 +87,25 @@ def fuse_estimates(
     linear_mean: np.ndarray,
     linear_variance: np.ndarray,
     factors: np.ndarray | float = 1.0,
+    sigma_parts: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Two Gaussian estimates of every joint, weighted by precision: the flow's ``flow_mean (V,
     3)`` with per-axis σ ``flow_sigma (V,)`` (m) and the linear regression's ``linear_mean (V, 3)``
     with per-axis variance ``linear_variance (V,)`` (m²), the flow's weight ``v_lin / (v_lin +
     factor v_flow)`` with ``factors`` (V,) or one (1: the independent experts' optimum; 0: the
-    flow alone) -> mean (V, 3) and σ (V,) (m) of the weighted sum of independent errors. A joint
+    flow alone) -> mean (V, 3) and σ (V,) (m). σ² = (k_f w σ_flow)² + (k_l (1 - w) σ_lin)² +
+    k_d² d², d² the experts' squared distance per axis, with ``sigma_parts`` (V, 3) = (k_f, k_l,
+    k_d) per joint; without it (1, 1, 0): the σ of the weighted sum of independent errors. A joint
     with no variance on either side (an observed one) keeps the flow's value and σ 0."""
     flow_variance = flow_sigma**2
     total = factors * flow_variance + linear_variance
     weight = np.divide(linear_variance, total, out=np.ones_like(total), where=total > 0)
     mean = weight[:, None] * flow_mean + (1.0 - weight[:, None]) * linear_mean
-    variance = weight**2 * flow_variance + (1.0 - weight) ** 2 * linear_variance
-    return mean, np.sqrt(variance)
+    parts = np.array([[1.0, 1.0, 0.0]]) if sigma_parts is None else sigma_parts
+    disagreement = np.where(total > 0, ((flow_mean - linear_mean) ** 2).mean(axis=-1), 0.0)
+    variance = (parts[:, 0] * weight) ** 2 * flow_variance
+    variance = variance + (parts[:, 1] * (1.0 - weight)) ** 2 * linear_variance
+    return mean, np.sqrt(variance + parts[:, 2] ** 2 * disagreement)
 
 
 def linear_expert_factors(config: CompletionConfig, num_joints: int) -> np.ndarray:
@@ -112,20 +119,54 @@ def linear_expert_factors(config: CompletionConfig, num_joints: int) -> np.ndarr
     return factors
 
 
+def uncertainty_factors(config: CompletionConfig) -> np.ndarray:
+    """``uncertainty_factors`` as a (3, 3) table, rows: a filled joint with 0, 1, 2 or more
+    observed skeleton neighbours; columns: (k_f, k_l, k_d) of :func:`fuse_estimates`; ValueError
+    unless 9 numbers >= 0."""
+    factors = np.asarray(config.uncertainty_factors, dtype=np.float64).reshape(-1)
+    if factors.shape != (9,) or not (np.isfinite(factors) & (factors >= 0)).all():
+        raise ValueError(
+            "uncertainty_factors: expected 9 numbers >= 0 (flow, expert, disagreement for a "
+            "filled joint with 0, 1, 2 or more observed neighbours), got "
+            f"{list(config.uncertainty_factors)}"
+        )
+    return factors.reshape(3, 3)
+
+
+class SigmaParts:
+    """Each filled joint's (k_f, k_l, k_d) of :func:`fuse_estimates`, by how many of its skeleton
+    neighbours (parent, children) the frame observes: ``table`` (3, 3) of
+    :func:`uncertainty_factors`."""
+
+    def __init__(self, table: np.ndarray, parents: tuple[int, ...]) -> None:
+        self.table = table
+        self.neighbours = (hop_distances(parents) == 1).astype(np.int64)  # (V, V)
+
+    def __call__(self, mask: np.ndarray) -> np.ndarray:
+        """mask (V,) True = observed -> (V, 3)."""
+        return self.table[np.minimum(self.neighbours @ mask.astype(np.int64), 2)]
+
+
 def with_linear_expert(
     estimate: Estimate,
     mask: np.ndarray,
     linear: FrameExpert | None,
     scale: float,
     factors: np.ndarray | float = 1.0,
+    sigma_parts: SigmaParts | None = None,
 ) -> Estimate:
     """A flow's estimate (V, 3) and spread (V,) of a frame with ``mask`` (V,) observed, fused with
-    the ``linear`` expert (:func:`fuse_estimates` with ``factors``, σ = spread x ``scale``, the
-    published σ; the fused σ is returned as a spread again). Without ``linear``: ``estimate``."""
+    the ``linear`` expert (:func:`fuse_estimates` with ``factors`` and the σ's parts, σ = spread x
+    ``scale``, the published σ; the fused σ is returned as a spread again). Without ``linear``:
+    ``estimate``."""
     if linear is None or mask.all() or not mask.any():
         return estimate
     mean, spread = estimate
-    fused, sigma = fuse_estimates(mean, spread * scale, *linear.conditional(mean, mask), factors)
+    parts = None if sigma_parts is None else sigma_parts(mask)
+    linear_mean, linear_variance = linear.conditional(mean, mask)
+    fused, sigma = fuse_estimates(
+        mean, spread * scale, linear_mean, linear_variance, factors, parts
+    )
     return fused, sigma / scale
 
 
@@ -147,6 +188,7 @@ class FlowFiller:
             loaded.payload, config.linear_expert, config.expert_correction
         )
         self.linear_factors = linear_expert_factors(config, self.model.config.num_joints)
+        self.sigma_parts = SigmaParts(uncertainty_factors(config), loaded.skeleton.parents)
         # one recurrent state per completion candidate of a tick (a particle): each tick's
         # candidate of a particle is drawn from that particle's state, which goes on from it
         self.particles = max(1, config.num_candidates)
@@ -256,7 +298,9 @@ class FlowFiller:
 
     def _with_linear_expert(self, estimate: Estimate, mask: np.ndarray) -> Estimate:
         scale = self.config.uncertainty_scale
-        return with_linear_expert(estimate, mask, self.linear, scale, self.linear_factors)
+        return with_linear_expert(
+            estimate, mask, self.linear, scale, self.linear_factors, self.sigma_parts
+        )
 
     @torch.inference_mode()
     def complete(
