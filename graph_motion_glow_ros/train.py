@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 import torch
 import yaml
 
+from graph_motion_glow_ros.core import distributed
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, file_sha256
 from graph_motion_glow_ros.core.train_config import TrainConfig
 from graph_motion_glow_ros.core.training import Trainer
@@ -304,6 +305,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = trainer.train(
         max_steps=args.steps, max_minutes=args.max_minutes, progress=not args.quiet
     )
+    distributed.shutdown()  # every rank done; a failed rank's error ends the run through torchrun
     summary.update(
         variant=args.variant,
         preset=args.preset,

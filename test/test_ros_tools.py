@@ -335,7 +335,11 @@ def test_node_outputs_every_tick_with_the_input_stamp_and_never_nan(
     ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     fake = FakeCompleter()
-    with completer_setup(ros_env, monkeypatch, fake) as (node, completer):
+    # no futures halved for a late completion on a busy machine: the layout of all 8 is checked
+    with completer_setup(ros_env, monkeypatch, fake, completion_budget_ms=10_000.0) as (
+        node,
+        completer,
+    ):
         outputs = {name: Collector(node, *spec) for name, spec in COMPLETER_OUTPUTS.items()}
         markers = node.create_publisher(PoseArray, "/markers", RELIABLE)
         wait_for(

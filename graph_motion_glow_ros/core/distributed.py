@@ -1,5 +1,5 @@
-"""Distributed training under ``torchrun``: the process group (gloo on CPU, nccl on CUDA), each
-rank's device, DistributedDataParallel wrapping and the global mean of a loss."""
+"""Distributed training under ``torchrun``: the process group (gloo on CPU, nccl on CUDA) and its
+shutdown, each rank's device, DistributedDataParallel wrapping and the global mean of a loss."""
 
 from __future__ import annotations
 
@@ -21,6 +21,14 @@ def distributed_rank() -> tuple[int, int]:
         backend = "nccl" if torch.cuda.is_available() else "gloo"
         dist.init_process_group(backend=backend)
     return dist.get_rank(), dist.get_world_size()
+
+
+def shutdown() -> None:
+    """Wait for every rank, then destroy the process group (when there is one): a rank that exits
+    with the group's threads still running can abort at exit."""
+    if dist.is_initialized():
+        dist.barrier()
+        dist.destroy_process_group()
 
 
 def rank_device(name: str, rank: int) -> torch.device:
