@@ -37,6 +37,7 @@ completer:
     num_futures: 8              # K
     horizon: 20                 # H frames
     temperature: 1.0
+    antithetic_futures: true    # sample k + K/2 takes the negated noise of sample k (chosen on val: docs/results/val_choices/antithetic_futures/)
     foot_lock: true             # futures: standing heels held where they stood (core/foot_lock.py)
     foot_height_margin_m: 0.03
     foot_max_speed_m_s: 2.0

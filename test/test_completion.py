@@ -195,6 +195,36 @@ def test_every_candidate_goes_on_from_its_own_recurrent_state(
     assert torch.equal(rollouts[0].h, expected.h)
 
 
+def test_futures_are_drawn_in_antithetic_pairs(
+    tiny_checkpoint: Path, walk: tuple[Clip, np.ndarray], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Sample k + K/2 rolls out the negated noise of sample k (K = 5: pairs 0-2 and 1-3, the last
+    one alone); with ``antithetic_futures`` off the halves are independent draws."""
+    from graph_motion_glow_ros.core import fillers
+
+    noises = []
+
+    def recording_rollout(*args: torch.Tensor) -> tuple[torch.Tensor, object]:
+        noises.append(args[-1].clone())  # z (H, K, V, 3)
+        return eager_rollout(*args)
+
+    monkeypatch.setattr(fillers, "eager_rollout", recording_rollout)
+    _, world = walk
+    for antithetic in (True, False):
+        config = CompletionConfig(
+            num_candidates=4, num_futures=5, horizon=3, traced=False, antithetic_futures=antithetic
+        )
+        completer = StreamingCompleter.from_checkpoint(tiny_checkpoint, config, device="cpu")
+        completer.tick(world[0], np.ones(21, dtype=bool))
+    paired, independent = noises
+    assert paired.shape == (3, 5, 21, 3)
+    assert torch.equal(paired[:, 2:4], -paired[:, :2])
+    assert not torch.equal(paired[:, 4], -paired[:, 0]) and not torch.equal(
+        paired[:, 4], paired[:, 0]
+    )
+    assert (independent[:, 2:4] + independent[:, :2]).abs().min() > 0
+
+
 @pytest.mark.parametrize("count", [0, 1, 5])
 def test_futures_have_shape_k_h_v_3(
     tiny_checkpoint: Path, walk: tuple[Clip, np.ndarray], count: int

@@ -120,6 +120,9 @@ COMPLETION_PARAMETERS: dict[str, str] = {
     "num_futures": "K sampled futures per tick",
     "horizon": "H future frames",
     "temperature": "sampling temperature of the futures",
+    "antithetic_futures": (
+        "draw the futures in antithetic pairs (sample k + K/2 takes the negated noise of sample k)"
+    ),
     "foot_lock": "hold the standing heels of every sampled future in place (two-bone leg IK)",
     "foot_height_margin_m": "a future's heel this close to its lowest heel is low (foot_lock)",
     "foot_max_speed_m_s": "a low heel moving faster than this is not standing (foot_lock)",

@@ -77,6 +77,9 @@ class CompletionConfig:
     num_futures: int = 8  # K
     horizon: int = 20  # H frames (1 s at 20 fps)
     temperature: float = 1.0  # futures
+    # futures in antithetic pairs: sample k + K/2 draws the negated noise of sample k (each still
+    # an exact draw; chosen on val: docs/results/val_choices/antithetic_futures/)
+    antithetic_futures: bool = True
     # futures: a heel standing in a sample is held where it stood (core.foot_lock; two-bone IK)
     foot_lock: bool = True
     foot_height_margin_m: float = 0.03  # a heel this close to the sample's lowest heel is low

@@ -170,6 +170,18 @@ def with_linear_expert(
     return fused, sigma / scale
 
 
+def future_noise(
+    shape: tuple[int, int, int, int], generator: torch.Generator, config: CompletionConfig
+) -> torch.Tensor:
+    """The noise z (H, K, V, 3) ~ N(0, T² I) of K futures at the config's ``temperature`` T; with
+    ``antithetic_futures`` sample k + K/2 takes -z of sample k (an odd K leaves the last alone)."""
+    z = torch.randn(shape, generator=generator, device=generator.device)
+    if config.antithetic_futures:
+        half = shape[1] // 2
+        z[:, half : 2 * half] = -z[:, :half]
+    return z * config.temperature
+
+
 class FlowFiller:
     """Completion and futures from a trained flow, with explicit recurrent state."""
 
@@ -411,10 +423,8 @@ class FlowFiller:
             for t in self._tensors(history, np.asarray(control, float)[None])
         )
         state = self._particles(count)  # each future goes on from a particle of its own
-        z = torch.randn(
-            (horizon, count, num_joints, 3), generator=self.generator, device=self.device
-        )
-        z = z * self.config.temperature
+        shape = (horizon, count, num_joints, 3)
+        z = future_noise(shape, self.generator, self.config)
         if self.traced is not None:  # one TorchScript call for the whole rollout
             samples, _ = self.traced.rollout(hist, hist_mask, controls, state, z)
         else:
