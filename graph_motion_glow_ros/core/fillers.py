@@ -108,29 +108,28 @@ def fuse_estimates(
     return mean, np.sqrt(variance + parts[:, 2] ** 2 * disagreement)
 
 
+def _factors(values: tuple[float, ...], count: int, name: str, meaning: str) -> np.ndarray:
+    """``values`` as a (count,) array; ValueError naming ``name`` unless ``count`` numbers >= 0."""
+    factors = np.asarray(values, dtype=np.float64).reshape(-1)
+    if factors.shape != (count,) or not (np.isfinite(factors) & (factors >= 0)).all():
+        raise ValueError(f"{name}: expected {count} numbers >= 0 ({meaning}), got {list(values)}")
+    return factors
+
+
 def linear_expert_factors(config: CompletionConfig, num_joints: int) -> np.ndarray:
     """``linear_expert_factors`` as a (V,) array; ValueError unless V numbers >= 0."""
-    factors = np.asarray(config.linear_expert_factors, dtype=np.float64).reshape(-1)
-    if factors.shape != (num_joints,) or not (np.isfinite(factors) & (factors >= 0)).all():
-        raise ValueError(
-            f"linear_expert_factors: expected {num_joints} numbers >= 0 (one per joint of the "
-            f"model), got {list(config.linear_expert_factors)}"
-        )
-    return factors
+    meaning = "one per joint of the model"
+    return _factors(config.linear_expert_factors, num_joints, "linear_expert_factors", meaning)
 
 
 def uncertainty_factors(config: CompletionConfig) -> np.ndarray:
     """``uncertainty_factors`` as a (3, 3) table, rows: a filled joint with 0, 1, 2 or more
     observed skeleton neighbours; columns: (k_f, k_l, k_d) of :func:`fuse_estimates`; ValueError
     unless 9 numbers >= 0."""
-    factors = np.asarray(config.uncertainty_factors, dtype=np.float64).reshape(-1)
-    if factors.shape != (9,) or not (np.isfinite(factors) & (factors >= 0)).all():
-        raise ValueError(
-            "uncertainty_factors: expected 9 numbers >= 0 (flow, expert, disagreement for a "
-            "filled joint with 0, 1, 2 or more observed neighbours), got "
-            f"{list(config.uncertainty_factors)}"
-        )
-    return factors.reshape(3, 3)
+    meaning = (
+        "flow, expert, disagreement for a filled joint with 0, 1, 2 or more observed neighbours"
+    )
+    return _factors(config.uncertainty_factors, 9, "uncertainty_factors", meaning).reshape(3, 3)
 
 
 class SigmaParts:
