@@ -61,6 +61,10 @@ completer:
     # per joint (model order): factor of the flow's variance in that fusion, 0 = the flow alone, 1000 = the expert
     # alone (chosen on val with the correction: docs/results/val_choices/expert_correction/)
     linear_expert_factors: [0.5, 8.0, 0.5, 0.5, 0.5, 8.0, 0.5, 0.5, 0.5, 1000.0, 1000.0, 1000.0, 8.0, 1000.0, 1000.0, 1.0, 0.5, 1000.0, 1000.0, 1.0, 0.5]
+    # in that fusion either estimate is wrong by a mode with this probability, by an error of this σ (m) per axis
+    # (chosen on val: docs/results/val_choices/robust_fusion/)
+    expert_outlier_probability: 0.02
+    expert_outlier_sigma_m: 0.2
     # published σ of a fused joint: factors of the flow's share, the expert's share and the two estimates' distance,
     # for a filled joint with 0, 1, 2+ observed skeleton neighbours (chosen on val: docs/results/val_choices/sigma_parts/)
     uncertainty_factors: [0.4, 2.0, 0.5, 0.6, 0.4, 1.0, 1.2, 0.1, 0.25]

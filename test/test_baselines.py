@@ -14,7 +14,13 @@ from graph_motion_glow_ros.core.baselines import (
     constant_velocity_future,
     hold_last_observed,
 )
-from graph_motion_glow_ros.core.fillers import SigmaParts, fuse_estimates
+from graph_motion_glow_ros.core.completion import CompletionConfig
+from graph_motion_glow_ros.core.fillers import (
+    SigmaParts,
+    expert_outliers,
+    fuse_estimates,
+    robust_mean,
+)
 
 NAN = np.nan
 
@@ -210,3 +216,55 @@ def test_a_factor_of_zero_keeps_the_flow_and_larger_ones_trust_it_less() -> None
     mean, fused = fuse_estimates(flow, sigma, linear, variance, np.array([0.0, 3.0]))
     np.testing.assert_allclose(mean[:, 0], [0.0, 0.75])
     np.testing.assert_allclose(fused, [0.1, np.sqrt(0.25**2 * 0.01 + 0.75**2 * 0.01)])
+
+
+def _three_hypotheses(
+    flow: np.ndarray, linear: np.ndarray, variance: float, p: float, s: float
+) -> np.ndarray:
+    """The posterior mean of one joint over (both right, flow wrong, expert wrong), written out
+    with Gaussian densities of the experts' distance (3 axes) and the weighted mean of both."""
+    distance = np.linalg.norm(flow - linear)
+
+    def density(v: float) -> float:
+        return (2 * np.pi * v) ** -1.5 * np.exp(-(distance**2) / (2 * v))
+
+    weights = np.array([(1 - p) ** 2 * density(variance), p * density(s**2), p * density(s**2)])
+    weights /= weights.sum()
+    weighted = (flow + linear) / 2  # equal variances on both sides
+    return weights[0] * weighted + weights[1] * linear + weights[2] * flow
+
+
+def test_robust_fusion_moves_a_far_disagreement_towards_the_midpoint() -> None:
+    """Two experts of equal variance: close together the mean is the precision-weighted one;
+    where they disagree by far more than their σ but within the outliers' σ, the posterior says
+    one of them is wrong, either equally likely, and the mean moves to the midpoint; both as the
+    three hypotheses written out give it. Observed joints (no variance) pass."""
+    flow = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    linear = np.array([[0.002, 0.0, 0.0], [0.15, 0.0, 0.0], [0.5, 0.0, 0.0]])
+    sigma, variance = np.array([0.02, 0.02, 0.0]), np.array([4e-4, 4e-4, 0.0])
+    plain, plain_sigma = fuse_estimates(flow, sigma, linear, variance)
+    mean, robust_sigma = fuse_estimates(flow, sigma, linear, variance, outliers=(0.02, 0.2))
+    np.testing.assert_array_equal(robust_sigma, plain_sigma)  # the σ is the node's own
+    for joint in (0, 1):
+        expected = _three_hypotheses(flow[joint], linear[joint], 8e-4, 0.02, 0.2)
+        np.testing.assert_allclose(mean[joint], expected, atol=1e-12)
+    np.testing.assert_allclose(mean[0], plain[0], atol=1e-6)
+    assert plain[1, 0] == pytest.approx(0.075) and mean[1, 0] == pytest.approx(0.075)
+    np.testing.assert_array_equal(mean[2], plain[2])
+    unequal = fuse_estimates(flow, sigma, linear, np.array([1e-4, 1e-4, 0.0]))[0]
+    moved = fuse_estimates(flow, sigma, linear, np.array([1e-4, 1e-4, 0.0]), outliers=(0.02, 0.2))
+    assert unequal[1, 0] == pytest.approx(0.12)  # precision-weighted: 4/5 of the expert
+    assert 0.075 < moved[0][1, 0] < 0.0751  # towards the midpoint, by the posterior
+    assert np.isclose(moved[0][0, 0], unequal[0, 0], rtol=1e-3)
+    assert np.isfinite(robust_mean(flow, 1e3 * linear, plain, np.full(3, 1e-12), 0.02, 0.2)).all()
+
+
+def test_expert_outliers_are_checked_and_zero_turns_them_off() -> None:
+    assert expert_outliers(CompletionConfig(expert_outlier_probability=0.0)) is None
+    assert expert_outliers(CompletionConfig()) == (0.02, 0.2)
+    for probability, sigma in ((-0.1, 0.2), (0.5, 0.2), (0.02, 0.0), (float("nan"), 0.2)):
+        config = CompletionConfig(
+            expert_outlier_probability=probability, expert_outlier_sigma_m=sigma
+        )
+        with pytest.raises(ValueError, match="expert_outlier_probability must be in"):
+            expert_outliers(config)

@@ -161,6 +161,11 @@ COMPLETION_PARAMETERS: dict[str, str] = {
         "per joint (21, model order): factor of the flow's variance in the linear expert's "
         "weighting (0: the flow alone at that joint; chosen on val)"
     ),
+    "expert_outlier_probability": (
+        "in the linear expert's fusion, the probability that either estimate is wrong by a mode "
+        "(its posterior moves the mean towards the other; 0: the precision-weighted mean alone)"
+    ),
+    "expert_outlier_sigma_m": "σ per axis (m) of such an error",
     "uncertainty_factors": (
         "published uncertainty of a fused joint: factors of the flow's share, the expert's share "
         "and the two estimates' distance (3 numbers) for a filled joint with 0, then 1, then 2 or "

@@ -94,19 +94,16 @@ class CompletionConfig:
     agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
     lost_after_s: float = 0.5  # all markers missing longer than this: pure prediction, then resync
     seed: int = 0
-    # run the flow's sampling step as one TorchScript call (core.traced); False: eager
-    traced: bool = True
+    traced: bool = True  # the flow's sampling step as one TorchScript call (core.traced)
     # published spread = candidate spread x this (for the bundled model, chosen on val streams)
     uncertainty_scale: float = 2.25
-    # estimate the performer's bones online and map them to the model's
-    body_estimation: bool = True
+    body_estimation: bool = True  # the performer's bones estimated online, mapped to the model's
     body_window: int = 200  # length samples per bone in the running median (10 s at 20 fps)
     # samples before a bone counts as calibrated and outliers are rejected
     body_min_samples: int = 5
     # a sample this far (relative) from a calibrated estimate is rejected
     body_outlier_ratio: float = 0.25
-    # filled joints moved so that their bones have the estimated lengths (core.body)
-    bone_fit: bool = True
+    bone_fit: bool = True  # filled joints moved so that their bones have the estimated lengths
     # the flow's estimate of the filled joints fused with the checkpoint's per-frame linear
     # regression from the observed joints (its stored "ridge"), each weighted by its precision
     linear_expert: bool = True
@@ -123,7 +120,10 @@ class CompletionConfig:
         *(1000.0, 1000.0, 1.0, 0.5),  # left arm: shoulder, upper arm, lower arm, hand
         *(1000.0, 1000.0, 1.0, 0.5),  # right arm
     )
-
+    # in that fusion each expert is wrong, with this probability, by an error of this σ per axis
+    # (core.fillers.robust_mean; 0: the precision-weighted mean alone; chosen on val streams)
+    expert_outlier_probability: float = 0.02
+    expert_outlier_sigma_m: float = 0.2
     # the published σ of a joint the linear expert fused: factors of the flow's share, the
     # expert's share and the two estimates' distance (core.fillers.fuse_estimates), for a filled
     # joint with 0, 1, 2 or more observed skeleton neighbours; the bundled model's chosen on val

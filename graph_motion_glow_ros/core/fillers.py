@@ -88,6 +88,7 @@ def fuse_estimates(
     linear_variance: np.ndarray,
     factors: np.ndarray | float = 1.0,
     sigma_parts: np.ndarray | None = None,
+    outliers: tuple[float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Two Gaussian estimates of every joint, weighted by precision: the flow's ``flow_mean (V,
     3)`` with per-axis σ ``flow_sigma (V,)`` (m) and the linear regression's ``linear_mean (V, 3)``
@@ -95,17 +96,59 @@ def fuse_estimates(
     factor v_flow)`` with ``factors`` (V,) or one (1: the independent experts' optimum; 0: the
     flow alone) -> mean (V, 3) and σ (V,) (m). σ² = (k_f w σ_flow)² + (k_l (1 - w) σ_lin)² +
     k_d² d², d² the experts' squared distance per axis, with ``sigma_parts`` (V, 3) = (k_f, k_l,
-    k_d) per joint; without it (1, 1, 0): the σ of the weighted sum of independent errors. A joint
-    with no variance on either side (an observed one) keeps the flow's value and σ 0."""
+    k_d) per joint; without it (1, 1, 0): the σ of the weighted sum of independent errors. With
+    ``outliers`` (p, S) the mean is :func:`robust_mean`'s. A joint with no variance on either side
+    (an observed one) keeps the flow's value and σ 0."""
     flow_variance = flow_sigma**2
     total = factors * flow_variance + linear_variance
     weight = np.divide(linear_variance, total, out=np.ones_like(total), where=total > 0)
     mean = weight[:, None] * flow_mean + (1.0 - weight[:, None]) * linear_mean
+    if outliers is not None:
+        mean = robust_mean(flow_mean, linear_mean, mean, total, *outliers)
     parts = np.array([[1.0, 1.0, 0.0]]) if sigma_parts is None else sigma_parts
     disagreement = np.where(total > 0, ((flow_mean - linear_mean) ** 2).mean(axis=-1), 0.0)
     variance = (parts[:, 0] * weight) ** 2 * flow_variance
     variance = variance + (parts[:, 1] * (1.0 - weight)) ** 2 * linear_variance
     return mean, np.sqrt(variance + parts[:, 2] ** 2 * disagreement)
+
+
+def robust_mean(
+    flow_mean: np.ndarray,
+    linear_mean: np.ndarray,
+    weighted: np.ndarray,
+    variance: np.ndarray,
+    probability: float,
+    outlier_sigma: float,
+) -> np.ndarray:
+    """The posterior mean (V, 3) of a joint estimated by two experts each of which is, with
+    ``probability`` p, wrong by an error ~ N(0, S² I) (S = ``outlier_sigma``, m) instead of its
+    own: over the hypotheses both right (the precision-``weighted`` mean (V, 3)), the flow wrong
+    (``linear_mean``) and the expert wrong (``flow_mean``), their posterior from the experts'
+    distance d (V, 3) under N(0, ``variance`` I) (V,) (per axis, the two variances summed) or
+    N(0, S² I). Joints with ``variance`` 0 keep ``weighted``."""
+    filled = variance > 0
+    both = np.where(filled, variance, 1.0)
+    squared = ((flow_mean - linear_mean) ** 2).sum(axis=-1)
+    log_right = 2.0 * np.log1p(-probability) - 1.5 * np.log(both) - squared / (2.0 * both)
+    log_wrong = (
+        np.log(probability) - 3.0 * np.log(outlier_sigma) - squared / (2 * outlier_sigma**2)
+    )
+    # the posterior of each "one expert wrong" hypothesis (the two are equally likely)
+    wrong = 1.0 / (np.exp(np.minimum(log_right - log_wrong, 700.0)) + 2.0)
+    wrong = np.where(filled, wrong, 0.0)[:, None]
+    return (1.0 - 2.0 * wrong) * weighted + wrong * (flow_mean + linear_mean)
+
+
+def expert_outliers(config: CompletionConfig) -> tuple[float, float] | None:
+    """(p, S) of :func:`robust_mean` from the config, None with p = 0; ValueError unless
+    0 <= p < 0.5 and S > 0."""
+    probability, sigma = config.expert_outlier_probability, config.expert_outlier_sigma_m
+    if not (0.0 <= probability < 0.5 and sigma > 0.0):
+        raise ValueError(
+            "expert_outlier_probability must be in [0, 0.5) and expert_outlier_sigma_m > 0, "
+            f"got {probability} and {sigma}"
+        )
+    return (float(probability), float(sigma)) if probability > 0 else None
 
 
 def _factors(values: tuple[float, ...], count: int, name: str, meaning: str) -> np.ndarray:
@@ -153,18 +196,19 @@ def with_linear_expert(
     scale: float,
     factors: np.ndarray | float = 1.0,
     sigma_parts: SigmaParts | None = None,
+    outliers: tuple[float, float] | None = None,
 ) -> Estimate:
     """A flow's estimate (V, 3) and spread (V,) of a frame with ``mask`` (V,) observed, fused with
-    the ``linear`` expert (:func:`fuse_estimates` with ``factors`` and the σ's parts, σ = spread x
-    ``scale``, the published σ; the fused σ is returned as a spread again). Without ``linear``:
-    ``estimate``."""
+    the ``linear`` expert (:func:`fuse_estimates` with ``factors``, the σ's parts and
+    ``outliers``, σ = spread x ``scale``, the published σ; the fused σ is returned as a spread
+    again). Without ``linear``: ``estimate``."""
     if linear is None or mask.all() or not mask.any():
         return estimate
     mean, spread = estimate
     parts = None if sigma_parts is None else sigma_parts(mask)
     linear_mean, linear_variance = linear.conditional(mean, mask)
     fused, sigma = fuse_estimates(
-        mean, spread * scale, linear_mean, linear_variance, factors, parts
+        mean, spread * scale, linear_mean, linear_variance, factors, parts, outliers
     )
     return fused, sigma / scale
 
@@ -200,6 +244,7 @@ class FlowFiller:
         )
         self.linear_factors = linear_expert_factors(config, self.model.config.num_joints)
         self.sigma_parts = SigmaParts(uncertainty_factors(config), loaded.skeleton.parents)
+        self.outliers = expert_outliers(config)
         # one recurrent state per completion candidate of a tick (a particle): each tick's
         # candidate of a particle is drawn from that particle's state, which goes on from it
         self.particles = max(1, config.num_candidates)
@@ -309,8 +354,9 @@ class FlowFiller:
 
     def _with_linear_expert(self, estimate: Estimate, mask: np.ndarray) -> Estimate:
         scale = self.config.uncertainty_scale
+        parts, outliers = self.sigma_parts, self.outliers
         return with_linear_expert(
-            estimate, mask, self.linear, scale, self.linear_factors, self.sigma_parts
+            estimate, mask, self.linear, scale, self.linear_factors, parts, outliers=outliers
         )
 
     @torch.inference_mode()
