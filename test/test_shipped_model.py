@@ -34,10 +34,11 @@ SCENARIOS = ("RA", "LL")
 
 # Measured on 2026-12-24 with the model of this hash (the held-controls fine-tune with the
 # linear expert's learned correction, docs/model.md §14) and config/completer.yaml (bone_fit,
-# linear_expert and expert_correction on, one recurrent state per candidate at temperature 1),
+# linear_expert and expert_correction on, one recurrent state per candidate at temperature 1;
+# since the fusion's outlier hypotheses, expert_outlier_probability, LL 3.63 -> 3.62 cm),
 # seed 0, one torch thread, 10 warm-up frames per clip, 1773 filled joint-frames per scenario:
 #   RA  model 8.16 cm, linear 8.76 cm (0.93x), bone RMSE 0.0001 cm (linear 0.0001)
-#   LL  model 3.63 cm, linear 7.07 cm (0.51x), bone RMSE 0.0000 cm (linear 0.0000)
+#   LL  model 3.62 cm, linear 7.07 cm (0.51x), bone RMSE 0.0000 cm (linear 0.0000)
 #   (the same flow without the correction, 1a7e18ad...: RA 9.10, LL 4.17 cm)
 #   uncertainty coverage of the filled joints' axis errors (RA and LL, uncertainty_scale 2.25,
 #   fused with the corrected expert's predicted variance, the σ's parts of uncertainty_factors):

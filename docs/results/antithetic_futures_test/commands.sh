@@ -4,7 +4,7 @@
 # docs/results/futures_lock_speed/ (the runs before it), then the turn test. Run from the
 # repository root with `evaluate` on the PATH; about 10 minutes, two runs side by side.
 set -euo pipefail
-O=docs/results/antithetic_futures_test
+O=${O:-docs/results/antithetic_futures_test}  # the output folder
 F="evaluate stream --data data/bandai_all.npz --checkpoint graph_motion_glow_ros/models/stmg_realtime.pt \
    --split test --clips 10 --threads 1 --ridge-alphas config/ridge_alphas.yaml --futures-every 10 \
    --futures-without-cmd-vel --scenarios RA LL RA+LL R4M --quiet"

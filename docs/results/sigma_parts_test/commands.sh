@@ -5,7 +5,7 @@
 # same; only the σ differs). Run from the repository root with `evaluate` on the PATH; two runs
 # side by side on two cores, one thread each, take about 12 minutes.
 set -euo pipefail
-O=docs/results/sigma_parts_test
+O=${O:-docs/results/sigma_parts_test}  # the output folder
 E="evaluate stream --data data/bandai_all.npz --checkpoint graph_motion_glow_ros/models/stmg_realtime.pt \
    --split test --clips 100 --threads 1 --ridge-alphas config/ridge_alphas.yaml --futures-every 0 --quiet"
 (
