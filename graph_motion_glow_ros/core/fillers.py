@@ -123,9 +123,10 @@ def robust_mean(
     """The posterior mean (V, 3) of a joint estimated by two experts each of which is, with
     ``probability`` p, wrong by an error ~ N(0, S² I) (S = ``outlier_sigma``, m) instead of its
     own: over the hypotheses both right (the precision-``weighted`` mean (V, 3)), the flow wrong
-    (``linear_mean``) and the expert wrong (``flow_mean``), their posterior from the experts'
-    distance d (V, 3) under N(0, ``variance`` I) (V,) (per axis, the two variances summed) or
-    N(0, S² I). Joints with ``variance`` 0 keep ``weighted``."""
+    (``linear_mean``) and the expert wrong (``flow_mean``), priors (1 - p)², p, p (both wrong is
+    left out), their posterior from the experts' distance d (V, 3) under N(0, ``variance`` I)
+    (V,) (per axis, the two variances summed) or N(0, S² I). Joints with ``variance`` 0 keep
+    ``weighted``."""
     filled = variance > 0
     both = np.where(filled, variance, 1.0)
     squared = ((flow_mean - linear_mean) ** 2).sum(axis=-1)
