@@ -256,7 +256,9 @@ def test_robust_fusion_moves_a_far_disagreement_towards_the_midpoint() -> None:
     assert unequal[1, 0] == pytest.approx(0.12)  # precision-weighted: 4/5 of the expert
     assert 0.075 < moved[0][1, 0] < 0.0751  # towards the midpoint, by the posterior
     assert np.isclose(moved[0][0, 0], unequal[0, 0], rtol=1e-3)
-    assert np.isfinite(robust_mean(flow, 1e3 * linear, plain, np.full(3, 1e-12), 0.02, 0.2)).all()
+    far = 1e3 * linear
+    squared = ((flow - far) ** 2).sum(axis=-1)
+    assert np.isfinite(robust_mean(flow, far, plain, np.full(3, 1e-12), squared, 0.02, 0.2)).all()
 
 
 def test_expert_outliers_are_checked_and_zero_turns_them_off() -> None:

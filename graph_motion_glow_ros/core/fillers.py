@@ -103,10 +103,11 @@ def fuse_estimates(
     total = factors * flow_variance + linear_variance
     weight = np.divide(linear_variance, total, out=np.ones_like(total), where=total > 0)
     mean = weight[:, None] * flow_mean + (1.0 - weight[:, None]) * linear_mean
+    squared = ((flow_mean - linear_mean) ** 2).sum(axis=-1)  # the experts' distance²
     if outliers is not None:
-        mean = robust_mean(flow_mean, linear_mean, mean, total, *outliers)
+        mean = robust_mean(flow_mean, linear_mean, mean, total, squared, *outliers)
     parts = np.array([[1.0, 1.0, 0.0]]) if sigma_parts is None else sigma_parts
-    disagreement = np.where(total > 0, ((flow_mean - linear_mean) ** 2).mean(axis=-1), 0.0)
+    disagreement = np.where(total > 0, squared / 3.0, 0.0)
     variance = (parts[:, 0] * weight) ** 2 * flow_variance
     variance = variance + (parts[:, 1] * (1.0 - weight)) ** 2 * linear_variance
     return mean, np.sqrt(variance + parts[:, 2] ** 2 * disagreement)
@@ -117,6 +118,7 @@ def robust_mean(
     linear_mean: np.ndarray,
     weighted: np.ndarray,
     variance: np.ndarray,
+    squared: np.ndarray,
     probability: float,
     outlier_sigma: float,
 ) -> np.ndarray:
@@ -124,12 +126,11 @@ def robust_mean(
     ``probability`` p, wrong by an error ~ N(0, S² I) (S = ``outlier_sigma``, m) instead of its
     own: over the hypotheses both right (the precision-``weighted`` mean (V, 3)), the flow wrong
     (``linear_mean``) and the expert wrong (``flow_mean``), priors (1 - p)², p, p (both wrong is
-    left out), their posterior from the experts' distance d (V, 3) under N(0, ``variance`` I)
-    (V,) (per axis, the two variances summed) or N(0, S² I). Joints with ``variance`` 0 keep
-    ``weighted``."""
+    left out), their posterior from the experts' distance d, ``squared`` = |d|² (V,), under
+    N(0, ``variance`` I) (V,) (per axis, the two variances summed) or N(0, S² I). Joints with
+    ``variance`` 0 keep ``weighted``."""
     filled = variance > 0
     both = np.where(filled, variance, 1.0)
-    squared = ((flow_mean - linear_mean) ** 2).sum(axis=-1)
     log_right = 2.0 * np.log1p(-probability) - 1.5 * np.log(both) - squared / (2.0 * both)
     log_wrong = (
         np.log(probability) - 3.0 * np.log(outlier_sigma) - squared / (2 * outlier_sigma**2)
