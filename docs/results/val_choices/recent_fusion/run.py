@@ -42,7 +42,8 @@ def patch(multiplier: float) -> None:
             return FUSE(self, estimate, mask)
         factors = np.where(recent & ~mask, self.linear_factors * multiplier, self.linear_factors)
         scale = self.config.uncertainty_scale
-        return with_linear_expert(estimate, mask, self.linear, scale, factors, self.sigma_parts)
+        parts, outliers = self.sigma_parts, self.outliers
+        return with_linear_expert(estimate, mask, self.linear, scale, factors, parts, outliers)
 
     FlowFiller.complete = complete
     FlowFiller._with_linear_expert = fuse

@@ -51,8 +51,9 @@ def recording(kind: str) -> Callable[..., Estimate]:
         scale: float,
         factors: np.ndarray | float = 1.0,
         sigma_parts: SigmaParts | None = None,
+        outliers: tuple[float, float] | None = None,
     ) -> Estimate:
-        fused = BUNDLED(estimate, mask, linear, scale, factors)
+        fused = BUNDLED(estimate, mask, linear, scale, factors, outliers=outliers)
         if kind == "base" or linear is None or mask.all() or not mask.any():  # w = 1, d = 0
             return (fused[0], np.zeros_like(fused[1])) if kind == "disagreement" else fused
         mean, spread = estimate

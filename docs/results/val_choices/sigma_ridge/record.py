@@ -40,9 +40,10 @@ def ridge_distance(
     scale: float,
     factors: np.ndarray | float = 1.0,
     sigma_parts: SigmaParts | None = None,
+    outliers: tuple[float, float] | None = None,
 ) -> Estimate:
     """The node's fusion, its σ replaced by the RMS distance per axis to the plain ridge."""
-    fused = BUNDLED(estimate, mask, linear, scale, factors, sigma_parts)
+    fused = BUNDLED(estimate, mask, linear, scale, factors, sigma_parts, outliers)
     if linear is None or mask.all() or not mask.any():
         return fused[0], np.zeros_like(fused[1])
     ridge = getattr(linear, "ridge", linear)
