@@ -191,7 +191,7 @@ def run_stream(args: argparse.Namespace) -> int:
     stream_settings(args)
     data = _load_data(args.data)
     clips = sample_clips(_clips(args, data), args.clips, args.seed, args.max_frames)
-    clips = [commanded(c, args.cmd_vel_window) for c in clips]
+    clips = [commanded(c, args.cmd_vel_window, args.cmd_vel_ahead) for c in clips]
     config = stream_config(args)
     methods, described = stream_methods(args, data, config)
     flows = [m for m in ("model", "mg") if m in methods]
@@ -221,6 +221,7 @@ def run_stream(args: argparse.Namespace) -> int:
         "frames": int(sum(c.num_frames for c in clips)),
         "max_frames": args.max_frames,
         "cmd_vel_window_s": args.cmd_vel_window,
+        "cmd_vel_ahead": args.cmd_vel_ahead,
         **protocol.description(),
         "completion": vars(config),
         "methods": described,
@@ -438,6 +439,12 @@ STREAM_PROTOCOL = (
         "a command without the stride's sway (0 = each frame's own control)",
         type=float,
         default=0.0,
+    ),
+    option(
+        "--cmd-vel-ahead",
+        "with --cmd-vel-window: average the controls of the next window instead, the command "
+        "the clip's motion follows (a steered character's cmd_vel; it knows the root's path)",
+        action="store_true",
     ),
     COMPLETER_CONFIG,
     cli.SEED,

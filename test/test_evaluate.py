@@ -446,6 +446,7 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
             "0.5",
             "--cmd-vel-window",
             "0.5",
+            "--cmd-vel-ahead",
             "--json",
             str(out),
             "--quiet",
@@ -455,7 +456,7 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
     result = json.loads(out.read_text())
     assert list(result["performers"]) == ["x1.15", "x1.15~0.1"]
     assert result["settings"]["input_rate_hz"] == 60.0
-    assert result["settings"]["cmd_vel_window_s"] == 0.5
+    assert result["settings"]["cmd_vel_window_s"] == 0.5 and result["settings"]["cmd_vel_ahead"]
     assert result["settings"]["split"] == "test" and len(result["settings"]["clips"]) == 1
     for entry in result["performers"].values():
         assert list(entry["scenarios"]) == ["RA", "R4M/bursts"]
@@ -551,6 +552,23 @@ def test_a_commanded_clip_has_the_causal_mean_of_its_controls(clips) -> None:
     np.testing.assert_array_equal(command.root, clip.root)
     assert np.std(np.diff(command.controls, axis=0)) < np.std(np.diff(clip.controls, axis=0))
     assert commanded(clip, 0.0) is clip
+
+
+def test_a_command_ahead_is_the_mean_of_the_next_controls(clips) -> None:
+    """``--cmd-vel-window --cmd-vel-ahead``: each frame's control is the mean of the controls of
+    the window after it (fewer towards the end, the last frame its own); poses are the clip's."""
+    clip = clips[5][0]
+    command = commanded(clip, 0.25, ahead=True)  # 5 frames at 20 fps
+    last = clip.num_frames - 1
+    np.testing.assert_allclose(command.controls[10], clip.controls[11:16].mean(axis=0), rtol=1e-6)
+    np.testing.assert_allclose(
+        command.controls[last - 2], clip.controls[last - 1 :].mean(axis=0), rtol=1e-6
+    )
+    np.testing.assert_allclose(command.controls[last], clip.controls[last], rtol=1e-6)
+    np.testing.assert_array_equal(command.joints, clip.joints)
+    one = commanded(clip, 0.05, ahead=True)  # one frame: the next frame's control
+    np.testing.assert_allclose(one.controls[:-1], clip.controls[1:], rtol=1e-6)
+    assert commanded(clip, 0.0, ahead=True) is clip
 
 
 def test_performer_scales_positions_and_controls(clips, skeleton: Skeleton) -> None:

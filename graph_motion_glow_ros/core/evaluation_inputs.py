@@ -87,16 +87,23 @@ def sample_clips(clips: Sequence[Clip], count: int, seed: int, max_frames: int) 
     return [first_frames(c, max_frames) for c in chosen]
 
 
-def commanded(clip: Clip, window_s: float) -> Clip:
-    """``clip`` with each frame's control (T, 3) the causal mean of its controls over the latest
-    ``window_s`` (the frame and those before it): a velocity command as a user publishes one,
-    without the stride's sway of a control measured on one frame. 0 = the clip as it is."""
+def commanded(clip: Clip, window_s: float, ahead: bool = False) -> Clip:
+    """``clip`` with each frame's control (T, 3) the mean of its controls over ``window_s``: the
+    latest (the frame and those before it; causal), a velocity command as a user publishes one,
+    without the stride's sway of a control measured on one frame; or with ``ahead`` the next
+    (the frames after it, fewer towards the end; the last frame keeps its own), the command the
+    clip's motion follows. 0 = the clip as it is."""
     frames = round(window_s * clip.fps)
-    if frames <= 1:
+    if frames <= (0 if ahead else 1):
         return clip
     totals = np.cumsum(np.concatenate([np.zeros((1, 3)), clip.controls]), axis=0)
-    end = np.arange(1, clip.num_frames + 1)
-    start = np.maximum(end - frames, 0)
+    index = np.arange(clip.num_frames)
+    if ahead:
+        start = np.minimum(index + 1, clip.num_frames - 1)
+        end = np.minimum(start + frames, clip.num_frames)
+    else:
+        end = index + 1
+        start = np.maximum(end - frames, 0)
     means = (totals[end] - totals[start]) / (end - start)[:, None]
     return replace(clip, controls=means.astype(clip.controls.dtype))
 
