@@ -37,10 +37,12 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header
 from visualization_msgs.msg import MarkerArray
 
+from graph_motion_glow_ros.core.clips import load_clip
 from graph_motion_glow_ros.core.completer_parameters import parameter_defaults
 from graph_motion_glow_ros.core.completion import TickResult
 from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
 from graph_motion_glow_ros.core.problems import WorkProblem
+from graph_motion_glow_ros.core.representation import mean_controls
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.ros import conversions
 from graph_motion_glow_ros.ros.completer_node import CompleterNode, StartupError, ThrottledLog
@@ -83,6 +85,8 @@ def test_replay_publishes_every_sample_and_matching_ground_truth(
         "--wait-for-subscribers",
         "1",
     ]
+    if marker_type == "markerarray":  # and cmd_vel the command ahead, 0.25 s = 5 model frames
+        args += ["--cmd-vel-window", "0.25", "--cmd-vel-ahead"]
     with in_process_ros(ros_env, monkeypatch) as node, RosTool("replay", args, ros_env) as tool:
         markers = Collector(
             node, PoseArray if marker_type == "posearray" else MarkerArray, "/markers"
@@ -135,6 +139,11 @@ def test_replay_publishes_every_sample_and_matching_ground_truth(
     controls = np.array([(c.linear.x, c.linear.y, c.angular.z) for c in commands.snapshot()])
     assert len(controls) == num_frames  # one cmd_vel per model frame
     assert np.allclose(controls, truth["controls"] * 2.0)  # scaled with the playback speed
+    clip_controls = load_clip(CLIP).controls
+    ahead = marker_type == "markerarray"
+    expected = mean_controls(clip_controls, 5, ahead=True) if ahead else clip_controls
+    np.testing.assert_allclose(truth["controls"], expected[:num_frames], rtol=1e-6, atol=1e-9)
+    assert bool(truth["cmd_vel_ahead"]) == ahead
 
 
 def test_replay_reports_a_bad_clip_cleanly(tmp_path: Path, ros_env: dict[str, str]) -> None:

@@ -26,7 +26,7 @@ from graph_motion_glow_ros.core.checkpoint import LoadedModel, load_model
 from graph_motion_glow_ros.core.config_files import resolve_device
 from graph_motion_glow_ros.core.dataset import PreparedData, load_prepared
 from graph_motion_glow_ros.core.future_plot import FutureClip, choose_clips, default_tick
-from graph_motion_glow_ros.core.representation import Clip, to_world
+from graph_motion_glow_ros.core.representation import Clip, mean_controls, to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.stream_eval import first_frames
 
@@ -88,24 +88,13 @@ def sample_clips(clips: Sequence[Clip], count: int, seed: int, max_frames: int) 
 
 
 def commanded(clip: Clip, window_s: float, ahead: bool = False) -> Clip:
-    """``clip`` with each frame's control (T, 3) the mean of its controls over ``window_s``: the
-    latest (the frame and those before it; causal), a velocity command as a user publishes one,
-    without the stride's sway of a control measured on one frame; or with ``ahead`` the next
-    (the frames after it, fewer towards the end; the last frame keeps its own), the command the
-    clip's motion follows. 0 = the clip as it is."""
-    frames = round(window_s * clip.fps)
-    if frames <= (0 if ahead else 1):
-        return clip
-    totals = np.cumsum(np.concatenate([np.zeros((1, 3)), clip.controls]), axis=0)
-    index = np.arange(clip.num_frames)
-    if ahead:
-        start = np.minimum(index + 1, clip.num_frames - 1)
-        end = np.minimum(start + frames, clip.num_frames)
-    else:
-        end = index + 1
-        start = np.maximum(end - frames, 0)
-    means = (totals[end] - totals[start]) / (end - start)[:, None]
-    return replace(clip, controls=means.astype(clip.controls.dtype))
+    """``clip`` with each frame's control (T, 3) the mean of its controls over ``window_s``
+    (:func:`~graph_motion_glow_ros.core.representation.mean_controls`): the latest, a velocity
+    command as a user publishes one, without the stride's sway of a control measured on one
+    frame; or with ``ahead`` the next, the command the clip's motion follows. 0 = the clip as it
+    is."""
+    controls = mean_controls(clip.controls, round(window_s * clip.fps), ahead)
+    return clip if controls is clip.controls else replace(clip, controls=controls)
 
 
 def future_clips(

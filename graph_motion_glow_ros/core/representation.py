@@ -175,6 +175,25 @@ def integrate_controls(controls: np.ndarray, fps: float, root0: np.ndarray) -> n
     return np.concatenate([xy, yaw[:, None]], axis=1)
 
 
+def mean_controls(controls: np.ndarray, frames: int, ahead: bool = False) -> np.ndarray:
+    """Each frame's control (T, 3) averaged over ``frames`` frames: the latest (the frame and
+    those before it; fewer at the start), or with ``ahead`` the next (the frames after it; fewer
+    towards the end, the last frame keeps its own). Under one frame (causal: two) the controls
+    as they are."""
+    if frames <= (0 if ahead else 1):
+        return controls
+    count = len(controls)
+    totals = np.cumsum(np.concatenate([np.zeros((1, 3)), controls]), axis=0)
+    index = np.arange(count)
+    if ahead:
+        start = np.minimum(index + 1, count - 1)
+        end = np.minimum(start + frames, count)
+    else:
+        end = index + 1
+        start = np.maximum(end - frames, 0)
+    return ((totals[end] - totals[start]) / (end - start)[:, None]).astype(controls.dtype)
+
+
 def estimate_root(
     world: np.ndarray,
     skeleton: Skeleton,

@@ -5,8 +5,10 @@ in world coordinates (metres, REP 103), and published on ``markers`` at ``--rate
 (linear interpolation between model frames), with stamps on a regular grid from the
 node clock and a random publication delay of up to ``--jitter-ms`` (arrival jitter of
 a real system).  ``cmd_vel`` (Twist) carries the clip's controls whenever the nearest
-model frame changes.  Occlusions come from ``core.masking.scenario_mask`` at the model
-rate; a sample is observed where its nearest model frame is.
+model frame changes (with ``--cmd-vel-window`` their mean over the latest or, with
+``--cmd-vel-ahead``, the next seconds, as ``evaluate stream`` passes them).  Occlusions
+come from ``core.masking.scenario_mask`` at the model rate; a sample is observed where its
+nearest model frame is.
 
 ``--ground-truth OUT.npz`` records what was played so offline evaluation can join on
 stamps: per model frame the world joints, the mask, the controls and the stamp of that
@@ -20,7 +22,7 @@ import os
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +42,7 @@ from graph_motion_glow_ros.core.clips import (
 )
 from graph_motion_glow_ros.core.marker_mapping import DEFAULT_MAPPING, MarkerMapping
 from graph_motion_glow_ros.core.masking import scenario_mask
+from graph_motion_glow_ros.core.representation import mean_controls
 from graph_motion_glow_ros.ros import bag_player
 from graph_motion_glow_ros.ros.marker_template import frame_serializer
 from graph_motion_glow_ros.ros.playback import FLUSH_TIMEOUT_S, Playback, play
@@ -132,6 +135,8 @@ class Replayer(Playback):
                 "speed": args.speed,
                 "marker_type": args.marker_type,
                 "frame_id": args.frame_id,
+                "cmd_vel_window_s": args.cmd_vel_window,
+                "cmd_vel_ahead": args.cmd_vel_ahead,
             }
             self.truth.save(args.ground_truth, self.clip, meta)
 
@@ -215,6 +220,20 @@ def build_parser() -> argparse.ArgumentParser:
         default="none",
         help="core.masking scenario, e.g. RA, RA+LL, R4M, RA/bursts, total_loss:5 (default none)",
     )
+    parser.add_argument(
+        "--cmd-vel-window",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="cmd_vel = the clip's controls averaged over the latest S seconds, a command "
+        "without the stride's sway (default 0: each frame's own control)",
+    )
+    parser.add_argument(
+        "--cmd-vel-ahead",
+        action="store_true",
+        help="with --cmd-vel-window: average the next S seconds instead, the command the "
+        "clip's motion follows (a steered performer's cmd_vel)",
+    )
     parser.add_argument("--marker-type", choices=("posearray", "markerarray"), default="posearray")
     parser.add_argument(
         "--marker-mapping",
@@ -239,9 +258,10 @@ def main(argv: list[str] | None = None) -> int:
     """Replay the clip that ``argv`` names until it ends or shutdown; the exit status."""
     argv = sys.argv[1:] if argv is None else argv
     args = build_parser().parse_args(rclpy.utilities.remove_ros_args(argv))
-    if args.rate <= 0 or args.speed <= 0 or args.jitter_ms < 0:
+    if args.rate <= 0 or args.speed <= 0 or args.jitter_ms < 0 or args.cmd_vel_window < 0:
         print(
-            "replay: error: --rate and --speed must be positive, --jitter-ms non-negative",
+            "replay: error: --rate and --speed must be positive, --jitter-ms and "
+            "--cmd-vel-window non-negative",
             file=sys.stderr,
         )
         return 2
@@ -249,6 +269,8 @@ def main(argv: list[str] | None = None) -> int:
         return bag_player.main(args, argv)
     try:
         clip = load_clip(args.clip, args.clip_name)
+        window = round(args.cmd_vel_window * clip.fps)
+        clip = replace(clip, controls=mean_controls(clip.controls, window, args.cmd_vel_ahead))
         scenario_mask(
             args.occlusion, clip.num_frames, clip.fps, clip.skeleton, np.random.default_rng(0)
         )
