@@ -190,6 +190,24 @@ class Replayer(Playback):
         return sent
 
 
+def add_command_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options that turn the clip's controls into the ``cmd_vel`` published."""
+    parser.add_argument(
+        "--cmd-vel-window",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="cmd_vel = the clip's controls averaged over the latest S seconds, a command "
+        "without the stride's sway (default 0: each frame's own control)",
+    )
+    parser.add_argument(
+        "--cmd-vel-ahead",
+        action="store_true",
+        help="with --cmd-vel-window: average the next S seconds instead, the command the "
+        "clip's motion follows (a steered performer's cmd_vel)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``replay``."""
     parser = argparse.ArgumentParser(prog="replay", description=__doc__.split("\n\n")[0])
@@ -220,20 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="none",
         help="core.masking scenario, e.g. RA, RA+LL, R4M, RA/bursts, total_loss:5 (default none)",
     )
-    parser.add_argument(
-        "--cmd-vel-window",
-        type=float,
-        default=0.0,
-        metavar="S",
-        help="cmd_vel = the clip's controls averaged over the latest S seconds, a command "
-        "without the stride's sway (default 0: each frame's own control)",
-    )
-    parser.add_argument(
-        "--cmd-vel-ahead",
-        action="store_true",
-        help="with --cmd-vel-window: average the next S seconds instead, the command the "
-        "clip's motion follows (a steered performer's cmd_vel)",
-    )
+    add_command_arguments(parser)
     parser.add_argument("--marker-type", choices=("posearray", "markerarray"), default="posearray")
     parser.add_argument(
         "--marker-mapping",
