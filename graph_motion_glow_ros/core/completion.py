@@ -29,7 +29,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -41,11 +40,11 @@ from graph_motion_glow_ros.core.body import (
     PerformerBody,
 )
 from graph_motion_glow_ros.core.checkpoint import CheckpointError, LoadedModel, load_model
-from graph_motion_glow_ros.core.config_files import reject_unknown_keys, resolve_device
+from graph_motion_glow_ros.core.completion_config import CompletionConfig
+from graph_motion_glow_ros.core.config_files import resolve_device
 from graph_motion_glow_ros.core.expert_correction import stored_linear_expert
 from graph_motion_glow_ros.core.fillers import Filler, FlowFiller, History
-from graph_motion_glow_ros.core.foot_lock import FootLockConfig
-from graph_motion_glow_ros.core.future_paths import RecentMotion, futures_to_world, held_feet
+from graph_motion_glow_ros.core.future_paths import futures_to_world, held_feet
 from graph_motion_glow_ros.core.pending_frames import PendingFrames, attached_results
 from graph_motion_glow_ros.core.representation import (
     RootFrameEstimator,
@@ -62,100 +61,6 @@ BUNDLED_MODEL = Path(__file__).resolve().parents[1] / "models" / "stmg_realtime.
 
 class ModelLoadError(ValueError):
     """The model file is missing, corrupt or incompatible; the message names the file."""
-
-
-@dataclass
-class CompletionConfig:
-    """Streaming completion settings (the node's parameters of the same names)."""
-
-    num_candidates: int = 16  # flow draws per tick for the completion estimate
-    frame_candidates: int = 4  # flow draws per input frame between ticks (the frame lane)
-    # how a frame between ticks is filled: "attached" (the latest ticks' completions carried by
-    # each missing joint's nearest observed ancestor; no flow call) or "flow" (frame_candidates
-    # draws conditioned on the frame's markers)
-    frame_fill: str = "attached"
-    num_futures: int = 8  # K
-    horizon: int = 20  # H frames (1 s at 20 fps)
-    temperature: float = 1.0  # futures
-    # futures in antithetic pairs: sample k + K/2 draws the negated noise of sample k (each still
-    # an exact draw; chosen on val: docs/results/val_choices/antithetic_futures/)
-    antithetic_futures: bool = True
-    # futures: a heel standing in a sample is held where it stood (core.foot_lock; two-bone IK)
-    foot_lock: bool = True
-    foot_height_margin_m: float = 0.03  # a heel this close to the sample's lowest heel is low
-    foot_max_speed_m_s: float = 2.0  # a low heel moving faster is not standing
-    foot_release: float = 0.5  # share of a heel's correction kept per frame after its contact
-    # futures without a given control hold the root's mean motion over this window (s), its yaw
-    # rate times estimated_yaw_rate_factor (a performer's heading wanders more than it keeps
-    # turning; both chosen on val: docs/results/val_choices/estimated_control/)
-    estimated_control_window_s: float = 1.0
-    estimated_yaw_rate_factor: float = 0.25
-    candidate_temperature: float = 1.0  # completion candidates (their spread is rescaled by 1/T)
-    agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
-    lost_after_s: float = 0.5  # all markers missing longer than this: pure prediction, then resync
-    seed: int = 0
-    traced: bool = True  # the flow's sampling step as one TorchScript call (core.traced)
-    # published spread = candidate spread x this (for the bundled model, chosen on val streams)
-    uncertainty_scale: float = 2.25
-    body_estimation: bool = True  # the performer's bones estimated online, mapped to the model's
-    body_window: int = 200  # length samples per bone in the running median (10 s at 20 fps)
-    # samples before a bone counts as calibrated and outliers are rejected
-    body_min_samples: int = 5
-    # a sample this far (relative) from a calibrated estimate is rejected
-    body_outlier_ratio: float = 0.25
-    bone_fit: bool = True  # filled joints moved so that their bones have the estimated lengths
-    # the flow's estimate of the filled joints fused with the checkpoint's per-frame linear
-    # regression from the observed joints (its stored "ridge"), each weighted by its precision
-    linear_expert: bool = True
-    # the linear expert refined by the model file's learned correction ("expert_correction",
-    # core.expert_correction), where the file has one
-    expert_correction: bool = True
-    # per joint (model order), the factor of the flow's variance in that weighting (0: the flow
-    # alone, 1000: the expert alone); the bundled model's chosen on val streams
-    linear_expert_factors: tuple[float, ...] = (
-        0.5,  # hips
-        *(8.0, 0.5, 0.5, 0.5),  # left leg: upper leg, lower leg, foot, toes
-        *(8.0, 0.5, 0.5, 0.5),  # right leg
-        *(1000.0, 1000.0, 1000.0, 8.0),  # spine, chest, neck, head
-        *(1000.0, 1000.0, 1.0, 0.5),  # left arm: shoulder, upper arm, lower arm, hand
-        *(1000.0, 1000.0, 1.0, 0.5),  # right arm
-    )
-    # in that fusion each expert is wrong, with this probability, by an error of this σ per axis
-    # (core.fillers.robust_mean; 0: the precision-weighted mean alone; chosen on val streams)
-    expert_outlier_probability: float = 0.02
-    expert_outlier_sigma_m: float = 0.2
-    # the published σ of a joint the linear expert fused: factors of the flow's share, the
-    # expert's share and the two estimates' distance (core.fillers.fuse_estimates), for a filled
-    # joint with 0, 1, 2 or more observed skeleton neighbours; the bundled model's chosen on val
-    # streams (docs/results/val_choices/sigma_parts/)
-    uncertainty_factors: tuple[float, ...] = (
-        *(0.4, 2.0, 0.5),  # no observed neighbour (an occluded limb's elbow or hand)
-        *(0.6, 0.4, 1.0),  # one (an occluded chain's first joint, a hand whose elbow is seen)
-        *(1.2, 0.1, 0.25),  # two or more (a joint between observed ones)
-    )
-
-    def __post_init__(self) -> None:
-        # a YAML or ROS list (or array) of factors, as the tuple of the default
-        self.linear_expert_factors = tuple(float(f) for f in self.linear_expert_factors)
-        self.uncertainty_factors = tuple(float(f) for f in self.uncertainty_factors)
-
-    @classmethod
-    def from_mapping(cls, values: dict[str, Any]) -> "CompletionConfig":
-        reject_unknown_keys(cls, values, "completion config")
-        return cls(**values)
-
-    def foot_lock_settings(self) -> FootLockConfig | None:
-        """The futures' foot contact settings; None with ``foot_lock`` off."""
-        if not self.foot_lock:
-            return None
-        return FootLockConfig(
-            self.foot_height_margin_m, self.foot_max_speed_m_s, self.foot_release
-        )
-
-    def recent_motion(self, fps: float) -> RecentMotion:
-        """An empty window of the root's motion for the futures' control without ``cmd_vel``."""
-        frames = round(self.estimated_control_window_s * fps)
-        return RecentMotion(frames, self.estimated_yaw_rate_factor)
 
 
 @dataclass(frozen=True)
