@@ -65,6 +65,11 @@ completer:
     # (chosen on val: docs/results/val_choices/robust_fusion/)
     expert_outlier_probability: 0.02
     expert_outlier_sigma_m: 0.2
+    # the linear expert refitted to the performer after every this many ticks that observe every joint, from the
+    # stored statistics worth the prior frames and the performer's (0 = off; chosen on val:
+    # docs/results/val_choices/performer_ridge/)
+    expert_adaptation_prior_frames: 3.0
+    expert_adaptation_update_frames: 10
     # published σ of a fused joint: factors of the flow's share, the expert's share and the two estimates' distance,
     # for a filled joint with 0, 1, 2+ observed skeleton neighbours (chosen on val: docs/results/val_choices/sigma_parts/)
     uncertainty_factors: [0.4, 2.0, 0.5, 0.6, 0.4, 1.0, 1.2, 0.1, 0.25]

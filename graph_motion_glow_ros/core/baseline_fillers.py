@@ -22,6 +22,12 @@ class HoldLastFiller:
     def reset(self) -> None:
         pass
 
+    def observe_performer(self, observed: np.ndarray, mask: np.ndarray) -> None:
+        pass  # a baseline learns nothing from the performer
+
+    def forget_performer(self) -> None:
+        pass
+
     def _previous(self, history: History) -> np.ndarray:
         return history.poses[-1] if history.poses else self.mean_pose
 

@@ -311,6 +311,25 @@ class RidgeCompletion:
             out[np.ix_(frames, miss)] = self._regress(out[np.ix_(frames, obs)], solved)
         return out.reshape(joints.shape)
 
+    def adapted(
+        self, total: np.ndarray, outer: np.ndarray, count: int, prior_frames: float
+    ) -> "RidgeCompletion":
+        """The regression of the posterior mean statistics of these (worth ``prior_frames``
+        frames) and ``count`` more frames with coordinate sums ``total`` (D,) and outer-product
+        sums ``outer`` (D, D): mean = (n0 μ + Σx) / (n0 + n), second moment alike; the same sets
+        and ridge strengths."""
+        n0 = float(prior_frames)
+        covariance = self.correlation * np.outer(self.scale, self.scale)
+        mean = (n0 * self.mean + total) / (n0 + count)
+        second = (n0 * (covariance + np.outer(self.mean, self.mean)) + outer) / (n0 + count)
+        covariance = second - np.outer(mean, mean)
+        std = np.sqrt(np.maximum(np.diag(covariance), 0.0))
+        scale = np.where(std > 1e-9, std, 1.0)
+        correlation = covariance / np.outer(scale, scale)
+        return RidgeCompletion(
+            mean, scale, correlation, self.missing_sets, self.alphas, self.default_alpha
+        )
+
     def to_dict(self) -> dict[str, Any]:
         """Plain data (lists and floats) for checkpoints, JSON or YAML."""
         return {

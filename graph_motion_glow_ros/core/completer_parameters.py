@@ -166,6 +166,14 @@ COMPLETION_PARAMETERS: dict[str, str] = {
         "(its posterior moves the mean towards the other; 0: the precision-weighted mean alone)"
     ),
     "expert_outlier_sigma_m": "σ per axis (m) of such an error",
+    "expert_adaptation_prior_frames": (
+        "worth of the model file's linear expert statistics, in frames, beside the performer's "
+        "when the expert is refitted to them"
+    ),
+    "expert_adaptation_update_frames": (
+        "the linear expert refitted to the performer after every this many ticks that observe "
+        "every joint (0: the stored expert always)"
+    ),
     "uncertainty_factors": (
         "published uncertainty of a fused joint: factors of the flow's share, the expert's share "
         "and the two estimates' distance (3 numbers) for a filled joint with 0, then 1, then 2 or "

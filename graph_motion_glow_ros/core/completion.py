@@ -118,9 +118,10 @@ class StreamingCompleter:
         )
 
     def reset(self) -> None:
-        """Forget everything, the performer's body included (a new performer or clip)."""
+        """Forget everything, the performer's body and what the expert learned of them too."""
         if self.body is not None:
             self.body.reset()
+        self.filler.forget_performer()
         self.resynchronise()
 
     def resynchronise(self) -> None:
@@ -154,11 +155,10 @@ class StreamingCompleter:
         """
         started = time.perf_counter()
         frame = self._observe(positions, mask, control, update_body=True)
+        observed = frame.body.to_canonical(frame.observed_local)
+        self.filler.observe_performer(observed, frame.mask)
         canonical, uncertainty = self.filler.complete(
-            self.history,
-            frame.body.to_canonical(frame.observed_local),
-            frame.mask,
-            frame.canonical_control,
+            self.history, observed, frame.mask, frame.canonical_control
         )
         return self._advance(frame, canonical, uncertainty, control, num_futures, started)
 

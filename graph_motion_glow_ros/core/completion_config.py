@@ -71,6 +71,12 @@ class CompletionConfig:
     # (core.fillers.robust_mean; 0: the precision-weighted mean alone; chosen on val streams)
     expert_outlier_probability: float = 0.02
     expert_outlier_sigma_m: float = 0.2
+    # the linear expert refitted after every expert_adaptation_update_frames ticks that observe
+    # every joint, from the stored statistics worth expert_adaptation_prior_frames frames and the
+    # performer's (core.performer_expert; 0 update frames: off; chosen on val streams:
+    # docs/results/val_choices/performer_ridge/)
+    expert_adaptation_prior_frames: float = 3.0
+    expert_adaptation_update_frames: int = 10
     # the published σ of a joint the linear expert fused: factors of the flow's share, the
     # expert's share and the two estimates' distance (core.fillers.fuse_estimates), for a filled
     # joint with 0, 1, 2 or more observed skeleton neighbours; the bundled model's chosen on val

@@ -17,9 +17,10 @@ import torch
 
 from graph_motion_glow_ros.core.body import BodyMap
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
-from graph_motion_glow_ros.core.expert_correction import FrameExpert, stored_linear_expert
+from graph_motion_glow_ros.core.expert_correction import FrameExpert
 from graph_motion_glow_ros.core.graph import hop_distances
 from graph_motion_glow_ros.core.model import FlowState
+from graph_motion_glow_ros.core.performer_expert import LearnsPerformer, linear_expert
 from graph_motion_glow_ros.core.traced import TracedSampleStep, eager_rollout
 
 if TYPE_CHECKING:
@@ -76,6 +77,12 @@ class Filler(Protocol):
 
     def reset(self) -> None:
         """Forget any recurrent state."""
+
+    def observe_performer(self, observed: np.ndarray, mask: np.ndarray) -> None:
+        """Learn the performer from a tick's observed (V, 3) local frame (a no-op for most)."""
+
+    def forget_performer(self) -> None:
+        """Forget what ``observe_performer`` learned (a new performer)."""
 
 
 Estimate = tuple[np.ndarray, np.ndarray]  # a frame's completed (V, 3) and spread (V,)
@@ -227,7 +234,7 @@ def future_noise(
     return z * config.temperature
 
 
-class FlowFiller:
+class FlowFiller(LearnsPerformer):
     """Completion and futures from a trained flow, with explicit recurrent state."""
 
     def __init__(self, loaded: LoadedModel, config: CompletionConfig) -> None:
@@ -241,9 +248,7 @@ class FlowFiller:
         reference = loaded.body_reference if config.bone_fit else None
         # the training body, whose bone lengths the candidates' filled joints are fitted to
         self.training_body = None if reference is None else BodyMap(reference, loaded.skeleton)
-        self.linear = stored_linear_expert(
-            loaded.payload, config.linear_expert, config.expert_correction
-        )
+        self.linear = linear_expert(loaded.payload, config)
         self.linear_factors = linear_expert_factors(config, self.model.config.num_joints)
         self.sigma_parts = SigmaParts(uncertainty_factors(config), loaded.skeleton.parents)
         self.outliers = expert_outliers(config)

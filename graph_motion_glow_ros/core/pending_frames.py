@@ -137,9 +137,11 @@ def complete_frames_then_tick(
     if completer.body is not None:  # the frames keep the body map of the latest tick
         completer.body.map = copy.copy(completer.body.map)
     frame = completer._observe(positions, mask, control, update_body=True)
+    observed = frame.body.to_canonical(frame.observed_local)
+    completer.filler.observe_performer(observed, frame.mask)
     (canonical, uncertainty), (completed, spread) = completer.filler.complete_with_frames(
         completer.history,
-        frame.body.to_canonical(frame.observed_local),
+        observed,
         frame.mask,
         frame.canonical_control,
         *pending.inputs(),

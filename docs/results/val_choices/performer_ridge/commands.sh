@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Val: the linear expert adapted online to the performer's complete ticks (run.py PRIOR UPDATE MODE),
+# against the node as it was (no adaptation), 30 val clips at x1.0, the eight scenarios with gaps
+# (without gaps no tick is complete and nothing changes). Run from the repository root with
+# `evaluate` on the PATH; two runs side by side on two cores, about 30 minutes in all.
+set -euo pipefail
+D=docs/results/val_choices/performer_ridge
+M="--data data/bandai_all.npz --checkpoint graph_motion_glow_ros/models/stmg_realtime.pt --threads 1 \
+   --no-baselines --futures-every 0 --split val --performer-scale 1.0 --quiet --clips 30 \
+   --scenarios RA/bursts LL/bursts RA+LL/bursts R4M/bursts RA/long LL/long RA+LL/long R4M/long"
+lead() {  # lead(PRIOR, UPDATE, MODE, name): run.py on the node without its own adaptation
+  PYTHONPATH=. python $D/run.py "$1" "$2" "$3" $D/val30_x1_gaps_$4.json $M \
+    --completer-config runs/completer_no_adaptation.yaml
+}
+mkdir -p runs  # the node before the adaptation (expert_adaptation_update_frames 0)
+sed 's/^    expert_adaptation_update_frames: .*/    expert_adaptation_update_frames: 0/' \
+  config/completer.yaml > runs/completer_no_adaptation.yaml
+evaluate stream $M --completer-config runs/completer_no_adaptation.yaml --json $D/val30_x1_gaps_node.json & 
+lead 30 20 alone p30_alone & wait
+lead 30 20 corrected p30_corrected & lead 10 10 alone p10_u10_alone & wait
+lead 100 20 alone p100_alone & lead 10 10 stored_variance p10_u10_stored_variance & wait
+lead 3 10 alone p3_u10_alone & lead 3 10 predictive p3_u10_predictive & wait
+lead 1 10 alone p1_u10_alone &
+evaluate stream $M --json $D/val30_x1_gaps_node_adapted.json & wait  # the node as it is now

@@ -1,0 +1,63 @@
+"""Val lead: the linear expert's statistics adapted online to the performer's complete ticks.
+
+The node's linear expert is a ridge from the training split's mean and covariance of root-local
+joints. This runs ``evaluate stream`` with the flow filler's expert replaced by a subclass of
+``core.performer_expert.PerformerExpert`` (every tick whose joints are all observed added to
+running sums; every ``UPDATE`` such ticks the ridge of the posterior mean statistics of the stored
+ones, worth ``PRIOR`` frames, and the performer's) whose completion MODE sets: ``alone`` (the
+adapted ridge with its residual variance: what the node adopted), ``corrected`` (the learned
+correction applied to the adapted ridge's completion), ``stored_variance`` (the adapted completion
+with the stored expert's variance), ``predictive`` (the residual variance times 1 + d / (n0 + n), d
+the observed coordinates: the error of coefficients estimated from n0 + n frames). Run it with a
+completer config whose ``expert_adaptation_update_frames`` is 0 (the node's own adaptation off);
+every other argument goes to ``evaluate stream``.
+
+Usage: python run.py PRIOR UPDATE MODE OUT.json [evaluate stream arguments]
+"""
+
+import sys
+
+import numpy as np
+
+from graph_motion_glow_ros import evaluate
+from graph_motion_glow_ros.core import fillers
+from graph_motion_glow_ros.core.expert_correction import CorrectedLinearExpert
+from graph_motion_glow_ros.core.performer_expert import PerformerExpert
+
+
+class LeadExpert(PerformerExpert):
+    """The node's adapted expert with the completion of ``mode``."""
+
+    def __init__(self, stored, prior: float, update: int, mode: str) -> None:  # noqa: ANN001
+        super().__init__(stored, prior, update)
+        self.mode = mode
+
+    def conditional(self, pose: np.ndarray, mask: np.ndarray):  # noqa: ANN201
+        if self.adapted is None:
+            return self.stored.conditional(pose, mask)
+        if self.mode == "corrected" and isinstance(self.stored, CorrectedLinearExpert):
+            corrected = CorrectedLinearExpert(self.adapted, self.stored.correction)
+            corrected._mean, corrected._scale = self.stored._mean, self.stored._scale
+            return corrected.conditional(pose, mask)
+        mean, variance = self.adapted.conditional(pose, mask)
+        if self.mode == "stored_variance":
+            variance = self.stored.conditional(pose, mask)[1]
+        if self.mode == "predictive":
+            variance = variance * (1.0 + 3 * mask.sum() / (self.prior_frames + self.frames))
+        return mean, variance
+
+
+PRIOR, UPDATE, MODE = float(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+INIT = fillers.FlowFiller.__init__
+
+
+def init(self, loaded, config) -> None:  # noqa: ANN001
+    """``FlowFiller.__init__``, then its expert wrapped."""
+    INIT(self, loaded, config)
+    if self.linear is not None:
+        self.linear = LeadExpert(self.linear, PRIOR, UPDATE, MODE)
+
+
+if __name__ == "__main__":
+    fillers.FlowFiller.__init__ = init
+    sys.exit(evaluate.main(["stream", "--json", sys.argv[4], *sys.argv[5:]]))

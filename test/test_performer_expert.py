@@ -1,0 +1,99 @@
+"""The linear expert adapted to the performer (core/performer_expert.py, RidgeCompletion.adapted)
+on a synthetic linear world, and in the bundled model's completer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from graph_motion_glow_ros.core.baselines import RidgeCompletion
+from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
+from graph_motion_glow_ros.core.performer_expert import PerformerExpert
+
+SETS = {"RA": (18, 19, 20), "LL": (2, 3, 4)}
+RA = [18, 19, 20]
+
+
+def linear_world(num_frames: int, seed: int, basis_seed: int, noise: float = 0.01) -> np.ndarray:
+    """Poses (N, 21, 3), a fixed linear function (``basis_seed``) of 5 latent variables."""
+    rng = np.random.default_rng(seed)
+    basis = np.random.default_rng(basis_seed).normal(size=(5, 63))
+    poses = (rng.normal(size=(num_frames, 5)) @ basis).reshape(num_frames, 21, 3)
+    return poses + noise * rng.normal(size=poses.shape)
+
+
+def ra_error(expert: RidgeCompletion | PerformerExpert, poses: np.ndarray) -> float:
+    """Mean error of the right arm completed frame by frame from the rest."""
+    mask = np.ones(21, dtype=bool)
+    mask[RA] = False
+    return float(
+        np.mean(
+            [np.linalg.norm(expert.conditional(p, mask)[0][RA] - p[RA], axis=-1) for p in poses]
+        )
+    )
+
+
+@pytest.fixture(scope="module")
+def prior() -> RidgeCompletion:
+    """A ridge of one world (the training data)."""
+    return RidgeCompletion.fit(linear_world(2000, 0, basis_seed=1), SETS, alpha=1e-3)
+
+
+def test_adapted_statistics_of_no_frames_are_the_stored_ones(prior: RidgeCompletion) -> None:
+    same = prior.adapted(np.zeros(63), np.zeros((63, 63)), 0, prior_frames=5.0)
+    np.testing.assert_allclose(same.mean, prior.mean, atol=1e-12)
+    np.testing.assert_allclose(same.scale, prior.scale, rtol=1e-9)
+    np.testing.assert_allclose(same.correlation, prior.correlation, atol=1e-9)
+    assert same.alphas == prior.alphas and same.missing_sets == prior.missing_sets
+
+
+def test_the_expert_learns_a_performer_of_another_world(prior: RidgeCompletion) -> None:
+    """A performer whose joints follow another linear law: the stored ridge is far off, the
+    adapted one learns the law from the performer's complete frames, refitted every 10."""
+    performer = linear_world(300, 2, basis_seed=3)
+    expert = PerformerExpert(prior, prior_frames=3.0, update=10)
+    seen = np.ones(21, dtype=bool)
+    for pose in performer[:9]:
+        expert.observe(pose, seen)
+    assert expert.adapted is None  # fewer than 10 complete frames: the stored expert
+    assert ra_error(expert, performer[200:]) == ra_error(prior, performer[200:])
+    partly = seen.copy()
+    partly[RA] = False
+    expert.observe(performer[9], partly)  # a frame with a joint missing teaches nothing
+    expert.observe(np.full((21, 3), np.nan), seen)  # nor a non-finite one
+    assert expert.frames == 9 and expert.adapted is None
+    for pose in performer[9:200]:
+        expert.observe(pose, seen)
+    assert expert.frames == 200 and expert.adapted is not None
+    before, after = ra_error(prior, performer[200:]), ra_error(expert, performer[200:])
+    assert after < 0.1 * before, (before, after)
+    expert.forget()
+    assert expert.adapted is None and expert.frames == 0
+
+
+def test_bad_adaptation_settings_are_refused(prior: RidgeCompletion) -> None:
+    with pytest.raises(ValueError, match="expert_adaptation_prior_frames"):
+        PerformerExpert(prior, prior_frames=0.0, update=10)
+    with pytest.raises(ValueError, match="expert_adaptation_update_frames"):
+        PerformerExpert(prior, prior_frames=3.0, update=-1)
+
+
+def test_the_completer_forgets_the_performer_on_reset_not_on_resynchronising() -> None:
+    """The bundled model's completer: whole ticks adapt its expert; a resynchronisation (the same
+    performer back after a loss) keeps it, a reset (a new performer) forgets it; with 0 update
+    frames the stored expert stays."""
+    config = CompletionConfig(num_futures=0, expert_adaptation_update_frames=5)
+    completer = StreamingCompleter.from_checkpoint(None, config, device="cpu")
+    expert = completer.filler.linear
+    assert isinstance(expert, PerformerExpert)
+    pose = expert.ridge.mean.reshape(21, 3)  # the training data's mean pose, root at the origin
+    for _ in range(5):
+        completer.tick(pose, np.ones(21, dtype=bool))
+    assert expert.frames == 5 and expert.adapted is not None
+    completer.resynchronise()
+    assert expert.adapted is not None
+    completer.reset()
+    assert expert.frames == 0 and expert.adapted is None
+    off = CompletionConfig(num_futures=0, expert_adaptation_update_frames=0)
+    stored = StreamingCompleter.from_checkpoint(None, off, device="cpu").filler.linear
+    assert not isinstance(stored, PerformerExpert)
