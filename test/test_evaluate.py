@@ -461,7 +461,14 @@ def test_stream_cli_json_shape(tmp_path: Path, prepared: Path, checkpoints: dict
     for entry in result["performers"].values():
         assert list(entry["scenarios"]) == ["RA", "R4M/bursts"]
         for scores in entry["scenarios"].values():
-            assert set(scores) == {"model", "mg", "hold_last", "const_velocity", "linear"}
+            assert set(scores) == {
+                "model",
+                "mg",
+                "hold_last",
+                "const_velocity",
+                "linear",
+                "linear_adapted",  # the ridge adapted to the performer as the model's expert is
+            }
             for method in scores.values():
                 for key in (
                     "filled_error_cm_mean",
@@ -669,5 +676,10 @@ def test_the_baselines_futures_hold_their_pose_without_the_foot_lock(prepared: P
     methods, _ = build_stream_methods(
         load_prepared(prepared), CompletionConfig(foot_lock=True), {}, sweep_clips=1
     )
-    assert {"hold_last", "const_velocity", "linear"} <= set(methods)
+    assert {"hold_last", "const_velocity", "linear", "linear_adapted"} <= set(methods)
     assert not any(method.config.foot_lock for method in methods.values())
+    off = CompletionConfig(expert_adaptation_update_frames=0)
+    assert (
+        "linear_adapted"
+        not in build_stream_methods(load_prepared(prepared), off, {}, sweep_clips=1)[0]
+    )

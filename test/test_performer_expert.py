@@ -6,8 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from graph_motion_glow_ros.core.baseline_fillers import AdaptedLinearFiller, LinearFiller
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
+from graph_motion_glow_ros.core.fillers import History
 from graph_motion_glow_ros.core.performer_expert import PerformerExpert
 
 SETS = {"RA": (18, 19, 20), "LL": (2, 3, 4)}
@@ -97,3 +99,29 @@ def test_the_completer_forgets_the_performer_on_reset_not_on_resynchronising() -
     off = CompletionConfig(num_futures=0, expert_adaptation_update_frames=0)
     stored = StreamingCompleter.from_checkpoint(None, off, device="cpu").filler.linear
     assert not isinstance(stored, PerformerExpert)
+
+
+def test_the_adapted_ridge_baseline_learns_as_the_expert_does(prior: RidgeCompletion) -> None:
+    """``evaluate``'s ``linear_adapted`` baseline: a ridge filler that learns the performer from
+    whole ticks (and forgets them) as the completer's expert does."""
+    performer = linear_world(120, 4, basis_seed=5)
+    mean_pose = prior.mean.reshape(21, 3)
+    plain, adapted = LinearFiller(prior, mean_pose), AdaptedLinearFiller(prior, mean_pose, 3.0, 10)
+    seen = np.ones(21, dtype=bool)
+    for pose in performer[:100]:
+        plain.observe_performer(pose, seen)
+        adapted.observe_performer(pose, seen)
+    mask = seen.copy()
+    mask[RA] = False
+
+    def error(filler: LinearFiller) -> float:
+        completed = [
+            filler.complete(History(10), p, mask, np.zeros(3))[0] for p in performer[100:]
+        ]
+        return float(
+            np.mean(np.linalg.norm(np.stack(completed)[:, RA] - performer[100:, RA], axis=-1))
+        )
+
+    assert error(adapted) < 0.1 * error(plain)
+    adapted.forget_performer()
+    assert error(adapted) == pytest.approx(error(plain))

@@ -1,4 +1,5 @@
-"""The baselines as fillers of the streaming completer: hold-last, constant velocity, ridge.
+"""The baselines as fillers of the streaming completer: hold-last, constant velocity, ridge (also
+adapted to the performer).
 
 They run inside the same :class:`~graph_motion_glow_ros.core.completion.StreamingCompleter` as the
 flow (same root frame, ring buffer and body map), so that ``evaluate stream`` and ``evaluate bag``
@@ -11,6 +12,7 @@ import numpy as np
 
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.fillers import History
+from graph_motion_glow_ros.core.performer_expert import LearnsPerformer, PerformerExpert
 
 
 class HoldLastFiller:
@@ -83,3 +85,23 @@ class LinearFiller(HoldLastFiller):
             return super().complete(history, observed, mask, control)
         predicted = self.ridge.predict(observed[None], mask[None])[0]
         return np.where(mask[:, None], observed, predicted), np.zeros(len(mask))
+
+
+class AdaptedLinearFiller(LearnsPerformer, LinearFiller):
+    """:class:`LinearFiller` whose ridge is adapted online to the performer's whole ticks as the
+    completer's linear expert is (``core.performer_expert.PerformerExpert``): the baseline a
+    reviewer tries against that expert."""
+
+    def __init__(
+        self, ridge: RidgeCompletion, mean_pose: np.ndarray, prior_frames: float, update: int
+    ) -> None:
+        super().__init__(ridge, mean_pose)
+        self.linear = PerformerExpert(ridge, prior_frames, update)
+
+    def complete(
+        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if mask.all() or not mask.any():
+            return super().complete(history, observed, mask, control)
+        completed = self.linear.conditional(observed, mask)[0]
+        return np.where(mask[:, None], observed, completed), np.zeros(len(mask))

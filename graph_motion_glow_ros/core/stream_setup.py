@@ -15,6 +15,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from graph_motion_glow_ros.core.baseline_fillers import (
+    AdaptedLinearFiller,
     ConstantVelocityFiller,
     HoldLastFiller,
     LinearFiller,
@@ -273,6 +274,12 @@ def build_stream_methods(
         "const_velocity": ConstantVelocityFiller(mean_pose),
         "linear": LinearFiller(ridge, mean_pose),
     }
+    if config.expert_adaptation_update_frames:  # the ridge adapted as the model's expert is
+        prior, update = (
+            config.expert_adaptation_prior_frames,
+            config.expert_adaptation_update_frames,
+        )
+        fillers["linear_adapted"] = AdaptedLinearFiller(ridge, mean_pose, prior, update)
     unlocked = replace(config, foot_lock=False)  # the lock is made for walking samples
     for name, filler in fillers.items():
         methods[name] = StreamingCompleter(
