@@ -29,6 +29,7 @@ from graph_motion_glow_ros.core.completion import (
     StreamingCompleter,
 )
 from graph_motion_glow_ros.core.dataset import PreparedData
+from graph_motion_glow_ros.core.fillers import Filler
 from graph_motion_glow_ros.core.masking import joint_set_indices, parse_scenario
 from graph_motion_glow_ros.core.metrics import filled_joint_errors
 from graph_motion_glow_ros.core.performer import Performer, play
@@ -225,6 +226,21 @@ def fit_ridge(
     )
 
 
+def baseline_fillers(ridge: RidgeCompletion, config: CompletionConfig) -> dict[str, Filler]:
+    """Hold-last, constant velocity, the ridge and, while the config adapts the model's linear
+    expert to the performer, the ridge adapted alike (``linear_adapted``)."""
+    mean_pose = ridge.mean.reshape(-1, 3)
+    fillers: dict[str, Filler] = {
+        "hold_last": HoldLastFiller(mean_pose),
+        "const_velocity": ConstantVelocityFiller(mean_pose),
+        "linear": LinearFiller(ridge, mean_pose),
+    }
+    prior, update = config.expert_adaptation_prior_frames, config.expert_adaptation_update_frames
+    if update:
+        fillers["linear_adapted"] = AdaptedLinearFiller(ridge, mean_pose, prior, update)
+    return fillers
+
+
 def build_stream_methods(
     data: PreparedData,
     config: CompletionConfig,
@@ -268,20 +284,8 @@ def build_stream_methods(
     if not baselines:
         return methods, described
     ridge = fit_ridge(data, scenarios, body, sweep_clips, seed, stored_alphas, config)
-    mean_pose = ridge.mean.reshape(data.skeleton.num_joints, 3)
-    fillers = {
-        "hold_last": HoldLastFiller(mean_pose),
-        "const_velocity": ConstantVelocityFiller(mean_pose),
-        "linear": LinearFiller(ridge, mean_pose),
-    }
-    if config.expert_adaptation_update_frames:  # the ridge adapted as the model's expert is
-        prior, update = (
-            config.expert_adaptation_prior_frames,
-            config.expert_adaptation_update_frames,
-        )
-        fillers["linear_adapted"] = AdaptedLinearFiller(ridge, mean_pose, prior, update)
     unlocked = replace(config, foot_lock=False)  # the lock is made for walking samples
-    for name, filler in fillers.items():
+    for name, filler in baseline_fillers(ridge, config).items():
         methods[name] = StreamingCompleter(
             data.skeleton, data.fps, filler, unlocked, body_reference=body
         )
