@@ -8,9 +8,11 @@ ones, worth ``PRIOR`` frames, and the performer's) whose completion MODE sets: `
 adapted ridge with its residual variance: what the node adopted), ``corrected`` (the learned
 correction applied to the adapted ridge's completion), ``stored_variance`` (the adapted completion
 with the stored expert's variance), ``predictive`` (the residual variance times 1 + d / (n0 + n), d
-the observed coordinates: the error of coefficients estimated from n0 + n frames). Run it with a
-completer config whose ``expert_adaptation_update_frames`` is 0 (the node's own adaptation off);
-every other argument goes to ``evaluate stream``.
+the observed coordinates: the error of coefficients estimated from n0 + n frames), ``checked`` (the
+residual variance or, where larger, the mean squared error per axis that the adapted ridge made on
+the whole ticks it predicted before learning them, the latest missing set hidden, once 5 such
+checks exist for a joint). Run it with a completer config whose ``expert_adaptation_update_frames``
+is 0 (the node's own adaptation off); every other argument goes to ``evaluate stream``.
 
 Usage: python run.py PRIOR UPDATE MODE OUT.json [evaluate stream arguments]
 """
@@ -32,7 +34,27 @@ class LeadExpert(PerformerExpert):
         super().__init__(stored, prior, update)
         self.mode = mode
 
+    def observe(self, pose: np.ndarray, mask: np.ndarray) -> None:
+        """With ``checked``: before a whole tick is learned, the adapted ridge predicts the joints
+        of the latest missing set from the rest of it; its squared errors per joint are kept."""
+        if self.mode == "checked" and self.adapted is not None and mask.all():
+            recent = self.recent
+            if recent is not None and np.isfinite(pose).all():
+                if self.squared is None:
+                    self.squared, self.checks = np.zeros(len(mask)), np.zeros(len(mask))
+                predicted = self.adapted.conditional(pose, recent)[0]
+                squared = ((predicted - pose) ** 2).mean(axis=1)
+                self.squared += np.where(recent, 0.0, squared)
+                self.checks += ~recent
+        super().observe(pose, mask)
+
+    def forget(self) -> None:
+        super().forget()
+        self.recent, self.squared, self.checks = None, None, None
+
     def conditional(self, pose: np.ndarray, mask: np.ndarray):  # noqa: ANN201
+        if self.mode == "checked":
+            self.recent = mask.copy()
         if self.adapted is None:
             return self.stored.conditional(pose, mask)
         if self.mode == "corrected" and isinstance(self.stored, CorrectedLinearExpert):
@@ -42,6 +64,10 @@ class LeadExpert(PerformerExpert):
         mean, variance = self.adapted.conditional(pose, mask)
         if self.mode == "stored_variance":
             variance = self.stored.conditional(pose, mask)[1]
+        if self.mode == "checked" and self.squared is not None:
+            enough = self.checks >= 5
+            checked = self.squared / np.maximum(self.checks, 1)
+            variance = np.where(enough & ~mask, np.maximum(variance, checked), variance)
         if self.mode == "predictive":
             variance = variance * (1.0 + 3 * mask.sum() / (self.prior_frames + self.frames))
         return mean, variance
