@@ -21,4 +21,9 @@ lead 30 20 corrected p30_corrected & lead 10 10 alone p10_u10_alone & wait
 lead 100 20 alone p100_alone & lead 10 10 stored_variance p10_u10_stored_variance & wait
 lead 3 10 alone p3_u10_alone & lead 3 10 predictive p3_u10_predictive & wait
 lead 1 10 alone p1_u10_alone & lead 3 10 checked p3_u10_checked & wait
+lead 3 10 checked_only p3_u10_checked_only & wait
+lead 3 10 scaled0.5 p3_u10_scaled0.5 & lead 3 10 scaled0.25 p3_u10_scaled0.25 &
 evaluate stream $M --json $D/val30_x1_gaps_node_adapted.json & wait  # the node as it is now
+# the node with the baselines, the ridge adapted alike (linear_adapted) among them
+evaluate stream ${M/--no-baselines/} --ridge-alphas config/ridge_alphas.yaml \
+  --json $D/val30_x1_gaps_node_adapted_baselines.json

@@ -11,8 +11,10 @@ with the stored expert's variance), ``predictive`` (the residual variance times 
 the observed coordinates: the error of coefficients estimated from n0 + n frames), ``checked`` (the
 residual variance or, where larger, the mean squared error per axis that the adapted ridge made on
 the whole ticks it predicted before learning them, the latest missing set hidden, once 5 such
-checks exist for a joint). Run it with a completer config whose ``expert_adaptation_update_frames``
-is 0 (the node's own adaptation off); every other argument goes to ``evaluate stream``.
+checks exist for a joint; ``checked_only``: that mean squared error in place of the residual
+variance, smaller or larger), ``scaledC`` (the residual variance times C). Run it with a completer
+config whose ``expert_adaptation_update_frames`` is 0 (the node's own adaptation off); every other
+argument goes to ``evaluate stream``.
 
 Usage: python run.py PRIOR UPDATE MODE OUT.json [evaluate stream arguments]
 """
@@ -37,7 +39,7 @@ class LeadExpert(PerformerExpert):
     def observe(self, pose: np.ndarray, mask: np.ndarray) -> None:
         """With ``checked``: before a whole tick is learned, the adapted ridge predicts the joints
         of the latest missing set from the rest of it; its squared errors per joint are kept."""
-        if self.mode == "checked" and self.adapted is not None and mask.all():
+        if self.mode in ("checked", "checked_only") and self.adapted is not None and mask.all():
             recent = self.recent
             if recent is not None and np.isfinite(pose).all():
                 if self.squared is None:
@@ -53,7 +55,7 @@ class LeadExpert(PerformerExpert):
         self.recent, self.squared, self.checks = None, None, None
 
     def conditional(self, pose: np.ndarray, mask: np.ndarray):  # noqa: ANN201
-        if self.mode == "checked":
+        if self.mode in ("checked", "checked_only"):
             self.recent = mask.copy()
         if self.adapted is None:
             return self.stored.conditional(pose, mask)
@@ -64,10 +66,14 @@ class LeadExpert(PerformerExpert):
         mean, variance = self.adapted.conditional(pose, mask)
         if self.mode == "stored_variance":
             variance = self.stored.conditional(pose, mask)[1]
-        if self.mode == "checked" and self.squared is not None:
+        if self.mode in ("checked", "checked_only") and self.squared is not None:
             enough = self.checks >= 5
             checked = self.squared / np.maximum(self.checks, 1)
-            variance = np.where(enough & ~mask, np.maximum(variance, checked), variance)
+            if self.mode == "checked":
+                checked = np.maximum(variance, checked)
+            variance = np.where(enough & ~mask, checked, variance)
+        if self.mode.startswith("scaled"):
+            variance = variance * float(self.mode[len("scaled") :])
         if self.mode == "predictive":
             variance = variance * (1.0 + 3 * mask.sum() / (self.prior_frames + self.frames))
         return mean, variance
