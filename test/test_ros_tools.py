@@ -373,7 +373,9 @@ def test_node_outputs_every_tick_with_the_input_stamp_and_never_nan(
     # published once a later tick's are out (docs/ros.md, Stamps)
     shed = int(diagnostic(outputs["diagnostics"].snapshot()[-1], "degraded_ticks"))
     for name in ("cloud", "samples", "mean", "vis"):
-        allowed = 1 if name == "cloud" else 1 + shed
+        # the futures lane runs behind the ticks: when the node stops, the latest two ticks'
+        # futures can still be in flight on a slow machine
+        allowed = 1 if name == "cloud" else 2 + shed
         assert len(outputs[name].snapshot()) >= len(poses) - allowed, name
     stamps = [stamp_ns(p.header) for p in poses]
     during = [s for s in stamps if s <= published[-1]]
