@@ -22,7 +22,8 @@ lead 100 20 alone p100_alone & lead 10 10 stored_variance p10_u10_stored_varianc
 lead 3 10 alone p3_u10_alone & lead 3 10 predictive p3_u10_predictive & wait
 lead 1 10 alone p1_u10_alone & lead 3 10 checked p3_u10_checked & wait
 lead 3 10 checked_only p3_u10_checked_only & wait
-lead 3 10 scaled0.5 p3_u10_scaled0.5 & lead 3 10 scaled0.25 p3_u10_scaled0.25 &
+lead 3 10 scaled0.5 p3_u10_scaled0.5 & lead 3 10 scaled0.25 p3_u10_scaled0.25 & wait
+lead 3 10 arms0.1 p3_u10_arms0.1 & lead 3 10 arms0.01 p3_u10_arms0.01 &
 evaluate stream $M --json $D/val30_x1_gaps_node_adapted.json & wait  # the node as it is now
 # the node with the baselines, the ridge adapted alike (linear_adapted) among them
 evaluate stream ${M/--no-baselines/} --ridge-alphas config/ridge_alphas.yaml \

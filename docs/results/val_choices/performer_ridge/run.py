@@ -12,9 +12,9 @@ the observed coordinates: the error of coefficients estimated from n0 + n frames
 residual variance or, where larger, the mean squared error per axis that the adapted ridge made on
 the whole ticks it predicted before learning them, the latest missing set hidden, once 5 such
 checks exist for a joint; ``checked_only``: that mean squared error in place of the residual
-variance, smaller or larger), ``scaledC`` (the residual variance times C). Run it with a completer
-config whose ``expert_adaptation_update_frames`` is 0 (the node's own adaptation off); every other
-argument goes to ``evaluate stream``.
+variance, smaller or larger), ``scaledC`` (the residual variance times C), ``armsC`` (times C at
+the arms' joints only). Run it with a completer config whose ``expert_adaptation_update_frames`` is
+0 (the node's own adaptation off); every other argument goes to ``evaluate stream``.
 
 Usage: python run.py PRIOR UPDATE MODE OUT.json [evaluate stream arguments]
 """
@@ -72,7 +72,10 @@ class LeadExpert(PerformerExpert):
             if self.mode == "checked":
                 checked = np.maximum(variance, checked)
             variance = np.where(enough & ~mask, checked, variance)
-        if self.mode.startswith("scaled"):
+        if self.mode.startswith("arms"):  # the arms' joints (13-20) only
+            arms = np.arange(len(mask)) >= 13
+            variance = np.where(arms, variance * float(self.mode[len("arms") :]), variance)
+        elif self.mode.startswith("scaled"):
             variance = variance * float(self.mode[len("scaled") :])
         if self.mode == "predictive":
             variance = variance * (1.0 + 3 * mask.sum() / (self.prior_frames + self.frames))
