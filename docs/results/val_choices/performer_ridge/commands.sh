@@ -28,3 +28,12 @@ evaluate stream $M --json $D/val30_x1_gaps_node_adapted.json & wait  # the node 
 # the node with the baselines, the ridge adapted alike (linear_adapted) among them
 evaluate stream ${M/--no-baselines/} --ridge-alphas config/ridge_alphas.yaml \
   --json $D/val30_x1_gaps_node_adapted_baselines.json
+# the node without the fusion's outlier hypotheses (expert_outlier_probability 0)
+sed 's/^    expert_outlier_probability: .*/    expert_outlier_probability: 0.0/' config/completer.yaml \
+  > runs/completer_adapted_no_outliers.yaml
+P="${M/--scenarios*/} --completer-config runs/completer_adapted_no_outliers.yaml"
+evaluate stream $P --scenarios RA/bursts LL/bursts RA+LL/bursts R4M/bursts \
+  --json $D/val30_x1_bursts_node_adapted_p0.json &
+evaluate stream $P --scenarios RA/long LL/long RA+LL/long R4M/long \
+  --json $D/val30_x1_long_node_adapted_p0.json &
+wait
