@@ -74,7 +74,7 @@ class LinearFiller(HoldLastFiller):
 
     def __init__(self, ridge: RidgeCompletion, mean_pose: np.ndarray) -> None:
         super().__init__(mean_pose)
-        self.ridge = ridge
+        self.linear: RidgeCompletion | PerformerExpert = ridge  # its completion of a frame
 
     def complete(
         self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
@@ -83,7 +83,7 @@ class LinearFiller(HoldLastFiller):
             return observed.copy(), np.zeros(len(mask))
         if not mask.any():
             return super().complete(history, observed, mask, control)
-        predicted = self.ridge.predict(observed[None], mask[None])[0]
+        predicted = self.linear.conditional(observed, mask)[0]
         return np.where(mask[:, None], observed, predicted), np.zeros(len(mask))
 
 
@@ -97,11 +97,3 @@ class AdaptedLinearFiller(LearnsPerformer, LinearFiller):
     ) -> None:
         super().__init__(ridge, mean_pose)
         self.linear = PerformerExpert(ridge, prior_frames, update)
-
-    def complete(
-        self, history: History, observed: np.ndarray, mask: np.ndarray, control: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        if mask.all() or not mask.any():
-            return super().complete(history, observed, mask, control)
-        completed = self.linear.conditional(observed, mask)[0]
-        return np.where(mask[:, None], observed, completed), np.zeros(len(mask))
