@@ -315,7 +315,9 @@ def test_diagnostics_report_every_counter_and_no_problem(replayed: ReplayedRun) 
     for msg in messages:
         keys = set(status_values(msg))
         assert len(msg.status) == 1 and DIAGNOSTIC_KEYS <= keys
-        assert all(key.startswith("body_") for key in keys - DIAGNOSTIC_KEYS)  # the body estimate
+        # the body estimate and the linear expert's adaptation to the performer
+        assert {"body_scale", "performer_expert"} <= keys
+        assert all(k.startswith(("body_", "performer_expert")) for k in keys - DIAGNOSTIC_KEYS)
         assert msg.status[0].name == "completer" and msg.status[0].hardware_id.startswith(
             "stmg-tiny"
         )

@@ -83,22 +83,28 @@ def test_bad_adaptation_settings_are_refused(prior: RidgeCompletion) -> None:
 def test_the_completer_forgets_the_performer_on_reset_not_on_resynchronising() -> None:
     """The bundled model's completer: whole ticks adapt its expert; a resynchronisation (the same
     performer back after a loss) keeps it, a reset (a new performer) forgets it; with 0 update
-    frames the stored expert stays."""
+    frames the stored expert stays. The diagnostics say which expert completes."""
     config = CompletionConfig(num_futures=0, expert_adaptation_update_frames=5)
     completer = StreamingCompleter.from_checkpoint(None, config, device="cpu")
     expert = completer.filler.linear
     assert isinstance(expert, PerformerExpert)
     pose = expert.ridge.mean.reshape(21, 3)  # the training data's mean pose, root at the origin
-    for _ in range(5):
+    for ticks in range(1, 6):
         completer.tick(pose, np.ones(21, dtype=bool))
+        diagnostics = completer.body_diagnostics()
+        assert diagnostics["performer_expert_ticks"] == ticks
+        assert diagnostics["performer_expert"].startswith("adapted" if ticks == 5 else "stored")
     assert expert.frames == 5 and expert.adapted is not None
+    assert "body_scale" in diagnostics  # the body estimate's beside it
     completer.resynchronise()
     assert expert.adapted is not None
     completer.reset()
     assert expert.frames == 0 and expert.adapted is None
+    assert completer.body_diagnostics()["performer_expert"] == "stored (until 5 whole ticks)"
     off = CompletionConfig(num_futures=0, expert_adaptation_update_frames=0)
-    stored = StreamingCompleter.from_checkpoint(None, off, device="cpu").filler.linear
-    assert not isinstance(stored, PerformerExpert)
+    stored = StreamingCompleter.from_checkpoint(None, off, device="cpu")
+    assert not isinstance(stored.filler.linear, PerformerExpert)
+    assert stored.body_diagnostics()["performer_expert"] == "off"
 
 
 def test_the_adapted_ridge_baseline_learns_as_the_expert_does(prior: RidgeCompletion) -> None:

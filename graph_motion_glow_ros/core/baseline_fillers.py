@@ -30,6 +30,9 @@ class HoldLastFiller:
     def forget_performer(self) -> None:
         pass
 
+    def performer_diagnostics(self) -> dict[str, object]:
+        return {}
+
     def _previous(self, history: History) -> np.ndarray:
         return history.poses[-1] if history.poses else self.mean_pose
 

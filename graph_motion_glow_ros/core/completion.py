@@ -91,9 +91,7 @@ class StreamingCompleter:
         model_id: str = "",
         body_reference: BodyReference | None = None,
     ) -> None:
-        self.skeleton = skeleton
-        self.fps = fps
-        self.filler = filler
+        self.skeleton, self.fps, self.filler = skeleton, fps, filler
         self.config = config or CompletionConfig()
         self.model_id = model_id
         self.history = History(history_length)
@@ -315,11 +313,13 @@ class StreamingCompleter:
         return held_feet(world, current, self.skeleton, self.fps, self.config.foot_lock_settings())
 
     def body_diagnostics(self) -> dict[str, object]:
-        """The body estimate for diagnostics: scale, (un)calibrated bones, rejected samples."""
+        """The performer for diagnostics: the body estimate's scale, (un)calibrated bones and
+        rejected samples, and what the filler's linear expert has learned."""
+        learned = self.filler.performer_diagnostics()
         if self.body is not None:
-            return self.body.diagnostics()
+            return self.body.diagnostics() | learned
         reason = "the model has no body reference" if self.config.body_estimation else "disabled"
-        return {"body_estimation": f"off ({reason})", "body_scale": 1.0}
+        return {"body_estimation": f"off ({reason})", "body_scale": 1.0} | learned
 
     def _body_map(
         self, observed_local: np.ndarray, mask: np.ndarray, update: bool

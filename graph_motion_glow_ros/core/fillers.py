@@ -84,6 +84,9 @@ class Filler(Protocol):
     def forget_performer(self) -> None:
         """Forget what ``observe_performer`` learned (a new performer)."""
 
+    def performer_diagnostics(self) -> dict[str, object]:
+        """What it learned of the performer, for /diagnostics (empty for most)."""
+
 
 Estimate = tuple[np.ndarray, np.ndarray]  # a frame's completed (V, 3) and spread (V,)
 

@@ -74,6 +74,14 @@ class PerformerExpert:
         expert = self.stored if self.adapted is None else self.adapted
         return expert.conditional(pose, mask)
 
+    def diagnostics(self) -> dict[str, object]:
+        """Which expert completes and how many whole ticks it has learned from."""
+        if self.adapted is not None:
+            state = "adapted"
+        else:
+            state = f"stored (until {self.update} whole ticks)"
+        return {"performer_expert": state, "performer_expert_ticks": self.frames}
+
 
 def linear_expert(payload: dict[str, Any], config: CompletionConfig) -> FrameExpert | None:
     """The model file's linear expert as the config asks
@@ -101,3 +109,9 @@ class LearnsPerformer:
         """Back to the stored expert (a new performer)."""
         if isinstance(self.linear, PerformerExpert):
             self.linear.forget()
+
+    def performer_diagnostics(self) -> dict[str, object]:
+        """The adapted expert's :meth:`PerformerExpert.diagnostics`, or that it is off."""
+        if isinstance(self.linear, PerformerExpert):
+            return self.linear.diagnostics()
+        return {"performer_expert": "off"}
