@@ -70,6 +70,11 @@ completer:
     # docs/results/val_choices/performer_ridge/)
     expert_adaptation_prior_frames: 3.0
     expert_adaptation_update_frames: 10
+    # once adapted: its variance per joint (model order) x these in the fusion (weights and σ; the arms' ~0: the
+    # adapted expert alone there, the legs' 4: mostly the flow's), and the fusion's outlier probability (chosen on val,
+    # as above)
+    expert_adaptation_variance_factors: [1.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 1.0, 1.0, 1.0, 1.0, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001]
+    expert_adaptation_outlier_probability: 0.0
     # published σ of a fused joint: factors of the flow's share, the expert's share and the two estimates' distance,
     # for a filled joint with 0, 1, 2+ observed skeleton neighbours (chosen on val: docs/results/val_choices/sigma_parts/)
     uncertainty_factors: [0.4, 2.0, 0.5, 0.6, 0.4, 1.0, 1.2, 0.1, 0.25]

@@ -73,11 +73,48 @@ def test_the_expert_learns_a_performer_of_another_world(prior: RidgeCompletion) 
     assert expert.adapted is None and expert.frames == 0
 
 
+def test_once_adapted_the_variance_takes_its_factors_and_the_fusion_its_outliers(
+    prior: RidgeCompletion,
+) -> None:
+    """Until the first refit the stored expert's variance and the fusion's stored outlier
+    hypotheses; after it the adapted ridge's variance times the per-joint factors and the
+    adapted expert's outlier hypotheses (None: none)."""
+    factors = np.linspace(0.5, 2.5, 21)
+    expert = PerformerExpert(prior, 3.0, 10, factors, outliers=None)
+    learner = AdaptedLinearFiller(prior, prior.mean.reshape(21, 3), 3.0, 10)
+    learner.linear = expert
+    stored_outliers = (0.02, 0.2)
+    mask = np.ones(21, dtype=bool)
+    mask[RA] = False
+    pose = linear_world(1, 5, basis_seed=3)[0]
+    np.testing.assert_array_equal(
+        expert.conditional(pose, mask)[1], prior.conditional(pose, mask)[1]
+    )
+    assert learner.fusion_outliers(stored_outliers) == stored_outliers
+    for frame in linear_world(10, 2, basis_seed=3):
+        expert.observe(frame, np.ones(21, dtype=bool))
+    assert expert.adapted is not None
+    mean, variance = expert.conditional(pose, mask)
+    adapted_mean, adapted_variance = expert.adapted.conditional(pose, mask)
+    np.testing.assert_array_equal(mean, adapted_mean)
+    np.testing.assert_allclose(variance, adapted_variance * factors)
+    assert (variance[RA] > 0).all()
+    assert learner.fusion_outliers(stored_outliers) is None
+    expert.outliers = (0.01, 0.3)
+    assert learner.fusion_outliers(stored_outliers) == (0.01, 0.3)
+
+
 def test_bad_adaptation_settings_are_refused(prior: RidgeCompletion) -> None:
     with pytest.raises(ValueError, match="expert_adaptation_prior_frames"):
         PerformerExpert(prior, prior_frames=0.0, update=10)
     with pytest.raises(ValueError, match="expert_adaptation_update_frames"):
         PerformerExpert(prior, prior_frames=3.0, update=-1)
+    for factors in (np.ones(20), -np.ones(21), np.full(21, np.nan)):
+        with pytest.raises(ValueError, match="expert_adaptation_variance_factors"):
+            PerformerExpert(prior, 3.0, 10, factors)
+    bad = CompletionConfig(num_futures=0, expert_adaptation_outlier_probability=0.5)
+    with pytest.raises(ValueError, match="expert_adaptation_outlier_probability"):
+        StreamingCompleter.from_checkpoint(None, bad, device="cpu")
 
 
 def test_the_completer_forgets_the_performer_on_reset_not_on_resynchronising() -> None:

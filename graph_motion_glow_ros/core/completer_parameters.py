@@ -174,6 +174,13 @@ COMPLETION_PARAMETERS: dict[str, str] = {
         "the linear expert refitted to the performer after every this many ticks that observe "
         "every joint (0: the stored expert always)"
     ),
+    "expert_adaptation_variance_factors": (
+        "per joint (21, model order): once the expert is adapted, its variance times this in the "
+        "fusion, weights and σ (near 0: the adapted expert alone at that joint; chosen on val)"
+    ),
+    "expert_adaptation_outlier_probability": (
+        "once the expert is adapted, expert_outlier_probability's value in the fusion"
+    ),
     "uncertainty_factors": (
         "published uncertainty of a fused joint: factors of the flow's share, the expert's share "
         "and the two estimates' distance (3 numbers) for a filled joint with 0, then 1, then 2 or "

@@ -77,6 +77,16 @@ class CompletionConfig:
     # docs/results/val_choices/performer_ridge/)
     expert_adaptation_prior_frames: float = 3.0
     expert_adaptation_update_frames: int = 10
+    # once adapted, the adapted expert's variance per joint (model order) times these in the
+    # fusion (its weights and σ; the arms' near 0: the adapted expert alone there), and the
+    # fusion's outlier probability (chosen on val streams, as above)
+    expert_adaptation_variance_factors: tuple[float, ...] = (
+        1.0,  # hips
+        *(4.0,) * 8,  # legs
+        *(1.0,) * 4,  # spine, chest, neck, head
+        *(0.001,) * 8,  # arms
+    )
+    expert_adaptation_outlier_probability: float = 0.0
     # the published σ of a joint the linear expert fused: factors of the flow's share, the
     # expert's share and the two estimates' distance (core.fillers.fuse_estimates), for a filled
     # joint with 0, 1, 2 or more observed skeleton neighbours; the bundled model's chosen on val
@@ -91,6 +101,9 @@ class CompletionConfig:
         # a YAML or ROS list (or array) of factors, as the tuple of the default
         self.linear_expert_factors = tuple(float(f) for f in self.linear_expert_factors)
         self.uncertainty_factors = tuple(float(f) for f in self.uncertainty_factors)
+        self.expert_adaptation_variance_factors = tuple(
+            float(f) for f in self.expert_adaptation_variance_factors
+        )
 
     @classmethod
     def from_mapping(cls, values: dict[str, Any]) -> "CompletionConfig":

@@ -364,7 +364,7 @@ class FlowFiller(LearnsPerformer):
 
     def _with_linear_expert(self, estimate: Estimate, mask: np.ndarray) -> Estimate:
         scale = self.config.uncertainty_scale
-        parts, outliers = self.sigma_parts, self.outliers
+        parts, outliers = self.sigma_parts, self.fusion_outliers(self.outliers)
         return with_linear_expert(
             estimate, mask, self.linear, scale, self.linear_factors, parts, outliers=outliers
         )

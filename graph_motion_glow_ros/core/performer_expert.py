@@ -8,11 +8,14 @@ right arm follows the left. The completer therefore adds every tick whose joints
 ``update_frames`` such ticks refits the expert from the posterior mean statistics of the stored
 ones, worth ``prior_frames`` frames, and the performer's (``RidgeCompletion.adapted``). Until the
 first refit the stored expert (with its learned correction) completes; after it, the adapted
-ridge alone, with its own error variance (the correction was learned on the stored ridge).
+ridge alone, with its own error variance (the correction was learned on the stored ridge) times
+per-joint factors, and the fusion with the flow takes its own outlier probability: a performer's
+arm, once learned, is the adapted ridge's, their legs stay mostly the flow's.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -34,8 +37,15 @@ class PerformerExpert:
     refit, then as the adapted ridge's."""
 
     def __init__(
-        self, stored: RidgeCompletion | CorrectedLinearExpert, prior_frames: float, update: int
+        self,
+        stored: RidgeCompletion | CorrectedLinearExpert,
+        prior_frames: float,
+        update: int,
+        variance_factors: Sequence[float] | None = None,
+        outliers: tuple[float, float] | None = None,
     ) -> None:
+        """``variance_factors`` (V,): the adapted ridge's variance per joint times these (None:
+        1); ``outliers``: the fusion's (p, S) once adapted (None: none)."""
         if prior_frames <= 0 or update < 1:
             raise ValueError(
                 "expert_adaptation_prior_frames must be > 0 and expert_adaptation_update_frames"
@@ -44,6 +54,18 @@ class PerformerExpert:
         self.stored = stored
         self.ridge = stored.ridge if isinstance(stored, CorrectedLinearExpert) else stored
         self.prior_frames, self.update = float(prior_frames), int(update)
+        num_joints = self.ridge.mean.shape[0] // 3
+        factors = np.ones(num_joints) if variance_factors is None else variance_factors
+        self.variance_factors = np.asarray(factors, dtype=np.float64).reshape(-1)
+        if (
+            self.variance_factors.shape != (num_joints,)
+            or not (np.isfinite(self.variance_factors) & (self.variance_factors >= 0)).all()
+        ):
+            raise ValueError(
+                f"expert_adaptation_variance_factors: expected {num_joints} numbers >= 0 (one per "
+                f"joint of the model), got {list(factors)}"
+            )
+        self.outliers = outliers
         self.forget()
 
     def forget(self) -> None:
@@ -71,8 +93,10 @@ class PerformerExpert:
 
     def conditional(self, pose: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``pose (V, 3)``, ``mask (V,)`` observed → completion (V, 3), variance per axis (V,)."""
-        expert = self.stored if self.adapted is None else self.adapted
-        return expert.conditional(pose, mask)
+        if self.adapted is None:
+            return self.stored.conditional(pose, mask)
+        mean, variance = self.adapted.conditional(pose, mask)
+        return mean, variance * self.variance_factors
 
     def diagnostics(self) -> dict[str, object]:
         """Which expert completes and how many whole ticks it has learned from."""
@@ -91,7 +115,19 @@ def linear_expert(payload: dict[str, Any], config: CompletionConfig) -> FrameExp
     update = config.expert_adaptation_update_frames
     if stored is None or update == 0:
         return stored
-    return PerformerExpert(stored, config.expert_adaptation_prior_frames, update)
+    probability = config.expert_adaptation_outlier_probability
+    if not 0.0 <= probability < 0.5:
+        raise ValueError(
+            f"expert_adaptation_outlier_probability must be in [0, 0.5), got {probability}"
+        )
+    outliers = (probability, config.expert_outlier_sigma_m) if probability > 0 else None
+    return PerformerExpert(
+        stored,
+        config.expert_adaptation_prior_frames,
+        update,
+        config.expert_adaptation_variance_factors,
+        outliers,
+    )
 
 
 class LearnsPerformer:
@@ -109,6 +145,13 @@ class LearnsPerformer:
         """Back to the stored expert (a new performer)."""
         if isinstance(self.linear, PerformerExpert):
             self.linear.forget()
+
+    def fusion_outliers(self, stored: tuple[float, float] | None) -> tuple[float, float] | None:
+        """The fusion's outlier hypotheses (p, S): ``stored`` until the expert is adapted, then
+        the adapted expert's."""
+        if isinstance(self.linear, PerformerExpert) and self.linear.adapted is not None:
+            return self.linear.outliers
+        return stored
 
     def performer_diagnostics(self) -> dict[str, object]:
         """The adapted expert's :meth:`PerformerExpert.diagnostics`, or that it is off."""

@@ -37,3 +37,26 @@ evaluate stream $P --scenarios RA/bursts LL/bursts RA+LL/bursts R4M/bursts \
 evaluate stream $P --scenarios RA/long LL/long RA+LL/long R4M/long \
   --json $D/val30_x1_long_node_adapted_p0.json &
 wait
+# Round 2 (2026-12-25): the fusion once the expert is adapted, without the outlier hypotheses
+# (expert_outlier_probability 0, or 0.005 / 0.02 kept) and the adapted variance scaled at the arms
+# (armsC) or at the arms and the legs (limbsA,B)
+sed -e 's/^    expert_adaptation_update_frames: .*/    expert_adaptation_update_frames: 0/' \
+    -e 's/^    expert_outlier_probability: .*/    expert_outlier_probability: 0.0/' \
+  config/completer.yaml > runs/completer_no_adaptation_p0.yaml
+sed -e 's/^    expert_adaptation_update_frames: .*/    expert_adaptation_update_frames: 0/' \
+    -e 's/^    expert_outlier_probability: .*/    expert_outlier_probability: 0.005/' \
+  config/completer.yaml > runs/completer_no_adaptation_p0.005.yaml
+lead2() {  # lead2(MODE, name, config suffix)
+  PYTHONPATH=. python $D/run.py 3 10 "$1" $D/val30_x1_gaps_p3_u10_$2.json $M \
+    --completer-config runs/completer_no_adaptation$3.yaml
+}
+lead2 arms0.01 p0_arms0.01 _p0 & lead2 scaled0.25 p0_scaled0.25 _p0 & wait
+lead2 arms0.1 p0_arms0.1 _p0 & lead2 arms0.001 p0_arms0.001 _p0 & wait
+lead2 scaled0.01 p0_scaled0.01 _p0 & lead2 scaled0.1 p0_scaled0.1 _p0 & wait
+lead2 arms0.0001 p0_arms0.0001 _p0 & lead2 limbs0.001,0.5 p0_arms0.001_legs0.5 _p0 & wait
+lead2 limbs0.001,2 p0_arms0.001_legs2 _p0 & lead2 limbs0.001,0.25 p0_arms0.001_legs0.25 _p0 & wait
+lead2 limbs0.001,4 p0_arms0.001_legs4 _p0 & lead2 limbs0.001,10 p0_arms0.001_legs10 _p0 & wait
+lead2 limbs0.001,100 p0_arms0.001_legs100 _p0 &
+lead2 limbs0.001,4 p0.02_arms0.001_legs4 "" & wait
+lead2 limbs0.001,4 p0.005_arms0.001_legs4 _p0.005 &
+evaluate stream $M --json $D/val30_x1_gaps_node_adapted_fusion.json & wait  # the node as it is now
