@@ -68,13 +68,16 @@ completer:
     # the linear expert refitted to the performer after every this many ticks that observe every joint, from the
     # stored statistics worth the prior frames and the performer's (0 = off; chosen on val:
     # docs/results/val_choices/performer_ridge/)
-    expert_adaptation_prior_frames: 3.0
-    expert_adaptation_update_frames: 10
+    expert_adaptation_prior_frames: 1.0
+    expert_adaptation_update_frames: 1
     # once adapted: its variance per joint (model order) x these in the fusion (weights and σ; the arms' ~0: the
     # adapted expert alone there, the legs' 4: mostly the flow's), and the fusion's outlier probability (chosen on val,
     # as above)
     expert_adaptation_variance_factors: [1.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 4.0, 1.0, 1.0, 1.0, 1.0, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001]
     expert_adaptation_outlier_probability: 0.0
+    # once adapted, the published σ's factors of that fusion, as uncertainty_factors below (chosen on val:
+    # docs/results/val_choices/sigma_adapted/)
+    expert_adaptation_uncertainty_factors: [0.4, 0.4, 0.75, 0.6, 0.2, 0.5, 0.1, 0.1, 0.5]
     # published σ of a fused joint: factors of the flow's share, the expert's share and the two estimates' distance,
     # for a filled joint with 0, 1, 2+ observed skeleton neighbours (chosen on val: docs/results/val_choices/sigma_parts/)
     uncertainty_factors: [0.4, 2.0, 0.5, 0.6, 0.4, 1.0, 1.2, 0.1, 0.25]

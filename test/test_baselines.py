@@ -208,6 +208,12 @@ def test_sigma_parts_count_the_observed_neighbours_of_each_joint() -> None:
     mask = np.array([True, False, True, False, True])
     np.testing.assert_array_equal(parts(mask)[:, 0], [0.0, 2.0, 0.0, 1.0, 0.0])
     np.testing.assert_array_equal(parts(np.zeros(5, dtype=bool))[:, 0], 0.0)
+    np.testing.assert_array_equal(parts(mask, adapted=True), parts(mask))  # no table of its own
+    adapted = SigmaParts(table, (-1, 0, 1, 2, 1), table + 10.0)
+    np.testing.assert_array_equal(adapted(mask), parts(mask))
+    np.testing.assert_array_equal(
+        adapted(mask, adapted=True)[:, 0], [10.0, 12.0, 10.0, 11.0, 10.0]
+    )
 
 
 def test_a_factor_of_zero_keeps_the_flow_and_larger_ones_trust_it_less() -> None:

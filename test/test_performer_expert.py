@@ -168,3 +168,33 @@ def test_the_adapted_ridge_baseline_learns_as_the_expert_does(prior: RidgeComple
     assert error(adapted) < 0.1 * error(plain)
     adapted.forget_performer()
     assert error(adapted) == pytest.approx(error(plain))
+
+
+def test_the_adapted_fusion_publishes_the_sigma_of_its_own_table() -> None:
+    """Before the expert has learned anything the two tables' completers publish the same σ;
+    once it has, the same completion with the σ of ``expert_adaptation_uncertainty_factors``."""
+    tables = ((0.4, 0.4, 0.75, 0.6, 0.2, 0.5, 0.1, 0.1, 0.5), (2.0,) * 9)
+    completers = [
+        StreamingCompleter.from_checkpoint(
+            None,
+            CompletionConfig(
+                num_futures=0,
+                expert_adaptation_update_frames=1,
+                expert_adaptation_uncertainty_factors=table,
+            ),
+            device="cpu",
+        )
+        for table in tables
+    ]
+    pose = completers[0].filler.linear.ridge.mean.reshape(21, 3)
+    arm_missing = np.ones(21, dtype=bool)
+    arm_missing[RA] = False
+    hidden = np.where(arm_missing[:, None], pose, np.nan)
+    first = [c.tick(hidden, arm_missing) for c in completers]
+    np.testing.assert_array_equal(first[0].uncertainty, first[1].uncertainty)
+    for completer in completers:
+        completer.tick(pose, np.ones(21, dtype=bool))  # one whole tick: the expert adapts
+    second = [c.tick(hidden, arm_missing) for c in completers]
+    np.testing.assert_allclose(second[0].completed, second[1].completed)
+    assert (second[1].uncertainty[RA] > second[0].uncertainty[RA]).all()
+    assert (second[0].uncertainty[arm_missing] == 0).all()

@@ -330,6 +330,9 @@ def test_uncertainty_factors_are_checked() -> None:
         config = CompletionConfig(traced=False, uncertainty_factors=bad)
         with pytest.raises(ValueError, match="uncertainty_factors: expected 9 numbers >= 0"):
             poses.filler(True, config, linear=True)
+        config = CompletionConfig(traced=False, expert_adaptation_uncertainty_factors=bad)
+        with pytest.raises(ValueError, match="expert_adaptation_uncertainty_factors: expected 9"):
+            poses.filler(True, config, linear=True)
 
 
 def test_linear_expert_factors_are_checked() -> None:

@@ -181,6 +181,9 @@ COMPLETION_PARAMETERS: dict[str, str] = {
     "expert_adaptation_outlier_probability": (
         "once the expert is adapted, expert_outlier_probability's value in the fusion"
     ),
+    "expert_adaptation_uncertainty_factors": (
+        "once the expert is adapted, uncertainty_factors' 9 numbers for its fusion (chosen on val)"
+    ),
     "uncertainty_factors": (
         "published uncertainty of a fused joint: factors of the flow's share, the expert's share "
         "and the two estimates' distance (3 numbers) for a filled joint with 0, then 1, then 2 or "

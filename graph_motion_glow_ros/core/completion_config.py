@@ -75,8 +75,8 @@ class CompletionConfig:
     # every joint, from the stored statistics worth expert_adaptation_prior_frames frames and the
     # performer's (core.performer_expert; 0 update frames: off; chosen on val streams:
     # docs/results/val_choices/performer_ridge/)
-    expert_adaptation_prior_frames: float = 3.0
-    expert_adaptation_update_frames: int = 10
+    expert_adaptation_prior_frames: float = 1.0
+    expert_adaptation_update_frames: int = 1
     # once adapted, the adapted expert's variance per joint (model order) times these in the
     # fusion (its weights and σ; the arms' near 0: the adapted expert alone there), and the
     # fusion's outlier probability (chosen on val streams, as above)
@@ -87,6 +87,13 @@ class CompletionConfig:
         *(0.001,) * 8,  # arms
     )
     expert_adaptation_outlier_probability: float = 0.0
+    # once adapted, uncertainty_factors' table for the adapted fusion (chosen on val streams:
+    # docs/results/val_choices/sigma_adapted/)
+    expert_adaptation_uncertainty_factors: tuple[float, ...] = (
+        *(0.4, 0.4, 0.75),  # no observed neighbour
+        *(0.6, 0.2, 0.5),  # one
+        *(0.1, 0.1, 0.5),  # two or more
+    )
     # the published σ of a joint the linear expert fused: factors of the flow's share, the
     # expert's share and the two estimates' distance (core.fillers.fuse_estimates), for a filled
     # joint with 0, 1, 2 or more observed skeleton neighbours; the bundled model's chosen on val
@@ -103,6 +110,9 @@ class CompletionConfig:
         self.uncertainty_factors = tuple(float(f) for f in self.uncertainty_factors)
         self.expert_adaptation_variance_factors = tuple(
             float(f) for f in self.expert_adaptation_variance_factors
+        )
+        self.expert_adaptation_uncertainty_factors = tuple(
+            float(f) for f in self.expert_adaptation_uncertainty_factors
         )
 
     @classmethod

@@ -20,7 +20,11 @@ from graph_motion_glow_ros.core.checkpoint import LoadedModel
 from graph_motion_glow_ros.core.expert_correction import FrameExpert
 from graph_motion_glow_ros.core.graph import hop_distances
 from graph_motion_glow_ros.core.model import FlowState
-from graph_motion_glow_ros.core.performer_expert import LearnsPerformer, linear_expert
+from graph_motion_glow_ros.core.performer_expert import (
+    LearnsPerformer,
+    is_adapted,
+    linear_expert,
+)
 from graph_motion_glow_ros.core.traced import TracedSampleStep, eager_rollout
 
 if TYPE_CHECKING:
@@ -177,28 +181,34 @@ def linear_expert_factors(config: CompletionConfig, num_joints: int) -> np.ndarr
     return _factors(config.linear_expert_factors, num_joints, "linear_expert_factors", meaning)
 
 
-def uncertainty_factors(config: CompletionConfig) -> np.ndarray:
-    """``uncertainty_factors`` as a (3, 3) table, rows: a filled joint with 0, 1, 2 or more
-    observed skeleton neighbours; columns: (k_f, k_l, k_d) of :func:`fuse_estimates`; ValueError
-    unless 9 numbers >= 0."""
+def uncertainty_factors(config: CompletionConfig, adapted: bool = False) -> np.ndarray:
+    """``uncertainty_factors`` (``adapted``: ``expert_adaptation_uncertainty_factors``) as a
+    (3, 3) table, rows: a filled joint with 0, 1, 2 or more observed skeleton neighbours;
+    columns: (k_f, k_l, k_d) of :func:`fuse_estimates`; ValueError unless 9 numbers >= 0."""
+    name = "expert_adaptation_uncertainty_factors" if adapted else "uncertainty_factors"
     meaning = (
         "flow, expert, disagreement for a filled joint with 0, 1, 2 or more observed neighbours"
     )
-    return _factors(config.uncertainty_factors, 9, "uncertainty_factors", meaning).reshape(3, 3)
+    return _factors(getattr(config, name), 9, name, meaning).reshape(3, 3)
 
 
 class SigmaParts:
     """Each filled joint's (k_f, k_l, k_d) of :func:`fuse_estimates`, by how many of its skeleton
     neighbours (parent, children) the frame observes: ``table`` (3, 3) of
-    :func:`uncertainty_factors`."""
+    :func:`uncertainty_factors`, ``adapted_table`` the same once the linear expert has learned
+    the performer (None: ``table``)."""
 
-    def __init__(self, table: np.ndarray, parents: tuple[int, ...]) -> None:
+    def __init__(
+        self, table: np.ndarray, parents: tuple[int, ...], adapted_table: np.ndarray | None = None
+    ) -> None:
         self.table = table
+        self.adapted_table = table if adapted_table is None else adapted_table
         self.neighbours = (hop_distances(parents) == 1).astype(np.int64)  # (V, V)
 
-    def __call__(self, mask: np.ndarray) -> np.ndarray:
-        """mask (V,) True = observed -> (V, 3)."""
-        return self.table[np.minimum(self.neighbours @ mask.astype(np.int64), 2)]
+    def __call__(self, mask: np.ndarray, adapted: bool = False) -> np.ndarray:
+        """mask (V,) True = observed -> (V, 3); ``adapted``: from ``adapted_table``."""
+        table = self.adapted_table if adapted else self.table
+        return table[np.minimum(self.neighbours @ mask.astype(np.int64), 2)]
 
 
 def with_linear_expert(
@@ -217,7 +227,7 @@ def with_linear_expert(
     if linear is None or mask.all() or not mask.any():
         return estimate
     mean, spread = estimate
-    parts = None if sigma_parts is None else sigma_parts(mask)
+    parts = None if sigma_parts is None else sigma_parts(mask, is_adapted(linear))
     linear_mean, linear_variance = linear.conditional(mean, mask)
     fused, sigma = fuse_estimates(
         mean, spread * scale, linear_mean, linear_variance, factors, parts, outliers
@@ -253,7 +263,8 @@ class FlowFiller(LearnsPerformer):
         self.training_body = None if reference is None else BodyMap(reference, loaded.skeleton)
         self.linear = linear_expert(loaded.payload, config)
         self.linear_factors = linear_expert_factors(config, self.model.config.num_joints)
-        self.sigma_parts = SigmaParts(uncertainty_factors(config), loaded.skeleton.parents)
+        tables = uncertainty_factors(config), uncertainty_factors(config, adapted=True)
+        self.sigma_parts = SigmaParts(tables[0], loaded.skeleton.parents, tables[1])
         self.outliers = expert_outliers(config)
         # one recurrent state per completion candidate of a tick (a particle): each tick's
         # candidate of a particle is drawn from that particle's state, which goes on from it

@@ -100,11 +100,14 @@ class PerformerExpert:
 
     def diagnostics(self) -> dict[str, object]:
         """Which expert completes and how many whole ticks it has learned from."""
-        if self.adapted is not None:
-            state = "adapted"
-        else:
-            state = f"stored (until {self.update} whole ticks)"
+        ticks = f"{self.update} whole tick{'s' if self.update > 1 else ''}"
+        state = "adapted" if self.adapted is not None else f"stored (until {ticks})"
         return {"performer_expert": state, "performer_expert_ticks": self.frames}
+
+
+def is_adapted(expert: FrameExpert | None) -> bool:
+    """Whether ``expert`` is a :class:`PerformerExpert` that has learned the performer."""
+    return isinstance(expert, PerformerExpert) and expert.adapted is not None
 
 
 def linear_expert(payload: dict[str, Any], config: CompletionConfig) -> FrameExpert | None:
@@ -149,9 +152,7 @@ class LearnsPerformer:
     def fusion_outliers(self, stored: tuple[float, float] | None) -> tuple[float, float] | None:
         """The fusion's outlier hypotheses (p, S): ``stored`` until the expert is adapted, then
         the adapted expert's."""
-        if isinstance(self.linear, PerformerExpert) and self.linear.adapted is not None:
-            return self.linear.outliers
-        return stored
+        return self.linear.outliers if is_adapted(self.linear) else stored
 
     def performer_diagnostics(self) -> dict[str, object]:
         """The adapted expert's :meth:`PerformerExpert.diagnostics`, or that it is off."""

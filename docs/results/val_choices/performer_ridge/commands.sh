@@ -60,3 +60,17 @@ lead2 limbs0.001,100 p0_arms0.001_legs100 _p0 &
 lead2 limbs0.001,4 p0.02_arms0.001_legs4 "" & wait
 lead2 limbs0.001,4 p0.005_arms0.001_legs4 _p0.005 &
 evaluate stream $M --json $D/val30_x1_gaps_node_adapted_fusion.json & wait  # the node as it is now
+# Round 3 (2026-12-25): with that fusion, how often to refit (UPDATE) and the prior's worth (PRIOR)
+lead3() {  # lead3(PRIOR, UPDATE, legs factor)
+  PYTHONPATH=. python $D/run.py "$1" "$2" limbs0.001,$3 \
+    $D/val30_x1_gaps_p$1_u$2_p0_arms0.001_legs$3.json $M --completer-config runs/completer_no_adaptation_p0.yaml
+}
+lead2 limbs0.001,4,0.25 p0_arms0.001_legs4_trunk0.25 _p0 & lead2 limbs0.001,4,4 p0_arms0.001_legs4_trunk4 _p0 & wait
+lead3 3 5 4 & lead3 1 10 4 & wait
+lead3 10 10 4 & lead3 3 20 4 & wait
+lead3 3 3 4 & lead3 1 5 4 & wait
+lead3 3 7 4 & lead3 3 1 4 & wait
+lead3 1 1 4 & lead3 10 1 4 & wait
+lead3 30 1 4 & lead3 3 2 4 & wait
+lead3 0.3 1 4 & lead3 0.1 1 4 & wait
+lead3 1 1 2 & lead3 1 1 8 & wait

@@ -13,9 +13,9 @@ residual variance or, where larger, the mean squared error per axis that the ada
 the whole ticks it predicted before learning them, the latest missing set hidden, once 5 such
 checks exist for a joint; ``checked_only``: that mean squared error in place of the residual
 variance, smaller or larger), ``scaledC`` (the residual variance times C), ``armsC`` (times C at
-the arms' joints only), ``limbsA,B`` (times A at the arms', B at the legs' joints). Run it with a
-completer config whose ``expert_adaptation_update_frames`` is 0 (the node's own adaptation off);
-every other argument goes to ``evaluate stream``.
+the arms' joints only), ``limbsA,B[,C]`` (times A at the arms', B at the legs', C, default 1,
+at the other joints'). Run it with a completer config whose ``expert_adaptation_update_frames`` is
+0 (the node's own adaptation off); every other argument goes to ``evaluate stream``.
 
 Usage: python run.py PRIOR UPDATE MODE OUT.json [evaluate stream arguments]
 """
@@ -73,11 +73,12 @@ class LeadExpert(PerformerExpert):
             if self.mode == "checked":
                 checked = np.maximum(variance, checked)
             variance = np.where(enough & ~mask, checked, variance)
-        if self.mode.startswith("limbs"):  # "limbsA,B": the arms' joints x A, the legs' x B
-            arms, legs = (float(c) for c in self.mode[len("limbs") :].split(","))
+        if self.mode.startswith("limbs"):  # "limbsA,B[,C]": arms x A, legs x B, the rest x C
+            arms, legs, *rest = (float(c) for c in self.mode[len("limbs") :].split(","))
             joint = np.arange(len(mask))
-            factor = np.where(joint >= 13, arms, np.where((joint >= 1) & (joint <= 8), legs, 1))
-            variance = variance * factor
+            trunk = rest[0] if rest else 1.0
+            factor = np.where((joint >= 1) & (joint <= 8), legs, trunk)
+            variance = variance * np.where(joint >= 13, arms, factor)
         elif self.mode.startswith("arms"):  # the arms' joints (13-20) only
             arms = np.arange(len(mask)) >= 13
             variance = np.where(arms, variance * float(self.mode[len("arms") :]), variance)
