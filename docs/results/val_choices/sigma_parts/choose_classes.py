@@ -16,6 +16,7 @@ Usage: python choose_classes.py CLIPS RECORD.npz [RECORD.npz ...]
 
 import itertools
 import sys
+from collections.abc import Iterable
 
 import numpy as np
 from choose import BANDS, coverage, outside, parts
@@ -48,6 +49,21 @@ def neighbour_classes(num_clips: int) -> dict[str, np.ndarray]:
     return classes
 
 
+def ranked(pairs: Iterable[list[np.ndarray]]) -> list[tuple[int, float, tuple[float, ...]]]:
+    """Every (k_f, k_l, k_d) of the grids for the pairs' (error, σ_flow², σ_lin², σ_d²), best
+    first: (-pairs inside both bands, summed distance outside them, k)."""
+    pairs = list(pairs)
+    results = []
+    for k in itertools.product(FLOW_GRID, LINEAR_GRID, DISAGREEMENT_GRID):
+        shares = [
+            coverage(e, np.sqrt(k[0] ** 2 * f + k[1] ** 2 * lin + k[2] ** 2 * d))
+            for e, f, lin, d in pairs
+        ]
+        inside = sum(outside(s) == 0 for s in shares)
+        results.append((-inside, sum(outside(s) for s in shares), k))
+    return sorted(results)
+
+
 def main(num_clips: int, paths: list[str]) -> None:
     """Print each class's best factors and the coverage per scenario with them."""
     classes = neighbour_classes(num_clips)
@@ -59,15 +75,7 @@ def main(num_clips: int, paths: list[str]) -> None:
             selected = classes[key[1]] == joint_class
             if selected.sum() >= MIN_ENTRIES:
                 pairs[key] = [v[selected] for v in values]
-        results = []
-        for k in itertools.product(FLOW_GRID, LINEAR_GRID, DISAGREEMENT_GRID):
-            shares = [
-                coverage(e, np.sqrt(k[0] ** 2 * f + k[1] ** 2 * lin + k[2] ** 2 * d))
-                for e, f, lin, d in pairs.values()
-            ]
-            inside = sum(outside(s) == 0 for s in shares)
-            results.append((-inside, sum(outside(s) for s in shares), k))
-        results.sort()
+        results = ranked(pairs.values())
         chosen[joint_class] = results[0][2]
         print(f"class {joint_class} ({len(pairs)} pairs): best (k_f, k_l, k_d), inside, distance")
         for neg, distance, k in results[:6]:
