@@ -9,7 +9,7 @@ import pytest
 from graph_motion_glow_ros.core.baseline_fillers import AdaptedLinearFiller, LinearFiller
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
-from graph_motion_glow_ros.core.fillers import History
+from graph_motion_glow_ros.core.fillers import History, with_linear_expert
 from graph_motion_glow_ros.core.performer_expert import PerformerExpert
 
 SETS = {"RA": (18, 19, 20), "LL": (2, 3, 4)}
@@ -76,21 +76,23 @@ def test_the_expert_learns_a_performer_of_another_world(prior: RidgeCompletion) 
 def test_once_adapted_the_variance_takes_its_factors_and_the_fusion_its_outliers(
     prior: RidgeCompletion,
 ) -> None:
-    """Until the first refit the stored expert's variance and the fusion's stored outlier
+    """Until the first refit the stored expert's variance and the fusion's given outlier
     hypotheses; after it the adapted ridge's variance times the per-joint factors and the
-    adapted expert's outlier hypotheses (None: none)."""
+    adapted expert's own outlier hypotheses (None: none), whatever the fusion is given."""
     factors = np.linspace(0.5, 2.5, 21)
     expert = PerformerExpert(prior, 3.0, 10, factors, outliers=None)
-    learner = AdaptedLinearFiller(prior, prior.mean.reshape(21, 3), 3.0, 10)
-    learner.linear = expert
-    stored_outliers = (0.02, 0.2)
     mask = np.ones(21, dtype=bool)
     mask[RA] = False
     pose = linear_world(1, 5, basis_seed=3)[0]
+    flow = (pose + np.where(mask[:, None], 0.0, 0.3), np.where(mask, 0.0, 0.01))  # far off
+
+    def fused(outliers: tuple[float, float] | None) -> np.ndarray:
+        return with_linear_expert(flow, mask, expert, 1.0, outliers=outliers)[0]
+
     np.testing.assert_array_equal(
         expert.conditional(pose, mask)[1], prior.conditional(pose, mask)[1]
     )
-    assert learner.fusion_outliers(stored_outliers) == stored_outliers
+    assert not np.allclose(fused((0.02, 0.2)), fused(None))  # the hypotheses given count
     for frame in linear_world(10, 2, basis_seed=3):
         expert.observe(frame, np.ones(21, dtype=bool))
     assert expert.adapted is not None
@@ -99,9 +101,10 @@ def test_once_adapted_the_variance_takes_its_factors_and_the_fusion_its_outliers
     np.testing.assert_array_equal(mean, adapted_mean)
     np.testing.assert_allclose(variance, adapted_variance * factors)
     assert (variance[RA] > 0).all()
-    assert learner.fusion_outliers(stored_outliers) is None
-    expert.outliers = (0.01, 0.3)
-    assert learner.fusion_outliers(stored_outliers) == (0.01, 0.3)
+    without = fused(None)
+    np.testing.assert_array_equal(fused((0.02, 0.2)), without)  # the adapted's own: none
+    expert.outliers = (0.02, 0.2)
+    assert not np.allclose(fused(None), without)  # the adapted's own: these
 
 
 def test_bad_adaptation_settings_are_refused(prior: RidgeCompletion) -> None:

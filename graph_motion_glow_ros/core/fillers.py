@@ -20,11 +20,7 @@ from graph_motion_glow_ros.core.checkpoint import LoadedModel
 from graph_motion_glow_ros.core.expert_correction import FrameExpert
 from graph_motion_glow_ros.core.graph import hop_distances
 from graph_motion_glow_ros.core.model import FlowState
-from graph_motion_glow_ros.core.performer_expert import (
-    LearnsPerformer,
-    is_adapted,
-    linear_expert,
-)
+from graph_motion_glow_ros.core.performer_expert import LearnsPerformer, is_adapted, linear_expert
 from graph_motion_glow_ros.core.traced import TracedSampleStep, eager_rollout
 
 if TYPE_CHECKING:
@@ -223,11 +219,14 @@ def with_linear_expert(
     """A flow's estimate (V, 3) and spread (V,) of a frame with ``mask`` (V,) observed, fused with
     the ``linear`` expert (:func:`fuse_estimates` with ``factors``, the σ's parts and
     ``outliers``, σ = spread x ``scale``, the published σ; the fused σ is returned as a spread
-    again). Without ``linear``: ``estimate``."""
+    again); once ``linear`` has learned the performer (``core.performer_expert.is_adapted``) with
+    the σ's adapted table and its own outlier hypotheses. Without ``linear``: ``estimate``."""
     if linear is None or mask.all() or not mask.any():
         return estimate
     mean, spread = estimate
-    parts = None if sigma_parts is None else sigma_parts(mask, is_adapted(linear))
+    adapted = is_adapted(linear)  # the fusion of an expert that has learned the performer
+    parts = None if sigma_parts is None else sigma_parts(mask, adapted)
+    outliers = linear.outliers if adapted else outliers
     linear_mean, linear_variance = linear.conditional(mean, mask)
     fused, sigma = fuse_estimates(
         mean, spread * scale, linear_mean, linear_variance, factors, parts, outliers
@@ -375,7 +374,7 @@ class FlowFiller(LearnsPerformer):
 
     def _with_linear_expert(self, estimate: Estimate, mask: np.ndarray) -> Estimate:
         scale = self.config.uncertainty_scale
-        parts, outliers = self.sigma_parts, self.fusion_outliers(self.outliers)
+        parts, outliers = self.sigma_parts, self.outliers
         return with_linear_expert(
             estimate, mask, self.linear, scale, self.linear_factors, parts, outliers=outliers
         )

@@ -149,11 +149,6 @@ class LearnsPerformer:
         if isinstance(self.linear, PerformerExpert):
             self.linear.forget()
 
-    def fusion_outliers(self, stored: tuple[float, float] | None) -> tuple[float, float] | None:
-        """The fusion's outlier hypotheses (p, S): ``stored`` until the expert is adapted, then
-        the adapted expert's."""
-        return self.linear.outliers if is_adapted(self.linear) else stored
-
     def performer_diagnostics(self) -> dict[str, object]:
         """The adapted expert's :meth:`PerformerExpert.diagnostics`, or that it is off."""
         if isinstance(self.linear, PerformerExpert):

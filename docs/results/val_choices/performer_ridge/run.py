@@ -33,8 +33,8 @@ from graph_motion_glow_ros.core.performer_expert import PerformerExpert
 class LeadExpert(PerformerExpert):
     """The node's adapted expert with the completion of ``mode``."""
 
-    def __init__(self, stored, prior: float, update: int, mode: str) -> None:  # noqa: ANN001
-        super().__init__(stored, prior, update)
+    def __init__(self, stored, prior: float, update: int, mode: str, outliers) -> None:  # noqa: ANN001
+        super().__init__(stored, prior, update, outliers=outliers)
         self.mode = mode
 
     def observe(self, pose: np.ndarray, mask: np.ndarray) -> None:
@@ -96,8 +96,8 @@ INIT = fillers.FlowFiller.__init__
 def init(self, loaded, config) -> None:  # noqa: ANN001
     """``FlowFiller.__init__``, then its expert wrapped."""
     INIT(self, loaded, config)
-    if self.linear is not None:
-        self.linear = LeadExpert(self.linear, PRIOR, UPDATE, MODE)
+    if self.linear is not None:  # the config's outlier hypotheses before and after a refit
+        self.linear = LeadExpert(self.linear, PRIOR, UPDATE, MODE, outliers=self.outliers)
 
 
 if __name__ == "__main__":
