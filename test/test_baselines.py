@@ -15,12 +15,8 @@ from graph_motion_glow_ros.core.baselines import (
     hold_last_observed,
 )
 from graph_motion_glow_ros.core.completion import CompletionConfig
-from graph_motion_glow_ros.core.fillers import (
-    SigmaParts,
-    expert_outliers,
-    fuse_estimates,
-    robust_mean,
-)
+from graph_motion_glow_ros.core.completion_config import expert_outliers
+from graph_motion_glow_ros.core.fillers import SigmaParts, fuse_estimates, robust_mean
 
 NAN = np.nan
 

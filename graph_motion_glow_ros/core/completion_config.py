@@ -3,8 +3,11 @@ names, defaults in ``config/completer.yaml``), ROS-free."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from graph_motion_glow_ros.core.config_files import reject_unknown_keys
 from graph_motion_glow_ros.core.foot_lock import FootLockConfig
@@ -132,3 +135,25 @@ class CompletionConfig:
         """An empty window of the root's motion for the futures' control without ``cmd_vel``."""
         frames = round(self.estimated_control_window_s * fps)
         return RecentMotion(frames, self.estimated_yaw_rate_factor)
+
+
+def checked_factors(values: Sequence[float], count: int, name: str, meaning: str) -> np.ndarray:
+    """``values`` as a (count,) array; ValueError naming ``name`` unless ``count`` numbers >= 0."""
+    factors = np.asarray(values, dtype=np.float64).reshape(-1)
+    if factors.shape != (count,) or not (np.isfinite(factors) & (factors >= 0)).all():
+        raise ValueError(f"{name}: expected {count} numbers >= 0 ({meaning}), got {list(values)}")
+    return factors
+
+
+def expert_outliers(config: CompletionConfig, adapted: bool = False) -> tuple[float, float] | None:
+    """(p, S) of the fusion's outlier hypotheses (``core.fillers.robust_mean``) from the config
+    (``adapted``: ``expert_adaptation_outlier_probability`` as p), None with p = 0; ValueError
+    unless 0 <= p < 0.5 and S > 0."""
+    name = "expert_adaptation_outlier_probability" if adapted else "expert_outlier_probability"
+    probability, sigma = getattr(config, name), config.expert_outlier_sigma_m
+    if not (0.0 <= probability < 0.5 and sigma > 0.0):
+        raise ValueError(
+            f"{name} must be in [0, 0.5) and expert_outlier_sigma_m > 0, "
+            f"got {probability} and {sigma}"
+        )
+    return (float(probability), float(sigma)) if probability > 0 else None

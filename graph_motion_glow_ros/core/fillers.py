@@ -17,6 +17,7 @@ import torch
 
 from graph_motion_glow_ros.core.body import BodyMap
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
+from graph_motion_glow_ros.core.completion_config import checked_factors, expert_outliers
 from graph_motion_glow_ros.core.expert_correction import FrameExpert
 from graph_motion_glow_ros.core.graph import hop_distances
 from graph_motion_glow_ros.core.model import FlowState
@@ -151,30 +152,12 @@ def robust_mean(
     return (1.0 - 2.0 * wrong) * weighted + wrong * (flow_mean + linear_mean)
 
 
-def expert_outliers(config: CompletionConfig) -> tuple[float, float] | None:
-    """(p, S) of :func:`robust_mean` from the config, None with p = 0; ValueError unless
-    0 <= p < 0.5 and S > 0."""
-    probability, sigma = config.expert_outlier_probability, config.expert_outlier_sigma_m
-    if not (0.0 <= probability < 0.5 and sigma > 0.0):
-        raise ValueError(
-            "expert_outlier_probability must be in [0, 0.5) and expert_outlier_sigma_m > 0, "
-            f"got {probability} and {sigma}"
-        )
-    return (float(probability), float(sigma)) if probability > 0 else None
-
-
-def _factors(values: tuple[float, ...], count: int, name: str, meaning: str) -> np.ndarray:
-    """``values`` as a (count,) array; ValueError naming ``name`` unless ``count`` numbers >= 0."""
-    factors = np.asarray(values, dtype=np.float64).reshape(-1)
-    if factors.shape != (count,) or not (np.isfinite(factors) & (factors >= 0)).all():
-        raise ValueError(f"{name}: expected {count} numbers >= 0 ({meaning}), got {list(values)}")
-    return factors
-
-
 def linear_expert_factors(config: CompletionConfig, num_joints: int) -> np.ndarray:
     """``linear_expert_factors`` as a (V,) array; ValueError unless V numbers >= 0."""
     meaning = "one per joint of the model"
-    return _factors(config.linear_expert_factors, num_joints, "linear_expert_factors", meaning)
+    return checked_factors(
+        config.linear_expert_factors, num_joints, "linear_expert_factors", meaning
+    )
 
 
 def uncertainty_factors(config: CompletionConfig, adapted: bool = False) -> np.ndarray:
@@ -185,7 +168,7 @@ def uncertainty_factors(config: CompletionConfig, adapted: bool = False) -> np.n
     meaning = (
         "flow, expert, disagreement for a filled joint with 0, 1, 2 or more observed neighbours"
     )
-    return _factors(getattr(config, name), 9, name, meaning).reshape(3, 3)
+    return checked_factors(getattr(config, name), 9, name, meaning).reshape(3, 3)
 
 
 class SigmaParts:

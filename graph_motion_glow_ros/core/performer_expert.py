@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
+from graph_motion_glow_ros.core.completion_config import checked_factors, expert_outliers
 from graph_motion_glow_ros.core.expert_correction import (
     CorrectedLinearExpert,
     FrameExpert,
@@ -56,15 +57,9 @@ class PerformerExpert:
         self.prior_frames, self.update = float(prior_frames), int(update)
         num_joints = self.ridge.mean.shape[0] // 3
         factors = np.ones(num_joints) if variance_factors is None else variance_factors
-        self.variance_factors = np.asarray(factors, dtype=np.float64).reshape(-1)
-        if (
-            self.variance_factors.shape != (num_joints,)
-            or not (np.isfinite(self.variance_factors) & (self.variance_factors >= 0)).all()
-        ):
-            raise ValueError(
-                f"expert_adaptation_variance_factors: expected {num_joints} numbers >= 0 (one per "
-                f"joint of the model), got {list(factors)}"
-            )
+        self.variance_factors = checked_factors(
+            factors, num_joints, "expert_adaptation_variance_factors", "one per joint of the model"
+        )
         self.outliers = outliers
         self.forget()
 
@@ -118,18 +113,12 @@ def linear_expert(payload: dict[str, Any], config: CompletionConfig) -> FrameExp
     update = config.expert_adaptation_update_frames
     if stored is None or update == 0:
         return stored
-    probability = config.expert_adaptation_outlier_probability
-    if not 0.0 <= probability < 0.5:
-        raise ValueError(
-            f"expert_adaptation_outlier_probability must be in [0, 0.5), got {probability}"
-        )
-    outliers = (probability, config.expert_outlier_sigma_m) if probability > 0 else None
     return PerformerExpert(
         stored,
         config.expert_adaptation_prior_frames,
         update,
         config.expert_adaptation_variance_factors,
-        outliers,
+        expert_outliers(config, adapted=True),
     )
 
 
