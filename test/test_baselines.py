@@ -1,4 +1,5 @@
-"""Completion baselines (core/baselines.py) on hand-made sequences and a synthetic linear world."""
+"""Completion baselines: the streaming fillers (core/baseline_fillers.py) on hand-made frames, the
+ridge (core/baselines.py) on a synthetic linear world, and the fusion with the linear expert."""
 
 from __future__ import annotations
 
@@ -7,16 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from graph_motion_glow_ros.core.baselines import (
-    DEFAULT_ALPHAS,
-    RidgeCompletion,
-    constant_velocity,
-    constant_velocity_future,
-    hold_last_observed,
-)
+from graph_motion_glow_ros.core.baseline_fillers import ConstantVelocityFiller, HoldLastFiller
+from graph_motion_glow_ros.core.baselines import DEFAULT_ALPHAS, RidgeCompletion
 from graph_motion_glow_ros.core.completion import CompletionConfig
 from graph_motion_glow_ros.core.completion_config import expert_outliers
-from graph_motion_glow_ros.core.fillers import SigmaParts, fuse_estimates, robust_mean
+from graph_motion_glow_ros.core.fillers import History, SigmaParts, fuse_estimates, robust_mean
 
 NAN = np.nan
 
@@ -28,43 +24,41 @@ def line_sequence(num_frames: int, num_joints: int = 2) -> np.ndarray:
     return np.stack([t + 10 * j, -t + 0 * j, 2 * t + 0 * j], axis=-1)
 
 
-def test_hold_last_observed() -> None:
-    joints = line_sequence(5)
-    mask = np.array([[0, 1], [1, 0], [1, 0], [0, 1], [1, 0]], dtype=bool)
-    joints[~mask] = NAN  # missing values are never read
+def history_of(poses: np.ndarray) -> History:
+    """A ring buffer holding ``poses (T, V, 3)``, every joint observed, zero controls."""
+    history = History(length=10)
+    for pose in poses:
+        history.push(pose, np.ones(len(pose), dtype=bool), np.zeros(3))
+    return history
+
+
+def test_hold_last_keeps_the_last_frame_and_starts_from_the_mean_pose() -> None:
     mean_pose = np.full((2, 3), 7.0)
-    out = hold_last_observed(joints, mask, mean_pose)
-    assert np.isfinite(out).all()
-    np.testing.assert_array_equal(out[:, 0, 0], [7.0, 1.0, 2.0, 2.0, 4.0])
-    np.testing.assert_array_equal(out[:, 1, 0], [10.0, 10.0, 10.0, 13.0, 13.0])
-    np.testing.assert_array_equal(out[mask], joints[mask])
-    with pytest.raises(ValueError, match=r"joints \[0\].*mean_pose"):
-        hold_last_observed(joints, mask)
+    filler = HoldLastFiller(mean_pose)
+    frames = line_sequence(4)
+    observed = np.full((2, 3), NAN)
+    observed[1] = frames[3, 1]
+    mask = np.array([False, True])  # missing values are never read
+    completed, uncertainty = filler.complete(History(length=10), observed, mask, np.zeros(3))
+    np.testing.assert_array_equal(completed, [[7.0, 7.0, 7.0], frames[3, 1]])
+    completed, _ = filler.complete(history_of(frames[:3]), observed, mask, np.zeros(3))
+    np.testing.assert_array_equal(completed, [frames[2, 0], frames[3, 1]])
+    assert np.isfinite(completed).all() and not uncertainty.any()
+    futures = filler.futures(history_of(frames[:3]), np.zeros(3), count=2, horizon=3)
+    np.testing.assert_array_equal(futures, np.broadcast_to(frames[2], (2, 3, 2, 3)))
 
 
-def test_constant_velocity_completion() -> None:
-    joints = line_sequence(7)
-    mask = np.ones((7, 2), dtype=bool)
-    mask[2:, 0] = False  # seen at frames 0, 1: extrapolated exactly
-    mask[[1, 3, 4, 5, 6], 1] = (
-        False  # seen at frames 0, 2 (irregular gap): extrapolated exactly after 2
-    )
-    expected = joints.copy()
-    expected[1, 1] = joints[0, 1]  # at frame 1 seen once only: held
-    joints[~mask] = NAN
-    np.testing.assert_allclose(constant_velocity(joints, mask), expected)
-    once = np.array([[0, 1], [1, 1], [0, 1]], dtype=bool)  # joint 0 seen once, then held
-    out = constant_velocity(line_sequence(3), once, mean_pose=np.zeros((2, 3)))
-    np.testing.assert_allclose(out[:, 0], [[0, 0, 0], [1, -1, 2], [1, -1, 2]])
-
-
-def test_constant_velocity_future() -> None:
-    history = line_sequence(10, num_joints=3)
-    future = constant_velocity_future(history, horizon=4)
-    np.testing.assert_allclose(future, line_sequence(14, num_joints=3)[10:])
-    np.testing.assert_allclose(
-        constant_velocity_future(history[:1], 2), np.repeat(history[:1], 2, axis=0)
-    )
+def test_constant_velocity_continues_the_last_step() -> None:
+    filler = ConstantVelocityFiller(np.zeros((3, 3)))
+    frames = line_sequence(14, num_joints=3)
+    mask = np.array([True, False, False])
+    observed = np.where(mask[:, None], frames[10], NAN)
+    completed, _ = filler.complete(history_of(frames[:10]), observed, mask, np.zeros(3))
+    np.testing.assert_allclose(completed, frames[10])  # a line is extrapolated exactly
+    futures = filler.futures(history_of(frames[:10]), np.zeros(3), count=2, horizon=4)
+    np.testing.assert_allclose(futures, np.broadcast_to(frames[10:14], (2, 4, 3, 3)))
+    completed, _ = filler.complete(history_of(frames[:1]), observed, mask, np.zeros(3))
+    np.testing.assert_allclose(completed[1:], frames[0, 1:])  # one frame seen: held
 
 
 # ---------------------------------------------------------------------------------------------
@@ -111,7 +105,8 @@ def test_ridge_beats_hold_last_and_handles_total_loss() -> None:
     mask = np.ones((60, 21), dtype=bool)
     mask[1:, [2, 3, 4]] = False
     ridge = np.linalg.norm(model.predict(test, mask) - test, axis=-1)[~mask].mean()
-    hold = np.linalg.norm(hold_last_observed(test, mask) - test, axis=-1)[~mask].mean()
+    held = np.where(mask[..., None], test, test[:1])  # the leg held where it was last seen
+    hold = np.linalg.norm(held - test, axis=-1)[~mask].mean()
     assert ridge < 0.2 * hold
     nothing = np.zeros((60, 21), dtype=bool)
     np.testing.assert_allclose(

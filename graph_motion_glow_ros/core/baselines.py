@@ -1,15 +1,9 @@
-"""Completion baselines on root-local sequences ``(T, V, 3)`` with masks ``(T, V)`` (True =
-observed).
-
-- :func:`hold_last_observed`: each missing joint keeps its last observed position (in the root
-frame);
-- :func:`constant_velocity`: each missing joint moves on with the velocity of its last two
-  observations; :func:`constant_velocity_future` extrapolates a history the same way;
-- :class:`RidgeCompletion`: per-frame ridge regression of the missing joints from the observed
-  joints of the same frame, the baseline the completer must beat (docs/evaluation.md).
-
-Observed joints are passed through unchanged and values at missing entries are never read
-(they may be NaN). Joints not observed yet take ``mean_pose`` (e.g. the training mean pose).
+"""The per-frame ridge regression of the missing joints from the observed joints of the same
+frame (:class:`RidgeCompletion`), on root-local frames ``(T, V, 3)`` with masks ``(T, V)`` (True =
+observed): the baseline the completer must beat (docs/evaluation.md) and the completer's linear
+expert. Observed joints are passed through unchanged and values at missing entries are never read
+(they may be NaN). The streaming baselines that ``evaluate`` runs (hold-last, constant velocity,
+this ridge inside the completer) are in :mod:`graph_motion_glow_ros.core.baseline_fillers`.
 """
 
 from __future__ import annotations
@@ -20,9 +14,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 DEFAULT_ALPHAS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
-# Ridge strengths swept on validation streams (core.stream_eval.sweep_ridge_alphas): wide enough
-# that
-# the optimum of every joint set, random ones included, lies inside.
+# Ridge strengths swept on validation streams (core.stream_setup.sweep_ridge_alphas): wide enough
+# that the optimum of every joint set, random ones included, lies inside.
 ALPHA_GRID = tuple(10.0**k for k in range(-9, 3))
 
 
@@ -42,33 +35,9 @@ def _bounded_insert(cache: dict, key: Any, value: Any) -> None:
             del cache[next(iter(cache))]
 
 
-def _last_observed_frame(mask: np.ndarray) -> np.ndarray:
-    """``(T, V)``: index of the last frame ``<= t`` in which the joint was observed, or -1."""
-    frames = np.arange(mask.shape[0])[:, None]
-    return np.maximum.accumulate(np.where(mask, frames, -1), axis=0)
-
-
 def _coordinates(joints: np.ndarray) -> np.ndarray:
     """Indices of the x, y, z coordinates of ``joints`` in a flattened ``V * 3`` frame."""
     return (3 * joints[:, None] + np.arange(3)).ravel()
-
-
-def _gather(joints: np.ndarray, frames: np.ndarray) -> np.ndarray:
-    """``joints[frames[t, v], v]`` for every ``(t, v)`` (index -1 reads frame 0, to be masked
-    out)."""
-    return np.take_along_axis(joints, np.maximum(frames, 0)[..., None], axis=0)
-
-
-def _fill_unseen(out: np.ndarray, unseen: np.ndarray, mean_pose: np.ndarray | None) -> np.ndarray:
-    if unseen.any():
-        if mean_pose is None:
-            joints = sorted(set(np.nonzero(unseen)[1].tolist()))
-            raise ValueError(
-                f"joints {joints} are missing before their first observation: "
-                "pass mean_pose (V, 3)"
-            )
-        out = np.where(unseen[..., None], np.asarray(mean_pose, dtype=out.dtype)[None], out)
-    return out
 
 
 def _check(joints: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -78,49 +47,6 @@ def _check(joints: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray
             f"expected joints (T, V, 3) and mask (T, V), got {joints.shape} and {mask.shape}"
         )
     return joints, mask
-
-
-def hold_last_observed(
-    joints: np.ndarray, mask: np.ndarray, mean_pose: np.ndarray | None = None
-) -> np.ndarray:
-    """Fill each missing joint with its last observed position; ``(T, V, 3)``."""
-    joints, mask = _check(joints, mask)
-    last = _last_observed_frame(mask)
-    out = np.where(mask[..., None], joints, _gather(joints, last))
-    return _fill_unseen(out, last < 0, mean_pose)
-
-
-def constant_velocity(
-    joints: np.ndarray, mask: np.ndarray, mean_pose: np.ndarray | None = None
-) -> np.ndarray:
-    """Fill each missing joint by extrapolating its last two observations (frames ``b < a``):
-    ``x(t) = x_a + (x_a - x_b) (t - a) / (a - b)``; a joint seen only once is held. ``(T, V,
-    3)``."""
-    joints, mask = _check(joints, mask)
-    last = _last_observed_frame(mask)
-    before = np.vstack(
-        [np.full((1, mask.shape[1]), -1), last[:-1]]
-    )  # last observation strictly before t
-    previous = np.where(last > 0, np.take_along_axis(before, np.maximum(last, 0), axis=0), -1)
-    x_last, x_previous = _gather(joints, last), _gather(joints, previous)
-    frames = np.arange(mask.shape[0])[:, None]
-    steps = np.where(previous >= 0, (frames - last) / np.maximum(last - previous, 1), 0.0)
-    moved = (
-        x_last + np.where((previous >= 0)[..., None], x_last - x_previous, 0.0) * steps[..., None]
-    )
-    out = np.where(mask[..., None], joints, moved)
-    return _fill_unseen(out, last < 0, mean_pose)
-
-
-def constant_velocity_future(history: np.ndarray, horizon: int) -> np.ndarray:
-    """Future ``(H, V, 3)`` continuing the last step of a complete history ``(Th, V, 3)`` linearly
-    (a one-frame history is held)."""
-    history = np.asarray(history, dtype=np.float64)
-    if history.ndim != 3 or len(history) == 0:
-        raise ValueError(f"expected a history (Th >= 1, V, 3), got {history.shape}")
-    velocity = history[-1] - history[-2] if len(history) > 1 else np.zeros_like(history[-1])
-    steps = np.arange(1, horizon + 1, dtype=np.float64)[:, None, None]
-    return history[-1][None] + steps * velocity[None]
 
 
 class RidgeCompletion:
@@ -248,7 +174,7 @@ class RidgeCompletion:
 
     def _solved(self, missing: frozenset[int]) -> _SolvedSet:
         """The regression of one missing set: observed and missing coordinate indices, the weights
-        between them and the per-axis error variance of each joint (:meth:`residual_variance`),
+        between them and the per-axis error variance of each joint (:meth:`conditional`'s),
         solved on first use and cached."""
         cached = self._weights.get(missing)
         if cached is None:
@@ -273,16 +199,12 @@ class RidgeCompletion:
         z_obs = (observed - self.mean[obs]) / self.scale[obs]
         return self.mean[miss] + self.scale[miss] * (z_obs @ weights)
 
-    def residual_variance(self, missing: frozenset[int]) -> np.ndarray:
-        """(V,) per-axis variance (m²) of the regression's error at each joint of ``missing``,
-        0 elsewhere: the mean over x, y, z of its error variance on the training coordinates,
-        ``diag(C_MM - C_MO W - α WᵀW)`` for the weights ``W = (C_OO + α I)^-1 C_OM``, in metres
-        (the Gaussian conditional variance when α = 0)."""
-        return self._solved(missing)[3]
-
     def conditional(self, pose: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One frame: ``pose (V, 3)`` with ``mask (V,)`` observed -> the regression's completion
-        (V, 3) (observed joints passed through) and :meth:`residual_variance` (V,)."""
+        (V, 3) (observed joints passed through) and the per-axis variance (m²) of its error at
+        each filled joint, 0 at the observed ones: the mean over x, y, z of the error variance on
+        the training coordinates, ``diag(C_MM - C_MO W - α WᵀW)`` for the weights ``W = (C_OO +
+        α I)^-1 C_OM``, in metres (the Gaussian conditional variance when α = 0)."""
         missing = frozenset(np.flatnonzero(~mask).tolist())
         if not missing:
             return pose.copy(), np.zeros(len(mask))

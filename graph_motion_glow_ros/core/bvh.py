@@ -69,12 +69,6 @@ class BvhMotion:
         counts = np.array([len(c) for c in self.channels], dtype=np.int64)
         return np.concatenate([[0], np.cumsum(counts)[:-1]])
 
-    def joint_index(self, name: str) -> int:
-        try:
-            return self.joint_names.index(name)
-        except ValueError:
-            raise BvhError(f"{self.path}: no joint named {name!r}") from None
-
 
 # --------------------------------------------------------------------------- parsing
 

@@ -242,7 +242,6 @@ class StreamingCompleter:
             estimated_control=frame.estimated,
             root=frame.root,
             local=completed,
-            body_scale=self.body.scale if self.body is not None else 1.0,
         )
 
     def _observe(

@@ -225,7 +225,6 @@ def attached_results(
             inference_ms=elapsed,
             estimated_control=completer.control,
             root=completer.root,
-            body_scale=completer.body.scale if completer.body is not None else 1.0,
         )
         for pose, mask in zip(completed, masks, strict=True)
     ]

@@ -21,4 +21,3 @@ class TickResult:
     estimated_control: np.ndarray  # (3,) forward m/s, left m/s, yaw rad/s
     root: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (x, y, yaw)
     local: np.ndarray | None = None  # (V, 3) completed pose in the root frame
-    body_scale: float = 1.0  # estimated performer / canonical body scale

@@ -39,7 +39,6 @@ class ManagedCompleterNode(LifecycleNode, CompleterNode):
 
     def __init__(self, **node_kwargs: Any) -> None:
         LifecycleNode.__init__(self, NODE_NAME, **node_kwargs)
-        self._last_warned: dict[str, float] = {}
         self.completer = self.session = None
         self.declare_node_parameters()
         self._refuse_unavailable_transitions()
