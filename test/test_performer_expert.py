@@ -9,8 +9,11 @@ import pytest
 from graph_motion_glow_ros.core.baseline_fillers import AdaptedLinearFiller, LinearFiller
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.completion import CompletionConfig, StreamingCompleter
+from graph_motion_glow_ros.core.dataset import load_prepared
 from graph_motion_glow_ros.core.fillers import History, with_linear_expert
 from graph_motion_glow_ros.core.performer_expert import PerformerExpert
+from graph_motion_glow_ros.core.representation import to_world
+from graph_motion_glow_ros.demo import DEFAULT_CLIP as DEMO_CLIP
 
 SETS = {"RA": (18, 19, 20), "LL": (2, 3, 4)}
 RA = [18, 19, 20]
@@ -145,6 +148,36 @@ def test_the_completer_forgets_the_performer_on_reset_not_on_resynchronising() -
     stored = StreamingCompleter.from_checkpoint(None, off, device="cpu")
     assert not isinstance(stored.filler.linear, PerformerExpert)
     assert stored.body_diagnostics()["performer_expert"] == "off"
+
+
+def test_a_whole_tick_with_a_swapped_marker_teaches_the_expert_nothing() -> None:
+    """The bundled model's completer on a clip with every joint observed: once the body estimate
+    has its bones, a tick whose bones it rejects (the hands swapped, a ghost marker far off) is
+    not learned from, and the expert ends within millimetres of one that never saw those ticks
+    (a learned glitch would move it by metres); the body estimate counts the rejected samples."""
+    clip = load_prepared(DEMO_CLIP).clips[0]
+    world = to_world(clip)[:40]
+    config = CompletionConfig(num_futures=0)
+    glitched, clean = (
+        StreamingCompleter.from_checkpoint(None, config, device="cpu") for _ in "ab"
+    )
+    every = np.ones(21, dtype=bool)
+    for t, pose in enumerate(world):
+        if t in (10, 11):
+            bad = pose.copy()
+            bad[[16, 20]] = pose[[20, 16]] if t == 10 else pose[[16, 20]] + 3.0
+            glitched.tick(bad, every)
+            assert not glitched.tick_frame.agrees_with_body
+            continue
+        for completer in (glitched, clean):
+            completer.tick(pose, every)
+    assert glitched.body_diagnostics()["performer_expert_ticks"] == len(world) - 2
+    assert glitched.body_diagnostics()["body_rejected_samples"] >= 4
+    assert clean.body_diagnostics()["body_rejected_samples"] == 0
+    learned, reference = glitched.filler.linear, clean.filler.linear
+    # the root frame after the glitch differs a little: the same frames, slightly other coordinates
+    assert np.abs(learned.total - reference.total).max() < 0.05
+    assert np.abs(learned.outer - reference.outer).max() < 0.05
 
 
 def test_the_adapted_ridge_baseline_learns_as_the_expert_does(prior: RidgeCompletion) -> None:

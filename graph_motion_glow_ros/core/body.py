@@ -279,6 +279,7 @@ class BodyEstimator:
         self._next = np.zeros(self.skeleton.num_joints, dtype=np.int64)
         self._count = np.zeros(self.skeleton.num_joints, dtype=np.int64)
         self.rejected = 0
+        self.latest_rejected = 0  # samples of the latest frame rejected
         self._own = np.ones(self.skeleton.num_joints)  # each bone's own median (1 before a sample)
         self._factors = np.ones(self.skeleton.num_joints)
         self._scale: float | None = None
@@ -301,6 +302,7 @@ class BodyEstimator:
         """Add the bones of one root-local frame (V, 3) with its mask (V,);
         returns bone factors (V,)."""
         both = mask[self._children] & mask[self._parents]
+        self.latest_rejected = 0
         if both.any():
             children = self._children[both]
             lengths = np.linalg.norm(local[children] - local[self._parents[both]], axis=-1)
@@ -309,7 +311,8 @@ class BodyEstimator:
             settled = self._count[children] >= self.min_samples
             outlier = settled & (np.abs(ratios / current - 1.0) > self.outlier_ratio)
             outlier |= ~np.isfinite(ratios) | (ratios <= 0.0)
-            self.rejected += int(outlier.sum())
+            self.latest_rejected = int(outlier.sum())
+            self.rejected += self.latest_rejected
             accepted = children[~outlier]
             self._samples[accepted, self._next[accepted]] = ratios[~outlier]
             self._next[accepted] = (self._next[accepted] + 1) % self.window
@@ -460,6 +463,12 @@ class PerformerBody:
         """Add a frame's observed bones (root-local (V, 3), mask (V,)) and return the new map."""
         self.map.set_bone_factors(self.estimator.update(observed_local, mask))
         return self.map
+
+    @property
+    def latest_frame_agrees(self) -> bool:
+        """Whether every bone of the latest updated frame agreed with the estimate (none of its
+        samples rejected as a swapped or ghost marker's)."""
+        return self.estimator.latest_rejected == 0
 
     def diagnostics(self) -> dict[str, object]:
         """Scale, calibrated and uncalibrated bones, rejected samples (for /diagnostics)."""

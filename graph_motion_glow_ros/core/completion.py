@@ -76,6 +76,7 @@ class Frame:
     body: "BodyMap | IdentityBodyMap"
     canonical_control: np.ndarray  # (3,) the estimated control in the model's body
     lost: bool  # every marker missing for longer than ``lost_after_s``
+    agrees_with_body: bool = True  # no bone of it rejected by the body estimate (a glitch)
 
 
 class StreamingCompleter:
@@ -91,9 +92,8 @@ class StreamingCompleter:
         model_id: str = "",
         body_reference: BodyReference | None = None,
     ) -> None:
-        self.skeleton, self.fps, self.filler = skeleton, fps, filler
+        self.skeleton, self.fps, self.filler, self.model_id = skeleton, fps, filler, model_id
         self.config = config or CompletionConfig()
-        self.model_id = model_id
         self.history = History(history_length)
         self.estimator = RootFrameEstimator(skeleton, fps)
         self.body = performer_body(body_reference, skeleton, self.config)
@@ -136,8 +136,7 @@ class StreamingCompleter:
         self.tick_frame: Frame | None = None  # the latest tick's frame: its futures start there
         self.control = np.zeros(3)
         self.recent_motion = self.config.recent_motion(self.fps)
-        self.lost_frames = 0
-        self._was_lost = False
+        self.lost_frames, self._was_lost = 0, False
 
     def tick(
         self,
@@ -154,7 +153,8 @@ class StreamingCompleter:
         started = time.perf_counter()
         frame = self._observe(positions, mask, control, update_body=True)
         observed = frame.body.to_canonical(frame.observed_local)
-        self.filler.observe_performer(observed, frame.mask)
+        if frame.agrees_with_body:  # a frame with a swapped or ghost marker teaches nothing
+            self.filler.observe_performer(observed, frame.mask)
         canonical, uncertainty = self.filler.complete(
             self.history, observed, frame.mask, frame.canonical_control
         )
@@ -285,6 +285,7 @@ class StreamingCompleter:
             body=body,
             canonical_control=body.control_to_canonical(estimated),
             lost=lost,
+            agrees_with_body=self.body is None or self.body.latest_frame_agrees,
         )
 
     def returns_after_loss(self, seen: np.ndarray) -> bool:
