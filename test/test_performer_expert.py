@@ -167,7 +167,7 @@ def test_a_whole_tick_with_a_swapped_marker_teaches_the_expert_nothing() -> None
             bad = pose.copy()
             bad[[16, 20]] = pose[[20, 16]] if t == 10 else pose[[16, 20]] + 3.0
             glitched.tick(bad, every)
-            assert not glitched.tick_frame.agrees_with_body
+            assert not glitched.body.latest_frame_agrees
             continue
         for completer in (glitched, clean):
             completer.tick(pose, every)

@@ -76,7 +76,6 @@ class Frame:
     body: "BodyMap | IdentityBodyMap"
     canonical_control: np.ndarray  # (3,) the estimated control in the model's body
     lost: bool  # every marker missing for longer than ``lost_after_s``
-    agrees_with_body: bool = True  # no bone of it rejected by the body estimate (a glitch)
 
 
 class StreamingCompleter:
@@ -153,7 +152,8 @@ class StreamingCompleter:
         started = time.perf_counter()
         frame = self._observe(positions, mask, control, update_body=True)
         observed = frame.body.to_canonical(frame.observed_local)
-        if frame.agrees_with_body:  # a frame with a swapped or ghost marker teaches nothing
+        # a frame whose bones the body estimate rejects (a swapped or ghost marker) teaches nothing
+        if self.body is None or self.body.latest_frame_agrees:
             self.filler.observe_performer(observed, frame.mask)
         canonical, uncertainty = self.filler.complete(
             self.history, observed, frame.mask, frame.canonical_control
@@ -285,7 +285,6 @@ class StreamingCompleter:
             body=body,
             canonical_control=body.control_to_canonical(estimated),
             lost=lost,
-            agrees_with_body=self.body is None or self.body.latest_frame_agrees,
         )
 
     def returns_after_loss(self, seen: np.ndarray) -> bool:
