@@ -85,6 +85,14 @@ def _add_data_arguments(parser: argparse.ArgumentParser) -> None:
         "split (settings in FILE, e.g. config/expert_correction.yaml; a few minutes on 2 cores) "
         "and store it in the exported file (docs/model.md §14)",
     )
+    parser.add_argument(
+        "--future-control",
+        default=None,
+        metavar="FILE",
+        help="with --export-from: also fit the control that futures without cmd_vel hold, "
+        "learned from the pose on the train split (settings in FILE, e.g. "
+        "config/future_control.yaml; seconds), and store it in the exported file",
+    )
 
 
 def _add_model_arguments(parser: argparse.ArgumentParser) -> None:
@@ -202,10 +210,13 @@ def export(
     data_path: str,
     alphas_path: str | None = None,
     correction_path: str | None = None,
+    future_control_path: str | None = None,
 ) -> int:
     """Inference-only copy of a checkpoint (or the average of several) with the ridge regression
-    of the training split (alphas from ``alphas_path``, else swept at the data's own body) and,
-    with ``correction_path`` (its settings), the ridge's learned correction."""
+    of the training split (alphas from ``alphas_path``, else swept at the data's own body), with
+    ``correction_path`` (its settings) the ridge's learned correction and with
+    ``future_control_path`` (its settings) the futures' learned control; what the source has
+    of either is kept otherwise."""
     from graph_motion_glow_ros.core.checkpoint import export_inference_checkpoint, read_payload
     from graph_motion_glow_ros.core.dataset import load_prepared
     from graph_motion_glow_ros.core.evaluation_inputs import read_stored_alphas
@@ -224,6 +235,8 @@ def export(
         extra: dict = {"ridge": ridge.to_dict()}
         if correction_path is not None:
             extra["expert_correction"] = _fitted_correction(ridge, data, Path(correction_path))
+        if future_control_path is not None:
+            extra["future_control"] = _fitted_future_control(data, Path(future_control_path))
         exported = export_inference_checkpoint(sources, target, extra)
     except (CheckpointError, ValueError, FileNotFoundError) as exc:
         print(f"train: error: {exc}", file=sys.stderr)
@@ -262,14 +275,23 @@ def _fitted_correction(ridge: RidgeCompletion, data: PreparedData, settings: Pat
     return correction_to_dict(correction, config)
 
 
+def _fitted_future_control(data: PreparedData, settings: Path) -> dict:
+    """The futures' learned control fitted on the train split of ``data`` with the settings of
+    the YAML file ``settings``, as the model file stores it."""
+    from graph_motion_glow_ros.core.future_control import FutureControlConfig, fit_future_control
+
+    config = FutureControlConfig.from_mapping(yaml.safe_load(settings.read_text()) or {})
+    fitted = fit_future_control(data.clips_of("train"), data.skeleton, config)
+    return fitted.to_dict()
+
+
 def main(argv: list[str] | None = None) -> int:
     """Train, resume or export as ``argv`` says; the exit status."""
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[train] %(message)s")
     if args.export_from or args.export_to:
-        return export(
-            args.export_from, args.export_to, args.data, args.ridge_alphas, args.expert_correction
-        )
+        fitted = (args.ridge_alphas, args.expert_correction, args.future_control)
+        return export(args.export_from, args.export_to, args.data, *fitted)
     if not args.out:
         print("train: error: --out is required when training", file=sys.stderr)
         return 2

@@ -4,6 +4,7 @@ with the tiny untrained STMG checkpoint of ``model_fixtures`` and real clips."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -17,12 +18,14 @@ from graph_motion_glow_ros.core.baseline_fillers import (
     LinearFiller,
 )
 from graph_motion_glow_ros.core.baselines import RidgeCompletion
+from graph_motion_glow_ros.core.checkpoint import read_payload, save_atomic
 from graph_motion_glow_ros.core.completion import (
     CompletionConfig,
     StreamingCompleter,
     TickResult,
     align_ground_plane,
 )
+from graph_motion_glow_ros.core.future_control import LearnedControl
 from graph_motion_glow_ros.core.representation import (
     Clip,
     RootFrameEstimator,
@@ -297,6 +300,67 @@ def test_futures_without_a_control_hold_the_roots_mean_motion(
     assert np.abs(hips - path[None, 1:, :2]).max() < 0.02
     completer.resynchronise()
     assert not completer.recent_motion.motions  # a resynchronised completer forgets the motion
+
+
+def _picking(rows: slice, past_frames: int) -> LearnedControl:
+    """A learned control whose prediction is its features ``rows`` (3 of them) as they are."""
+    count = 6 * SKELETON.num_joints + 6
+    weights = np.zeros((count, 3))
+    weights[rows] = np.eye(3)
+    zeros, ones = np.zeros(count), np.ones(count)
+    return LearnedControl(zeros, ones, weights, np.zeros(3), past_frames, 20)
+
+
+def _with_future_control(
+    checkpoint: Path, learned: LearnedControl, config: CompletionConfig, folder: Path
+) -> StreamingCompleter:
+    """A completer of ``checkpoint`` with ``learned`` stored in its model file."""
+    path = folder / "with_future_control.pt"
+    save_atomic(read_payload(checkpoint) | {"future_control": learned.to_dict()}, path)
+    return StreamingCompleter.from_checkpoint(path, config, device="cpu")
+
+
+def test_futures_without_a_control_hold_the_model_files_learned_control(
+    tiny_checkpoint: Path, walk: tuple[Clip, np.ndarray], tmp_path: Path
+) -> None:
+    """With a learned control in the model file, a future without ``cmd_vel`` holds its
+    prediction from the latest pose, that pose's change over two ticks and the latest mean
+    motion (``past_frames`` ticks); a given ``cmd_vel`` is held as given, and with
+    ``learned_future_control`` off (or before three ticks) the recent motion is held."""
+    config = CompletionConfig(num_candidates=4, num_futures=3, horizon=4)
+    _, world = walk
+    everything = np.ones(21, dtype=bool)
+    past = _picking(slice(-3, None), past_frames=7)
+    completer = _with_future_control(tiny_checkpoint, past, config, tmp_path)
+    first = completer.tick(world[0], everything)
+    fallback = completer.recent_motion.control(completer.history.poses, completer.tick_frame.body)
+    assert np.allclose(fallback, first.estimated_control * [1.0, 1.0, 0.25])  # one pose: not yet
+    results = [first] + [completer.tick(world[t], everything) for t in range(1, 12)]
+    body = completer.tick_frame.body
+    expected = np.mean([r.estimated_control for r in results[-7:]], axis=0)
+    held = completer.recent_motion.control(completer.history.poses, body)
+    assert np.allclose(held, expected)  # the past mean, to the training body and back
+    path = representation.integrate_controls(
+        np.repeat(held[None], 5, axis=0), 20.0, results[-1].root
+    )
+    assert np.abs(results[-1].futures[:, :, HIPS, :2] - path[None, 1:, :2]).max() < 0.02
+    command = np.array([0.6, 0.0, 0.4])
+    steered = completer.tick(world[12], everything, command)
+    path = representation.integrate_controls(
+        np.repeat(command[None], 5, axis=0), 20.0, steered.root
+    )
+    assert np.abs(steered.futures[:, :, HIPS, :2] - path[None, 1:, :2]).max() < 0.02
+    change = 3 * SKELETON.num_joints + 3 * HIPS  # the hips' change over two ticks
+    moved = _with_future_control(
+        tiny_checkpoint, _picking(slice(change, change + 3), 7), config, tmp_path
+    )
+    for t in range(6):
+        moved.tick(world[t], everything)
+    poses, body = moved.history.poses, moved.tick_frame.body
+    expected = body.control_to_performer(poses[-1][HIPS] - poses[-3][HIPS])
+    assert np.allclose(moved.recent_motion.control(poses, body), expected)
+    off = replace(config, learned_future_control=False)
+    assert _with_future_control(tiny_checkpoint, past, off, tmp_path).future_control is None
 
 
 # ------------------------------------------------------------------- marker loss and return

@@ -33,6 +33,7 @@ from graph_motion_glow_ros.core.expert_correction import (
     CorrectedLinearExpert,
     stored_linear_expert,
 )
+from graph_motion_glow_ros.core.future_control import stored_future_control
 from graph_motion_glow_ros.core.optimisation import learning_rate
 from graph_motion_glow_ros.core.skeleton import Skeleton
 from graph_motion_glow_ros.core.train_config import TrainConfig
@@ -646,6 +647,25 @@ def test_export_fits_and_stores_the_expert_correction(stmg_run, data_file, tmp_p
     assert stored["config"]["hidden"] == 16 and stored["config"]["steps"] == 5
     expert = stored_linear_expert(read_payload(target), linear=True, corrected=True)
     assert isinstance(expert, CorrectedLinearExpert)
+
+
+def test_export_fits_and_stores_the_future_control(stmg_run, data_file, tmp_path) -> None:
+    """--future-control FILE fits the futures' learned control with FILE's settings; a later
+    export without the option keeps the source's."""
+    settings = tmp_path / "future_control.yaml"
+    settings.write_text(yaml.safe_dump({"horizon_frames": 10, "past_frames": 5}))
+    target, again = tmp_path / "exported.pt", tmp_path / "again.pt"
+    argv = ["--data", str(data_file), "--export-from", str(stmg_run / "latest.pt")]
+    assert train.main([*argv, "--export-to", str(target), "--future-control", str(settings)]) == 0
+    learned = stored_future_control(read_payload(target), wanted=True)
+    assert learned is not None and (learned.horizon_frames, learned.past_frames) == (10, 5)
+    assert stored_future_control(read_payload(target), wanted=False) is None
+    argv = ["--data", str(data_file), "--export-from", str(target), "--export-to", str(again)]
+    assert train.main(argv) == 0
+    assert read_payload(again)["future_control"] == read_payload(target)["future_control"]
+    settings.write_text(yaml.safe_dump({"horizon_frame": 10}))
+    argv = ["--data", str(data_file), "--export-from", str(stmg_run / "latest.pt")]
+    assert train.main([*argv, "--export-to", str(again), "--future-control", str(settings)]) != 0
 
 
 def test_snapshots_exported_with_their_weights_averaged(data_file, train_yaml, tmp_path) -> None:

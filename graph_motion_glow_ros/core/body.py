@@ -406,6 +406,10 @@ class BodyMap:
         """(..., 3) forward, left m/s and yaw rad/s of the performer → of the canonical body."""
         return np.concatenate([control[..., :2] / self.leg_factor, control[..., 2:]], axis=-1)
 
+    def control_to_performer(self, control: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`control_to_canonical`."""
+        return np.concatenate([control[..., :2] * self.leg_factor, control[..., 2:]], axis=-1)
+
 
 class IdentityBodyMap:
     """The map of a model without a body reference: the performer is taken as the canonical
@@ -422,7 +426,7 @@ class IdentityBodyMap:
         return local  # no estimated bones to fit
 
     to_performer = to_canonical
-    control_to_canonical = to_canonical
+    control_to_canonical = control_to_performer = to_canonical
 
 
 IDENTITY_BODY = IdentityBodyMap()

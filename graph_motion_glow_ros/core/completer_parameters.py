@@ -133,6 +133,9 @@ COMPLETION_PARAMETERS: dict[str, str] = {
     "estimated_yaw_rate_factor": (
         "that motion's yaw rate times this in futures without cmd_vel (chosen on val)"
     ),
+    "learned_future_control": (
+        "futures without cmd_vel hold the control the model file learned from the pose, if any"
+    ),
     "candidate_temperature": "sampling temperature of the completion candidates",
     "agreement_sigma_m": (
         "distance scale weighting candidates by agreement with the observed markers"

@@ -44,6 +44,7 @@ from graph_motion_glow_ros.core.completion_config import CompletionConfig
 from graph_motion_glow_ros.core.config_files import resolve_device
 from graph_motion_glow_ros.core.expert_correction import stored_linear_expert
 from graph_motion_glow_ros.core.fillers import Filler, FlowFiller, History
+from graph_motion_glow_ros.core.future_control import LearnedControl, stored_future_control
 from graph_motion_glow_ros.core.future_paths import futures_to_world, held_feet
 from graph_motion_glow_ros.core.pending_frames import PendingFrames, attached_results
 from graph_motion_glow_ros.core.representation import (
@@ -90,9 +91,10 @@ class StreamingCompleter:
         history_length: int = 10,
         model_id: str = "",
         body_reference: BodyReference | None = None,
+        future_control: LearnedControl | None = None,
     ) -> None:
         self.skeleton, self.fps, self.filler, self.model_id = skeleton, fps, filler, model_id
-        self.config = config or CompletionConfig()
+        self.config, self.future_control = config or CompletionConfig(), future_control
         self.history = History(history_length)
         self.estimator = RootFrameEstimator(skeleton, fps)
         self.body = performer_body(body_reference, skeleton, self.config)
@@ -112,6 +114,7 @@ class StreamingCompleter:
             history_length=loaded.model.config.history_len,
             model_id=loaded.model_id,
             body_reference=loaded.body_reference,
+            future_control=stored_future_control(loaded.payload, config.learned_future_control),
         )
 
     def reset(self) -> None:
@@ -134,7 +137,7 @@ class StreamingCompleter:
         self.latest_uncertainty = np.zeros(self.skeleton.num_joints)
         self.tick_frame: Frame | None = None  # the latest tick's frame: its futures start there
         self.control = np.zeros(3)
-        self.recent_motion = self.config.recent_motion(self.fps)
+        self.recent_motion = self.config.recent_motion(self.fps, self.future_control)
         self.lost_frames, self._was_lost = 0, False
 
     def tick(
@@ -295,19 +298,15 @@ class StreamingCompleter:
     def sample_futures(self, count: int) -> np.ndarray:
         """K = ``count`` futures (K, H, V, 3) in world coordinates after the latest tick's pose,
         from the ring buffer and recurrent state it left: its given control held, else the
-        ``recent_motion``'s; see :func:`held_feet`. Empty before the first tick."""
+        ``recent_motion``'s (core.future_paths); see :func:`held_feet`. Empty before a tick."""
         frame, current = self.tick_frame, self.latest_world
         if count <= 0 or frame is None or current is None:
             return np.zeros((0, self.config.horizon, self.skeleton.num_joints, 3))
-        control = frame.held if frame.held_is_given else self.recent_motion.control()
-        local = frame.body.to_performer(
-            self.filler.futures(
-                self.history,
-                frame.body.control_to_canonical(control),
-                count,
-                self.config.horizon,
-            )
-        )
+        held = self.recent_motion.control(self.history.poses, frame.body)
+        control = frame.held if frame.held_is_given else held
+        canonical = frame.body.control_to_canonical(control)
+        futures = self.filler.futures(self.history, canonical, count, self.config.horizon)
+        local = frame.body.to_performer(futures)
         world = futures_to_world(local, frame.root, control, self.fps)
         return held_feet(world, current, self.skeleton, self.fps, self.config.foot_lock_settings())
 

@@ -11,6 +11,7 @@ import numpy as np
 
 from graph_motion_glow_ros.core.config_files import reject_unknown_keys
 from graph_motion_glow_ros.core.foot_lock import FootLockConfig
+from graph_motion_glow_ros.core.future_control import LearnedControl
 from graph_motion_glow_ros.core.future_paths import RecentMotion
 
 
@@ -40,6 +41,11 @@ class CompletionConfig:
     # turning; both chosen on val: docs/results/val_choices/estimated_control/)
     estimated_control_window_s: float = 1.0
     estimated_yaw_rate_factor: float = 0.25
+    # futures without a given control hold the model file's control learned from the pose
+    # ("future_control", core.future_control) when it has one (chosen on val:
+    # docs/results/val_choices/learned_control/); the mean motion above before the ring buffer
+    # holds three frames, or with this off
+    learned_future_control: bool = True
     candidate_temperature: float = 1.0  # completion candidates (their spread is rescaled by 1/T)
     agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
     lost_after_s: float = 0.5  # all markers missing longer than this: pure prediction, then resync
@@ -131,10 +137,11 @@ class CompletionConfig:
             self.foot_height_margin_m, self.foot_max_speed_m_s, self.foot_release
         )
 
-    def recent_motion(self, fps: float) -> RecentMotion:
-        """An empty window of the root's motion for the futures' control without ``cmd_vel``."""
+    def recent_motion(self, fps: float, learned: LearnedControl | None = None) -> RecentMotion:
+        """An empty window of the root's motion for the futures' control without ``cmd_vel``
+        (``learned``: the model file's learned control, see ``learned_future_control``)."""
         frames = round(self.estimated_control_window_s * fps)
-        return RecentMotion(frames, self.estimated_yaw_rate_factor)
+        return RecentMotion(frames, self.estimated_yaw_rate_factor, learned)
 
 
 def checked_factors(values: Sequence[float], count: int, name: str, meaning: str) -> np.ndarray:

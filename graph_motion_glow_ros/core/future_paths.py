@@ -1,37 +1,62 @@
 """Where sampled futures go in the world: the root path of the control they hold, and their feet.
 
 A future is a sequence of poses in its own root frames (the flow's output). It is placed on the
-root path dead-reckoned from one held control: the ``cmd_vel`` as given, or without one the mean
-of the root's recent motion (:class:`RecentMotion`); its standing heels are then held where they
+root path dead-reckoned from one held control: the ``cmd_vel`` as given, or without one the
+control learned from the pose (core.future_control) or the mean of the root's recent motion
+(:class:`RecentMotion`); its standing heels are then held where they
 stood (core.foot_lock).
 """
 
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
 
 import numpy as np
 
+from graph_motion_glow_ros.core.body import IDENTITY_BODY, BodyMap, IdentityBodyMap
 from graph_motion_glow_ros.core.foot_lock import FootLockConfig, legs_of, lock_feet
+from graph_motion_glow_ros.core.future_control import POSE_LAG, LearnedControl, control_features
 from graph_motion_glow_ros.core.representation import integrate_controls, local_to_world
 from graph_motion_glow_ros.core.skeleton import Skeleton
 
 
 class RecentMotion:
-    """The root's motion (3,) over the latest ``frames`` ticks. Their mean, its yaw rate times
-    ``yaw_rate_factor``, is the control a future holds when none is given (a performer's facing
-    wavers more than it keeps turning)."""
+    """The root's motion (3,) over the latest ``frames`` ticks, and the control a future holds
+    when none is given: with a ``learned`` control (the model file's), its prediction from the
+    latest poses and this motion (core.future_control); without one, or before the ring buffer
+    has the poses it needs, the mean motion with its yaw rate times ``yaw_rate_factor`` (a
+    performer's facing wavers more than it keeps turning)."""
 
-    def __init__(self, frames: int, yaw_rate_factor: float) -> None:
-        self.motions: deque[np.ndarray] = deque(maxlen=max(1, frames))
+    def __init__(
+        self, frames: int, yaw_rate_factor: float, learned: LearnedControl | None = None
+    ) -> None:
+        self.frames, self.learned = max(1, frames), learned
+        self.motions: deque[np.ndarray] = deque(
+            maxlen=max(self.frames, learned.past_frames if learned else 0)
+        )
         self.factors = np.array([1.0, 1.0, yaw_rate_factor])
 
     def append(self, motion: np.ndarray) -> None:
         self.motions.append(motion)
 
-    def control(self) -> np.ndarray:
-        """The held control (3,), once a motion has been appended."""
-        return np.mean(self.motions, axis=0) * self.factors
+    def control(
+        self, poses: Sequence[np.ndarray] = (), body: BodyMap | IdentityBodyMap = IDENTITY_BODY
+    ) -> np.ndarray:
+        """The held control (3,) of the performer, once a motion has been appended; ``poses``
+        the ring buffer's (V, 3) root-local in the training body (the latest last), ``body``
+        the performer's map."""
+        motions = list(self.motions)
+        if self.learned is None or len(poses) <= POSE_LAG:
+            return np.mean(motions[-self.frames :], axis=0) * self.factors
+        past = np.mean(motions[-self.learned.past_frames :], axis=0)
+        features = control_features(
+            poses[-1],
+            poses[-1 - POSE_LAG],
+            body.control_to_canonical(motions[-1]),
+            body.control_to_canonical(past),
+        )
+        return body.control_to_performer(self.learned.predict(features))
 
 
 def futures_to_world(

@@ -30,6 +30,7 @@ from graph_motion_glow_ros.core.completion import (
 )
 from graph_motion_glow_ros.core.dataset import PreparedData
 from graph_motion_glow_ros.core.fillers import Filler
+from graph_motion_glow_ros.core.future_control import stored_future_control
 from graph_motion_glow_ros.core.masking import joint_set_indices, parse_scenario
 from graph_motion_glow_ros.core.metrics import filled_joint_errors
 from graph_motion_glow_ros.core.performer import Performer, play
@@ -271,6 +272,7 @@ def build_stream_methods(
             history_length=loaded.model.config.history_len,
             model_id=loaded.model_id,
             body_reference=body,
+            future_control=stored_future_control(loaded.payload, config.learned_future_control),
         )
         described[name] = {
             "checkpoint": str(loaded.path),
