@@ -21,6 +21,7 @@ from graph_motion_glow_ros.core.baselines import RidgeCompletion
 from graph_motion_glow_ros.core.checkpoint import read_payload, save_atomic
 from graph_motion_glow_ros.core.completion import (
     CompletionConfig,
+    ModelLoadError,
     StreamingCompleter,
     TickResult,
     align_ground_plane,
@@ -307,8 +308,10 @@ def _picking(rows: slice, past_frames: int) -> LearnedControl:
     count = 6 * SKELETON.num_joints + 6
     weights = np.zeros((count, 3))
     weights[rows] = np.eye(3)
-    zeros, ones = np.zeros(count), np.ones(count)
-    return LearnedControl(zeros, ones, weights, np.zeros(3), past_frames, 20)
+    zeros, ones, wide = np.zeros(count), np.ones(count), np.full(count, 1e3)
+    return LearnedControl(
+        zeros, ones, weights, np.zeros(3), -wide, wide, wide[:3], past_frames, 20
+    )
 
 
 def _with_future_control(
@@ -318,6 +321,17 @@ def _with_future_control(
     path = folder / "with_future_control.pt"
     save_atomic(read_payload(checkpoint) | {"future_control": learned.to_dict()}, path)
     return StreamingCompleter.from_checkpoint(path, config, device="cpu")
+
+
+def test_a_model_file_with_a_broken_future_control_is_refused_naming_the_file(
+    tiny_checkpoint: Path, tmp_path: Path
+) -> None:
+    stored = _picking(slice(0, 3), past_frames=7).to_dict()
+    del stored["limit"]
+    broken = tmp_path / "broken_future_control.pt"
+    save_atomic(read_payload(tiny_checkpoint) | {"future_control": stored}, broken)
+    with pytest.raises(ModelLoadError, match="broken_future_control.pt: future_control: missing"):
+        StreamingCompleter.from_checkpoint(broken, CompletionConfig(), device="cpu")
 
 
 def test_futures_without_a_control_hold_the_model_files_learned_control(

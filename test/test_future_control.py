@@ -11,12 +11,15 @@ from conftest_data import BANDAI_DATA
 
 from graph_motion_glow_ros.core.clips import convert_bvh_file, find_bvh_files
 from graph_motion_glow_ros.core.future_control import (
+    POSE_LAG,
     FutureControlConfig,
     LearnedControl,
+    control_features,
     fit_future_control,
     stored_future_control,
     training_frames,
 )
+from graph_motion_glow_ros.core.future_paths import RecentMotion
 from graph_motion_glow_ros.core.representation import (
     Clip,
     content_label,
@@ -99,5 +102,36 @@ def test_the_model_file_entry_round_trips_and_is_checked(bandai_sample_clips, ba
         LearnedControl.from_dict(stored | {"weights": np.zeros((5, 3)).tolist()})
     with pytest.raises(ValueError, match="future_control"):
         LearnedControl.from_dict(stored | {"centre": [0.0, float("nan"), 0.0]})
+    without = {key: value for key, value in stored.items() if key != "limit"}
+    with pytest.raises(ValueError, match="missing limit"):
+        LearnedControl.from_dict(without)
     with pytest.raises(ValueError, match="unknown keys"):
         FutureControlConfig.from_mapping({"horizon": 20})
+
+
+def test_a_ghost_marker_cannot_send_the_control_out_of_the_training_range(
+    bandai_sample_clips, bandai21
+) -> None:
+    """A pose with markers metres off (a ghost) would make the linear map predict a control far
+    outside anything seen in training: the prediction stays within the training targets'
+    magnitudes, and the recent motion holds the mean motion instead, as for training frames it
+    holds the prediction."""
+    config = replace(CONFIG, mirrored=False)
+    fitted = fit_future_control(bandai_sample_clips[:4], bandai21, config)
+    clip, t = bandai_sample_clips[0], 30  # a training frame
+    recent = RecentMotion(config.past_frames, 0.25, fitted)
+    for motion in clip.controls[t - config.past_frames + 1 : t + 1]:
+        recent.append(motion)
+    poses = [clip.joints[t - POSE_LAG], clip.joints[t - 1], clip.joints[t]]
+    mean_motion = clip.controls[t - config.past_frames + 1 : t + 1].mean(axis=0) * [1, 1, 0.25]
+    features = control_features(poses[-1], poses[0], clip.controls[t], mean_motion / [1, 1, 0.25])
+    assert fitted.covers(features)
+    assert np.allclose(recent.control(poses), fitted.predict(features))
+    ghost = clip.joints[t].copy()
+    ghost[:, 0] += 3.0  # every marker 3 m ahead of the root
+    glitched = control_features(ghost, poses[0], clip.controls[t], mean_motion / [1, 1, 0.25])
+    raw = ((glitched - fitted.mean) / fitted.scale) @ fitted.weights + fitted.centre
+    assert (np.abs(raw) > fitted.limit).any()  # what an unbounded map would hold
+    assert (np.abs(fitted.predict(glitched)) <= fitted.limit).all()
+    assert not fitted.covers(glitched)
+    assert np.allclose(recent.control([*poses[:2], ghost]), mean_motion)

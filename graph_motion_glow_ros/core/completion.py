@@ -302,8 +302,8 @@ class StreamingCompleter:
         frame, current = self.tick_frame, self.latest_world
         if count <= 0 or frame is None or current is None:
             return np.zeros((0, self.config.horizon, self.skeleton.num_joints, 3))
-        held = self.recent_motion.control(self.history.poses, frame.body)
-        control = frame.held if frame.held_is_given else held
+        given, poses = frame.held_is_given, self.history.poses
+        control = frame.held if given else self.recent_motion.control(poses, frame.body)
         canonical = frame.body.control_to_canonical(control)
         futures = self.filler.futures(self.history, canonical, count, self.config.horizon)
         local = frame.body.to_performer(futures)
@@ -347,6 +347,7 @@ def load_checkpoint(path: str | Path | None, device: str = "auto") -> LoadedMode
     try:
         loaded = load_model(path, device)
         stored_linear_expert(loaded.payload, linear=True, corrected=True)  # stored parts readable
+        stored_future_control(loaded.payload, wanted=True)
     except CheckpointError as exc:
         raise ModelLoadError(str(exc)) from exc
     except (RuntimeError, OSError) as exc:

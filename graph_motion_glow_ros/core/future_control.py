@@ -54,37 +54,49 @@ def control_features(
 
 @dataclass(frozen=True)
 class LearnedControl:
-    """The fitted regression: standardised features @ weights + centre = the held control (3,)."""
+    """The fitted regression: standardised features @ weights + centre = the held control (3,),
+    bounded by the training targets' largest magnitudes. :meth:`covers` says whether features
+    lie in the range of training (a ghost or swapped marker in the pose most often does not:
+    the caller then holds something else)."""
 
     mean: np.ndarray  # (F,) feature means
     scale: np.ndarray  # (F,) feature standard deviations
     weights: np.ndarray  # (F, 3)
     centre: np.ndarray  # (3,) the targets' mean
+    low: np.ndarray  # (F,) the smallest value of each feature in training
+    high: np.ndarray  # (F,) the largest
+    limit: np.ndarray  # (3,) the largest magnitude of each target in training
     past_frames: int
     horizon_frames: int
 
     def predict(self, features: np.ndarray) -> np.ndarray:
         """(..., F) features → (..., 3) forward, left m/s and yaw rad/s (training body)."""
-        return ((features - self.mean) / self.scale) @ self.weights + self.centre
+        linear = ((features - self.mean) / self.scale) @ self.weights + self.centre
+        return np.clip(linear, -self.limit, self.limit)
+
+    def covers(self, features: np.ndarray) -> bool:
+        """Whether every feature (F,) lies within its range in training (on val and test
+        frames 99.96 % do)."""
+        return bool(np.all((features >= self.low) & (features <= self.high)))
 
     def to_dict(self) -> dict[str, Any]:
         return {key: np.asarray(value).tolist() for key, value in asdict(self).items()}
 
     @classmethod
     def from_dict(cls, stored: dict[str, Any]) -> "LearnedControl":
-        """The model file's entry; ValueError when its shapes do not fit together."""
-        arrays = {k: np.asarray(stored[k], dtype=np.float64) for k in ("mean", "scale", "weights")}
-        centre = np.asarray(stored["centre"], dtype=np.float64)
+        """The model file's entry; ValueError when it lacks a part or its shapes do not fit."""
+        names = {"mean": 1, "scale": 1, "low": 1, "high": 1, "weights": 3, "centre": 0, "limit": 0}
+        missing = sorted(set(names) - set(stored))
+        if missing:
+            raise ValueError(f"future_control: missing {', '.join(missing)}")
+        arrays = {k: np.asarray(stored[k], dtype=np.float64) for k in names}
         count = arrays["mean"].shape[0]
-        if arrays["scale"].shape != (count,) or arrays["weights"].shape != (count, 3):
-            raise ValueError("future_control: mean, scale and weights do not fit together")
-        if centre.shape != (3,) or not all(
-            np.isfinite(a).all() for a in (*arrays.values(), centre)
-        ):
-            raise ValueError("future_control: non-finite numbers or a centre that is not (3,)")
+        for key, columns in names.items():
+            wanted = (3,) if columns == 0 else (count,) if columns == 1 else (count, 3)
+            if arrays[key].shape != wanted or not np.isfinite(arrays[key]).all():
+                raise ValueError(f"future_control: {key} is not {wanted} finite numbers")
         return cls(
             **arrays,
-            centre=centre,
             past_frames=int(stored["past_frames"]),
             horizon_frames=int(stored["horizon_frames"]),
         )
@@ -124,7 +136,10 @@ def fit_future_control(
     standard, centre = (features - mean) / scale, targets.mean(axis=0)
     gram = standard.T @ standard + config.strength * len(standard) * np.eye(standard.shape[1])
     weights = np.linalg.solve(gram, standard.T @ (targets - centre))
-    return LearnedControl(mean, scale, weights, centre, config.past_frames, config.horizon_frames)
+    low, high, limit = features.min(axis=0), features.max(axis=0), np.abs(targets).max(axis=0)
+    return LearnedControl(
+        mean, scale, weights, centre, low, high, limit, config.past_frames, config.horizon_frames
+    )
 
 
 def stored_future_control(payload: dict[str, Any], wanted: bool) -> LearnedControl | None:

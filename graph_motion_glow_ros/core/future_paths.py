@@ -24,9 +24,10 @@ from graph_motion_glow_ros.core.skeleton import Skeleton
 class RecentMotion:
     """The root's motion (3,) over the latest ``frames`` ticks, and the control a future holds
     when none is given: with a ``learned`` control (the model file's), its prediction from the
-    latest poses and this motion (core.future_control); without one, or before the ring buffer
-    has the poses it needs, the mean motion with its yaw rate times ``yaw_rate_factor`` (a
-    performer's facing wavers more than it keeps turning)."""
+    latest poses and this motion (core.future_control); without one, before the ring buffer
+    has the poses it needs, or where the poses lie outside what it was fitted on, the mean
+    motion with its yaw rate times ``yaw_rate_factor`` (a performer's facing wavers more than
+    it keeps turning)."""
 
     def __init__(
         self, frames: int, yaw_rate_factor: float, learned: LearnedControl | None = None
@@ -47,8 +48,9 @@ class RecentMotion:
         the ring buffer's (V, 3) root-local in the training body (the latest last), ``body``
         the performer's map."""
         motions = list(self.motions)
+        mean_motion = np.mean(motions[-self.frames :], axis=0) * self.factors
         if self.learned is None or len(poses) <= POSE_LAG:
-            return np.mean(motions[-self.frames :], axis=0) * self.factors
+            return mean_motion
         past = np.mean(motions[-self.learned.past_frames :], axis=0)
         features = control_features(
             poses[-1],
@@ -56,6 +58,8 @@ class RecentMotion:
             body.control_to_canonical(motions[-1]),
             body.control_to_canonical(past),
         )
+        if not self.learned.covers(features):  # a ghost or swapped marker, most likely
+            return mean_motion
         return body.control_to_performer(self.learned.predict(features))
 
 
