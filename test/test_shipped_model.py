@@ -48,7 +48,7 @@ SCENARIOS = ("RA", "LL")
 # The sample clips are test-split performances (docs/data.md); one is a two-hand wave, whose right
 # arm the ridge predicts better than the model (18.9 against 13.4 cm): on RA the model beats the
 # ridge on these five clips only by the walks (docs/results.md §2 has the 100-clip test figures).
-SHIPPED_MODEL_SHA256 = "73f86d79e092075a25c88814150cd72b4427fe78f29abd99ea87d4573bc49ed7"
+SHIPPED_MODEL_SHA256 = "9bb1bfa288f1a4e8c6dc7b8990bf3549094be6962038b9b8f6acc74d99dd16cf"
 BOUNDS: dict[str, dict[str, Any]] = {
     "RA": {
         "filled_error_cm": 8.8,

@@ -9,9 +9,11 @@ second (what a command the motion follows gives: a bound); and the learned contr
 ``core/future_control.py`` (fitted on train with mirrored copies) at every ridge strength of a
 grid.
 
-Usage: PYTHONPATH=. python probe.py > probe.txt
+Usage: PYTHONPATH=. python probe.py > probe.txt (``probe.py test`` scores the test split with
+the strength chosen here, as docs/results/learned_control_test/probe_test.txt does)
 """
 
+import sys
 from dataclasses import replace
 
 import numpy as np
@@ -22,12 +24,12 @@ from graph_motion_glow_ros.core.future_control import (
     fit_future_control,
     training_frames,
 )
-from graph_motion_glow_ros.core.representation import integrate_controls, wrap_angle
+from graph_motion_glow_ros.core.representation import Clip, integrate_controls, wrap_angle
 
 STRENGTHS = (1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1)
 
 
-def roots_of(clips, config: FutureControlConfig) -> tuple[np.ndarray, np.ndarray]:
+def roots_of(clips: list[Clip], config: FutureControlConfig) -> tuple[np.ndarray, np.ndarray]:
     """The roots (N, 3) at t and t + H of the frames of :func:`training_frames`, in its order."""
     start, end = [], []
     for clip in clips:
@@ -37,7 +39,9 @@ def roots_of(clips, config: FutureControlConfig) -> tuple[np.ndarray, np.ndarray
     return np.concatenate(start), np.concatenate(end)
 
 
-def scored(held: np.ndarray, start: np.ndarray, end: np.ndarray, horizon: int, fps: float):
+def scored(
+    held: np.ndarray, start: np.ndarray, end: np.ndarray, horizon: int, fps: float
+) -> tuple[float, float]:
     """Mean root position error (cm) and RMS heading error (rad) after ``horizon`` frames."""
     errors, headings = [], []
     for control, root0, root1 in zip(held, start, end):
@@ -47,16 +51,17 @@ def scored(held: np.ndarray, start: np.ndarray, end: np.ndarray, horizon: int, f
     return 100 * float(np.mean(errors)), float(np.sqrt(np.mean(np.square(headings))))
 
 
-def main() -> None:
-    """Print each held control's errors on val."""
+def main(split: str = "val") -> None:
+    """Print each held control's errors on ``split`` (on test only the chosen strength)."""
     data = load_prepared("data/bandai_all.npz")
     config = FutureControlConfig()
-    train, val = data.clips_of("train"), data.clips_of("val")
-    features, truth = training_frames(val, data.skeleton, replace(config, mirrored=False))
-    start, end = roots_of(val, config)
+    train, clips = data.clips_of("train"), data.clips_of(split)
+    strengths = STRENGTHS if split == "val" else (config.strength,)
+    features, truth = training_frames(clips, data.skeleton, replace(config, mirrored=False))
+    start, end = roots_of(clips, config)
     past = features[:, -3:]
     print(
-        f"val, {len(truth)} frames, root after {config.horizon_frames / data.fps:g} s: "
+        f"{split}, {len(truth)} frames, root after {config.horizon_frames / data.fps:g} s: "
         "position error cm, heading error rad RMS"
     )
     rows = {
@@ -65,7 +70,7 @@ def main() -> None:
         "recent motion, yaw rate x 1": past,
         "the next second's true mean": truth,
     }
-    for strength in STRENGTHS:
+    for strength in strengths:
         fitted = fit_future_control(train, data.skeleton, replace(config, strength=strength))
         rows[f"learned, strength {strength:g}"] = fitted.predict(features)
     for name, held in rows.items():
@@ -74,4 +79,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(*sys.argv[1:])

@@ -31,6 +31,7 @@ def rows(label: str, path: str) -> list[str]:
 
 
 def main() -> None:
+    """Print the table of the NAME=FILE arguments."""
     print(
         "| scale | control | root-rel. FDE | root-rel. ADE | root-rel. mean traj. FDE | world FDE "
         "| world ADE | world mean traj. FDE | APD root-rel. | skating cm/s (truth) |"
