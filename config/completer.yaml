@@ -42,7 +42,7 @@ completer:
     foot_height_margin_m: 0.03
     foot_max_speed_m_s: 2.0
     foot_release: 0.5
-    estimated_control_window_s: 1.0   # futures without cmd_vel: the root's mean motion over this long,
+    estimated_control_window_s: 1.0   # futures without cmd_vel or a learned control: the root's mean motion over this long,
     estimated_yaw_rate_factor: 0.25   # its yaw rate times this (chosen on val: docs/results/val_choices/estimated_control/)
     learned_future_control: true   # ... unless the model file has a control learned from the pose (chosen on val: docs/results/val_choices/learned_control/)
     candidate_temperature: 1.0   # the particles follow the flow's own distribution (chosen on val: docs/results/val_choices/particles/)

@@ -128,7 +128,7 @@ COMPLETION_PARAMETERS: dict[str, str] = {
     "foot_max_speed_m_s": "a low heel moving faster than this is not standing (foot_lock)",
     "foot_release": "share of a heel's correction kept per frame after its contact (foot_lock)",
     "estimated_control_window_s": (
-        "futures without cmd_vel hold the root's mean motion over this window (s)"
+        "futures without cmd_vel or a learned control hold the root's mean motion over this (s)"
     ),
     "estimated_yaw_rate_factor": (
         "that motion's yaw rate times this in futures without cmd_vel (chosen on val)"
