@@ -42,7 +42,14 @@ from graph_motion_glow_ros.core.live_session import (
 )
 from graph_motion_glow_ros.core.problems import WorkProblem
 
-SHARED_ATTRIBUTES = ("skeleton", "config", "filler", "fps", "model_id")  # read-only or replaced
+SHARED_ATTRIBUTES = (
+    "skeleton",
+    "config",
+    "filler",
+    "fps",
+    "model_id",
+    "future_control",
+)  # read-only
 Job = TypeVar("Job")
 
 
