@@ -649,6 +649,7 @@ def test_bad_input_never_crashes_or_publishes_nan_and_markers_lost_then_back(
         assert tool.process.poll() is None, tool.stderr()
         outputs = {name: collector.snapshot() for name, collector in collectors.items()}
         assert tool.stop() == 0, tool.stderr()
+    assert "tick failed" not in tool.stderr()  # nor when Ctrl-C cuts a tick's publication off
 
     assert_finite_outputs(outputs)
     assert_bad_input_counted(status_values(outputs["diagnostics"][-1]))

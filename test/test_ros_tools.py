@@ -651,6 +651,28 @@ def test_node_ticks_on_sim_time(ros_env: dict[str, str], monkeypatch: pytest.Mon
     assert len(fake.calls) > ticks_after_pause and stamps[-1] < sim_start + 300_000_000
 
 
+def test_the_throttled_log_says_nothing_once_the_context_is_shut_down() -> None:
+    """A tick cut off by Ctrl-C fails to publish; that is the shutdown's, not an error to log."""
+
+    class Recording:
+        def __init__(self) -> None:
+            self.lines: list[str] = []
+
+        def error(self, message: str) -> None:
+            self.lines.append(message)
+
+        warning = error
+
+    context_ok = [True]
+    logger = Recording()
+    log = ThrottledLog(logger, period_s=0.0, active=lambda: context_ok[0])
+    log(WorkProblem.TICK_ERRORS, "tick failed: before")
+    context_ok[0] = False
+    log(WorkProblem.TICK_ERRORS, "tick failed: RCLError: publisher's context is invalid")
+    log(WorkProblem.DEGRADED_TICKS, "degraded")
+    assert logger.lines == ["tick failed: before"]
+
+
 def test_the_throttled_log_warns_and_errs_through_rclpy_in_any_order() -> None:
     """rclpy refuses a call site whose severity changes; a failed tick after a warning (or the
     other way round) must still be logged, not raise inside the node's callback."""

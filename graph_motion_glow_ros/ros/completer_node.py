@@ -22,6 +22,7 @@ import argparse
 import gc
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from functools import partial
 from typing import Any
@@ -95,14 +96,23 @@ def input_qos(kind: str, depth: int) -> QoSProfile:
 
 
 class ThrottledLog:
-    """Logs each kind of problem at most once per ``period_s`` (errors for failed ticks)."""
+    """Logs each kind of problem at most once per ``period_s`` (errors for failed ticks), and
+    nothing once ``active()`` is false (the ROS context shut down: what fails then is the
+    shutdown's, a publication cut off, not the node's)."""
 
-    def __init__(self, logger: Any, period_s: float = LOG_THROTTLE_S) -> None:
-        self.logger, self.period_s = logger, period_s
+    def __init__(
+        self,
+        logger: Any,
+        period_s: float = LOG_THROTTLE_S,
+        active: Callable[[], bool] = lambda: True,
+    ) -> None:
+        self.logger, self.period_s, self.active = logger, period_s, active
         self._last: dict[str, float] = {}
 
     def __call__(self, kind: str, message: str) -> None:
         now = time.monotonic()
+        if not self.active():
+            return
         if now - self._last.get(kind, -self.period_s) >= self.period_s:
             self._last[kind] = now
             # one call site per severity: rclpy refuses a call site whose severity changes
@@ -291,7 +301,7 @@ class CompleterNode(CompleterPublishers, Node):
             int(self.parameter("num_futures")),
             None,
             model_id,
-            ThrottledLog(self.get_logger()),
+            ThrottledLog(self.get_logger(), active=self.context.ok),
             time.monotonic(),
         )
         self._default_frame_id = str(self.parameter("default_frame_id"))
