@@ -303,9 +303,11 @@ def run_futures_plot(args: argparse.Namespace) -> int:
     config = stream_config(args)
     completer = StreamingCompleter.from_checkpoint(args.checkpoint, config, device="cpu")
     clips = future_clips(data, args.clips, config.horizon, args.tick)
-    scores = future_plot.plot_futures(completer, clips, args.out, note=attribution_note(data))
+    note, with_cmd_vel = attribution_note(data), not args.without_cmd_vel
+    scores = future_plot.plot_futures(completer, clips, args.out, note, with_cmd_vel)
     settings = {"data": str(args.data), "data_hash": data.content_hash, "split": "test"}
     settings.update(checkpoint=str(args.checkpoint or "bundled"), out=str(args.out))
+    settings.update(cmd_vel=with_cmd_vel)
     write_json({"clips": scores, "settings": {**settings, "completion": vars(config)}}, args.json)
     for name, entry in scores.items():
         print(
@@ -495,6 +497,12 @@ FUTURES_PLOT = (
     NUM_FUTURES,
     COMPLETER_CONFIG,
     cli.SEED,
+    option(
+        "--without-cmd-vel",
+        "stream without cmd_vel: the futures hold the control the completer estimates (the "
+        "model file's learned control), as a live user without one gets",
+        action="store_true",
+    ),
     option("--out", "the PNG", type=Path, default=Path("docs/img/futures.png")),
 )
 SUBCOMMANDS = {  # name: help, options, what runs it

@@ -66,6 +66,9 @@ def test_futures_at_the_tick(completer: StreamingCompleter, fixture_clips: list[
     config = completer.config
     assert futures.shape == (config.num_futures, config.horizon, clip.world.shape[1], 3)
     assert np.isfinite(futures).all()
+    estimated = future_plot.sample_at_tick(completer, clip.world, None, clip.tick)  # no cmd_vel
+    assert estimated.shape == futures.shape and np.isfinite(estimated).all()
+    assert not np.allclose(estimated, futures)  # another control held
     with pytest.raises(ValueError, match="horizon"):
         future_plot.sample_at_tick(
             completer, clip.world, clip.controls, len(clip.world) - config.horizon
@@ -115,6 +118,9 @@ def test_evaluate_futures_plot(
     assert list(written["clips"]) == [turn, run] and written["clips"][turn]["tick"] == 15
     assert written["settings"]["completion"]["num_futures"] == 3 and out.is_file()
     assert f"{turn} (tick 15)" in capsys.readouterr().out
+    assert written["settings"]["cmd_vel"] is True
+    assert evaluate.main([*arguments, "--without-cmd-vel"]) == 0
+    assert json.loads(result.read_text())["settings"]["cmd_vel"] is False
 
 
 def test_evaluate_futures_plot_without_data(tmp_path: Path, capsys: Any) -> None:

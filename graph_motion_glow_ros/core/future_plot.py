@@ -2,7 +2,8 @@
 
 Each clip is streamed through a :class:`~graph_motion_glow_ros.core.completion.StreamingCompleter`
 with every marker observed and its controls as cmd_vel up to frame t - 1; the tick at frame t
-samples the K futures (H frames, world metres, the control of frame t held), which are compared
+samples the K futures (H frames, world metres, the control of frame t held; without cmd_vel, the
+control the completer estimates, as a live user without one gets), which are compared
 with the ground truth of frames t + 1 .. t + H. One column per clip: a top view of the hips and
 heel paths of the samples and of the ground truth, and a side view of the skeletons at t + H in
 the ground truth's facing frame there. The footer gives each clip's min-of-K ADE over the horizon
@@ -89,10 +90,11 @@ def choose_clips(
 
 
 def sample_at_tick(
-    completer: StreamingCompleter, world: np.ndarray, controls: np.ndarray, tick: int
+    completer: StreamingCompleter, world: np.ndarray, controls: np.ndarray | None, tick: int
 ) -> np.ndarray:
-    """Stream ``world`` ``(T, V, 3)`` (every marker observed, ``controls`` ``(T, 3)`` as cmd_vel)
-    up to frame ``tick`` - 1, then return the K futures ``(K, H, V, 3)`` sampled at ``tick``."""
+    """Stream ``world`` ``(T, V, 3)`` (every marker observed, ``controls`` ``(T, 3)`` as cmd_vel,
+    None for none) up to frame ``tick`` - 1, then return the K futures ``(K, H, V, 3)`` sampled
+    at ``tick``."""
     horizon = completer.config.horizon
     if not 0 <= tick < len(world) - horizon:
         raise ValueError(
@@ -101,10 +103,11 @@ def sample_at_tick(
         )
     completer.reset()
     everything = np.ones(world.shape[1], dtype=bool)
+    given = [None] * len(world) if controls is None else controls
     for t in range(tick):
-        completer.tick(world[t], everything, controls[t], num_futures=0)
+        completer.tick(world[t], everything, given[t], num_futures=0)
     count = completer.config.num_futures
-    return completer.tick(world[tick], everything, controls[tick], num_futures=count).futures
+    return completer.tick(world[tick], everything, given[tick], num_futures=count).futures
 
 
 def future_errors(futures: np.ndarray, truth: np.ndarray, current: np.ndarray) -> dict[str, float]:
@@ -120,9 +123,13 @@ def future_errors(futures: np.ndarray, truth: np.ndarray, current: np.ndarray) -
     }
 
 
-def sample_clip(completer: StreamingCompleter, clip: FutureClip) -> SampledFutures:
-    """The futures of one clip at its tick, with :func:`future_errors`."""
-    futures = sample_at_tick(completer, clip.world, clip.controls, clip.tick)
+def sample_clip(
+    completer: StreamingCompleter, clip: FutureClip, with_cmd_vel: bool = True
+) -> SampledFutures:
+    """The futures of one clip at its tick (its controls as cmd_vel ``with_cmd_vel``), with
+    :func:`future_errors`."""
+    controls = clip.controls if with_cmd_vel else None
+    futures = sample_at_tick(completer, clip.world, controls, clip.tick)
     truth = clip.world[clip.tick + 1 : clip.tick + 1 + futures.shape[1]]
     return SampledFutures(clip, futures, future_errors(futures, truth, clip.world[clip.tick]))
 
@@ -226,18 +233,21 @@ def plot_futures(
     clips: Sequence[FutureClip],
     path: str | Path,
     note: str = "",
+    with_cmd_vel: bool = True,
 ) -> dict[str, dict[str, float]]:
-    """Sample the futures of every clip at its tick and draw them beside the ground truth (one
-    column per clip: top view above, side view at t + H below) into the PNG ``path``, with
-    ``note`` (e.g. the data's attribution) under the scores. Returns each clip's tick and
-    :func:`future_errors`, by clip name."""
+    """Sample the futures of every clip at its tick (the clip's controls as cmd_vel, or none
+    without ``with_cmd_vel``) and draw them beside the ground truth (one column per clip: top
+    view above, side view at t + H below) into the PNG ``path``, with ``note`` (e.g. the data's
+    attribution) under the scores. Returns each clip's tick and :func:`future_errors`, by clip
+    name."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
 
     config, fps, skeleton = completer.config, completer.fps, completer.skeleton
-    results = [sample_clip(completer, clip) for clip in clips]
+    results = [sample_clip(completer, clip, with_cmd_vel) for clip in clips]
+    held = "the clip's cmd_vel held" if with_cmd_vel else "no cmd_vel: the estimated control held"
     colours = _sample_colours(plt, config.num_futures)
     seconds = config.horizon / fps
     figure, axes = plt.subplots(
@@ -248,7 +258,7 @@ def plot_futures(
         _draw_side(column[1], result, skeleton, fps, colours)
         column[0].set_title(
             f"{result.clip.name}, t = {result.clip.tick / fps:.2f} s\n"
-            f"K = {config.num_futures} futures, temperature {config.temperature:g}: "
+            f"K = {config.num_futures} futures, temperature {config.temperature:g}, {held}:\n"
             f"hips (thick) and heels (thin), next {seconds:g} s",
             fontsize=9,
         )
