@@ -44,7 +44,7 @@ class CompletionConfig:
     # futures without a given control hold the model file's control learned from the pose
     # ("future_control", core.future_control) when it has one (chosen on val:
     # docs/results/val_choices/learned_control/); the mean motion above before the ring buffer
-    # holds three frames, or with this off
+    # holds three frames, where the pose leaves the ranges of training, or with this off
     learned_future_control: bool = True
     candidate_temperature: float = 1.0  # completion candidates (their spread is rescaled by 1/T)
     agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
