@@ -130,7 +130,7 @@ def test_a_ghost_marker_cannot_send_the_control_out_of_the_training_range(
     ghost = clip.joints[t].copy()
     ghost[:, 0] += 3.0  # every marker 3 m ahead of the root
     glitched = control_features(ghost, poses[0], clip.controls[t], mean_motion / [1, 1, 0.25])
-    raw = ((glitched - fitted.mean) / fitted.scale) @ fitted.weights + fitted.centre
+    raw = fitted.unbounded(glitched)
     assert (np.abs(raw) > fitted.limit).any()  # what an unbounded map would hold
     assert (np.abs(fitted.predict(glitched)) <= fitted.limit).all()
     assert not fitted.covers(glitched)

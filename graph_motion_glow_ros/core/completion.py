@@ -106,16 +106,8 @@ class StreamingCompleter:
     ) -> "StreamingCompleter":
         """Load a checkpoint (None = the bundled model); raises ModelLoadError naming the file."""
         loaded, config = load_checkpoint(path, device), config or CompletionConfig()
-        return cls(
-            loaded.skeleton,
-            float(loaded.payload.get("fps", 20.0)),
-            FlowFiller(loaded, config),
-            config,
-            history_length=loaded.model.config.history_len,
-            model_id=loaded.model_id,
-            body_reference=loaded.body_reference,
-            future_control=stored_future_control(loaded.payload, config.learned_future_control),
-        )
+        fps = float(loaded.payload.get("fps", 20.0))
+        return flow_completer(loaded, config, loaded.skeleton, fps, loaded.body_reference)
 
     def reset(self) -> None:
         """Forget everything, the performer's body and what the expert learned of them too."""
@@ -337,6 +329,27 @@ def performer_body(
         return None
     return PerformerBody(
         reference, skeleton, config.body_window, config.body_min_samples, config.body_outlier_ratio
+    )
+
+
+def flow_completer(
+    loaded: LoadedModel,
+    config: CompletionConfig,
+    skeleton: Skeleton,
+    fps: float,
+    body_reference: BodyReference | None,
+) -> StreamingCompleter:
+    """The streaming completer of a loaded flow model: its filler, ring-buffer length, id and
+    the futures' learned control (when ``config`` wants it), on ``skeleton`` at ``fps``."""
+    return StreamingCompleter(
+        skeleton,
+        fps,
+        FlowFiller(loaded, config),
+        config,
+        history_length=loaded.model.config.history_len,
+        model_id=loaded.model_id,
+        body_reference=body_reference,
+        future_control=stored_future_control(loaded.payload, config.learned_future_control),
     )
 
 

@@ -69,10 +69,13 @@ class LearnedControl:
     past_frames: int
     horizon_frames: int
 
+    def unbounded(self, features: np.ndarray) -> np.ndarray:
+        """(..., F) features → (..., 3) the regression's output before its bound."""
+        return ((features - self.mean) / self.scale) @ self.weights + self.centre
+
     def predict(self, features: np.ndarray) -> np.ndarray:
         """(..., F) features → (..., 3) forward, left m/s and yaw rad/s (training body)."""
-        linear = ((features - self.mean) / self.scale) @ self.weights + self.centre
-        return np.clip(linear, -self.limit, self.limit)
+        return np.clip(self.unbounded(features), -self.limit, self.limit)
 
     def covers(self, features: np.ndarray) -> bool:
         """Whether every feature (F,) lies within its range in training (on val and test

@@ -42,14 +42,8 @@ from graph_motion_glow_ros.core.live_session import (
 )
 from graph_motion_glow_ros.core.problems import WorkProblem
 
-SHARED_ATTRIBUTES = (
-    "skeleton",
-    "config",
-    "filler",
-    "fps",
-    "model_id",
-    "future_control",
-)  # read-only
+# read-only or replaced (the filler is copied shallowly, see fork)
+SHARED_ATTRIBUTES = ("skeleton", "config", "filler", "fps", "model_id", "future_control")
 Job = TypeVar("Job")
 
 

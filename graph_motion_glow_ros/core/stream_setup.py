@@ -25,12 +25,11 @@ from graph_motion_glow_ros.core.body import BodyReference
 from graph_motion_glow_ros.core.checkpoint import LoadedModel
 from graph_motion_glow_ros.core.completion import (
     CompletionConfig,
-    FlowFiller,
     StreamingCompleter,
+    flow_completer,
 )
 from graph_motion_glow_ros.core.dataset import PreparedData
 from graph_motion_glow_ros.core.fillers import Filler
-from graph_motion_glow_ros.core.future_control import stored_future_control
 from graph_motion_glow_ros.core.masking import joint_set_indices, parse_scenario
 from graph_motion_glow_ros.core.metrics import filled_joint_errors
 from graph_motion_glow_ros.core.performer import Performer, play
@@ -264,16 +263,7 @@ def build_stream_methods(
     methods: dict[str, StreamingCompleter] = {}
     described: dict[str, Any] = {}
     for name, loaded in models.items():
-        methods[name] = StreamingCompleter(
-            data.skeleton,
-            data.fps,
-            FlowFiller(loaded, config),
-            config,
-            history_length=loaded.model.config.history_len,
-            model_id=loaded.model_id,
-            body_reference=body,
-            future_control=stored_future_control(loaded.payload, config.learned_future_control),
-        )
+        methods[name] = flow_completer(loaded, config, data.skeleton, data.fps, body)
         described[name] = {
             "checkpoint": str(loaded.path),
             "model_id": loaded.model_id,

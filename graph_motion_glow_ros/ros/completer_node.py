@@ -110,9 +110,9 @@ class ThrottledLog:
         self._last: dict[str, float] = {}
 
     def __call__(self, kind: str, message: str) -> None:
-        now = time.monotonic()
         if not self.active():
             return
+        now = time.monotonic()
         if now - self._last.get(kind, -self.period_s) >= self.period_s:
             self._last[kind] = now
             # one call site per severity: rclpy refuses a call site whose severity changes

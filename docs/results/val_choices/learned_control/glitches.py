@@ -52,7 +52,7 @@ def main() -> None:
         bounded, unbounded, left = [], [], []
         for row in rng.integers(len(val), size=1000):
             clean, bad = val[row], glitched(val[row], joints, kind, rng)
-            raw = ((bad - learned.mean) / learned.scale) @ learned.weights + learned.centre
+            raw = learned.unbounded(bad)
             bounded.append(abs(learned.predict(bad)[2] - learned.predict(clean)[2]))
             unbounded.append(abs(raw[2] - learned.predict(clean)[2]))
             left.append(not learned.covers(bad))
