@@ -3,8 +3,9 @@
 # bench_76e35694_dec24 was run with code d0d89ee and the same model file): 200 Hz PoseArray, 60 s runs alternating
 # that code's installed node and this one's, on the same machine minutes apart. Run from the
 # repository root in the virtual environment after `colcon build`, with nothing else running; about 9 minutes.
+# D=FOLDER writes the runs there instead.
 set -euo pipefail
-D=docs/results/bench_ab_d0d89ee_dec25
+D=${D:-docs/results/bench_ab_d0d89ee_dec25}
 OLD=${OLD:-/tmp/oldwt}
 if [ ! -d "$OLD/install" ]; then
   git worktree add "$OLD" d0d89ee
