@@ -45,6 +45,7 @@ completer:
     estimated_control_window_s: 1.0   # futures without cmd_vel or a learned control: the root's mean motion over this long,
     estimated_yaw_rate_factor: 0.25   # its yaw rate times this (chosen on val: docs/results/val_choices/estimated_control/)
     learned_future_control: true   # ... unless the model file has a control learned from the pose (chosen on val: docs/results/val_choices/learned_control/)
+    future_control_spread: [0.0, 0.0, 0.0]   # σ of each future's own control about the held one (forward, sideways m/s, yaw rad/s; 0: chosen on val: docs/results/val_choices/control_spread/)
     candidate_temperature: 1.0   # the particles follow the flow's own distribution (chosen on val: docs/results/val_choices/particles/)
     agreement_sigma_m: 0.05
     lost_after_s: 0.5

@@ -274,6 +274,47 @@ def test_futures_follow_the_commanded_control(
     assert np.abs(result.futures[:, :, HIPS, :2] - expected[None]).max() < 0.02
 
 
+def test_each_future_holds_its_own_deviation_from_the_command_in_antithetic_pairs(
+    tiny_checkpoint: Path, walk: tuple[Clip, np.ndarray], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """With ``future_control_spread`` every future's root goes along its own control, drawn
+    about the command: the flow is conditioned on it, the hips follow its dead-reckoned path,
+    and future k + K/2 holds the command minus future k's deviation, so the controls average
+    to the command."""
+    from graph_motion_glow_ros.core import fillers
+
+    conditioned = []
+
+    def recording_rollout(*args: torch.Tensor) -> tuple[torch.Tensor, object]:
+        conditioned.append(args[3][:, -1].clone())  # each future's control (K, 3), standardised
+        return eager_rollout(*args)
+
+    monkeypatch.setattr(fillers, "eager_rollout", recording_rollout)
+    spread = (0.2, 0.1, 0.3)
+    config = CompletionConfig(
+        num_candidates=4, num_futures=4, horizon=5, traced=False, future_control_spread=spread
+    )
+    completer = StreamingCompleter.from_checkpoint(tiny_checkpoint, config, device="cpu")
+    _, world = walk
+    command = np.array([1.0, 0.0, 0.5])
+    for t in range(5):
+        result = completer.tick(world[t], np.ones(21, dtype=bool), control=command)
+    # each future's control in the training body, then the performer's (its estimated body)
+    canonical = completer.filler.standardiser.denormalise_controls(conditioned[-1].numpy())
+    controls = completer.tick_frame.body.control_to_performer(canonical)
+    deviations = controls - command
+    assert np.allclose(deviations[2:], -deviations[:2], atol=1e-5)
+    assert np.allclose(controls.mean(axis=0), command, atol=1e-5)
+    assert (np.abs(deviations[:2]).max(axis=0) > 1e-3).all()  # every component deviates
+    for k, control in enumerate(controls):
+        path = representation.integrate_controls(
+            np.repeat(control[None], 6, axis=0), 20.0, result.root
+        )
+        assert np.abs(result.futures[k, :, HIPS, :2] - path[1:, :2]).max() < 0.02
+    with pytest.raises(ValueError, match="future_control_spread"):
+        CompletionConfig(future_control_spread=(0.1, -0.1, 0.0)).control_spread()
+
+
 def test_futures_without_a_control_hold_the_roots_mean_motion(
     tiny_checkpoint: Path, walk: tuple[Clip, np.ndarray]
 ) -> None:

@@ -136,6 +136,10 @@ COMPLETION_PARAMETERS: dict[str, str] = {
     "learned_future_control": (
         "futures without cmd_vel hold the control the model file learned from the pose, if any"
     ),
+    "future_control_spread": (
+        "σ of each future's own deviation from the held control, drawn per future and tick "
+        "(3 numbers, training body: forward m/s, sideways m/s, yaw rad/s; 0: all hold it)"
+    ),
     "candidate_temperature": "sampling temperature of the completion candidates",
     "agreement_sigma_m": (
         "distance scale weighting candidates by agreement with the observed markers"

@@ -130,6 +130,7 @@ class StreamingCompleter:
         self.tick_frame: Frame | None = None  # the latest tick's frame: its futures start there
         self.control = np.zeros(3)
         self.recent_motion = self.config.recent_motion(self.fps, self.future_control)
+        self.control_spread = self.config.control_spread()
         self.lost_frames, self._was_lost = 0, False
 
     def tick(
@@ -290,16 +291,19 @@ class StreamingCompleter:
     def sample_futures(self, count: int) -> np.ndarray:
         """K = ``count`` futures (K, H, V, 3) in world coordinates after the latest tick's pose,
         from the ring buffer and recurrent state it left: its given control held, else the
-        ``recent_motion``'s (core.future_paths); see :func:`held_feet`. Empty before a tick."""
+        ``recent_motion``'s, each future about it by ``control_spread`` (core.future_paths); see
+        :func:`held_feet`. Empty before a tick."""
         frame, current = self.tick_frame, self.latest_world
         if count <= 0 or frame is None or current is None:
             return np.zeros((0, self.config.horizon, self.skeleton.num_joints, 3))
         given, poses = frame.held_is_given, self.history.poses
         control = frame.held if given else self.recent_motion.control(poses, frame.body)
-        canonical = frame.body.control_to_canonical(control)
+        deviations = self.control_spread.deviations(count)
+        canonical = frame.body.control_to_canonical(control) + deviations
         futures = self.filler.futures(self.history, canonical, count, self.config.horizon)
         local = frame.body.to_performer(futures)
-        world = futures_to_world(local, frame.root, control, self.fps)
+        controls = control + frame.body.control_to_performer(deviations)
+        world = futures_to_world(local, frame.root, controls, self.fps)
         return held_feet(world, current, self.skeleton, self.fps, self.config.foot_lock_settings())
 
     def body_diagnostics(self) -> dict[str, object]:

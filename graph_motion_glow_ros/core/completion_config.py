@@ -12,7 +12,7 @@ import numpy as np
 from graph_motion_glow_ros.core.config_files import reject_unknown_keys
 from graph_motion_glow_ros.core.foot_lock import FootLockConfig
 from graph_motion_glow_ros.core.future_control import LearnedControl
-from graph_motion_glow_ros.core.future_paths import RecentMotion
+from graph_motion_glow_ros.core.future_paths import ControlSpread, RecentMotion
 
 
 @dataclass
@@ -46,6 +46,10 @@ class CompletionConfig:
     # docs/results/val_choices/learned_control/); the mean motion above before the ring buffer
     # holds three frames, where the pose leaves the ranges of training, or with this off
     learned_future_control: bool = True
+    # σ of each future's own deviation from the held control, drawn per future and tick
+    # (training body: forward m/s, sideways m/s, yaw rad/s; antithetic with antithetic_futures,
+    # so that the futures' controls average to the held one; core.future_paths.ControlSpread)
+    future_control_spread: tuple[float, ...] = (0.0, 0.0, 0.0)
     candidate_temperature: float = 1.0  # completion candidates (their spread is rescaled by 1/T)
     agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
     lost_after_s: float = 0.5  # all markers missing longer than this: pure prediction, then resync
@@ -116,6 +120,7 @@ class CompletionConfig:
     def __post_init__(self) -> None:
         # a YAML or ROS list (or array) of factors, as the tuple of the default
         self.linear_expert_factors = tuple(float(f) for f in self.linear_expert_factors)
+        self.future_control_spread = tuple(float(f) for f in self.future_control_spread)
         self.uncertainty_factors = tuple(float(f) for f in self.uncertainty_factors)
         self.expert_adaptation_variance_factors = tuple(
             float(f) for f in self.expert_adaptation_variance_factors
@@ -142,6 +147,13 @@ class CompletionConfig:
         (``learned``: the model file's learned control, see ``learned_future_control``)."""
         frames = round(self.estimated_control_window_s * fps)
         return RecentMotion(frames, self.estimated_yaw_rate_factor, learned)
+
+    def control_spread(self) -> ControlSpread:
+        """Each future's deviation from the held control (``future_control_spread``); ValueError
+        unless three numbers >= 0."""
+        meaning = "forward m/s, sideways m/s, yaw rad/s"
+        spread = checked_factors(self.future_control_spread, 3, "future_control_spread", meaning)
+        return ControlSpread(spread, self.antithetic_futures, self.seed)
 
 
 def checked_factors(values: Sequence[float], count: int, name: str, meaning: str) -> np.ndarray:

@@ -74,7 +74,8 @@ class Filler(Protocol):
     def futures(
         self, history: History, control: np.ndarray, count: int, horizon: int
     ) -> np.ndarray:
-        """(count, horizon, V, 3) local poses, frame h in its own root frame."""
+        """(count, horizon, V, 3) local poses, frame h in its own root frame; control (3,) held by
+        every future or (count, 3) one per future."""
 
     def reset(self) -> None:
         """Forget any recurrent state."""
@@ -466,10 +467,8 @@ class FlowFiller(LearnsPerformer):
         num_joints = self.model.config.num_joints
         if count <= 0 or horizon <= 0:
             return np.zeros((max(count, 0), max(horizon, 0), num_joints, 3))
-        hist, hist_mask, controls = (
-            t.repeat_interleave(count, 0)
-            for t in self._tensors(history, np.asarray(control, float)[None])
-        )
+        per_future = np.broadcast_to(np.asarray(control, float), (count, 3))
+        hist, hist_mask, controls = (t.contiguous() for t in self._tensors(history, per_future))
         state = self._particles(count)  # each future goes on from a particle of its own
         shape = (horizon, count, num_joints, 3)
         z = future_noise(shape, self.generator, self.config)

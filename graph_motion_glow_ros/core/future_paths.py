@@ -3,7 +3,8 @@
 A future is a sequence of poses in its own root frames (the flow's output). It is placed on the
 root path dead-reckoned from one held control: the ``cmd_vel`` as given, or without one the
 control learned from the pose (core.future_control) or the mean of the root's recent motion
-(:class:`RecentMotion`); its standing heels are then held where they
+(:class:`RecentMotion`), each future with its own deviation from it where
+:class:`ControlSpread` asks for one; its standing heels are then held where they
 stood (core.foot_lock).
 """
 
@@ -63,14 +64,48 @@ class RecentMotion:
         return body.control_to_performer(self.learned.predict(features))
 
 
+class ControlSpread:
+    """Each future's own held control: the tick's control plus a deviation drawn per future and
+    tick, N(0, diag(``spread``²)) in the training body (forward, sideways m/s, yaw rad/s); with
+    ``antithetic`` future k + K/2 takes the negated deviation of future k, so that the futures'
+    controls average to the tick's. A performer follows a command, or keeps a motion, only so
+    far: the spread puts that uncertainty into the futures' root paths. All zero: every future
+    holds the tick's control and nothing is drawn."""
+
+    def __init__(self, spread: Sequence[float], antithetic: bool, seed: int) -> None:
+        self.spread = np.asarray(spread, dtype=np.float64).reshape(3)
+        self.antithetic = antithetic
+        self.generator = np.random.default_rng(seed)
+
+    def deviations(self, count: int) -> np.ndarray:
+        """``count`` futures' deviations (K, 3) from the held control, training body."""
+        deviations = np.zeros((max(count, 0), 3))
+        if not self.spread.any() or count <= 0:
+            return deviations
+        deviations[:] = self.generator.standard_normal((count, 3)) * self.spread
+        if self.antithetic:
+            half = count // 2
+            deviations[half : 2 * half] = -deviations[:half]
+        return deviations
+
+
 def futures_to_world(
-    local: np.ndarray, root: np.ndarray, control: np.ndarray, fps: float
+    local: np.ndarray, root: np.ndarray, controls: np.ndarray, fps: float
 ) -> np.ndarray:
-    """Futures ``(K, H, V, 3)`` in their own root frames -> world, the root dead-reckoned from
-    ``root`` with ``control`` held."""
-    horizon = local.shape[1] if local.ndim == 4 else 0
-    roots = integrate_controls(np.repeat(control[None], horizon + 1, axis=0), fps, root)[1:]
-    return local_to_world(local, np.broadcast_to(roots, (*local.shape[:2], 3)))
+    """Futures ``(K, H, V, 3)`` in their own root frames -> world, each root dead-reckoned from
+    ``root`` with its control of ``controls`` (K, 3) held (one (3,): the same for every future)."""
+    count, horizon = local.shape[:2]
+    if count == 0:
+        return local.copy()
+    per_future = np.broadcast_to(np.asarray(controls, dtype=np.float64), (count, 3))
+    distinct = per_future[:1] if (per_future == per_future[:1]).all() else per_future
+    roots = np.stack(
+        [
+            integrate_controls(np.repeat(c[None], horizon + 1, axis=0), fps, root)[1:]
+            for c in distinct
+        ]
+    )
+    return local_to_world(local, np.broadcast_to(roots, (count, horizon, 3)))
 
 
 def held_feet(
