@@ -3,7 +3,7 @@
 # 30 val clips, RA, every 10th tick, K = 8, x1.0 and x1.15, with the clip's control as cmd_vel and
 # without. "spread f": f x (0.148, 0.102, 0.307), the std of the next second's mean control about
 # a frame's own on the train split (spread_scale.py); "translation f": the same without the yaw
-# rate's. Two runs side by side; about 20 minutes.
+# rate's. Two runs side by side; about 25 minutes.
 set -euo pipefail
 O=docs/results/val_choices/control_spread
 V="evaluate stream --data data/bandai_all.npz --checkpoint graph_motion_glow_ros/models/stmg_realtime.pt \
@@ -24,8 +24,8 @@ PY
 }
 PYTHONPATH=. python $O/spread_scale.py > $O/spread_scale.txt
 for pair in "spread 0;spread 0.5" "spread 1.0;spread 1.5" "spread 0.25;spread 0.75" \
-            "translation 0.5;translation 1.0"; do
+            "translation 0.5;translation 1.0" "translation 1.5;translation 2.0"; do
   run ${pair%;*} & run ${pair#*;}; wait
 done
-python $O/table.py $O/spread_{0,0.25,0.5,0.75,1.0,1.5}_val30.json $O/translation_{0.5,1.0}_val30.json \
+python $O/table.py $O/spread_{0,0.25,0.5,0.75,1.0,1.5}_val30.json $O/translation_{0.5,1.0,1.5,2.0}_val30.json \
   > $O/table.md
