@@ -82,6 +82,7 @@ PARTS: dict[str, Part] = {
             "p50_ms",
             "p99_ms",
             "max_ms",
+            "received_p99_ms",
             "futures_p99_ms",
             "futures_full_fraction",
             "futures_full_p99_ms",

@@ -166,6 +166,9 @@ def test_tick_part_times_the_installed_completer_node(
     assert tick["node_command"].split()[0].endswith("lib/graph_motion_glow_ros/completer")
     assert tick["node_parameters"] == ["seed:=3"] and tick["node_command"].endswith("-p seed:=3")
     assert 0 < tick["p50_ms"] <= tick["p99_ms"] <= tick["max_ms"] < 1000
+    # the middleware's reception comes before this process's callback, on the same clock
+    assert 0 < tick["received_p50_ms"] <= tick["p50_ms"]
+    assert tick["received_p99_ms"] <= tick["p99_ms"]
     assert tick["ticks"] + tick["skipped"] >= 0.7 * 4 * 20
     # at 200 Hz most ticks have a new frame (a broken input path extrapolates every one; a slow,
     # busy machine that delays the publisher's frames past a tick extrapolates a few: 9 of 68 seen)

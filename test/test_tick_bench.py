@@ -43,6 +43,7 @@ def test_the_summary_counts_frames_completed_and_work_skipped_during_the_run() -
     # one completion of an earlier frame
     seen.completed = {i * 5 * MS for i in range(198)} | {10**12}
     seen.completion_ms = list(np.linspace(1.0, 9.0, 199))
+    seen.received_ms = list(np.linspace(0.5, 4.5, 199))
     seen.futures_ms = [20.0 + i % 5 for i in range(20)]
     seen.futures_at = [i * 0.05 for i in range(20)]
     seen.futures_k = [8 if i % 4 else 4 for i in range(20)]  # every 4th tick degraded to K = 4
@@ -54,6 +55,8 @@ def test_the_summary_counts_frames_completed_and_work_skipped_during_the_run() -
     row = tick_summary(seen, started=1.0, ended=3.0)
     assert row["completed_fraction"] == pytest.approx(198 / 200) and row["frames_sent"] == 200
     assert row["p50_ms"] == pytest.approx(5.0) and row["max_ms"] == pytest.approx(9.0)
+    # the same completions, to their reception in the middleware
+    assert row["received_p50_ms"] == pytest.approx(2.5) and row["received_max_ms"] == 4.5
     assert row["futures_p50_ms"] == pytest.approx(22.0) and row["futures_max_ms"] == 24.0
     assert row["futures_interval_p99_ms"] == pytest.approx(50.0) and row["ticks"] == 20
     # during, not before

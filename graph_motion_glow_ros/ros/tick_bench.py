@@ -153,6 +153,8 @@ class Timings:
     sent: set[int] = field(default_factory=set)  # stamps of the frames published while measuring
     completed: set[int] = field(default_factory=set)  # of those, the ones a completion came for
     completion_ms: list[float] = field(default_factory=list)  # frame publication -> its pose
+    # the same, to the pose's reception in the middleware (before this process's executor)
+    received_ms: list[float] = field(default_factory=list)
     unmatched: int = 0  # completions stamped by extrapolation (no new frame since the tick)
     futures_ms: list[float] = field(default_factory=list)  # stamp -> futures receipt
     futures_at: list[float] = field(default_factory=list)  # monotonic receipts of futures
@@ -196,12 +198,15 @@ class TickProbe(Node):
         self.measuring = False
         self.seen = Timings()
 
-    def _on_pose(self, data: bytes) -> None:
+    def _on_pose(self, data: bytes, info: dict[str, int]) -> None:
         receipt, stamp = self.get_clock().now().nanoseconds, stamp_of(data)
+        received = int(info.get("received_timestamp", 0))  # 0: the middleware does not tell
         with self._lock:
             if stamp in self.seen.sent:
                 self.seen.completed.add(stamp)
                 self.seen.completion_ms.append((receipt - stamp) / 1e6)
+                if received > 0:
+                    self.seen.received_ms.append((received - stamp) / 1e6)
             elif self.measuring:
                 self.seen.unmatched += 1
 
@@ -284,6 +289,7 @@ def tick_summary(seen: Timings, started: float, ended: float) -> Row:
     full = [ms for ms, k in zip(seen.futures_ms, seen.futures_k, strict=True) if k == full_k]
     return {
         **percentiles(seen.completion_ms, ""),
+        **percentiles(seen.received_ms, "received_"),
         "frames_sent": len(seen.sent),
         "completed_fraction": len(seen.completed & seen.sent) / max(1, len(seen.sent)),
         **percentiles(seen.futures_ms, "futures_"),
