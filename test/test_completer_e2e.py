@@ -726,6 +726,26 @@ def test_completer_refuses_a_bad_model_file_with_one_line(
     assert lines[0].startswith(f"completer: error: {model}: ") and problem in lines[0], lines
 
 
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("future_control_spread", "[0.1, -0.1, 0.0]"),
+        ("uncertainty_factors", "[1.0]"),
+        ("expert_outlier_probability", "0.7"),
+    ],
+)
+def test_completer_refuses_a_bad_completion_setting_with_one_line(
+    ros_env: dict[str, str], tiny_checkpoint: Path, name: str, value: str
+) -> None:
+    args = completer_args(tiny_checkpoint, **{name: value})
+    with RosTool("completer", args, ros_env, installed=True) as tool:
+        code = tool.wait(60.0)
+    lines = [line for line in tool.stderr().splitlines() if line.strip()]
+    assert code == 1
+    assert len(lines) == 1 and "Traceback" not in lines[0], lines
+    assert lines[0].startswith(f"completer: error: parameter {name}"), lines
+
+
 # ------------------------------------------------------------------------ MarkerArray input
 
 

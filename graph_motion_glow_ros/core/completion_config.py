@@ -149,29 +149,36 @@ class CompletionConfig:
         return RecentMotion(frames, self.estimated_yaw_rate_factor, learned)
 
     def control_spread(self) -> ControlSpread:
-        """Each future's deviation from the held control (``future_control_spread``); ValueError
-        unless three numbers >= 0."""
+        """Each future's deviation from the held control (``future_control_spread``);
+        CompletionSettingError unless three numbers >= 0."""
         meaning = "forward m/s, sideways m/s, yaw rad/s"
         spread = checked_factors(self.future_control_spread, 3, "future_control_spread", meaning)
         return ControlSpread(spread, self.antithetic_futures, self.seed)
 
 
+class CompletionSettingError(ValueError):
+    """A completion setting the completer cannot use; the message names the setting."""
+
+
 def checked_factors(values: Sequence[float], count: int, name: str, meaning: str) -> np.ndarray:
-    """``values`` as a (count,) array; ValueError naming ``name`` unless ``count`` numbers >= 0."""
+    """``values`` as a (count,) array; CompletionSettingError naming ``name`` unless ``count``
+    numbers >= 0."""
     factors = np.asarray(values, dtype=np.float64).reshape(-1)
     if factors.shape != (count,) or not (np.isfinite(factors) & (factors >= 0)).all():
-        raise ValueError(f"{name}: expected {count} numbers >= 0 ({meaning}), got {list(values)}")
+        raise CompletionSettingError(
+            f"{name}: expected {count} numbers >= 0 ({meaning}), got {list(values)}"
+        )
     return factors
 
 
 def expert_outliers(config: CompletionConfig, adapted: bool = False) -> tuple[float, float] | None:
     """(p, S) of the fusion's outlier hypotheses (``core.fillers.robust_mean``) from the config
-    (``adapted``: ``expert_adaptation_outlier_probability`` as p), None with p = 0; ValueError
-    unless 0 <= p < 0.5 and S > 0."""
+    (``adapted``: ``expert_adaptation_outlier_probability`` as p), None with p = 0;
+    CompletionSettingError unless 0 <= p < 0.5 and S > 0."""
     name = "expert_adaptation_outlier_probability" if adapted else "expert_outlier_probability"
     probability, sigma = getattr(config, name), config.expert_outlier_sigma_m
     if not (0.0 <= probability < 0.5 and sigma > 0.0):
-        raise ValueError(
+        raise CompletionSettingError(
             f"{name} must be in [0, 0.5) and expert_outlier_sigma_m > 0, "
             f"got {probability} and {sigma}"
         )

@@ -154,7 +154,7 @@ def robust_mean(
 
 
 def linear_expert_factors(config: CompletionConfig, num_joints: int) -> np.ndarray:
-    """``linear_expert_factors`` as a (V,) array; ValueError unless V numbers >= 0."""
+    """``linear_expert_factors`` as a (V,) array; CompletionSettingError unless V numbers >= 0."""
     meaning = "one per joint of the model"
     return checked_factors(
         config.linear_expert_factors, num_joints, "linear_expert_factors", meaning
@@ -164,7 +164,8 @@ def linear_expert_factors(config: CompletionConfig, num_joints: int) -> np.ndarr
 def uncertainty_factors(config: CompletionConfig, adapted: bool = False) -> np.ndarray:
     """``uncertainty_factors`` (``adapted``: ``expert_adaptation_uncertainty_factors``) as a
     (3, 3) table, rows: a filled joint with 0, 1, 2 or more observed skeleton neighbours;
-    columns: (k_f, k_l, k_d) of :func:`fuse_estimates`; ValueError unless 9 numbers >= 0."""
+    columns: (k_f, k_l, k_d) of :func:`fuse_estimates`; CompletionSettingError unless 9 numbers
+    >= 0."""
     name = "expert_adaptation_uncertainty_factors" if adapted else "uncertainty_factors"
     meaning = (
         "flow, expert, disagreement for a filled joint with 0, 1, 2 or more observed neighbours"

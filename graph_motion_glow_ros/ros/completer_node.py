@@ -52,6 +52,7 @@ from graph_motion_glow_ros.core.completer_parameters import (
     parameter_table,
 )
 from graph_motion_glow_ros.core.completion import ModelLoadError, StreamingCompleter
+from graph_motion_glow_ros.core.completion_config import CompletionSettingError
 from graph_motion_glow_ros.core.config_files import resolve_device
 from graph_motion_glow_ros.core.live_lanes import CompletionOrder, FrameLane, FuturesLane
 from graph_motion_glow_ros.core.live_session import (
@@ -278,7 +279,10 @@ class CompleterNode(CompleterPublishers, Node):
         if float(self.parameter("switch_interval_ms")) > 0:
             sys.setswitchinterval(float(self.parameter("switch_interval_ms")) / 1000.0)
         path = str(self.parameter("model_path")) or None
-        return StreamingCompleter.from_checkpoint(path, completion_config(values), device)
+        try:
+            return StreamingCompleter.from_checkpoint(path, completion_config(values), device)
+        except CompletionSettingError as exc:
+            raise StartupError(f"parameter {exc}") from exc
 
     def load_mapping(self) -> MarkerMapping:
         name = str(self.parameter("marker_mapping"))
