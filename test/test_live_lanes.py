@@ -363,6 +363,26 @@ def test_the_futures_lane_samples_a_tick_s_futures_from_its_fork(
     assert len(completer.history.poses) == len(twin.history.poses)  # nothing advanced twice
 
 
+def test_the_futures_lane_draws_each_tick_s_control_deviations_afresh(
+    tiny_checkpoint: Path, walk: np.ndarray
+) -> None:
+    """With ``future_control_spread`` the forks of consecutive ticks draw from the lane's own
+    stream, which goes on from fork to fork: each tick's futures get new deviations, and the
+    completer's own stream is left as it was."""
+    config = CompletionConfig(num_candidates=4, future_control_spread=(0.2, 0.1, 0.3))
+    completer = StreamingCompleter.from_checkpoint(tiny_checkpoint, config, device="cpu")
+    lane = FuturesLane(LiveSession(21, 20.0, 2), completer, lambda job, outputs: None)
+    state = completer.control_spread.generator.bit_generator.state
+    first, second = (
+        fork(completer, lane.generator, lane.control_spread).control_spread.deviations(4)
+        for _ in range(2)
+    )
+    lane.close()
+    assert not np.allclose(first, second)
+    assert np.allclose(first, config.control_spread().deviations(4))  # the completer's stream
+    assert completer.control_spread.generator.bit_generator.state == state
+
+
 class GatedCompleter:
     """Futures that wait for the class's ``gate`` (class attributes: a fork shares them)."""
 

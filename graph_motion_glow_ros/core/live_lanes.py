@@ -47,13 +47,15 @@ SHARED_ATTRIBUTES = ("skeleton", "config", "filler", "fps", "model_id", "future_
 Job = TypeVar("Job")
 
 
-def fork(completer: Any, generator: Any = None) -> Any:
+def fork(completer: Any, generator: Any = None, control_spread: Any = None) -> Any:
     """An independent copy of a streaming completer's state that shares its model.
 
     Every attribute is deep-copied except the read-only ones (:data:`SHARED_ATTRIBUTES`, and what
     they reference); the filler is copied shallowly (model, TorchScript graphs and standardiser
     shared, its recurrent ``state`` rebound by each completion) and draws from ``generator`` when
-    given, so that the lanes never share a random stream.
+    given, so that the lanes never share a random stream; the futures' deviations from the held
+    control come from ``control_spread`` when given (the futures lane's own, which goes on from
+    fork to fork).
     """
     shared = {
         name: getattr(completer, name) for name in SHARED_ATTRIBUTES if hasattr(completer, name)
@@ -69,6 +71,8 @@ def fork(completer: Any, generator: Any = None) -> Any:
         clone.filler = copy.copy(shared["filler"])
         if generator is not None and hasattr(clone.filler, "generator"):
             clone.filler.generator = generator
+    if control_spread is not None:
+        clone.control_spread = control_spread
     return clone
 
 
@@ -333,11 +337,14 @@ class FuturesLane:
     ) -> None:
         self.session, self.publish = session, publish
         self.generator = lane_generator(completer, lane=2)
+        # the completer's spread and its stream, drawn from here on by the lane's forks
+        self.control_spread = copy.deepcopy(getattr(completer, "control_spread", None))
         self.worker: BatchWorker[FuturesJob] = BatchWorker(self._run, "completer-futures", 1, nice)
 
     def submit(self, tick: TickJob, outputs: Outputs, completer: Any, count: int) -> None:
         """Sample ``count`` futures after ``tick`` (its sanitised ``outputs``) of ``completer``."""
-        job = FuturesJob(tick, outputs, fork(completer, self.generator), count)
+        base = fork(completer, self.generator, self.control_spread)
+        job = FuturesJob(tick, outputs, base, count)
         if not self.worker.submit(job):
             self.session.count({WorkProblem.DEGRADED_TICKS: 1})
             self.session.warn(
