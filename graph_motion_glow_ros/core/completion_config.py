@@ -48,7 +48,8 @@ class CompletionConfig:
     learned_future_control: bool = True
     # σ of each future's own deviation from the held control, drawn per future and tick
     # (training body: forward m/s, sideways m/s, yaw rad/s; antithetic with antithetic_futures,
-    # so that the futures' controls average to the held one; core.future_paths.ControlSpread)
+    # so that the futures' controls average to the held one; core.future_paths.ControlSpread);
+    # 0, every future on the held control, chosen on val (docs/results/val_choices/control_spread/)
     future_control_spread: tuple[float, ...] = (0.0, 0.0, 0.0)
     candidate_temperature: float = 1.0  # completion candidates (their spread is rescaled by 1/T)
     agreement_sigma_m: float = 0.05  # weighting of candidates by distance to the observed markers
