@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from geometry_msgs.msg import PoseArray
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
@@ -146,12 +147,18 @@ def test_lifecycle_transitions(
     assert reactivation_s < SERVICE_TIMEOUT_S
 
 
-def test_configure_fails_on_a_corrupt_model(
-    tmp_path: Path, ros_env: dict[str, str], monkeypatch
+@pytest.mark.parametrize("problem", ["a corrupt model file", "a bad completion setting"])
+def test_configure_fails_cleanly_and_leaves_the_node_unconfigured(
+    tmp_path: Path, ros_env: dict[str, str], monkeypatch, tiny_checkpoint: Path, problem: str
 ) -> None:
-    corrupt = tmp_path / "corrupt.pt"
-    corrupt.write_bytes(b"\x80\x04 not a checkpoint")
-    args = ["--ros-args", "-p", f"model_path:={corrupt}"]
+    if problem == "a corrupt model file":
+        corrupt = tmp_path / "corrupt.pt"
+        corrupt.write_bytes(b"\x80\x04 not a checkpoint")
+        args, named = ["--ros-args", "-p", f"model_path:={corrupt}"], str(corrupt)
+    else:
+        args = ["--ros-args", "-p", f"model_path:={tiny_checkpoint}"]
+        args += ["-p", "uncertainty_factors:=[1.0]"]
+        named = "parameter uncertainty_factors: expected 9 numbers"
     with (
         in_process_ros(ros_env, monkeypatch) as node,
         RosTool("completer_managed", args, {**ros_env, **COMPLETER_ENV}) as completer,
@@ -164,7 +171,7 @@ def test_configure_fails_on_a_corrupt_model(
         assert manager.transition(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
         assert completer.stop(60.0) == 0
     log = completer.stderr()
-    assert "configure failed" in log and str(corrupt) in log, log
+    assert "configure failed" in log and named in log and "Traceback" not in log, log
 
 
 def test_installed_managed_executable_starts_unconfigured(
