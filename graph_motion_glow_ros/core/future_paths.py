@@ -79,10 +79,9 @@ class ControlSpread:
 
     def deviations(self, count: int) -> np.ndarray:
         """``count`` futures' deviations (K, 3) from the held control, training body."""
-        deviations = np.zeros((max(count, 0), 3))
         if not self.spread.any() or count <= 0:
-            return deviations
-        deviations[:] = self.generator.standard_normal((count, 3)) * self.spread
+            return np.zeros((max(count, 0), 3))
+        deviations = self.generator.standard_normal((count, 3)) * self.spread
         if self.antithetic:
             half = count // 2
             deviations[half : 2 * half] = -deviations[:half]
@@ -98,14 +97,13 @@ def futures_to_world(
     if count == 0:
         return local.copy()
     per_future = np.broadcast_to(np.asarray(controls, dtype=np.float64), (count, 3))
-    distinct = per_future[:1] if (per_future == per_future[:1]).all() else per_future
     roots = np.stack(
         [
             integrate_controls(np.repeat(c[None], horizon + 1, axis=0), fps, root)[1:]
-            for c in distinct
+            for c in per_future
         ]
     )
-    return local_to_world(local, np.broadcast_to(roots, (count, horizon, 3)))
+    return local_to_world(local, roots)
 
 
 def held_feet(

@@ -42,8 +42,17 @@ from graph_motion_glow_ros.core.live_session import (
 )
 from graph_motion_glow_ros.core.problems import WorkProblem
 
-# read-only or replaced (the filler is copied shallowly, see fork)
-SHARED_ATTRIBUTES = ("skeleton", "config", "filler", "fps", "model_id", "future_control")
+# read-only or replaced (the filler is copied shallowly, and the futures lane replaces the
+# control spread with its own, see fork)
+SHARED_ATTRIBUTES = (
+    "skeleton",
+    "config",
+    "filler",
+    "fps",
+    "model_id",
+    "future_control",
+    "control_spread",
+)
 Job = TypeVar("Job")
 
 
