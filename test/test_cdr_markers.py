@@ -41,7 +41,8 @@ def random_marker(rng: np.random.Generator) -> Marker:
 @pytest.mark.parametrize("seed", range(20))
 def test_decoded_markers_equal_the_message(seed: int) -> None:
     rng = np.random.default_rng(seed)
-    msg = MarkerArray(markers=[random_marker(rng) for _ in range(int(rng.integers(0, 6)))])
+    count = int(rng.integers(0, 6)) if seed < 15 else 60  # the last five: a mocap frame's size
+    msg = MarkerArray(markers=[random_marker(rng) for _ in range(count)])
     decoded = decode_marker_array(serialize_message(msg))
     assert decoded.ids.tolist() == [m.id for m in msg.markers]
     assert decoded.actions.tolist() == [m.action for m in msg.markers]

@@ -4,7 +4,9 @@ rclpy turns every ``Marker`` of a MarkerArray into a dozen Python objects (heade
 colour, lifetime, the texture image, the mesh file, ...), about 1.7 ms for 39 markers, all of it
 holding Python's lock. The completer needs four things per marker: id, action and position, and
 the first marker's header. :func:`decode_marker_array` walks the CDR bytes for exactly those and
-skips the rest by its encoded sizes.
+skips the rest by its encoded sizes, with precompiled ``struct`` readers and the alignment
+arithmetic inline, since a Python call per field would be most of the cost (for 39 markers
+0.27–0.30× the time of a reader method per field on the 2-core test machine).
 
 CDR (as rclpy writes it): a 4-byte encapsulation header (byte 1: 1 = little endian, 0 = big),
 then the fields in declaration order, each aligned to its own size (8 for float64) relative to the
@@ -15,11 +17,15 @@ and elements. A malformed or truncated message raises ``ValueError``.
 from __future__ import annotations
 
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 _ORIGIN = 4  # alignment is relative to the end of the encapsulation header
+# pose.position (3 float64) then orientation and scale (7 float64), color (4 float32), lifetime
+# (int32, uint32) and frame_locked (1 byte): fixed sizes with no padding after an aligned position
+_POSITION_TO_POINTS = 24 + 56 + 16 + 8 + 1
 
 
 @dataclass(frozen=True)
@@ -33,84 +39,65 @@ class DecodedMarkers:
     positions: np.ndarray  # (N, 3) float64, pose.position
 
 
-class _Reader:
-    """Aligned reads from a CDR buffer."""
+def _walker(
+    data: bytes, order: str
+) -> tuple[Callable[[int], int], Callable[[int, int, int], int]]:
+    """Two offset steps in ``data``: ``string(pos)`` and ``sequence(pos, element size,
+    alignment)``, each from the offset of the field to the offset after it (the alignment
+    arithmetic inline: a function call per step is most of the cost)."""
+    uint32 = struct.Struct(order + "I").unpack_from
 
-    def __init__(self, data: bytes) -> None:
-        if len(data) < _ORIGIN:
-            raise ValueError("shorter than the CDR encapsulation header")
-        self.data = memoryview(data)
-        self.order = "<" if data[1] == 1 else ">"
-        self.pos = _ORIGIN
+    def string(pos: int) -> int:
+        pos += -(pos - _ORIGIN) % 4
+        return pos + 4 + uint32(data, pos)[0]
 
-    def align(self, size: int) -> None:
-        self.pos += -(self.pos - _ORIGIN) % size
+    def sequence(pos: int, element: int, align: int) -> int:
+        pos += -(pos - _ORIGIN) % 4
+        count = uint32(data, pos)[0]
+        pos += 4
+        return pos + (-(pos - _ORIGIN) % align) + count * element if count else pos
 
-    def unpack(self, fmt: str, size: int, align: int) -> tuple:
-        self.align(align)
-        try:
-            values = struct.unpack_from(self.order + fmt, self.data, self.pos)
-        except struct.error as exc:
-            raise ValueError(f"truncated at byte {self.pos}: {exc}") from exc
-        self.pos += size
-        return values
+    return string, sequence
 
-    def uint32(self) -> int:
-        return self.unpack("I", 4, 4)[0]
 
-    def skip(self, count: int, element: int, align: int) -> None:
-        """Skip a sequence payload of ``count`` elements of ``element`` bytes."""
-        if count:
-            self.align(align)
-            self.pos += count * element
-        if self.pos > len(self.data):
-            raise ValueError("a sequence runs past the end of the message")
-
-    def string(self) -> str:
-        length = self.uint32()
-        start = self.pos
-        self.skip(length, 1, 1)
-        return bytes(self.data[start : start + max(length - 1, 0)]).decode("utf-8", "replace")
-
-    def skip_string(self) -> None:
-        self.skip(self.uint32(), 1, 1)
-
-    def header(self) -> tuple[int, str]:
-        sec, nanosec = self.unpack("iI", 8, 4)
-        return sec * 1_000_000_000 + nanosec, self.string()
+def _first_header(data: bytes, order: str, pos: int) -> tuple[int, str]:
+    """Stamp (ns) and frame_id of the header at ``pos`` (4-aligned)."""
+    sec, nanosec, length = struct.unpack_from(order + "iII", data, pos)
+    text = bytes(data[pos + 12 : pos + 12 + max(length - 1, 0)])
+    return sec * 1_000_000_000 + nanosec, text.decode("utf-8", "replace")
 
 
 def decode_marker_array(data: bytes) -> DecodedMarkers:
     """The header of the first marker and the id, action and position of every marker of a
     serialized MarkerArray."""
-    reader = _Reader(data)
-    count = reader.uint32()
-    if count * 4 > len(data):
-        raise ValueError(f"{count} markers cannot fit in {len(data)} bytes")
-    stamp_ns, frame_id = 0, ""
-    ids, actions = np.zeros(count, dtype=np.int64), np.zeros(count, dtype=np.int64)
-    positions = np.zeros((count, 3))
-    for index in range(count):
-        header = reader.header()
-        if index == 0:
-            stamp_ns, frame_id = header
-        reader.skip_string()  # ns
-        ids[index], _, actions[index] = reader.unpack("iii", 12, 4)  # id, type, action
-        positions[index] = reader.unpack("3d", 24, 8)
-        reader.skip(4 + 3, 8, 8)  # orientation, scale
-        reader.skip(4, 4, 4)  # color
-        reader.skip(2, 4, 4)  # lifetime
-        reader.skip(1, 1, 1)  # frame_locked
-        reader.skip(reader.uint32(), 24, 8)  # points
-        reader.skip(reader.uint32(), 16, 4)  # colors
-        reader.skip_string()  # texture_resource
-        reader.header()  # texture.header
-        reader.skip_string()  # texture.format
-        reader.skip(reader.uint32(), 1, 1)  # texture.data
-        reader.skip(reader.uint32(), 8, 4)  # uv_coordinates
-        reader.skip_string()  # text
-        reader.skip_string()  # mesh_resource
-        reader.skip_string()  # mesh_file.filename
-        reader.skip(reader.uint32(), 1, 1)  # mesh_file.data
-        reader.skip(1, 1, 1)  # mesh_use_embedded_materials
+    if len(data) < _ORIGIN:
+        raise ValueError("shorter than the CDR encapsulation header")
+    order = "<" if data[1] == 1 else ">"
+    string, sequence = _walker(data, order)
+    triple, xyz = struct.Struct(order + "iii").unpack_from, struct.Struct(order + "3d").unpack_from
+    try:
+        count = struct.unpack_from(order + "I", data, _ORIGIN)[0]
+        if count * 4 > len(data):
+            raise ValueError(f"{count} markers cannot fit in {len(data)} bytes")
+        ids, actions = np.zeros(count, dtype=np.int64), np.zeros(count, dtype=np.int64)
+        positions = np.zeros((count, 3))
+        stamp_ns, frame_id = _first_header(data, order, _ORIGIN + 4) if count else (0, "")
+        pos = _ORIGIN + 4
+        for index in range(count):
+            pos = string(string(pos + (-(pos - _ORIGIN) % 4) + 8))  # header (stamp, frame_id), ns
+            pos += -(pos - _ORIGIN) % 4
+            ids[index], _, actions[index] = triple(data, pos)  # id, type, action
+            pos += 12
+            pos += -(pos - _ORIGIN) % 8
+            positions[index] = xyz(data, pos)
+            pos = sequence(pos + _POSITION_TO_POINTS, 24, 8)  # points
+            pos = string(sequence(pos, 16, 4))  # colors, texture_resource
+            pos = string(pos + (-(pos - _ORIGIN) % 4) + 8)  # texture.header (stamp, frame_id)
+            pos = sequence(sequence(string(pos), 1, 1), 8, 4)  # format, data, uv_coordinates
+            pos = string(string(string(pos)))  # text, mesh_resource, mesh_file.filename
+            pos = sequence(pos, 1, 1) + 1  # mesh_file.data, mesh_use_embedded_materials
+            if pos > len(data):
+                raise ValueError(f"marker {index} runs past the end of the message")
+    except struct.error as exc:
+        raise ValueError(f"truncated: {exc}") from exc
     return DecodedMarkers(stamp_ns, frame_id, ids, actions, positions)
