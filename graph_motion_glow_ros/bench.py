@@ -89,6 +89,7 @@ PARTS: dict[str, Part] = {
             "ticks",
             "skipped",
             "skipped_frames",
+            "missed_frames",
             "degraded",
             "min_num_futures",
             "cpu_percent",

@@ -251,6 +251,33 @@ def test_diagnostics_report_the_window_and_every_counter() -> None:
     assert live.diagnostics(3.5, START).level == Level.OK  # the failure was reported once
 
 
+def test_frames_missing_from_the_stream_are_counted_by_their_stamps() -> None:
+    """A 100 Hz stream losing one frame, then three in a row, then one more, reports five
+    missed frames in the window's diagnostics (and warns once); stamps late by most of a
+    period (stamped when sent), frames without a stamp (their receipt time), an older frame
+    and a resynchronisation's jump count none."""
+    live, warnings = session()
+    lost = {20, 40, 41, 42, 70}
+    for i in (i for i in range(100) if i not in lost):
+        stamp = START + i * 10 * MS + (8 * MS if i % 9 == 4 else 0)
+        live.observe(stamp, stamp + 2 * MS, pose(), all_observed())
+    live.observe(START + 500 * MS, START + 1002 * MS, pose(), all_observed())  # older: dropped
+    report = live.diagnostics(1.0, START + 1000 * MS)
+    assert report.values[InputProblem.MISSED_FRAMES] == 5
+    assert [kind for kind, _ in warnings] == [
+        InputProblem.OUT_OF_ORDER,
+        InputProblem.MISSED_FRAMES,
+    ]
+    for i in range(0, 100, 2):  # unstamped at 50 Hz with gaps: their receipt time is not a stamp
+        live.observe(0, START + 2000 * MS + i * i * MS, pose(), all_observed())
+    jump = START + 3000 * MS
+    for i in range(20):  # the stamps jump ahead by 10 s: a resynchronisation, not missed frames
+        live.observe(jump + (10_000 + i * 10) * MS, jump + i * 10 * MS, pose(), all_observed())
+    report = live.diagnostics(2.0, jump + 200 * MS)
+    assert report.values[InputProblem.MISSED_FRAMES] == 5  # the count so far, nothing added
+    assert report.values[WorkProblem.RESETS] == 1
+
+
 def test_session_config_takes_its_fields_from_the_node_parameters() -> None:
     config = SessionConfig.from_parameters(
         {**parameter_defaults(), "tick_queue": 2.0, "staleness_s": 1}

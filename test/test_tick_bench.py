@@ -19,10 +19,13 @@ from graph_motion_glow_ros.ros.tick_bench import Timings, cloud_height_of, stamp
 MS = 1_000_000
 
 
-def diagnostics(skipped_ticks: int, skipped_frames: int, degraded: int) -> dict[str, str]:
+def diagnostics(
+    skipped_ticks: int, skipped_frames: int, degraded: int, missed: int = 0
+) -> dict[str, str]:
     return {
         "skipped_ticks": str(skipped_ticks),
         "skipped_frames": str(skipped_frames),
+        "missed_frames": str(missed),
         "degraded_ticks": str(degraded),
         "num_futures": "8",
         "inference_ms_mean": "20.0",
@@ -48,9 +51,9 @@ def test_the_summary_counts_frames_completed_and_work_skipped_during_the_run() -
     seen.futures_at = [i * 0.05 for i in range(20)]
     seen.futures_k = [8 if i % 4 else 4 for i in range(20)]  # every 4th tick degraded to K = 4
     seen.diagnostics = [
-        (0.5, diagnostics(3, 10, 1)),
-        (2.5, diagnostics(3, 12, 2)),
-        (3.5, diagnostics(4, 12, 2)),
+        (0.5, diagnostics(3, 10, 1, 5)),
+        (2.5, diagnostics(3, 12, 2, 9)),
+        (3.5, diagnostics(4, 12, 2, 9)),
     ]
     row = tick_summary(seen, started=1.0, ended=3.0)
     assert row["completed_fraction"] == pytest.approx(198 / 200) and row["frames_sent"] == 200
@@ -61,6 +64,7 @@ def test_the_summary_counts_frames_completed_and_work_skipped_during_the_run() -
     assert row["futures_interval_p99_ms"] == pytest.approx(50.0) and row["ticks"] == 20
     # during, not before
     assert (row["skipped"], row["skipped_frames"], row["degraded"]) == (1, 2, 1)
+    assert row["missed_frames"] == 4
     assert row["completion_rate_hz"] == 198.0 and row["min_num_futures"] == 8
     # the node's own arrival -> publication times, over the windows inside the run
     assert row["node_completion_ms_mean"] == 4.0 and row["node_completion_ms_max"] == 15.0

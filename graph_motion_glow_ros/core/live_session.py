@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import threading
 from collections import Counter
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 from enum import IntEnum
 from typing import Any
@@ -30,11 +30,15 @@ from typing import Any
 import numpy as np
 
 from graph_motion_glow_ros.core.completion import TickResult
+from graph_motion_glow_ros.core.futures_budget import FuturesBudget, Warn
 from graph_motion_glow_ros.core.problems import COUNTED, InputProblem, WorkProblem
 
 NEVER = np.iinfo(np.int64).min // 2  # stamp of a joint never observed
 UNKNOWN_UNCERTAINTY_M = 1.0  # reported for a joint whose completion had to be replaced
-Warn = Callable[[str, str], None]  # (problem kind, message): the node logs it, throttled per kind
+MISSED_FRAMES_MESSAGE = (
+    "input frames missing by their stamps: dropped before the node (by the source, or by the "
+    "middleware beyond input_depth while the node was busy)"
+)
 
 
 class Level(IntEnum):
@@ -161,6 +165,16 @@ class _Window:
         self.observed: list[float] = []
         self.completion_ms: list[float] = []
         self.futures_ms: list[float] = []
+        self.advances_ns: list[int] = []  # stamp advance of each stamped frame over the newest
+
+    def missed_frames(self) -> int:
+        """Frames absent from the input stream by its stamps: the periods (the median advance)
+        that the window's advances span, less the frames that came (a stamp that is late by a
+        fraction of a period and the next one's early advance cancel); 0 with fewer than 8."""
+        if len(self.advances_ns) < 8:
+            return 0
+        advances = np.asarray(self.advances_ns, dtype=np.float64)
+        return max(0, int(np.rint(advances.sum() / np.median(advances))) - len(advances))
 
     def values(self, now_s: float) -> dict[str, object]:
         """Rates (Hz) and times (ms) of the window, ending at monotonic ``now_s``."""
@@ -198,51 +212,6 @@ class HeldCommand:
 
     def age_s(self, now_ns: int) -> float:
         return float("inf") if self.receipt_ns is None else (now_ns - self.receipt_ns) / 1e9
-
-
-class FuturesBudget:
-    """K, the futures of a tick: halved after an overrun or a late completion (not below the
-    minimum, counted as a degraded tick), grown back one by one while ticks leave slack."""
-
-    def __init__(
-        self, maximum: int, count: Callable[[Mapping[str, int]], None], warn: Warn
-    ) -> None:
-        self.maximum = self.current = maximum
-        self._count, self._warn = count, warn
-        self._last_reduced_s = -float("inf")
-
-    def after_tick(self, elapsed_s: float, budget_s: float, minimum: int) -> None:
-        if elapsed_s > budget_s:
-            self.reduce(f"tick took {1000 * elapsed_s:.1f} ms", minimum)
-        elif elapsed_s < 0.5 * budget_s and self.current < self.maximum:
-            self.current += 1
-
-    def after_wait(self, wanted: int, waited_s: float, period_s: float) -> int:
-        """The futures of a tick that waited ``waited_s`` for an earlier one: none once it waited
-        more than half a period ``period_s`` (counted as a degraded tick), so that the ticks
-        behind an overrun catch up instead of being skipped; else ``wanted``."""
-        if not wanted or waited_s <= 0.5 * period_s:
-            return wanted
-        self._count({WorkProblem.DEGRADED_TICKS: 1})
-        self._warn(
-            WorkProblem.DEGRADED_TICKS,
-            f"a tick waited {1000 * waited_s:.1f} ms for the one before: no futures",
-        )
-        return 0
-
-    def reduce(
-        self, reason: str, minimum: int, now_s: float | None = None, interval_s: float = 0.0
-    ) -> None:
-        """Halve K; with ``now_s``, at most once per ``interval_s``."""
-        if self.current <= minimum:
-            return
-        if now_s is not None:
-            if now_s - self._last_reduced_s < interval_s:
-                return
-            self._last_reduced_s = now_s
-        self.current = max(minimum, self.current // 2)
-        self._count({WorkProblem.DEGRADED_TICKS: 1})
-        self._warn(WorkProblem.DEGRADED_TICKS, f"{reason}: now {self.current} futures")
 
 
 class LiveSession:
@@ -320,7 +289,8 @@ class LiveSession:
         if problems:
             self.count(problems)
             self.warn("bad_input", f"bad marker input (made missing): {dict(problems)}")
-        if stamp_ns == 0:
+        stamped = stamp_ns != 0
+        if not stamped:
             stamp_ns = receipt_ns
             self.count({InputProblem.UNSTAMPED: 1})
             self.warn(InputProblem.UNSTAMPED, "markers without a stamp: using their receipt time")
@@ -339,6 +309,7 @@ class LiveSession:
                     f"dropped a marker frame {-advance / 1e9:.3f} s older than the newest",
                 )
                 return False
+        advance = stamp_ns - (self.frame_stamp_ns or stamp_ns) if stamped else 0  # 0 when first
         self._positions[mask] = positions[mask]
         self._joint_stamps[mask] = stamp_ns
         if self.frame_stamp_ns is None or stamp_ns > self.frame_stamp_ns:
@@ -347,6 +318,8 @@ class LiveSession:
         self._frame_id = frame_id or self._frame_id
         with self._lock:
             self._window.counts["frames"] += 1
+            if advance > 0:
+                self._window.advances_ns.append(advance)
         return True
 
     def command(self, control: np.ndarray | None, receipt_ns: int) -> None:
@@ -474,23 +447,31 @@ class LiveSession:
         window."""
         with self._lock:
             window, self._window = self._window, _Window(now_s)
+            missed = window.missed_frames()
+            self.counters[InputProblem.MISSED_FRAMES] += missed
             counters = dict(self.counters)
             predicted_only = self._predicted_only
             failed = counters.get(WorkProblem.TICK_ERRORS, 0) - self._reported_errors
             self._reported_errors = counters.get(WorkProblem.TICK_ERRORS, 0)
-        cmd_age = self.cmd_vel.age_s(now_ns)
-        values = window.values(now_s)
-        values |= {
+        if missed:
+            self.warn(InputProblem.MISSED_FRAMES, f"{missed} {MISSED_FRAMES_MESSAGE}")
+        values = window.values(now_s) | {
             "num_futures": self.num_futures,
-            "cmd_vel_age_s": cmd_age,
+            "cmd_vel_age_s": self.cmd_vel.age_s(now_ns),
             "predicted_only": predicted_only,
             "model_id": self.model_id,
         }
         values.update({str(name): counters.get(name, 0) for name in COUNTED})
-        if self.frame_stamp_ns is None:
-            return Report(Level.STALE, "waiting for markers", values)
-        if failed:
-            return Report(Level.ERROR, f"{failed} ticks failed", values)
-        if predicted_only:
-            return Report(Level.WARN, "markers lost: publishing predictions", values)
-        return Report(Level.OK, "completing", values)
+        return report(values, self.frame_stamp_ns is None, failed, predicted_only)
+
+
+def report(values: dict[str, Any], waiting: bool, failed: int, predicted_only: bool) -> Report:
+    """The diagnostics' level and message: waiting for markers, ticks failed, predictions only
+    or completing."""
+    if waiting:
+        return Report(Level.STALE, "waiting for markers", values)
+    if failed:
+        return Report(Level.ERROR, f"{failed} ticks failed", values)
+    if predicted_only:
+        return Report(Level.WARN, "markers lost: publishing predictions", values)
+    return Report(Level.OK, "completing", values)

@@ -17,6 +17,7 @@ class InputProblem(StrEnum):
     UNSTAMPED = "unstamped"  # a marker frame with a zero stamp (its receipt time is used)
     OUT_OF_ORDER = "out_of_order"  # a marker frame older than the newest (dropped)
     CMD_VEL_INVALID = "cmd_vel_invalid"  # a non-finite or absurd velocity command (ignored)
+    MISSED_FRAMES = "missed_frames"  # frames absent from the input stream by its stamps
 
 
 class WorkProblem(StrEnum):

@@ -304,6 +304,7 @@ def tick_summary(seen: Timings, started: float, ended: float) -> Row:
         "extrapolated": seen.unmatched,
         "skipped": total("skipped_ticks"),
         "skipped_frames": total("skipped_frames"),
+        "missed_frames": total("missed_frames"),  # by the stamps of the frames the node took
         "degraded": total("degraded_ticks"),
         "min_num_futures": min(int(v["num_futures"]) for v in during),
         "inference_mean_ms": mean("inference_ms_mean"),
