@@ -43,8 +43,8 @@ def _walker(
     data: bytes, order: str
 ) -> tuple[Callable[[int], int], Callable[[int, int, int], int]]:
     """Two offset steps in ``data``: ``string(pos)`` and ``sequence(pos, element size,
-    alignment)``, each from the offset of the field to the offset after it (the alignment
-    arithmetic inline: a function call per step is most of the cost)."""
+    alignment)``, each from the offset of the field to the offset after it, their alignment
+    arithmetic inline rather than in a call of its own."""
     uint32 = struct.Struct(order + "I").unpack_from
 
     def string(pos: int) -> int:
