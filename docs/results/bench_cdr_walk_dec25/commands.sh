@@ -8,7 +8,7 @@ D=${D:-docs/results/bench_cdr_walk_dec25}
 OLD=${OLD:-/tmp/oldwt_cdr} LABEL=before bash docs/results/ab_nodes.sh 5be4c88 "$D" ma240 \
   --only tick --duration 60 --threads 1 --marker-rate 240 --marker-type markerarray \
   --marker-mapping markers39_mm_yup
-PYTHONPATH=. python docs/results/bench_cdr_walk_dec25/decode_ab.py
+PYTHONPATH=.:test python docs/results/bench_cdr_walk_dec25/decode_ab.py
 # the same at the target's rate, 120 Hz MarkerArray (about 7 minutes more)
 OLD=${OLD:-/tmp/oldwt_cdr} LABEL=before bash docs/results/ab_nodes.sh 5be4c88 "$D" ma120 \
   --only tick --duration 60 --threads 1 --marker-rate 120 --marker-type markerarray \

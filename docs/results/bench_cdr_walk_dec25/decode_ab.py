@@ -1,7 +1,9 @@
-"""Decode time of one 39-marker MarkerArray frame, the reader of code 5be4c88 against this one's.
+"""The MarkerArray reader of code 5be4c88 against this one's (docs/results.md §3).
 
-5 x 2000 decodes alternating, medians (docs/results.md §3). From the repository root:
-PYTHONPATH=. python docs/results/bench_cdr_walk_dec25/decode_ab.py
+The decode time of one 39-marker frame (5 x 2000 decodes alternating, medians), then 20 000
+random messages (test/test_cdr_markers.py's markers, 1-3 bytes overwritten, 30 % truncated), which
+both must decode alike or both reject with ValueError. From the repository root:
+PYTHONPATH=.:test python docs/results/bench_cdr_walk_dec25/decode_ab.py
 """
 
 import subprocess
@@ -11,6 +13,9 @@ import types
 from collections.abc import Callable
 
 import numpy as np
+from rclpy.serialization import serialize_message
+from test_cdr_markers import random_marker
+from visualization_msgs.msg import MarkerArray
 
 from graph_motion_glow_ros.core.cdr_markers import decode_marker_array
 from graph_motion_glow_ros.core.marker_mapping import MarkerMapping
@@ -54,3 +59,32 @@ print(
     "ratio",
     round(medians["now"] / medians["5be4c88"], 3),
 )
+
+
+def outcome(decode: Callable[[bytes], object], message: bytes) -> tuple:
+    """What ``decode`` gives for ``message``: its fields, or that it raised ValueError."""
+    try:
+        got = decode(message)
+    except ValueError:
+        return ("ValueError",)
+    return (
+        got.stamp_ns,
+        got.frame_id,
+        got.ids.tolist(),
+        got.actions.tolist(),
+        got.positions.tobytes(),
+    )
+
+
+rng = np.random.default_rng(7)
+for trial in range(20_000):
+    markers = [random_marker(rng) for _ in range(int(rng.integers(0, 4)))]
+    message = bytearray(serialize_message(MarkerArray(markers=markers)))
+    for _ in range(int(rng.integers(1, 4))):
+        message[int(rng.integers(0, len(message)))] = int(rng.integers(0, 256))
+    if rng.random() < 0.3:
+        message = message[: int(rng.integers(0, len(message) + 1))]
+    message = bytes(message)
+    old, new = outcome(before.decode_marker_array, message), outcome(decode_marker_array, message)
+    assert old == new, (trial, old[:1], new[:1])
+print("20000 random messages: the same output or the same ValueError from both readers")
