@@ -264,6 +264,7 @@ def test_frames_missing_from_the_stream_are_counted_by_their_stamps() -> None:
     live.observe(START + 500 * MS, START + 1002 * MS, pose(), all_observed())  # older: dropped
     report = live.diagnostics(1.0, START + 1000 * MS)
     assert report.values[InputProblem.MISSED_FRAMES] == 5
+    assert report.level == Level.WARN and report.message == "5 % of the input frames missed"
     assert [kind for kind, _ in warnings] == [
         InputProblem.OUT_OF_ORDER,
         InputProblem.MISSED_FRAMES,
@@ -275,6 +276,7 @@ def test_frames_missing_from_the_stream_are_counted_by_their_stamps() -> None:
         live.observe(jump + (10_000 + i * 10) * MS, jump + i * 10 * MS, pose(), all_observed())
     report = live.diagnostics(2.0, jump + 200 * MS)
     assert report.values[InputProblem.MISSED_FRAMES] == 5  # the count so far, nothing added
+    assert report.level == Level.OK
     assert report.values[WorkProblem.RESETS] == 1
 
 

@@ -462,16 +462,21 @@ class LiveSession:
             "model_id": self.model_id,
         }
         values.update({str(name): counters.get(name, 0) for name in COUNTED})
-        return report(values, self.frame_stamp_ns is None, failed, predicted_only)
+        lost = missed / max(1, missed + window.counts["frames"])
+        return report(values, self.frame_stamp_ns is None, failed, predicted_only, lost)
 
 
-def report(values: dict[str, Any], waiting: bool, failed: int, predicted_only: bool) -> Report:
-    """The diagnostics' level and message: waiting for markers, ticks failed, predictions only
-    or completing."""
+def report(
+    values: dict[str, Any], waiting: bool, failed: int, predicted_only: bool, missed: float = 0.0
+) -> Report:
+    """The diagnostics' level and message: waiting for markers, ticks failed, predictions only,
+    more than 1 % of the window's input frames ``missed`` (a fraction), or completing."""
     if waiting:
         return Report(Level.STALE, "waiting for markers", values)
     if failed:
         return Report(Level.ERROR, f"{failed} ticks failed", values)
     if predicted_only:
         return Report(Level.WARN, "markers lost: publishing predictions", values)
+    if missed > 0.01:
+        return Report(Level.WARN, f"{100 * missed:.0f} % of the input frames missed", values)
     return Report(Level.OK, "completing", values)
