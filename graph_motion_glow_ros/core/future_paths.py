@@ -94,15 +94,8 @@ def futures_to_world(
     """Futures ``(K, H, V, 3)`` in their own root frames -> world, each root dead-reckoned from
     ``root`` with its control of ``controls`` (K, 3) held (one (3,): the same for every future)."""
     count, horizon = local.shape[:2]
-    if count == 0:
-        return local.copy()
-    per_future = np.broadcast_to(np.asarray(controls, dtype=np.float64), (count, 3))
-    roots = np.stack(
-        [
-            integrate_controls(np.repeat(c[None], horizon + 1, axis=0), fps, root)[1:]
-            for c in per_future
-        ]
-    )
+    held = np.broadcast_to(np.asarray(controls, dtype=np.float64)[..., None, :], (count, 1, 3))
+    roots = integrate_controls(np.repeat(held, horizon + 1, axis=1), fps, root)[:, 1:]
     return local_to_world(local, roots)
 
 

@@ -166,13 +166,17 @@ def controls_from_root(root: np.ndarray, fps: float) -> np.ndarray:
 
 
 def integrate_controls(controls: np.ndarray, fps: float, root0: np.ndarray) -> np.ndarray:
-    """Inverse of ``controls_from_root``: controls (T, 3), root0 (3,) = root[0] → root (T, 3)."""
+    """Inverse of ``controls_from_root``: controls (..., T, 3), root0 (3,) = root[0] → root
+    (..., T, 3), every leading index a path of its own from ``root0``."""
     controls = np.asarray(controls, dtype=np.float64)
     dt = 1.0 / fps
-    yaw = root0[2] + np.concatenate([[0.0], np.cumsum(controls[1:, 2] * dt)])
-    steps = rotate_xy(controls[1:, :2] * dt, yaw[:-1])
-    xy = root0[:2] + np.concatenate([np.zeros((1, 2)), np.cumsum(steps, axis=0)])
-    return np.concatenate([xy, yaw[:, None]], axis=1)
+    lead = controls.shape[:-2]
+    turns = np.cumsum(controls[..., 1:, 2] * dt, axis=-1)
+    yaw = root0[2] + np.concatenate([np.zeros((*lead, 1)), turns], axis=-1)
+    steps = rotate_xy(controls[..., 1:, :2] * dt, yaw[..., :-1])
+    walked = np.cumsum(steps, axis=-2)
+    xy = root0[:2] + np.concatenate([np.zeros((*lead, 1, 2)), walked], axis=-2)
+    return np.concatenate([xy, yaw[..., None]], axis=-1)
 
 
 def mean_controls(controls: np.ndarray, frames: int, ahead: bool = False) -> np.ndarray:
