@@ -35,6 +35,7 @@ from graph_motion_glow_ros.core.problems import COUNTED, InputProblem, WorkProbl
 
 NEVER = np.iinfo(np.int64).min // 2  # stamp of a joint never observed
 UNKNOWN_UNCERTAINTY_M = 1.0  # reported for a joint whose completion had to be replaced
+MISSED_FRAMES_WARN = 0.01  # share of a second's input frames missed over which diagnostics warn
 MISSED_FRAMES_MESSAGE = (
     "input frames missing by their stamps: dropped before the node (by the source, or by the "
     "middleware beyond input_depth while the node was busy)"
@@ -470,13 +471,14 @@ def report(
     values: dict[str, Any], waiting: bool, failed: int, predicted_only: bool, missed: float = 0.0
 ) -> Report:
     """The diagnostics' level and message: waiting for markers, ticks failed, predictions only,
-    more than 1 % of the window's input frames ``missed`` (a fraction), or completing."""
+    more than ``MISSED_FRAMES_WARN`` of the window's input frames ``missed`` (a fraction), or
+    completing."""
     if waiting:
         return Report(Level.STALE, "waiting for markers", values)
     if failed:
         return Report(Level.ERROR, f"{failed} ticks failed", values)
     if predicted_only:
         return Report(Level.WARN, "markers lost: publishing predictions", values)
-    if missed > 0.01:
+    if missed > MISSED_FRAMES_WARN:
         return Report(Level.WARN, f"{100 * missed:.0f} % of the input frames missed", values)
     return Report(Level.OK, "completing", values)
