@@ -229,6 +229,27 @@ def test_the_frame_lane_publishes_every_frame_from_forks_of_the_latest_tick() ->
     assert report.values["completion_rate_hz"] == 5.0 and report.values["completion_ms_max"] > 0
 
 
+def test_a_lane_without_a_thread_publishes_each_frame_before_submit_returns() -> None:
+    session = LiveSession(21, 20.0, 8, SessionConfig(completion_budget_ms=1000.0))
+    completer, published = EchoCompleter(), []
+    lane = FrameLane(
+        session,
+        completer,
+        lambda job, outputs: published.append((job.stamp_ns, threading.get_ident())),
+        threaded=False,
+    )
+    assert lane.worker is None
+    ones = np.ones(21, dtype=bool)
+    for i in range(3):
+        stamp = 1_000 * MS + i * 5 * MS
+        session.observe(stamp, stamp, np.full((21, 3), float(i)), ones)
+        lane.submit(session.frame_job(stamp, np.full((21, 3), float(i)), ones))
+        assert published[-1] == (stamp, threading.get_ident())  # done here, in this thread
+    lane.close()
+    assert completer.frames == 0  # completed on forks, as on the lane's thread
+    assert session.diagnostics(1.0, 0).values["completion_rate_hz"] == 3.0
+
+
 def test_a_frame_after_a_resynchronisation_is_completed_by_a_reset_fork() -> None:
     session = LiveSession(21, 20.0, 8)
     completer, published = EchoCompleter(), []

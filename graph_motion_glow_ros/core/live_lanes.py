@@ -207,16 +207,20 @@ def complete_frame_jobs(
 
 
 class FrameLane:
-    """Completes :class:`~.live_session.FrameJob` s on its own thread against the latest tick.
+    """Completes :class:`~.live_session.FrameJob` s against the latest tick, on its own thread or
+    (``threaded`` False) in the thread that submits them.
 
     ``refresh`` (the tick lane, after each tick) leaves a fork of the completer as that tick left
-    it; the frames that arrived while the previous batch ran are completed together against that
-    fork (``complete_frames``: one flow call, nothing advanced), then handed to ``publish`` in
-    order. The fork takes each frame as the next model frame (its velocity estimate spans a tick
-    period), and its filled joints move toward the tick's pose by the time since the tick's frame
-    (``since_tick``, docs/ros.md). At most ``max_batch`` frames wait; an older one is dropped and
-    counted. With an ``order``, a frame stamped before a completion already published is neither
-    published nor counted as completed (:class:`CompletionOrder` counts it as skipped).
+    it; on the lane's thread the frames that arrived while the previous batch ran are completed
+    together against that fork (``complete_frames``: one flow call, nothing advanced), then handed
+    to ``publish`` in order. Without a thread each frame is completed and published before
+    ``submit`` returns: for frames that need no flow call (``frame_fill: attached``), whose
+    hand-over to another thread would cost more than their completion. The fork takes each frame
+    as the next model frame (its velocity estimate spans a tick period), and its filled joints
+    move toward the tick's pose by the time since the tick's frame (``since_tick``, docs/ros.md).
+    On the lane's thread at most ``max_batch`` frames wait; an older one is dropped and counted.
+    With an ``order``, a frame stamped before a completion already published is neither published
+    nor counted as completed (:class:`CompletionOrder` counts it as skipped).
     """
 
     def __init__(
@@ -226,11 +230,14 @@ class FrameLane:
         publish: Callable[[FrameJob, Outputs], None],
         order: CompletionOrder | None = None,
         max_batch: int = 16,
+        threaded: bool = True,
     ) -> None:
         self.session, self.publish, self.order = session, publish, order
         self.generator = lane_generator(completer)
         self.refresh(completer, session.generation)
-        self.worker: BatchWorker[FrameJob] = BatchWorker(self._run, "completer-frames", max_batch)
+        self.worker: BatchWorker[FrameJob] | None = None
+        if threaded:
+            self.worker = BatchWorker(self._run, "completer-frames", max_batch)
 
     def refresh(self, completer: Any, generation: int, stamp_ns: int | None = None) -> None:
         """The completer after a tick of ``generation`` (resynchronisations before it) that
@@ -238,7 +245,9 @@ class FrameLane:
         self._base = (generation, fork(completer, self.generator), stamp_ns)
 
     def submit(self, job: FrameJob) -> None:
-        if not self.worker.submit(job):
+        if self.worker is None:
+            self._run([job])
+        elif not self.worker.submit(job):
             self.session.frame_skipped()
 
     def _run(self, jobs: list[FrameJob]) -> None:
@@ -269,7 +278,8 @@ class FrameLane:
         )
 
     def close(self) -> None:
-        self.worker.close()
+        if self.worker is not None:
+            self.worker.close()
 
 
 class CompletionOrder:
