@@ -100,6 +100,13 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, bool]] = {
         "a frame completed later than this after its arrival halves the futures (once per tick)",
         False,
     ),
+    "frame_thread": (
+        True,
+        "frames filled by attachment completed on a thread of their own (true), or in the "
+        "markers callback (false: lower latency where a core is free, frames dropped by the "
+        "middleware when the CPU is contended); frame_fill: flow always uses the thread",
+        True,
+    ),
     "frame_batch": (
         16,
         "frames that arrived while a completion ran are completed together in one call, at most "

@@ -342,7 +342,8 @@ class CompleterNode(CompleterPublishers, Node):
                 self._publish_completion,
                 self._order,
                 self.session.config.frame_batch,
-                threaded=self.completer.config.frame_fill != "attached",
+                threaded=bool(self.parameter("frame_thread"))
+                or self.completer.config.frame_fill != "attached",
             )
         self._futures = FuturesLane(
             self.session,
@@ -396,8 +397,8 @@ class CompleterNode(CompleterPublishers, Node):
         receipt: int,
         arrival: float,
     ) -> None:
-        """A parsed marker frame into the session; with the frame lane, its completion (done right
-        here when attached, queued for the lane's thread when the flow fills it)."""
+        """A parsed marker frame into the session; with the frame lane, its completion (queued for
+        the lane's thread, or done right here with ``frame_thread`` false)."""
         positions, mask = observation.positions, observation.mask
         accepted = self.session.observe(
             stamp, receipt, positions, mask, frame_id, observation.problems

@@ -9,11 +9,11 @@ export ROS_DOMAIN_ID=${ROS_DOMAIN_ID:-77}
 for round in 1 2 3; do
   for mode in alone tick; do
     arg=""; [ "$mode" = tick ] && arg=tick
-    PYTHONPATH=. python $D/relay.py $arg > $D/relay_process.log & relay=$!
+    PYTHONPATH=. python $D/relay.py $arg > /tmp/relay_process.log & relay=$!
     sleep 8
     echo "round $round, relay $mode: $(python $D/probe.py 200 20)" | tee -a $D/relay.txt
     kill -INT $relay; wait $relay || true
-    [ "$mode" = tick ] && echo "  its completer's $(tail -1 $D/relay_process.log)" | tee -a $D/relay.txt
+    [ "$mode" = tick ] && echo "  its completer's $(tail -1 /tmp/relay_process.log)" | tee -a $D/relay.txt
   done
   bench --only tick --duration 20 --threads 1 --marker-rate 200 --node-param num_futures:=0 \
       --json $D/node_round$round.json > /dev/null

@@ -1,0 +1,47 @@
+"""The A/B runs of commands.sh as one markdown table.
+
+Per setting and node, each run's completed fraction, completion median / p99 / max, tick
+inference and node CPU. From the repository root:
+python docs/results/inline_frames_dec25/summary.py [FOLDER]
+"""
+
+import json
+import sys
+from pathlib import Path
+
+SETTINGS = {
+    "pa200": "200 Hz PoseArray",
+    "ma120": "120 Hz MarkerArray",
+    "load1": "200 Hz, busy core",
+}
+NODES = {
+    "thread": "frame lane's thread (ba57837)",
+    "callback": "in the callback (7e01b65)",
+    "callback_depth30": "in the callback, input_depth 30",
+}
+
+
+def main(folder: str) -> None:
+    """Print the markdown table of ``folder``'s runs."""
+    header = ("setting", "frames completed", "p50 / p99 / max (ms) per run", "tick inference (ms)")
+    print("| " + " | ".join(header) + " | node CPU % |")
+    print("|---|---|---|---|---|")
+    for key, setting in SETTINGS.items():
+        for label, node in NODES.items():
+            runs = [
+                json.loads(p.read_text())["tick"]
+                for p in sorted(Path(folder).glob(f"{key}_{label}_[0-9].json"))
+            ]
+            if not runs:
+                continue
+            done = " / ".join(f"{100 * r['completed_fraction']:.2f}" for r in runs)
+            lat = ", ".join(
+                f"{r['p50_ms']:.1f} / {r['p99_ms']:.1f} / {r['max_ms']:.0f}" for r in runs
+            )
+            inference = " / ".join(f"{r['inference_mean_ms']:.1f}" for r in runs)
+            cpu = " / ".join(f"{r['cpu_percent']:.0f}" for r in runs)
+            print(f"| {setting}, {node} | {done} % | {lat} | {inference} | {cpu} |")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else "docs/results/inline_frames_dec25")
