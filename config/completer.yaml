@@ -29,8 +29,8 @@ completer:
     completion_rate: input      # (read-only) input: every frame completed on arrival; tick: 20 Hz only
     max_completion_rate_hz: 0.0 # above this input rate every n-th frame is completed (0: no limit)
     completion_budget_ms: 10.0  # a later completion halves the futures (once per tick)
-    frame_thread: true          # (read-only) false: frames filled by attachment completed in the markers callback
-                                # (lower latency with a core free, frames lost under CPU load: docs/ros.md)
+    frame_lane: thread          # (read-only) frames filled by attachment completed on the lane's thread or in the markers
+                                # callback (lower latency with a core free, frames lost under CPU load: docs/ros.md)
     frame_batch: 16             # (read-only) frames waiting for the frame lane, completed in one call
     # completion (read-only; core.completion.CompletionConfig)
     num_candidates: 16

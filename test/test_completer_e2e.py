@@ -383,9 +383,9 @@ class GatedCompleter(FakeCompleter):
         return super().tick(positions, mask, control, num_futures)
 
 
-@pytest.mark.parametrize("frame_thread", ["true", "false"])
+@pytest.mark.parametrize("frame_lane", ["thread", "callback"])
 def test_every_replayed_frame_is_completed_on_arrival_with_its_own_stamp(
-    frame_thread: str,
+    frame_lane: str,
     tmp_path: Path,
     ros_env: dict[str, str],
     monkeypatch: pytest.MonkeyPatch,
@@ -395,7 +395,7 @@ def test_every_replayed_frame_is_completed_on_arrival_with_its_own_stamp(
     """``completion_rate: input`` (the default): ``replay`` at 200 Hz with the right arm occluded
     -> one completed pose per marker frame, stamped with that frame's stamp, its observed joints
     passed through, its filled ones on the body; the futures keep coming at the model rate. The
-    same with the frames completed in the markers callback (``frame_thread`` false)."""
+    same with the frames completed in the markers callback (``frame_lane``)."""
     if not CLIP.is_file():
         pytest.skip(f"shared mocap clip {CLIP} not found")
     truth_file = tmp_path / "truth.npz"
@@ -413,7 +413,7 @@ def test_every_replayed_frame_is_completed_on_arrival_with_its_own_stamp(
         "--wait-for-subscribers",
         "1",
     ]
-    args = completer_args(tiny_checkpoint, frame_thread=frame_thread)
+    args = completer_args(tiny_checkpoint, frame_lane=frame_lane)
     with (
         in_process_ros(ros_env, monkeypatch) as node,
         RosTool("completer", args, {**ros_env, **COMPLETER_ENV}, installed=True) as tool,

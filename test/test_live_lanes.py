@@ -236,7 +236,7 @@ def test_a_lane_without_a_thread_publishes_each_frame_before_submit_returns() ->
         session,
         completer,
         lambda job, outputs: published.append((job.stamp_ns, threading.get_ident())),
-        threaded=False,
+        mode="callback",
     )
     assert lane.worker is None
     ones = np.ones(21, dtype=bool)

@@ -15,6 +15,7 @@ import yaml
 
 from graph_motion_glow_ros.core.completion import CompletionConfig
 from graph_motion_glow_ros.core.config_files import DEVICES, reject_unknown_names, resolve_config
+from graph_motion_glow_ros.core.live_lanes import FRAME_LANES
 from graph_motion_glow_ros.core.marker_mapping import MAX_ABS_POSITION_M
 
 NODE_NAME = "completer"
@@ -100,11 +101,11 @@ NODE_PARAMETERS: dict[str, tuple[Any, str, bool]] = {
         "a frame completed later than this after its arrival halves the futures (once per tick)",
         False,
     ),
-    "frame_thread": (
-        True,
-        "frames filled by attachment completed on a thread of their own (true), or in the "
-        "markers callback (false: lower latency where a core is free, frames dropped by the "
-        "middleware when the CPU is contended); frame_fill: flow always uses the thread",
+    "frame_lane": (
+        "thread",
+        "where frames filled by attachment are completed: thread (the frame lane's own) or "
+        "callback (the markers callback: lower latency where a core is free, frames dropped by "
+        "the middleware when the CPU is contended); frame_fill: flow always uses the thread",
         True,
     ),
     "frame_batch": (
@@ -210,6 +211,7 @@ CHOICES = {
     "cmd_vel_type": ("twist", "twist_stamped"),
     "input_qos": ("sensor_data", "reliable"),
     "completion_rate": ("input", "tick"),
+    "frame_lane": FRAME_LANES,
 }
 
 

@@ -206,9 +206,12 @@ def complete_frame_jobs(
     return [results[i] for i in range(len(jobs))]
 
 
+FRAME_LANES = ("thread", "callback")
+
+
 class FrameLane:
     """Completes :class:`~.live_session.FrameJob` s against the latest tick, on its own thread or
-    (``threaded`` False) in the thread that submits them.
+    in the thread that submits them (``mode``, one of :data:`FRAME_LANES`).
 
     ``refresh`` (the tick lane, after each tick) leaves a fork of the completer as that tick left
     it; on the lane's thread the frames that arrived while the previous batch ran are completed
@@ -230,13 +233,15 @@ class FrameLane:
         publish: Callable[[FrameJob, Outputs], None],
         order: CompletionOrder | None = None,
         max_batch: int = 16,
-        threaded: bool = True,
+        mode: str = "thread",
     ) -> None:
-        self.session, self.publish, self.order = session, publish, order
+        if mode not in FRAME_LANES:
+            raise ValueError(f"frame lane mode {mode!r}: expected one of {FRAME_LANES}")
+        self.session, self.publish, self.order, self.mode = session, publish, order, mode
         self.generator = lane_generator(completer)
         self.refresh(completer, session.generation)
         self.worker: BatchWorker[FrameJob] | None = None
-        if threaded:
+        if mode != "callback":
             self.worker = BatchWorker(self._run, "completer-frames", max_batch)
 
     def refresh(self, completer: Any, generation: int, stamp_ns: int | None = None) -> None:

@@ -342,8 +342,7 @@ class CompleterNode(CompleterPublishers, Node):
                 self._publish_completion,
                 self._order,
                 self.session.config.frame_batch,
-                threaded=bool(self.parameter("frame_thread"))
-                or self.completer.config.frame_fill != "attached",
+                mode=self._frame_lane_mode(),
             )
         self._futures = FuturesLane(
             self.session,
@@ -357,6 +356,11 @@ class CompleterNode(CompleterPublishers, Node):
         self._diagnostics_timer = self.create_timer(
             1.0, self._on_diagnostics, clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
+
+    def _frame_lane_mode(self) -> str:
+        """``frame_lane``, except that frames the flow fills are always completed on the thread."""
+        attached = self.completer.config.frame_fill == "attached"
+        return str(self.parameter("frame_lane")) if attached else "thread"
 
     def close(self) -> None:
         """Stop the timers and wait for the tick in flight."""
@@ -398,7 +402,7 @@ class CompleterNode(CompleterPublishers, Node):
         arrival: float,
     ) -> None:
         """A parsed marker frame into the session; with the frame lane, its completion (queued for
-        the lane's thread, or done right here with ``frame_thread`` false)."""
+        the lane's thread, or done right here: ``frame_lane``)."""
         positions, mask = observation.positions, observation.mask
         accepted = self.session.observe(
             stamp, receipt, positions, mask, frame_id, observation.problems

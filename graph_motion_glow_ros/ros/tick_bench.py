@@ -327,7 +327,7 @@ def spinning(
     """A :class:`TickProbe` in its own rclpy context of ``ros_env``'s domain, spun in a thread."""
     context = rclpy.Context()
     with environment(**ros_env):
-        rclpy.init(context=context)
+        rclpy.init(args=[], context=context)  # the bench's own options are not ROS arguments
     probe = TickProbe(clip, args.occlusion, args.marker_type, args.marker_mapping, context=context)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(probe)

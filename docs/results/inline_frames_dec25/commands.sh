@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Frames filled by attachment completed in the markers callback (frame_thread: false) against the
+# Frames filled by attachment completed in the markers callback (frame_lane: callback) against the
 # frame lane's thread (the default): the latency targets' three settings, 60 s runs alternating
 # on the same machine (docs/results.md §3), then the callback with a deeper input queue. From the
 # repository root in the virtual environment after `colcon build`, nothing else running; ~27 min.
@@ -16,12 +16,12 @@ declare -A SETTING=(
 for key in pa200 ma120 load1; do
   for i in 1 2 3; do
     $B ${SETTING[$key]} --json $D/${key}_thread_$i.json
-    $B ${SETTING[$key]} --node-param frame_thread:=false --json $D/${key}_callback_$i.json
+    $B ${SETTING[$key]} --node-param frame_lane:=callback --json $D/${key}_callback_$i.json
   done
 done
 for key in pa200 load1; do
   for i in 1 2; do
-    $B ${SETTING[$key]} --node-param frame_thread:=false --node-param input_depth:=30 \
+    $B ${SETTING[$key]} --node-param frame_lane:=callback --node-param input_depth:=30 \
       --json $D/${key}_callback_depth30_$i.json
   done
 done

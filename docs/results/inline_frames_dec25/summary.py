@@ -18,6 +18,7 @@ NODES = {
     "thread": "frame lane's thread (ba57837)",
     "callback": "in the callback (7e01b65)",
     "callback_depth30": "in the callback, input_depth 30",
+    "auto": "auto",
 }
 
 
