@@ -15,8 +15,8 @@ SETTINGS = {
     "load1": "200 Hz, busy core",
 }
 NODES = {
-    "thread": "frame lane's thread (ba57837)",
-    "callback": "in the callback (7e01b65)",
+    "thread": "the lane's thread",
+    "callback": "in the callback",
     "callback_depth30": "in the callback, input_depth 30",
     "auto": "auto",
 }
