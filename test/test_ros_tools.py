@@ -294,6 +294,28 @@ def diagnostic(msg: DiagnosticArray, key: str) -> str:
     return {kv.key: kv.value for kv in msg.status[0].values}[key]
 
 
+@pytest.mark.parametrize(
+    ("frame_fill", "frame_lane", "threaded"),
+    [("attached", "thread", True), ("attached", "callback", False), ("flow", "callback", True)],
+)
+def test_the_frame_lane_runs_in_the_callback_only_for_attached_frames_when_asked(
+    ros_env: dict[str, str],
+    monkeypatch: pytest.MonkeyPatch,
+    frame_fill: str,
+    frame_lane: str,
+    threaded: bool,
+) -> None:
+    with completer_setup(
+        ros_env,
+        monkeypatch,
+        FakeCompleter(),
+        completion_rate="input",
+        frame_fill=frame_fill,
+        frame_lane=frame_lane,
+    ) as (_, completer):
+        assert (completer._frames.worker is not None) == threaded
+
+
 def test_node_completes_every_input_frame_on_arrival_with_its_own_stamp(
     ros_env: dict[str, str], monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -359,7 +359,7 @@ class CompleterNode(CompleterPublishers, Node):
 
     def _frame_lane_mode(self) -> str:
         """``frame_lane``, except that frames the flow fills are always completed on the thread."""
-        attached = self.completer.config.frame_fill == "attached"
+        attached = self.parameter("frame_fill") == "attached"
         return str(self.parameter("frame_lane")) if attached else "thread"
 
     def close(self) -> None:
