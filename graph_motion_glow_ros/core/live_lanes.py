@@ -237,7 +237,7 @@ class FrameLane:
     ) -> None:
         if mode not in FRAME_LANES:
             raise ValueError(f"frame lane mode {mode!r}: expected one of {FRAME_LANES}")
-        self.session, self.publish, self.order, self.mode = session, publish, order, mode
+        self.session, self.publish, self.order = session, publish, order
         self.generator = lane_generator(completer)
         self.refresh(completer, session.generation)
         self.worker: BatchWorker[FrameJob] | None = None

@@ -7,22 +7,7 @@
 # the callback was the only path: the same code as the two settings here.)
 set -euo pipefail
 D=${D:-docs/results/inline_frames_dec25}
-B="bench --only tick --duration 60 --threads 1"
-declare -A SETTING=(
-  [pa200]="--marker-rate 200"
-  [ma120]="--marker-rate 120 --marker-type markerarray --marker-mapping markers39_mm_yup"
-  [load1]="--marker-rate 200 --load 1"
-)
-for key in pa200 ma120 load1; do
-  for i in 1 2 3; do
-    $B ${SETTING[$key]} --json $D/${key}_thread_$i.json
-    $B ${SETTING[$key]} --node-param frame_lane:=callback --json $D/${key}_callback_$i.json
-  done
-done
-for key in pa200 load1; do
-  for i in 1 2; do
-    $B ${SETTING[$key]} --node-param frame_lane:=callback --node-param input_depth:=30 \
-      --json $D/${key}_callback_depth30_$i.json
-  done
-done
-python $D/summary.py $D
+AB=docs/results/ab_node_params.sh
+bash $AB $D callback "frame_lane:=callback" pa200:3 ma120:3 load1:3
+BASE=none bash $AB $D callback_depth30 "frame_lane:=callback input_depth:=30" pa200:2 load1:2
+python docs/results/ab_summary.py $D

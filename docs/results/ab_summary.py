@@ -1,8 +1,8 @@
-"""The A/B runs of commands.sh as one markdown table.
+"""The runs of docs/results/ab_node_params.sh as one markdown table.
 
-Per setting and node, each run's completed fraction, completion median / p99 / max, tick
+Per setting and label, each run's completed fraction, completion median / p99 / max, tick
 inference and node CPU. From the repository root:
-python docs/results/inline_frames_dec25/summary.py [FOLDER]
+python docs/results/ab_summary.py FOLDER [LABEL ...]   (default: every label of LABELS)
 """
 
 import json
@@ -14,7 +14,7 @@ SETTINGS = {
     "ma120": "120 Hz MarkerArray",
     "load1": "200 Hz, busy core",
 }
-NODES = {
+LABELS = {
     "thread": "the lane's thread",
     "callback": "in the callback",
     "callback_depth30": "in the callback, input_depth 30",
@@ -22,13 +22,13 @@ NODES = {
 }
 
 
-def main(folder: str) -> None:
-    """Print the markdown table of ``folder``'s runs."""
+def main(folder: str, labels: list[str]) -> None:
+    """Print the markdown table of ``folder``'s runs of ``labels``."""
     header = ("setting", "frames completed", "p50 / p99 / max (ms) per run", "tick inference (ms)")
     print("| " + " | ".join(header) + " | node CPU % |")
     print("|---|---|---|---|---|")
     for key, setting in SETTINGS.items():
-        for label, node in NODES.items():
+        for label in labels:
             runs = [
                 json.loads(p.read_text())["tick"]
                 for p in sorted(Path(folder).glob(f"{key}_{label}_[0-9].json"))
@@ -41,8 +41,9 @@ def main(folder: str) -> None:
             )
             inference = " / ".join(f"{r['inference_mean_ms']:.1f}" for r in runs)
             cpu = " / ".join(f"{r['cpu_percent']:.0f}" for r in runs)
-            print(f"| {setting}, {node} | {done} % | {lat} | {inference} | {cpu} |")
+            name = LABELS.get(label, label)
+            print(f"| {setting}, {name} | {done} % | {lat} | {inference} | {cpu} |")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1] if len(sys.argv) > 1 else "docs/results/inline_frames_dec25")
+    main(sys.argv[1], sys.argv[2:] or list(LABELS))
